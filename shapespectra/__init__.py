@@ -1,0 +1,42 @@
+"""ShapeSpectra: nonlinear spectral processing of 3D shapes via zero-homogeneous flows.
+
+An implementation of Brokman & Gilboa, "Nonlinear Spectral Processing of Shapes via
+Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
+
+>>> import shapespectra as ss
+>>> mesh = ss.load_mesh("bunny.obj")                        # doctest: +SKIP
+>>> dec = ss.decompose(mesh, method="m3")                   # doctest: +SKIP
+>>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
+"""
+
+from .decomposition import ALGORITHM_VERSION, Decomposition, decompose
+from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
+from .export import export_mesh
+from .filters import Transfer
+from .flows import Flow, FlowState, flow
+from .mesh import FORMATS, Mesh, clean_mesh, load_mesh
+from .params import METHODS, resolve_params
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ALGORITHM_VERSION",
+    "FORMATS",
+    "METHODS",
+    "Decomposition",
+    "DecompositionFileError",
+    "Flow",
+    "FlowError",
+    "FlowState",
+    "Mesh",
+    "MeshError",
+    "ParameterError",
+    "ShapeSpectraError",
+    "Transfer",
+    "clean_mesh",
+    "decompose",
+    "export_mesh",
+    "flow",
+    "load_mesh",
+    "resolve_params",
+]

@@ -1,0 +1,315 @@
+"""Mesh intake: read OBJ, PLY, STL, OFF, GLB and glTF, clean the geometry, hash it.
+
+Cleaning (method.md section 8), in this order, each step counted in :attr:`Mesh.report`:
+
+1. vertices merged by position (texture and normal seams split one surface point into several;
+   unmerged, a flow tears the seam open);
+2. faces that repeat a vertex, or have zero area, dropped;
+3. duplicate faces (the same three vertices) dropped;
+4. unreferenced vertices dropped;
+5. faces re-oriented consistently per orientable patch (libigl ``bfs_orient``); ``m3``'s sign
+   depends on it.
+
+Polygons are triangulated by the readers (fans). The hash depends only on the cleaned geometry:
+vertex positions rounded to float32 and the faces, in order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+import igl
+import numpy as np
+import trimesh
+
+from .errors import MeshError
+from .operators import face_areas
+
+FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
+DEFAULT_MAX_VERTICES = 5_000_000
+"""Vertex limit when none is given; ``SHAPESPECTRA_MAX_VERTICES`` overrides it."""
+
+_ZERO_AREA = 1e-14
+"""A face is degenerate below this fraction of the squared bounding-box diagonal."""
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A cleaned triangle mesh.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64 array
+    faces : (m, 3) int64 array
+    report : what the intake found and cleaned (counts; see the module docstring)
+    hash : hex SHA-256 of the cleaned geometry
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    report: dict = field(default_factory=dict)
+    hash: str = ""
+
+    @property
+    def area(self) -> float:
+        """Total surface area, in input units squared."""
+        return float(face_areas(self.vertices, self.faces).sum())
+
+    @property
+    def bbox(self) -> list[list[float]]:
+        """Axis-aligned bounding box ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``."""
+        return [self.vertices.min(axis=0).tolist(), self.vertices.max(axis=0).tolist()]
+
+    @property
+    def components(self) -> int:
+        """Number of face-connected components."""
+        return int(self.report.get("components", 0))
+
+
+def geometry_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """Hex SHA-256 of vertex positions (rounded to float32) and faces, in order."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, dtype="<f4").tobytes())
+    h.update(np.ascontiguousarray(faces, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def max_vertices_default() -> int:
+    return int(os.environ.get("SHAPESPECTRA_MAX_VERTICES", DEFAULT_MAX_VERTICES))
+
+
+def load_mesh(
+    source: str | os.PathLike | bytes,
+    format: str | None = None,
+    max_vertices: int | None = None,
+) -> Mesh:
+    """Read, check and clean a mesh.
+
+    Parameters
+    ----------
+    source : a path, or the file's bytes
+    format : one of :data:`FORMATS`; default from the path's suffix, or sniffed from the bytes
+    max_vertices : refuse meshes with more vertices (default :data:`DEFAULT_MAX_VERTICES`)
+
+    Returns
+    -------
+    Mesh
+
+    Raises
+    ------
+    MeshError
+        unreadable file, unknown format, no faces, non-finite coordinates, face indices out of
+        range, fewer than 4 vertices, more than ``max_vertices``.
+    """
+    limit = max_vertices_default() if max_vertices is None else int(max_vertices)
+    base_dir = None
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data = bytes(source)
+    else:
+        path = Path(source)
+        if format is None:
+            format = path.suffix.lstrip(".").lower()
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise MeshError(f"cannot read {path}: {exc.strerror}") from exc
+        base_dir = path.resolve().parent
+    fmt = _resolve_format(format, data)
+    V, F = _read(data, fmt, limit, base_dir)
+    return clean_mesh(V, F, max_vertices=limit, report={"format": fmt})
+
+
+def clean_mesh(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    max_vertices: int | None = None,
+    report: dict | None = None,
+) -> Mesh:
+    """Check and clean raw arrays (see the module docstring); raises :class:`MeshError`."""
+    limit = max_vertices_default() if max_vertices is None else int(max_vertices)
+    report = dict(report or {})
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"vertices must be an (n, 3) array, got shape {V.shape}")
+    if F.size == 0:
+        raise MeshError(
+            "the file has no faces (a point cloud?): spectral processing needs a triangle mesh; "
+            "reconstruct a surface first"
+        )
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"faces must be an (m, 3) array of triangles, got shape {F.shape}")
+    if not np.issubdtype(F.dtype, np.integer):
+        if not np.all(np.isfinite(F)) or np.any(F != np.round(F)):
+            raise MeshError("face indices must be integers")
+    F = F.astype(np.int64)
+    report.update(input_vertices=len(V), input_faces=len(F))
+    if len(V) > limit:
+        raise MeshError(
+            f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
+        )
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise MeshError(
+            f"{int(bad.sum())} vertices have NaN or infinite coordinates (first: vertex {int(np.argmax(bad))})"
+        )
+    if F.min() < 0 or F.max() >= len(V):
+        raise MeshError(f"face indices must lie in [0, {len(V) - 1}], found {int(F.min())}..{int(F.max())}")
+
+    V, F, unreferenced = _drop_unreferenced(V, F)
+    merged = trimesh.Trimesh(V, F, process=False)
+    merged.merge_vertices(merge_tex=True, merge_norm=True)
+    report["merged_vertices"] = len(V) - len(merged.vertices)
+    V = np.asarray(merged.vertices, dtype=np.float64)
+    F = np.asarray(merged.faces, dtype=np.int64)
+
+    diag2 = float(np.sum((V.max(axis=0) - V.min(axis=0)) ** 2))
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    degenerate = repeated | (face_areas(V, F) <= _ZERO_AREA * diag2)
+    F = F[~degenerate]
+    report["degenerate_faces_removed"] = int(degenerate.sum())
+
+    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
+    report["duplicate_faces_removed"] = len(F) - len(first)
+    F = F[np.sort(first)]
+    if len(F) == 0:
+        raise MeshError("every face has zero area: nothing is left to process")
+
+    V, F, dropped = _drop_unreferenced(V, F)
+    report["unreferenced_vertices_removed"] = unreferenced + dropped
+    if len(V) < 4:
+        raise MeshError(f"the mesh has {len(V)} vertices after cleaning; at least 4 are needed")
+
+    oriented, component = igl.bfs_orient(F)
+    report["faces_reoriented"] = int(np.any(oriented != F, axis=1).sum())
+    report["components"] = int(component.max()) + 1 if len(component) else 0
+    F = np.ascontiguousarray(oriented, dtype=np.int64)
+    report.update(vertices=len(V), faces=len(F))
+    V = np.ascontiguousarray(V)
+    return Mesh(vertices=V, faces=F, report=report, hash=geometry_hash(V, F))
+
+
+def _drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    used = np.zeros(len(V), dtype=bool)
+    used[F] = True
+    remap = np.cumsum(used) - 1
+    return V[used], remap[F], int((~used).sum())
+
+
+def _resolve_format(format: str | None, data: bytes) -> str:
+    if format:
+        fmt = format.lower().lstrip(".")
+        if fmt not in FORMATS:
+            raise MeshError(f"unknown mesh format {format!r}; use one of {', '.join(FORMATS)}")
+        return fmt
+    fmt = sniff_format(data)
+    if fmt is None:
+        raise MeshError(f"cannot tell the mesh format from the content; name it, one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def sniff_format(data: bytes) -> str | None:
+    """Guess the format from the first bytes, or ``None``."""
+    head = data[:512]
+    if head.startswith(b"glTF"):
+        return "glb"
+    if head.startswith(b"ply"):
+        return "ply"
+    if head.lstrip().startswith(b"OFF") or head.lstrip().startswith(b"COFF"):
+        return "off"
+    if head.lstrip().startswith(b"{"):
+        return "gltf"
+    if len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little"):
+        return "stl"
+    if head.lstrip().startswith(b"solid"):
+        return "stl"
+    if re.search(rb"(^|\n)\s*v\s", head):
+        return "obj"
+    return None
+
+
+class _UploadOnlyResolver(trimesh.resolvers.Resolver):
+    """Lets a glTF read only its embedded data, or files beside it when it came from a path.
+
+    Absolute paths, ``..``, ``file://`` and network URLs are refused: a mesh file must never make
+    the reader open or fetch anything outside itself.
+    """
+
+    def __init__(self, base_dir: Path | None):
+        self.base_dir = base_dir
+
+    def get(self, name: str) -> bytes:
+        pure = PurePosixPath(name.replace("\\", "/"))
+        if self.base_dir is None or ":" in name or pure.is_absolute() or ".." in pure.parts:
+            raise MeshError(
+                f"the glTF refers to an external resource {name!r}; only embedded buffers "
+                "(GLB, or data: URIs) are accepted"
+            )
+        try:
+            return (self.base_dir / pure).read_bytes()
+        except OSError as exc:
+            raise MeshError(f"the glTF refers to {name!r}, which cannot be read") from exc
+
+    def get_base(self) -> _UploadOnlyResolver:
+        return self
+
+    def write(self, name: str, data) -> None:
+        raise MeshError("writing through a mesh resolver is not allowed")
+
+    def namespaced(self, namespace: str) -> _UploadOnlyResolver:
+        return self
+
+    def keys(self):
+        return iter(())
+
+
+_PLY_ELEMENT = re.compile(rb"^element\s+(\w+)\s+(\d+)", re.MULTILINE)
+
+
+def _check_ply_header(data: bytes, limit: int) -> None:
+    end = data.find(b"end_header")
+    if end < 0:
+        raise MeshError("not a PLY file: no end_header line")
+    elements = {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(data[:end])}
+    if elements.get("vertex", 0) > limit:
+        raise MeshError(
+            f"the PLY header declares {elements['vertex']:,} vertices, more than the limit of {limit:,}"
+        )
+    if elements.get("tristrips", 0) and not elements.get("face", 0):
+        raise MeshError(
+            "the PLY stores its surface as triangle strips (element tristrips), which are not "
+            "supported; re-export it with a face list"
+        )
+
+
+def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.ndarray, np.ndarray]:
+    if not data.strip():
+        raise MeshError("the file is empty")
+    if fmt == "obj":
+        # trimesh's OBJ reader splits on single spaces: tabs and CR would lose every face.
+        data = data.replace(b"\t", b" ").replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    elif fmt == "ply":
+        _check_ply_header(data, limit)
+    try:
+        loaded = trimesh.load(
+            io.BytesIO(data),
+            file_type=fmt,
+            process=False,
+            force="mesh",
+            resolver=_UploadOnlyResolver(base_dir),
+        )
+    except MeshError:
+        raise
+    except Exception as exc:  # the readers raise anything from KeyError to struct.error
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, MeshError):
+            raise cause from None
+        raise MeshError(f"cannot read the file as {fmt.upper()}: {exc}") from exc
+    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))))
+    return V, F.reshape(-1, 3) if F.size else np.zeros((0, 3), dtype=np.int64)

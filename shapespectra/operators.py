@@ -1,0 +1,150 @@
+"""Discrete operators on a fixed triangle mesh (method.md section 2).
+
+Conventions
+-----------
+* ``G`` is libigl's per-face gradient, ``(3m, n)``: rows ``d*m + f`` hold component ``d`` of the
+  gradient on face ``f``.
+* ``K(w) = G^T diag([a*w, a*w, a*w]) G`` is the weighted stiffness, ``(n, n)``, symmetric
+  positive semi-definite; ``K(1) = -igl.cotmatrix``. Constants are in its null space.
+* The mass matrix is lumped barycentric (a third of each incident face's area per vertex): it
+  needs no cotangents, so it stays finite and non-negative on the degenerating shapes of ``m2``.
+"""
+
+from __future__ import annotations
+
+import igl
+import numpy as np
+import scipy.sparse as sp
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle areas.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m,) float array
+    """
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+
+
+def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Diagonal of the lumped barycentric mass matrix, ``(n,)``: a third of the incident area."""
+    a = face_areas(V, F)
+    return np.bincount(F.ravel(), weights=np.repeat(a / 3.0, 3), minlength=len(V))
+
+
+def normalization(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and scale that map ``V`` to unit total area with its area centroid at 0.
+
+    Returns
+    -------
+    center : (3,) float array, the area-weighted centroid of the surface
+    scale : float, ``sqrt(total area)``; ``V_norm = (V - center) / scale``
+    """
+    a = face_areas(V, F)
+    area = float(a.sum())
+    centroids = V[F].mean(axis=1)
+    center = (a[:, None] * centroids).sum(axis=0) / area
+    return center, float(np.sqrt(area))
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals, ``(n, 3)`` (libigl)."""
+    N = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
+    return np.nan_to_num(N)
+
+
+def gradient(V: np.ndarray, F: np.ndarray) -> sp.csr_matrix:
+    """libigl's gradient ``G``, ``(3m, n)``, as CSR for fast products ``G @ u``."""
+    return igl.grad(V, F).tocsr()
+
+
+def face_gradient_norms2(G: sp.csr_matrix, u: np.ndarray) -> np.ndarray:
+    """Squared gradient norms per face and channel.
+
+    Parameters
+    ----------
+    G : (3m, n) sparse gradient
+    u : (n, C) per-vertex functions
+
+    Returns
+    -------
+    (m, C) float array: ``|grad u_c|^2`` on each face
+    """
+    g = G @ u
+    m = G.shape[0] // 3
+    g = g.reshape(3, m, -1)
+    return np.einsum("dmc,dmc->mc", g, g)
+
+
+class StiffnessAssembler:
+    """Assembles ``M + dt K(w)`` into one fixed upper-triangular CSR pattern.
+
+    The pattern (every mesh edge once, plus the diagonal) is computed once; each call scatters
+    the per-face local matrices ``w_f a_f G_f^T G_f`` into it with one ``bincount``, so a flow step
+    does no sparse matrix product.
+
+    Parameters
+    ----------
+    G : (3m, n) sparse gradient of the fixed metric
+    F : (m, 3) faces
+    areas : (m,) face areas of the fixed metric
+    """
+
+    def __init__(self, G: sp.spmatrix, F: np.ndarray, areas: np.ndarray):
+        n = G.shape[1]
+        m = len(F)
+        # hat[f, i, d]: component d of the gradient of vertex F[f, i]'s hat function on face f,
+        # read from libigl's G.
+        coo = G.tocoo()
+        face = coo.row % m
+        dim = coo.row // m
+        local = (F[face] == coo.col[:, None]).argmax(axis=1)
+        hat = np.zeros((m, 3, 3))
+        np.add.at(hat, (face, local, dim), coo.data)
+        local_k = areas[:, None, None] * np.einsum("fid,fjd->fij", hat, hat)
+
+        rows = np.repeat(F, 3, axis=1).ravel()  # F[f, i] for (i, j) in row-major order
+        cols = np.tile(F, (1, 3)).ravel()  # F[f, j]
+        upper = rows <= cols
+        keys = np.concatenate([rows[upper] * n + cols[upper], np.arange(n) * (n + 1)])
+        unique_keys, inverse = np.unique(keys, return_inverse=True)
+        self.n = n
+        self.indices = (unique_keys % n).astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(unique_keys // n, minlength=n))]).astype(
+            np.int32
+        )
+        self.nnz = len(unique_keys)
+        self._upper = upper.reshape(m, 9)
+        self._local_k = local_k.reshape(m, 9)[self._upper]
+        self._face_of_entry = np.nonzero(self._upper)[0]
+        self._entry_slot = inverse[: upper.sum()]
+        self.diagonal_slot = inverse[upper.sum() :]
+
+    def stiffness_data(self, w: np.ndarray) -> np.ndarray:
+        """Data array of ``K(w)`` in the fixed pattern, for per-face weights ``w`` ``(m,)``."""
+        return np.bincount(
+            self._entry_slot, weights=self._local_k * w[self._face_of_entry], minlength=self.nnz
+        )
+
+    def system_data(self, mass: np.ndarray, dt: float, w: np.ndarray) -> np.ndarray:
+        """Data array of ``diag(mass) + dt K(w)`` in the fixed pattern."""
+        data = dt * self.stiffness_data(w)
+        data[self.diagonal_slot] += mass
+        return data
+
+    def upper_matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The upper triangle as a CSR matrix, ``(n, n)``."""
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+    def full_matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The whole symmetric matrix, ``(n, n)``."""
+        U = self.upper_matrix(data)
+        return (U + U.T - sp.diags(U.diagonal())).tocsr()

@@ -1,0 +1,190 @@
+"""Sparse symmetric positive definite solves with one symbolic analysis per flow.
+
+Every flow step solves ``A_k x = b`` where ``A_k`` keeps one sparsity pattern for the whole flow.
+A :class:`SPDSolver` is built once per pattern (fill-reducing ordering and symbolic analysis) and
+then refactorised numerically for each step. Backends, chosen by measurement (``bench/README.md``):
+
+``pardiso``
+    Intel MKL PARDISO through ``pypardiso`` (x86-64 wheels): analysis once (phase 11), numeric
+    Cholesky per step (22), solve (33). About 7 times faster per step than ``scipy.sparse.linalg.spsolve``
+    on a 50k-vertex mesh.
+``qdldl``
+    The QDLDL LDL^T solver (wheels everywhere): AMD ordering once, ``update`` per step.
+``superlu``
+    SciPy's SuperLU, refactorised from scratch each time: the always-available fallback.
+
+The default is the first that imports; ``SHAPESPECTRA_SOLVER`` overrides it.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import ParameterError
+
+BACKENDS = ("pardiso", "qdldl", "superlu")
+
+
+class NotPositiveDefinite(ArithmeticError):
+    """The factorisation found the matrix singular or indefinite."""
+
+
+@functools.cache
+def _pardiso_available() -> bool:
+    try:
+        import pypardiso
+
+        solver = pypardiso.PyPardisoSolver()
+    except Exception:
+        return False
+    # pypardiso searches the whole environment for libmkl_rt on every construction (0.3 s);
+    # point it at the library once found.
+    os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)
+    return True
+
+
+def _qdldl_available() -> bool:
+    try:
+        import qdldl  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@functools.cache
+def _fastest_available() -> str:
+    if _pardiso_available():
+        return "pardiso"
+    if _qdldl_available():
+        return "qdldl"
+    return "superlu"
+
+
+def default_backend() -> str:
+    """The solver backend used when none is given (``SHAPESPECTRA_SOLVER`` or the fastest)."""
+    chosen = os.environ.get("SHAPESPECTRA_SOLVER")
+    if chosen:
+        if chosen not in BACKENDS:
+            raise ParameterError("SHAPESPECTRA_SOLVER", f"must be one of {BACKENDS}, got {chosen!r}")
+        return chosen
+    return _fastest_available()
+
+
+@functools.cache
+def _openblas_pools():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController().select(internal_api="openblas")
+
+
+def single_threaded_openblas():
+    """Context manager: NumPy's OpenBLAS on one thread while a flow runs.
+
+    Its idle threads, woken by the small BLAS calls between steps, spin and take the cores from
+    the sparse factorisation: ``m1`` on 50k vertices measured 2.1 s with one OpenBLAS thread and
+    3.9 s with two. The flow's own NumPy work is memory-bound and loses nothing.
+    """
+    return _openblas_pools().limit(limits=1)
+
+
+class SPDSolver:
+    """Factorise and solve ``A x = B`` for SPD matrices of one fixed pattern.
+
+    Parameters
+    ----------
+    indptr, indices : CSR arrays of the upper triangle (diagonal included), ``(n+1,)`` and ``(nnz,)``
+    n : matrix size
+    backend : one of :data:`BACKENDS`, default :func:`default_backend`
+    """
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, n: int, backend: str | None = None):
+        self.backend = backend or default_backend()
+        if self.backend not in BACKENDS:
+            raise ParameterError("solver", f"must be one of {BACKENDS}, got {self.backend!r}")
+        self.n = n
+        self._indptr = indptr
+        self._indices = indices
+        self._impl = None
+        self._upper = None
+
+    def factor(self, data: np.ndarray) -> None:
+        """Numeric factorisation of the matrix with upper-triangle values ``data`` ``(nnz,)``."""
+        upper = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+        if not np.all(np.isfinite(data)):
+            raise NotPositiveDefinite("matrix has non-finite entries")
+        if self.backend == "pardiso":
+            self._factor_pardiso(upper)
+        elif self.backend == "qdldl":
+            self._factor_qdldl(upper.tocsc())
+        else:
+            full = (upper + sp.triu(upper, 1).T).tocsc()
+            try:
+                self._impl = spla.splu(full)
+            except RuntimeError as exc:
+                raise NotPositiveDefinite(str(exc)) from exc
+        self._upper = upper
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        """Solve for every column of ``B`` ``(n, C)`` with the current factor; returns ``(n, C)``."""
+        B = np.asarray(B, dtype=np.float64)
+        if self.backend == "pardiso":
+            # One right-hand side at a time: PARDISO's multi-column solve measured 3x slower.
+            self._impl.set_phase(33)
+            X = np.column_stack(
+                [self._impl._call_pardiso(self._upper, B[:, c].copy()) for c in range(B.shape[1])]
+            )
+        elif self.backend == "qdldl":
+            X = np.column_stack([self._impl.solve(B[:, c]) for c in range(B.shape[1])])
+        else:
+            X = self._impl.solve(B)
+        return np.asarray(X).reshape(B.shape)
+
+    def close(self) -> None:
+        """Release the factor (PARDISO keeps it in MKL's own memory)."""
+        if self.backend == "pardiso" and self._impl is not None:
+            self._impl.free_memory(everything=True)
+        self._impl = None
+
+    def __enter__(self) -> SPDSolver:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _factor_pardiso(self, upper: sp.csr_matrix) -> None:
+        import pypardiso
+
+        dummy = np.zeros((self.n, 1), order="F")
+        if self._impl is None:
+            solver = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite
+            solver.set_iparm(1, 1)  # use the iparm values below, not MKL's defaults
+            solver.set_iparm(2, 2)  # nested dissection ordering (METIS)
+            solver.set_phase(11)  # ordering and symbolic analysis, once
+            self._impl = solver
+            self._call(upper, dummy)
+        self._impl.set_phase(22)
+        self._call(upper, dummy)
+
+    def _call(self, upper: sp.csr_matrix, b: np.ndarray) -> None:
+        import pypardiso
+
+        try:
+            self._impl._call_pardiso(upper, b)
+        except pypardiso.pardiso_wrapper.PyPardisoError as exc:
+            raise NotPositiveDefinite(str(exc)) from exc
+
+    def _factor_qdldl(self, upper_csc: sp.csc_matrix) -> None:
+        import qdldl
+
+        try:
+            if self._impl is None:
+                self._impl = qdldl.Solver(upper_csc, upper=True)
+            else:
+                self._impl.update(upper_csc, upper=True)
+        except ValueError as exc:
+            raise NotPositiveDefinite(str(exc)) from exc

@@ -1,0 +1,233 @@
+"""Mesh intake: formats, cleaning, hashing, and every rejection with its message."""
+
+import base64
+import json
+import struct
+
+import numpy as np
+import pytest
+import trimesh
+
+import shapespectra as ss
+from tests.conftest import COW, DATA
+
+TETRA_V = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+TETRA_F = "f 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n"
+
+
+def obj(text: str) -> bytes:
+    return text.encode()
+
+
+def test_reads_every_format_to_the_same_geometry(cow, tmp_path):
+    source = trimesh.Trimesh(cow.vertices, cow.faces, process=False)
+    hashes = {}
+    for fmt in ("obj", "ply", "stl", "off", "glb"):
+        data = source.export(file_type=fmt)
+        data = data.encode() if isinstance(data, str) else data
+        mesh = ss.load_mesh(data, format=fmt)
+        assert mesh.faces.shape == cow.faces.shape, fmt
+        assert mesh.vertices.shape == cow.vertices.shape, fmt
+        hashes[fmt] = mesh.hash
+    # OBJ and PLY keep the vertex order: the same mesh hashes the same
+    assert hashes["obj"] == hashes["ply"] == cow.hash
+    assert hashes["off"] == cow.hash
+
+
+def test_format_is_sniffed_from_bytes_and_suffix(cow, tmp_path):
+    assert ss.load_mesh(COW.read_bytes()).hash == cow.hash
+    off = ss.load_mesh(DATA / "bob.off")
+    assert off.report["format"] == "off" and len(off.vertices) == 5344
+    glb = trimesh.Trimesh(cow.vertices, cow.faces, process=False).export(file_type="glb")
+    assert ss.load_mesh(glb).report["format"] == "glb"
+
+
+def test_tabs_and_crlf_in_obj():
+    text = (TETRA_V + TETRA_F).replace(" ", "\t").replace("\n", "\r\n")
+    mesh = ss.load_mesh(obj(text), format="obj")
+    assert mesh.faces.shape == (4, 3)
+    assert mesh.hash == ss.load_mesh(obj(TETRA_V + TETRA_F), format="obj").hash
+
+
+def test_quads_and_ngons_are_triangulated():
+    text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 1\nf 1 2 3 4\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n"
+    mesh = ss.load_mesh(obj(text), format="obj")
+    assert mesh.faces.shape == (6, 3)
+    assert mesh.area == pytest.approx(1 + 4 * 0.5 * np.sqrt(1 + 0.25), rel=1e-12)
+
+
+def seamed_obj() -> tuple[bytes, int]:
+    """The cow with a UV seam: faces on one side of x = 0 use their own copies of the seam vertices."""
+    cow = trimesh.load(COW, process=False)
+    V, F = np.asarray(cow.vertices), np.asarray(cow.faces)
+    left = V[F].mean(axis=1)[:, 0] < np.median(V[:, 0])
+    seam = np.intersect1d(np.unique(F[left]), np.unique(F[~left]))
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+    lines += [f"vt {i / len(V):.6f} 0" for i in range(len(V))]
+    lines += [f"vt {i / len(V):.6f} 1" for i in range(len(V))]
+    for face, is_left in zip(F, left, strict=True):
+        # the right half takes the second row of texture coordinates: a seam along the cut
+        uv = face + 1 + (0 if is_left else len(V))
+        lines.append("f " + " ".join(f"{v + 1}/{t}" for v, t in zip(face, uv, strict=True)))
+    return ("\n".join(lines) + "\n").encode(), len(seam)
+
+
+def test_texture_seams_are_merged_and_stay_closed_after_exaggeration(tmp_path):
+    data, seam_vertices = seamed_obj()
+    raw = trimesh.load(trimesh.util.wrap_as_stream(data), file_type="obj", process=False)
+    assert len(raw.vertices) > 2903  # the reader split the seam
+    assert not raw.is_watertight
+    mesh = ss.load_mesh(data, format="obj")
+    assert len(mesh.vertices) == 2903
+    assert mesh.report["merged_vertices"] == len(raw.vertices) - 2903 > 0
+    dec = ss.decompose(mesh, method="m1", steps=9, bands=4)
+    out = trimesh.Trimesh(dec.synthesize([1.0, 3.0, 3.0, 1.0]), dec.faces, process=False)
+    assert out.is_watertight
+    assert np.abs(out.vertices - mesh.vertices).max() > 1e-3 * np.ptp(mesh.vertices)
+
+
+def test_cleaning_report_counts_what_was_removed():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [5, 5, 5], [1, 0, 0], [2, 0, 0]], float)
+    F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 5, 6], [3, 3, 2]])
+    mesh = ss.clean_mesh(V, F)
+    r = mesh.report
+    assert r["merged_vertices"] == 1  # vertex 5 duplicates vertex 1
+    assert r["degenerate_faces_removed"] == 2  # (0, 5->1, 6) is collinear; (3, 3, 2) repeats a vertex
+    assert r["duplicate_faces_removed"] == 1
+    assert r["unreferenced_vertices_removed"] == 2  # vertex 4 and vertex 6
+    assert mesh.faces.shape == (4, 3) and mesh.vertices.shape == (4, 3)
+    assert r["components"] == 1
+
+
+def test_inconsistent_winding_is_reoriented():
+    flipped = TETRA_F.replace("f 1 2 4", "f 1 4 2")
+    mesh = ss.load_mesh(obj(TETRA_V + flipped), format="obj")
+    assert mesh.report["faces_reoriented"] >= 1
+    assert trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).is_winding_consistent
+
+
+@pytest.mark.parametrize(
+    "data, fmt, message",
+    [
+        (b"", "obj", "empty"),
+        (obj(TETRA_V), "obj", "no faces"),
+        (
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+            b"end_header\n0 0 0\n1 0 0\n0 1 0\n",
+            "ply",
+            "no faces",
+        ),
+        (obj(TETRA_V.replace("v 0 0 1", "v 0 nan 1") + TETRA_F), "obj", "NaN or infinite"),
+        (obj(TETRA_V.replace("v 0 0 1", "v 0 inf 1") + TETRA_F), "obj", "NaN or infinite"),
+        (
+            b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 9\n",
+            "off",
+            "outside the range",
+        ),
+        (obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "obj", "at least 4"),
+        (obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\n"), "obj", "zero area"),
+        (b"\x00\x01garbage" * 10, "ply", "not a PLY file"),
+        (
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\n"
+            b"property float y\nproperty float z\nend_header\n",
+            "ply",
+            "declares 1,000,000,000,000 vertices",
+        ),
+        (
+            b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+            b"element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+            b"0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n",
+            "ply",
+            "triangle strips",
+        ),
+        (b"solid x\nendsolid x\n", "stl", "no faces"),
+        (obj(TETRA_V + TETRA_F), "xyz", "unknown mesh format"),
+    ],
+    ids=[
+        "empty",
+        "point-cloud-obj",
+        "point-cloud-ply",
+        "nan",
+        "inf",
+        "index-out-of-range",
+        "three-vertices",
+        "only-zero-area",
+        "random-bytes",
+        "huge-ply-header",
+        "tristrips",
+        "empty-stl",
+        "unknown-format",
+    ],
+)
+def test_rejections_have_actionable_messages(data, fmt, message):
+    with pytest.raises(ss.MeshError, match=message):
+        ss.load_mesh(data, format=fmt)
+
+
+def test_negative_indices_and_non_finite_arrays_are_refused():
+    V = np.eye(4, 3)
+    with pytest.raises(ss.MeshError, match="face indices must lie in"):
+        ss.clean_mesh(V, [[0, 1, -1], [0, 1, 2]])
+    with pytest.raises(ss.MeshError, match=r"\(n, 3\)"):
+        ss.clean_mesh(np.zeros((4, 2)), [[0, 1, 2]])
+
+
+def test_vertex_limit(cow):
+    data = COW.read_bytes()
+    with pytest.raises(ss.MeshError, match="more than the limit of 1,000"):
+        ss.load_mesh(data, format="obj", max_vertices=1000)
+    assert len(ss.load_mesh(data, format="obj", max_vertices=2903).vertices) == 2903
+
+
+def gltf_with_buffer_uri(uri: str) -> bytes:
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype="<f4")
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"uri": uri, "byteLength": positions.nbytes}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": positions.nbytes}],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 4,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 1],
+            }
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 4}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
+    return json.dumps(doc).encode()
+
+
+@pytest.mark.parametrize(
+    "uri", ["../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "http://127.0.0.1:9/x.bin"]
+)
+def test_gltf_external_buffers_are_refused(uri):
+    with pytest.raises(ss.MeshError, match="external resource"):
+        ss.load_mesh(gltf_with_buffer_uri(uri), format="gltf")
+
+
+def test_gltf_with_embedded_buffer_is_read():
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype="<f4")
+    indices = np.array([0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2], dtype="<u4")
+    blob = positions.tobytes() + indices.tobytes()
+    doc = json.loads(
+        gltf_with_buffer_uri("data:application/octet-stream;base64," + base64.b64encode(blob).decode())
+    )
+    doc["buffers"][0]["byteLength"] = len(blob)
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": positions.nbytes, "byteLength": indices.nbytes})
+    doc["accessors"].append({"bufferView": 1, "componentType": 5125, "count": 12, "type": "SCALAR"})
+    doc["meshes"][0]["primitives"][0]["indices"] = 1
+    mesh = ss.load_mesh(json.dumps(doc).encode(), format="gltf")
+    assert mesh.faces.shape == (4, 3)
+
+
+def test_truncated_binary_stl_is_refused(cow):
+    data = trimesh.Trimesh(cow.vertices, cow.faces, process=False).export(file_type="stl")
+    assert struct.unpack("<I", data[80:84])[0] == len(cow.faces)
+    with pytest.raises(ss.MeshError):
+        ss.load_mesh(data[: len(data) // 2], format="stl")
