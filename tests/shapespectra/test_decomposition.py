@@ -183,3 +183,13 @@ def test_raw_arrays_that_need_cleaning_are_refused():
     with pytest.raises(ss.MeshError, match="clean_mesh"):
         ss.decompose(V, F, method="m1", steps=3)
     assert ss.decompose(V[:4], F, method="m1", steps=3).bands.shape[1] == 4
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_m2_with_p_1_and_2_stops_before_collapse(cow, p):
+    """P < 3 is not zero-homogeneous and collapses faster; the stop rule keeps it finite."""
+    dec = ss.decompose(cow, method="m2", p=p)
+    assert np.all(np.isfinite(dec.bands)) and np.all(np.isfinite(dec.residual))
+    assert dec.stop_reason is not None and "min_area_ratio" in dec.stop_reason
+    assert dec.steps_run < 32 and dec.n_bands == dec.steps_run - 1
+    assert np.abs(dec.synthesize() - cow.vertices).max() < 1e-10 * np.abs(cow.vertices).max()
