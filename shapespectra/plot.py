@@ -12,6 +12,18 @@ from .decomposition import Decomposition
 
 def spectrum_figure(dec: Decomposition):
     """A matplotlib figure of ``dec``'s spectrum ``S(t)`` with its band boundaries."""
+    return plot_spectrum(
+        dec.spectrum_times,
+        dec.spectrum,
+        dec.band_steps,
+        method=dec.method,
+        log_scale=dec.method == "lb" or dec.params.get("schedule") == "geometric",
+        stopped=bool(dec.stop_reason),
+    )
+
+
+def plot_spectrum(t, S, band_steps, *, method: str, log_scale: bool, stopped: bool = False):
+    """A matplotlib figure of ``S(t)`` ``(K,)`` with the bands ``band_steps`` ``(B, 2)`` shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,13 +31,12 @@ def spectrum_figure(dec: Decomposition):
 
     fig = Figure(figsize=(8, 4.2), dpi=110)
     ax = fig.add_subplot()
-    t, S = dec.spectrum_times, dec.spectrum
-    log = dec.method == "lb" or dec.params.get("schedule") == "geometric"
+    t, S, log = np.asarray(t), np.asarray(S), log_scale
     edges = _step_edges(t, log)
-    for b, (lo, hi) in enumerate(dec.band_steps):
+    for b, (lo, hi) in enumerate(band_steps):
         left, right = edges[lo], edges[hi + 1]
         ax.axvspan(left, right, color="#4c72b0" if b % 2 == 0 else "#dd8452", alpha=0.12, lw=0)
-        if len(dec.band_steps) <= 40:
+        if len(band_steps) <= 40:
             ax.text(
                 np.sqrt(left * right) if log else (left + right) / 2,
                 1.0,
@@ -40,8 +51,8 @@ def spectrum_figure(dec: Decomposition):
         ax.set_xscale("log")
     ax.set_xlabel("time t (normalised units: small t = fine detail, large t = coarse shape)")
     ax.set_ylabel("S(t) = sum of mass x |phi(t)|")
-    title = f"{dec.method} spectrum: {len(dec.band_steps)} bands (shaded, numbered)"
-    if dec.stop_reason:
+    title = f"{method} spectrum: {len(band_steps)} bands (shaded, numbered)"
+    if stopped:
         title += " - stopped early"
     ax.set_title(title, fontsize=10, pad=14)
     ax.set_ylim(bottom=0)
@@ -50,10 +61,10 @@ def spectrum_figure(dec: Decomposition):
     return fig
 
 
-def spectrum_png(dec: Decomposition) -> bytes:
-    """The spectrum plot as PNG bytes."""
+def figure_png(fig) -> bytes:
+    """A figure as PNG bytes."""
     buf = io.BytesIO()
-    spectrum_figure(dec).savefig(buf, format="png")
+    fig.savefig(buf, format="png")
     return buf.getvalue()
 
 

@@ -1,0 +1,1 @@
+"""The ShapeSpectra HTTP service: FastAPI in front, rq workers behind, Redis between."""

@@ -1,0 +1,50 @@
+"""Per-app resources and their FastAPI dependency types."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+import redis
+from fastapi import Depends, Request
+
+from worker.store import Store
+
+from .config import Settings
+from .jobs import Jobs
+from .metrics import Metrics
+from .refilter import RefilterCache
+
+
+@dataclass
+class Resources:
+    settings: Settings
+    redis: redis.Redis
+    store: Store
+    jobs: Jobs
+    refilter: RefilterCache
+    metrics: Metrics
+
+    @classmethod
+    def create(cls, settings: Settings) -> Resources:
+        if not settings.redis_url:
+            raise RuntimeError("REDIS_URL is not set (shapespectra serve starts an embedded Redis)")
+        connection = redis.Redis.from_url(
+            settings.redis_url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10
+        )
+        store = Store(connection, settings)
+        return cls(
+            settings=settings,
+            redis=connection,
+            store=store,
+            jobs=Jobs(connection, store, settings),
+            refilter=RefilterCache(settings.refilter_cache_items),
+            metrics=Metrics(),
+        )
+
+
+def get_resources(request: Request) -> Resources:
+    return request.app.state.resources
+
+
+ResourcesDep = Annotated[Resources, Depends(get_resources)]

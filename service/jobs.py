@@ -1,0 +1,129 @@
+"""Submitting decompositions to rq and reading their state.
+
+A decomposition's rq job id is ``"{queue}-{decomposition id}"``: content-addressed, so the same
+request never computes twice, and rq's unique jobs make concurrent duplicates share one job.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import redis
+from rq import Queue, Retry
+from rq.exceptions import DuplicateJobError, NoSuchJobError
+from rq.job import Job, JobStatus
+from rq.serializers import JSONSerializer
+
+import shapespectra as ss
+from worker.store import Store, decomposition_id
+
+from .config import Settings
+from .errors import ApiError, not_found
+
+_STATE = {
+    JobStatus.QUEUED: "queued",
+    JobStatus.DEFERRED: "queued",
+    JobStatus.SCHEDULED: "queued",
+    JobStatus.STARTED: "running",
+    JobStatus.FAILED: "failed",
+    JobStatus.STOPPED: "failed",
+    JobStatus.CANCELED: "failed",
+}
+
+
+class Jobs:
+    def __init__(self, connection: redis.Redis, store: Store, settings: Settings):
+        self.redis = connection
+        self.store = store
+        self.settings = settings
+        self.queue = Queue(settings.queue_name, connection=connection, serializer=JSONSerializer)
+
+    def job_id(self, dec_id: str) -> str:
+        # rq allows letters, digits, "_" and "-" in job ids
+        return re.sub(r"[^A-Za-z0-9_-]", "_", f"{self.settings.queue_name}-{dec_id}")
+
+    def fetch(self, dec_id: str) -> Job | None:
+        try:
+            return Job.fetch(self.job_id(dec_id), connection=self.redis, serializer=JSONSerializer)
+        except NoSuchJobError:
+            return None
+
+    def submit(self, mesh_id: str, method: str, params: dict) -> tuple[dict, bool]:
+        """Create (or find) a decomposition; returns its state and whether it was already finished."""
+        if self.store.mesh_meta(mesh_id) is None:
+            raise not_found("mesh", mesh_id)
+        resolved = ss.resolve_params(method, **params)
+        dec_id = decomposition_id(mesh_id, method, resolved)
+        self.store.put_request(
+            dec_id, {"id": dec_id, "mesh_id": mesh_id, "method": method, "params": resolved, "created": time.time()}
+        )
+        state = self.state(dec_id)
+        if state["status"] == "finished":
+            return state, True
+        if state["status"] in ("queued", "running"):
+            return state, False
+        with self.redis.lock(f"{self.settings.key_prefix}lock:{dec_id}", timeout=30, blocking_timeout=30):
+            state = self.state(dec_id)
+            if state["status"] in ("failed", "expired"):
+                old = self.fetch(dec_id)
+                if old is not None:
+                    old.delete()
+                try:
+                    self.queue.enqueue(
+                        "worker.jobs.decompose_job",
+                        dec_id,
+                        job_id=self.job_id(dec_id),
+                        unique=True,
+                        job_timeout=self.settings.job_timeout_seconds,
+                        result_ttl=self.settings.result_ttl_seconds,
+                        failure_ttl=self.settings.result_ttl_seconds,
+                        retry=Retry(max=self.settings.job_retries) if self.settings.job_retries else None,
+                        meta={"progress": 0.0},
+                    )
+                except DuplicateJobError:
+                    pass
+                state = self.state(dec_id)
+        return state, False
+
+    def state(self, dec_id: str) -> dict:
+        """``{status, progress, error, request, meta}`` of a decomposition; 404 if unknown."""
+        request = self.store.request(dec_id)
+        if request is None:
+            raise not_found("decomposition", dec_id)
+        meta = self.store.result_meta(dec_id)
+        if meta is not None:
+            return {"status": "finished", "progress": 1.0, "error": None, "request": request, "meta": meta}
+        job = self.fetch(dec_id)
+        if job is None:
+            return {"status": "expired", "progress": 0.0, "error": None, "request": request, "meta": None}
+        status = _STATE.get(job.get_status(refresh=True), "expired")
+        job_meta = job.get_meta(refresh=True)
+        error = None
+        if status == "failed":
+            error = job_meta.get("error") or _last_line(job.latest_result().exc_string if job.latest_result() else "")
+        progress = float(job_meta.get("progress", 0.0)) if status == "running" else 0.0
+        return {"status": status, "progress": progress, "error": error, "request": request, "meta": None}
+
+    def finished_meta(self, dec_id: str) -> dict:
+        """The result meta, or 409 with the current status."""
+        state = self.state(dec_id)
+        if state["status"] != "finished":
+            hint = " POST it again to recompute." if state["status"] == "expired" else ""
+            raise ApiError(409, f"decomposition {dec_id} is {state['status']}, not finished.{hint}")
+        return state["meta"]
+
+    def counts(self) -> dict[str, int]:
+        """Jobs by state in this queue, for /metrics."""
+        q = self.queue
+        return {
+            "queued": q.count,
+            "running": q.started_job_registry.count,
+            "finished": q.finished_job_registry.count,
+            "failed": q.failed_job_registry.count,
+        }
+
+
+def _last_line(text: str) -> str | None:
+    lines = [line for line in (text or "").strip().splitlines() if line.strip()]
+    return lines[-1] if lines else None

@@ -1,0 +1,87 @@
+"""Re-filtering cached decompositions: ``f0 + sum_b (g_b - 1) band_b`` (method.md section 5).
+
+Only the bands whose gain is not 1 are read, each at most once per process: a bounded LRU keeps
+the recently used decompositions' arrays (float32, as stored) in memory.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from worker.store import Store
+
+from .errors import ApiError
+from .glb import encode_glb, index_bytes
+
+
+class CachedDecomposition:
+    """The arrays of one finished decomposition, loaded lazily from the store."""
+
+    def __init__(self, store: Store, dec_id: str, meta: dict):
+        self.id = dec_id
+        self.meta = meta
+        self._store = store
+        self._bands: dict[int, np.ndarray] = {}
+        self._lock = threading.Lock()
+        self.f0 = self._load("f0")
+        self.faces = store.result_faces(dec_id)
+        if self.faces is None:
+            raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
+        self.indices = index_bytes(self.faces)
+        self.base = self._load("base") if meta["has_base"] else None
+        self.direction = self._load("direction") if meta["has_base"] else None
+        self.center = np.asarray(meta["normalization"]["center"])
+        self.scale = float(meta["normalization"]["scale"])
+
+    def _load(self, part: str) -> np.ndarray:
+        array = self._store.result_array(self.id, part, self.meta)
+        if array is None:
+            raise ApiError(409, f"decomposition {self.id} has expired; POST it again to recompute")
+        return array.astype(np.float32)
+
+    def band(self, b: int) -> np.ndarray:
+        with self._lock:
+            if b not in self._bands:
+                self._bands[b] = self._load(f"band:{b}")
+            return self._bands[b]
+
+    def vertices(self, gains: np.ndarray) -> np.ndarray:
+        """Filtered vertices ``(n, 3)`` in input coordinates for per-band ``gains`` ``(B,)``."""
+        f = self.f0.astype(np.float64)
+        for b in np.nonzero(gains != 1.0)[0]:
+            f += (gains[b] - 1.0) * self.band(int(b))
+        V = f if self.base is None else self.base + self.direction * f
+        return self.center + self.scale * V
+
+    def glb(self, gains: np.ndarray) -> bytes:
+        return encode_glb(self.vertices(gains), self.faces, self.indices)
+
+
+class RefilterCache:
+    """Bounded LRU of :class:`CachedDecomposition`, safe across request threads."""
+
+    def __init__(self, capacity: int):
+        self.capacity = max(1, capacity)
+        self._items: OrderedDict[str, CachedDecomposition] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, store: Store, dec_id: str, meta: dict) -> CachedDecomposition:
+        with self._lock:
+            item = self._items.get(dec_id)
+            if item is not None and item.meta.get("finished") == meta.get("finished"):
+                self._items.move_to_end(dec_id)
+                self.hits += 1
+                return item
+        item = CachedDecomposition(store, dec_id, meta)
+        with self._lock:
+            self.misses += 1
+            self._items[dec_id] = item
+            self._items.move_to_end(dec_id)
+            while len(self._items) > self.capacity:
+                self._items.popitem(last=False)
+        return item

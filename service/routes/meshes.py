@@ -1,0 +1,109 @@
+"""/v1/meshes: upload, read, download, delete."""
+
+from __future__ import annotations
+
+from pathlib import PurePath
+
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+
+import shapespectra as ss
+from shapespectra.export import export_mesh
+from shapespectra.mesh import FORMATS, sniff_format
+
+from ..deps import ResourcesDep
+from ..errors import ApiError, not_found
+from ..schemas import MeshPublic
+from ..upload import read_upload
+
+router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
+
+MEDIA_TYPES = {
+    "glb": "model/gltf-binary",
+    "obj": "model/obj",
+    "ply": "application/x-ply",
+    "stl": "model/stl",
+    "json": "application/json",
+}
+
+
+def _format_of(explicit: str | None, filename: str | None, data: bytes) -> str:
+    fmt = explicit or (PurePath(filename).suffix.lstrip(".").lower() if filename else None) or sniff_format(data)
+    if not fmt:
+        raise ApiError(415, f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})")
+    fmt = fmt.lower()
+    if fmt not in FORMATS:
+        raise ApiError(415, f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def public(meta: dict) -> MeshPublic:
+    return MeshPublic(**{k: meta[k] for k in MeshPublic.model_fields})
+
+
+@router.post(
+    "",
+    response_model=MeshPublic,
+    status_code=201,
+    summary="Upload a mesh (multipart field `file`, or the raw body with ?format=)",
+    responses={200: {"description": "the same geometry was already stored", "model": MeshPublic},
+               413: {"description": "larger than the byte limit"}, 415: {"description": "unknown format"},
+               422: {"description": "unusable mesh"}},
+    openapi_extra={
+        "requestBody": {
+            "content": {
+                "multipart/form-data": {
+                    "schema": {"type": "object", "properties": {"file": {"type": "string", "format": "binary"}},
+                               "required": ["file"]}
+                },
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+            }
+        }
+    },
+)
+async def upload_mesh(
+    request: Request,
+    resources: ResourcesDep,
+    format: str | None = Query(None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"),
+):
+    limit = resources.settings.max_upload_bytes
+    data, filename = await read_upload(request, limit)
+    if not data:
+        raise ApiError(422, "the upload is empty")
+    fmt = _format_of(format, filename, data)
+    mesh = await run_in_threadpool(ss.load_mesh, data, fmt, resources.settings.max_vertices)
+    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, filename)
+    return JSONResponse(
+        public(meta).model_dump(),
+        status_code=201 if created else 200,
+        headers={"Location": f"/v1/meshes/{mesh.hash}"},
+    )
+
+
+@router.get("/{mesh_id}", response_model=MeshPublic)
+def get_mesh(mesh_id: str, resources: ResourcesDep):
+    meta = resources.store.mesh_meta(mesh_id)
+    if meta is None:
+        raise not_found("mesh", mesh_id)
+    return public(meta)
+
+
+@router.get(
+    "/{mesh_id}/file",
+    response_class=Response,
+    responses={200: {"content": {t: {"schema": {"type": "string", "format": "binary"}} for t in MEDIA_TYPES.values() if t != "application/json"}}},
+)
+def get_mesh_file(mesh_id: str, resources: ResourcesDep, format: str = Query("glb", pattern="^(glb|obj|ply|stl)$")):
+    mesh = resources.store.mesh(mesh_id)
+    if mesh is None:
+        raise not_found("mesh", mesh_id)
+    return Response(export_mesh(mesh.vertices, mesh.faces, format), media_type=MEDIA_TYPES[format],
+                    headers={"Content-Disposition": f'attachment; filename="{mesh_id[:12]}.{format}"'})
+
+
+@router.delete("/{mesh_id}", status_code=204, response_class=Response)
+def delete_mesh(mesh_id: str, resources: ResourcesDep):
+    if not resources.store.delete_mesh(mesh_id):
+        raise not_found("mesh", mesh_id)
+    return Response(status_code=204)

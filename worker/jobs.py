@@ -1,0 +1,61 @@
+"""rq job functions: plain, importable, taking ids.
+
+The job's progress (0..1) goes to ``job.meta["progress"]``; a failure leaves a message a user can
+read in ``job.meta["error"]``.
+"""
+
+from __future__ import annotations
+
+import redis
+from rq import get_current_job
+
+import shapespectra as ss
+from service.config import get_settings
+
+from .store import Store
+
+
+class JobInputError(Exception):
+    """What the job needs is no longer in Redis."""
+
+
+def _store() -> Store:
+    job = get_current_job()
+    connection = job.connection if job is not None else redis.Redis.from_url(get_settings().redis_url)
+    return Store(connection, get_settings())
+
+
+def decompose_job(decomposition_id: str) -> dict:
+    """Run the decomposition ``decomposition_id`` (its request is in Redis) and store its bands."""
+    store = _store()
+    job = get_current_job()
+    try:
+        request = store.request(decomposition_id)
+        if request is None:
+            raise JobInputError(f"decomposition {decomposition_id} has no stored request")
+        mesh = store.mesh(request["mesh_id"])
+        if mesh is None:
+            raise JobInputError(f"mesh {request['mesh_id']} is no longer stored; upload it again")
+        last = [-1.0]
+
+        def progress(step: int, total: int) -> None:
+            value = round(step / total, 3)
+            if job is not None and value - last[0] >= 0.01:
+                last[0] = value
+                job.meta["progress"] = value
+                job.save_meta()
+
+        dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
+        meta = store.put_result(decomposition_id, dec)
+    except Exception as exc:
+        if job is not None:
+            message = str(exc) if isinstance(exc, ss.ShapeSpectraError | JobInputError) else (
+                f"internal error in the worker ({type(exc).__name__}: {exc})"
+            )
+            job.meta["error"] = message
+            job.save_meta()
+        raise
+    if job is not None:
+        job.meta["progress"] = 1.0
+        job.save_meta()
+    return {"bands": len(meta["bands"]), "bytes": meta["bytes"]}
