@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The project's two entry points on a fresh machine (Python 3.11+):
-#   bash dev.sh demo   install into .venv, decompose and filter the bundled example, print where it went
-#   bash dev.sh test   install into .venv with the test extras, run ruff and the whole test suite
+# The project's entry points on a fresh machine (Python 3.11+), each installing into .venv first:
+#   bash dev.sh serve  the service: API, one worker, embedded Redis unless REDIS_URL is set
+#   bash dev.sh test   ruff and the whole test suite
+#   bash dev.sh demo   decompose and filter the bundled example offline, print where the files went
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -26,6 +27,10 @@ install() {
 }
 
 case "${1:-}" in
+    serve)
+        install
+        .venv/bin/shapespectra serve "${@:2}"
+        ;;
     demo)
         install
         .venv/bin/shapespectra demo -o demo-output
@@ -33,12 +38,12 @@ case "${1:-}" in
         ;;
     test)
         install
-        .venv/bin/ruff check shapespectra tests bench docs
-        .venv/bin/ruff format --check shapespectra tests bench docs
+        .venv/bin/ruff check shapespectra service worker tests bench docs
+        .venv/bin/ruff format --check shapespectra service worker tests bench docs
         .venv/bin/python -m pytest "${@:2}"
         ;;
     *)
-        echo "usage: bash dev.sh demo | test [pytest args]" >&2
+        echo "usage: bash dev.sh serve [--port P --workers N] | test [pytest args] | demo" >&2
         exit 2
         ;;
 esac

@@ -13,7 +13,9 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="", case_sensitive=False, extra="ignore")
 
-    redis_url: str | None = Field(None, description="Redis to use; unset: `shapespectra serve` starts an embedded one")
+    redis_url: str | None = Field(
+        None, description="Redis to use; unset: `shapespectra serve` starts an embedded one"
+    )
     key_prefix: str = Field("shapespectra:", description="prefix of every Redis key the service writes")
     queue_name: str = Field("shapespectra", description="rq queue of the decomposition jobs")
     max_upload_bytes: int = Field(200 * 1024 * 1024, description="largest accepted upload")
@@ -22,7 +24,9 @@ class Settings(BaseSettings):
     job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed")
     job_retries: int = Field(2, description="re-runs of a job whose worker died")
     worker_count: int = Field(1, description="workers `shapespectra serve` starts")
-    cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (none: CORS off)")
+    cors_origins: list[str] = Field(
+        default_factory=list, description="origins allowed by CORS (none: CORS off)"
+    )
     data_dir: str = Field(".shapespectra", description="where the embedded Redis keeps its data")
     refilter_cache_items: int = Field(8, description="decompositions kept in each API process's memory")
 

@@ -11,6 +11,7 @@ from fastapi import Depends, Request
 from worker.store import Store
 
 from .config import Settings
+from .errors import ApiError
 from .jobs import Jobs
 from .metrics import Metrics
 from .refilter import RefilterCache
@@ -44,7 +45,10 @@ class Resources:
 
 
 def get_resources(request: Request) -> Resources:
-    return request.app.state.resources
+    resources = getattr(request.app.state, "resources", None)
+    if resources is None:
+        raise ApiError(503, "the service has no Redis configured: set REDIS_URL, or run `shapespectra serve`")
+    return resources
 
 
 ResourcesDep = Annotated[Resources, Depends(get_resources)]

@@ -1,7 +1,8 @@
 """A direct binary glTF writer: positions, normals, indices, in memory.
 
-Measured against trimesh's exporter on nefertiti (50k vertices): see bench/README.md. The index
-buffer of a mesh never changes between re-filters, so callers encode it once (:func:`index_bytes`).
+Measured against trimesh's exporter on nefertiti (50k vertices): see bench/README.md. The faces
+never change between re-filters of one decomposition, so :class:`GlbEncoder` prepares everything
+that depends on them once.
 """
 
 from __future__ import annotations
@@ -10,57 +11,99 @@ import json
 import struct
 
 import numpy as np
+import scipy.sparse as sp
 
 _FLOAT, _UINT32 = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, ``(n, 3)`` float32."""
-    tri = V[F]
-    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    N = np.stack([np.bincount(F.ravel(), weights=np.repeat(face_n[:, c], 3), minlength=len(V)) for c in range(3)], axis=1)
-    length = np.linalg.norm(N, axis=1, keepdims=True)
-    return (N / np.where(length > 0, length, 1.0)).astype("<f4")
+class GlbEncoder:
+    """Encodes meshes of one fixed face list; the face-dependent parts are built once.
+
+    Parameters
+    ----------
+    F : (m, 3) int faces
+    """
+
+    def __init__(self, F: np.ndarray):
+        F = np.ascontiguousarray(F, dtype=np.int32)
+        self.faces = F
+        self.n = int(F.max()) + 1 if len(F) else 0
+        self._corners = [np.ascontiguousarray(F[:, i]) for i in range(3)]
+        # vertex-face incidence: sums face normals into their vertices with one sparse product
+        self._incidence = sp.csr_matrix(
+            (np.ones(F.size, np.float32), (F.ravel(), np.repeat(np.arange(len(F)), 3))),
+            shape=(self.n, len(F)),
+        )
+        self.indices = F.astype("<u4").tobytes()
+
+    def normals(self, VT: np.ndarray) -> np.ndarray:
+        """Area-weighted unit vertex normals ``(n, 3)`` float32 of float32 vertices ``VT`` ``(3, n)``."""
+        p0 = VT[:, self._corners[0]]
+        a = VT[:, self._corners[1]] - p0
+        b = VT[:, self._corners[2]] - p0
+        face_n = np.empty((len(self.faces), 3), np.float32)
+        face_n[:, 0] = a[1] * b[2] - a[2] * b[1]
+        face_n[:, 1] = a[2] * b[0] - a[0] * b[2]
+        face_n[:, 2] = a[0] * b[1] - a[1] * b[0]
+        N = self._incidence @ face_n
+        N /= np.maximum(np.sqrt(np.einsum("ij,ij->i", N, N)), 1e-30)[:, None]
+        return N.astype("<f4", copy=False)
+
+    def encode(self, V: np.ndarray) -> bytes:
+        """GLB bytes of vertices ``V`` ``(n, 3)`` with this encoder's faces."""
+        positions = np.ascontiguousarray(V, dtype="<f4")
+        VT = np.ascontiguousarray(positions.T)  # row-wise reductions and gathers are much faster
+        bounds = (VT.min(axis=1).tolist(), VT.max(axis=1).tolist())
+        return _glb(positions, self.normals(VT), self.indices, bounds)
 
 
-def index_bytes(F: np.ndarray) -> bytes:
-    return np.ascontiguousarray(F, dtype="<u4").tobytes()
-
-
-def encode_glb(V: np.ndarray, F: np.ndarray, indices: bytes | None = None) -> bytes:
+def encode_glb(V: np.ndarray, F: np.ndarray) -> bytes:
     """GLB bytes of a triangle mesh ``V`` ``(n, 3)``, ``F`` ``(m, 3)``."""
-    positions = np.ascontiguousarray(V, dtype="<f4")
-    normals = vertex_normals(np.asarray(V, dtype=np.float64), F)
-    index_blob = indices if indices is not None else index_bytes(F)
-    pos_blob, nrm_blob = positions.tobytes(), normals.tobytes()
-    offsets = np.cumsum([0, len(pos_blob), len(nrm_blob)])
-    binary = pos_blob + nrm_blob + index_blob
+    return GlbEncoder(F).encode(V)
+
+
+def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: tuple[list, list]) -> bytes:
+    sizes = [positions.nbytes, normals.nbytes, len(index_blob)]
+    offsets = np.cumsum([0] + sizes)
     doc = {
         "asset": {"version": "2.0", "generator": "shapespectra"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "mode": 4}]}],
-        "buffers": [{"byteLength": len(binary)}],
+        "buffers": [{"byteLength": int(offsets[-1])}],
         "bufferViews": [
-            {"buffer": 0, "byteOffset": int(offsets[0]), "byteLength": len(pos_blob), "target": _ARRAY_BUFFER},
-            {"buffer": 0, "byteOffset": int(offsets[1]), "byteLength": len(nrm_blob), "target": _ARRAY_BUFFER},
-            {"buffer": 0, "byteOffset": int(offsets[2]), "byteLength": len(index_blob), "target": _ELEMENT_ARRAY_BUFFER},
+            {"buffer": 0, "byteOffset": int(offsets[i]), "byteLength": sizes[i], "target": target}
+            for i, target in enumerate((_ARRAY_BUFFER, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER))
         ],
         "accessors": [
-            {"bufferView": 0, "componentType": _FLOAT, "count": len(positions), "type": "VEC3",
-             "min": positions.min(axis=0).tolist(), "max": positions.max(axis=0).tolist()},
+            {
+                "bufferView": 0,
+                "componentType": _FLOAT,
+                "count": len(positions),
+                "type": "VEC3",
+                "min": bounds[0],
+                "max": bounds[1],
+            },
             {"bufferView": 1, "componentType": _FLOAT, "count": len(positions), "type": "VEC3"},
             {"bufferView": 2, "componentType": _UINT32, "count": len(index_blob) // 4, "type": "SCALAR"},
         ],
     }
     header = json.dumps(doc, separators=(",", ":")).encode()
     header += b" " * (-len(header) % 4)
-    binary += b"\x00" * (-len(binary) % 4)
-    total = 12 + 8 + len(header) + 8 + len(binary)
-    return b"".join([
-        struct.pack("<4sII", b"glTF", 2, total),
-        struct.pack("<I4s", len(header), b"JSON"), header,
-        struct.pack("<I4s", len(binary), b"BIN\x00"), binary,
-    ])
+    pad = b"\x00" * (-int(offsets[-1]) % 4)
+    binary_length = int(offsets[-1]) + len(pad)
+    total = 12 + 8 + len(header) + 8 + binary_length
+    return b"".join(
+        [
+            struct.pack("<4sII", b"glTF", 2, total),
+            struct.pack("<I4s", len(header), b"JSON"),
+            header,
+            struct.pack("<I4s", binary_length, b"BIN\x00"),
+            memoryview(positions).cast("B"),
+            memoryview(normals).cast("B"),
+            index_blob,
+            pad,
+        ]
+    )

@@ -56,7 +56,8 @@ class Jobs:
         resolved = ss.resolve_params(method, **params)
         dec_id = decomposition_id(mesh_id, method, resolved)
         self.store.put_request(
-            dec_id, {"id": dec_id, "mesh_id": mesh_id, "method": method, "params": resolved, "created": time.time()}
+            dec_id,
+            {"id": dec_id, "mesh_id": mesh_id, "method": method, "params": resolved, "created": time.time()},
         )
         state = self.state(dec_id)
         if state["status"] == "finished":
@@ -101,7 +102,9 @@ class Jobs:
         job_meta = job.get_meta(refresh=True)
         error = None
         if status == "failed":
-            error = job_meta.get("error") or _last_line(job.latest_result().exc_string if job.latest_result() else "")
+            error = job_meta.get("error") or _last_line(
+                job.latest_result().exc_string if job.latest_result() else ""
+            )
         progress = float(job_meta.get("progress", 0.0)) if status == "running" else 0.0
         return {"status": status, "progress": progress, "error": error, "request": request, "meta": None}
 

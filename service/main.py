@@ -12,7 +12,7 @@ import shapespectra as ss
 from . import errors
 from .config import Settings, get_settings
 from .deps import Resources
-from .routes import decompositions, health, meshes
+from .routes import batches, decompositions, health, meshes
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -46,5 +46,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(meshes.router)
     app.include_router(decompositions.router)
+    app.include_router(batches.router)
     app.include_router(health.router)
     return app

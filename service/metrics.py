@@ -15,7 +15,9 @@ class Metrics:
             registry=self.registry,
             buckets=(0.005, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10),
         )
-        self.jobs = Gauge("shapespectra_jobs", "decomposition jobs by state", ["state"], registry=self.registry)
+        self.jobs = Gauge(
+            "shapespectra_jobs", "decomposition jobs by state", ["state"], registry=self.registry
+        )
         self.cache = Counter(
             "shapespectra_cache_total", "cache lookups", ["cache", "result"], registry=self.registry
         )

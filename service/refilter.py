@@ -14,7 +14,7 @@ import numpy as np
 from worker.store import Store
 
 from .errors import ApiError
-from .glb import encode_glb, index_bytes
+from .glb import GlbEncoder
 
 
 class CachedDecomposition:
@@ -30,7 +30,7 @@ class CachedDecomposition:
         self.faces = store.result_faces(dec_id)
         if self.faces is None:
             raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
-        self.indices = index_bytes(self.faces)
+        self.encoder = GlbEncoder(self.faces)
         self.base = self._load("base") if meta["has_base"] else None
         self.direction = self._load("direction") if meta["has_base"] else None
         self.center = np.asarray(meta["normalization"]["center"])
@@ -49,15 +49,20 @@ class CachedDecomposition:
             return self._bands[b]
 
     def vertices(self, gains: np.ndarray) -> np.ndarray:
-        """Filtered vertices ``(n, 3)`` in input coordinates for per-band ``gains`` ``(B,)``."""
-        f = self.f0.astype(np.float64)
+        """Filtered vertices ``(n, 3)`` float32 in input coordinates for per-band ``gains`` ``(B,)``.
+
+        float32 like the stored bands and the GLB it feeds: relative error about 1e-7.
+        """
+        f = self.f0.copy()
         for b in np.nonzero(gains != 1.0)[0]:
-            f += (gains[b] - 1.0) * self.band(int(b))
+            f += np.float32(gains[b] - 1.0) * self.band(int(b))
         V = f if self.base is None else self.base + self.direction * f
-        return self.center + self.scale * V
+        V *= np.float32(self.scale)
+        V += self.center.astype(np.float32)
+        return V
 
     def glb(self, gains: np.ndarray) -> bytes:
-        return encode_glb(self.vertices(gains), self.faces, self.indices)
+        return self.encoder.encode(self.vertices(gains))
 
 
 class RefilterCache:

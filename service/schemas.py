@@ -27,7 +27,9 @@ class DecompositionCreate(BaseModel):
 
     mesh_id: str
     method: Literal["naive", "m1", "m2", "m3", "lb"] = "m3"
-    params: dict[str, Any] = Field(default_factory=dict, description="method parameters; defaults fill the rest")
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="method parameters; defaults fill the rest"
+    )
 
 
 class Band(BaseModel):

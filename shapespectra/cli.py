@@ -130,24 +130,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="shapespectra",
-        description="Nonlinear spectral processing of 3D shapes (Brokman & Gilboa, SSVM 2021).",
+def cmd_serve(args: argparse.Namespace) -> int:
+    from service.serve import serve
+
+    return serve(args.host, args.port, args.workers)
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch_client import run_batch
+
+    params = {name: getattr(args, name) for name in param_types() if getattr(args, name) is not None}
+    written = run_batch(
+        args.server, args.meshes, args.method, params, _filter_spec(args), args.out, args.format
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    for path in written:
+        print(path)
+    return 0 if len(written) == len(args.meshes) else 1
 
-    p = sub.add_parser("decompose", help="decompose a mesh into spectral bands (.npz)")
-    p.add_argument("mesh", help="OBJ, PLY, STL, OFF, GLB or glTF file")
-    p.add_argument("-m", "--method", choices=METHODS, default="m1")
-    p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
-    p.add_argument("--solver", choices=("pardiso", "qdldl", "superlu"), help="sparse solver backend")
-    for name, kind in param_types().items():
-        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=kind, help=f"method parameter {name}")
-    p.set_defaults(run=cmd_decompose)
 
-    p = sub.add_parser("filter", help="filter a decomposition and write the mesh")
-    p.add_argument("decomposition")
+def _add_filter_flags(p: argparse.ArgumentParser) -> None:
     group = p.add_mutually_exclusive_group()
     group.add_argument("--gains", help="comma-separated gain per band, e.g. 0,0,1,1,2")
     group.add_argument("--lowpass", type=float, metavar="T", help="remove detail finer than time T")
@@ -165,6 +166,31 @@ def build_parser() -> argparse.ArgumentParser:
         "--transfer",
         help='a transfer function as JSON, e.g. \'{"kind": "piecewise", "points": [[0, 2], [0.01, 1]]}\'',
     )
+
+
+def _add_param_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-m", "--method", choices=METHODS, default="m1")
+    for name, kind in param_types().items():
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=kind, help=f"method parameter {name}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="shapespectra",
+        description="Nonlinear spectral processing of 3D shapes (Brokman & Gilboa, SSVM 2021).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("decompose", help="decompose a mesh into spectral bands (.npz)")
+    p.add_argument("mesh", help="OBJ, PLY, STL, OFF, GLB or glTF file")
+    p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
+    p.add_argument("--solver", choices=("pardiso", "qdldl", "superlu"), help="sparse solver backend")
+    _add_param_flags(p)
+    p.set_defaults(run=cmd_decompose)
+
+    p = sub.add_parser("filter", help="filter a decomposition and write the mesh")
+    p.add_argument("decomposition")
+    _add_filter_flags(p)
     p.add_argument("-o", "--output", required=True, help=f"output mesh ({', '.join(EXPORT_FORMATS)})")
     p.set_defaults(run=cmd_filter)
 
@@ -180,6 +206,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="decompose and filter the bundled example mesh")
     p.add_argument("-o", "--output", default="shapespectra-demo", help="output folder")
     p.set_defaults(run=cmd_demo)
+
+    p = sub.add_parser(
+        "serve", help="run the HTTP service, its workers and (without REDIS_URL) an embedded Redis"
+    )
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--workers", type=int, help="worker processes (default: WORKER_COUNT, 1)")
+    p.set_defaults(run=cmd_serve)
+
+    p = sub.add_parser(
+        "batch", help="upload meshes to a service, decompose and filter them all, save the results"
+    )
+    p.add_argument("meshes", nargs="+", metavar="MESH")
+    p.add_argument("--server", required=True, help="the service's URL, e.g. http://127.0.0.1:8000")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--format", choices=EXPORT_FORMATS, default="glb")
+    _add_param_flags(p)
+    _add_filter_flags(p)
+    p.set_defaults(run=cmd_batch)
     return parser
 
 

@@ -49,8 +49,10 @@ def decompose_job(decomposition_id: str) -> dict:
         meta = store.put_result(decomposition_id, dec)
     except Exception as exc:
         if job is not None:
-            message = str(exc) if isinstance(exc, ss.ShapeSpectraError | JobInputError) else (
-                f"internal error in the worker ({type(exc).__name__}: {exc})"
+            message = (
+                str(exc)
+                if isinstance(exc, ss.ShapeSpectraError | JobInputError)
+                else (f"internal error in the worker ({type(exc).__name__}: {exc})")
             )
             job.meta["error"] = message
             job.save_meta()

@@ -149,7 +149,11 @@ class Store:
         }
         with self.redis.pipeline(transaction=False) as pipe:
             for part, array in arrays.items():
-                pipe.set(self.dec_key(dec_id, part), np.ascontiguousarray(array, dtype="<f4").tobytes(), ex=self.ttl)
+                pipe.set(
+                    self.dec_key(dec_id, part),
+                    np.ascontiguousarray(array, dtype="<f4").tobytes(),
+                    ex=self.ttl,
+                )
             pipe.set(self.dec_key(dec_id, "faces"), dec.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.execute()
         self.redis.set(self.dec_key(dec_id, "meta"), json.dumps(meta), ex=self.ttl)

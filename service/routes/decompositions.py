@@ -33,8 +33,15 @@ def public(state: dict) -> DecompositionPublic:
         "links": {"self": f"/v1/decompositions/{dec_id}", "mesh": f"/v1/meshes/{request['mesh_id']}"},
     }
     if meta is not None:
-        body.update(bands=meta["bands"], spectrum=meta["spectrum"], bytes=meta["bytes"], stop_reason=meta["stop_reason"])
-        body["links"].update(filter=f"/v1/decompositions/{dec_id}/filter", spectrum=f"/v1/decompositions/{dec_id}/spectrum.png")
+        body.update(
+            bands=meta["bands"],
+            spectrum=meta["spectrum"],
+            bytes=meta["bytes"],
+            stop_reason=meta["stop_reason"],
+        )
+        body["links"].update(
+            filter=f"/v1/decompositions/{dec_id}/filter", spectrum=f"/v1/decompositions/{dec_id}/spectrum.png"
+        )
     return DecompositionPublic(**body)
 
 
@@ -42,8 +49,11 @@ def public(state: dict) -> DecompositionPublic:
     "",
     response_model=DecompositionPublic,
     status_code=202,
-    responses={200: {"description": "already finished", "model": DecompositionPublic},
-               404: {"description": "unknown mesh"}, 422: {"description": "bad method or parameters"}},
+    responses={
+        200: {"description": "already finished", "model": DecompositionPublic},
+        404: {"description": "unknown mesh"},
+        422: {"description": "bad method or parameters"},
+    },
 )
 def create_decomposition(body: DecompositionCreate, resources: ResourcesDep):
     state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params)
@@ -64,7 +74,9 @@ def get_decomposition(dec_id: str, resources: ResourcesDep):
 def gains_for(body: FilterRequest, meta: dict) -> np.ndarray:
     B = len(meta["bands"])
     if body.transfer is not None:
-        return gains_from_transfer(body.transfer, np.asarray(meta["spectrum"]["t"]), np.asarray(meta["band_steps"]))
+        return gains_from_transfer(
+            body.transfer, np.asarray(meta["spectrum"]["t"]), np.asarray(meta["band_steps"])
+        )
     return check_gains(body.gains if body.gains is not None else np.ones(B), B)
 
 
@@ -72,12 +84,16 @@ def gains_for(body: FilterRequest, meta: dict) -> np.ndarray:
     "/{dec_id}/filter",
     response_class=Response,
     responses={
-        200: {"description": "the filtered mesh (binary glTF by default)",
-              "content": {"model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
-                          "model/obj": {"schema": {"type": "string", "format": "binary"}},
-                          "application/x-ply": {"schema": {"type": "string", "format": "binary"}},
-                          "model/stl": {"schema": {"type": "string", "format": "binary"}},
-                          "application/json": {"schema": {"type": "object"}}}},
+        200: {
+            "description": "the filtered mesh (binary glTF by default)",
+            "content": {
+                "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
+                "model/obj": {"schema": {"type": "string", "format": "binary"}},
+                "application/x-ply": {"schema": {"type": "string", "format": "binary"}},
+                "model/stl": {"schema": {"type": "string", "format": "binary"}},
+                "application/json": {"schema": {"type": "object"}},
+            },
+        },
         409: {"description": "not finished (the message says its status)"},
         422: {"description": "wrong number of gains, or a bad transfer function"},
     },
@@ -98,7 +114,9 @@ def filter_decomposition(
         return Response(cached.glb(gains), media_type=MEDIA_TYPES["glb"], headers=headers)
     V = cached.vertices(gains)
     if format == "json":
-        content = json.dumps({"vertices": V.tolist(), "faces": cached.faces.tolist(), "gains": gains.tolist()})
+        content = json.dumps(
+            {"vertices": V.tolist(), "faces": cached.faces.tolist(), "gains": gains.tolist()}
+        )
         return Response(content, media_type="application/json", headers=headers)
     return Response(export_mesh(V, cached.faces, format), media_type=MEDIA_TYPES[format], headers=headers)
 

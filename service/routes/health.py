@@ -23,12 +23,21 @@ def readyz(resources: ResourcesDep):
     """Redis answers and at least one worker listens on the queue."""
     try:
         resources.redis.ping()
-        workers = [w for w in Worker.all(connection=resources.redis) if resources.settings.queue_name in w.queue_names()]
+        workers = [
+            w
+            for w in Worker.all(connection=resources.redis)
+            if resources.settings.queue_name in w.queue_names()
+        ]
     except Exception as exc:
-        return JSONResponse({"status": "unavailable", "detail": f"Redis is unreachable: {exc}"}, status_code=503)
+        return JSONResponse(
+            {"status": "unavailable", "detail": f"Redis is unreachable: {exc}"}, status_code=503
+        )
     if not workers:
         return JSONResponse(
-            {"status": "unavailable", "detail": f"no worker listens on queue {resources.settings.queue_name!r}; start one with `python -m worker`"},
+            {
+                "status": "unavailable",
+                "detail": f"no worker listens on queue {resources.settings.queue_name!r}; start one with `python -m worker`",
+            },
             status_code=503,
         )
     return {"status": "ready", "workers": len(workers)}

@@ -29,9 +29,15 @@ MEDIA_TYPES = {
 
 
 def _format_of(explicit: str | None, filename: str | None, data: bytes) -> str:
-    fmt = explicit or (PurePath(filename).suffix.lstrip(".").lower() if filename else None) or sniff_format(data)
+    fmt = (
+        explicit
+        or (PurePath(filename).suffix.lstrip(".").lower() if filename else None)
+        or sniff_format(data)
+    )
     if not fmt:
-        raise ApiError(415, f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})")
+        raise ApiError(
+            415, f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})"
+        )
     fmt = fmt.lower()
     if fmt not in FORMATS:
         raise ApiError(415, f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
@@ -47,15 +53,21 @@ def public(meta: dict) -> MeshPublic:
     response_model=MeshPublic,
     status_code=201,
     summary="Upload a mesh (multipart field `file`, or the raw body with ?format=)",
-    responses={200: {"description": "the same geometry was already stored", "model": MeshPublic},
-               413: {"description": "larger than the byte limit"}, 415: {"description": "unknown format"},
-               422: {"description": "unusable mesh"}},
+    responses={
+        200: {"description": "the same geometry was already stored", "model": MeshPublic},
+        413: {"description": "larger than the byte limit"},
+        415: {"description": "unknown format"},
+        422: {"description": "unusable mesh"},
+    },
     openapi_extra={
         "requestBody": {
             "content": {
                 "multipart/form-data": {
-                    "schema": {"type": "object", "properties": {"file": {"type": "string", "format": "binary"}},
-                               "required": ["file"]}
+                    "schema": {
+                        "type": "object",
+                        "properties": {"file": {"type": "string", "format": "binary"}},
+                        "required": ["file"],
+                    }
                 },
                 "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
             }
@@ -65,7 +77,9 @@ def public(meta: dict) -> MeshPublic:
 async def upload_mesh(
     request: Request,
     resources: ResourcesDep,
-    format: str | None = Query(None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"),
+    format: str | None = Query(
+        None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"
+    ),
 ):
     limit = resources.settings.max_upload_bytes
     data, filename = await read_upload(request, limit)
@@ -92,14 +106,27 @@ def get_mesh(mesh_id: str, resources: ResourcesDep):
 @router.get(
     "/{mesh_id}/file",
     response_class=Response,
-    responses={200: {"content": {t: {"schema": {"type": "string", "format": "binary"}} for t in MEDIA_TYPES.values() if t != "application/json"}}},
+    responses={
+        200: {
+            "content": {
+                t: {"schema": {"type": "string", "format": "binary"}}
+                for t in MEDIA_TYPES.values()
+                if t != "application/json"
+            }
+        }
+    },
 )
-def get_mesh_file(mesh_id: str, resources: ResourcesDep, format: str = Query("glb", pattern="^(glb|obj|ply|stl)$")):
+def get_mesh_file(
+    mesh_id: str, resources: ResourcesDep, format: str = Query("glb", pattern="^(glb|obj|ply|stl)$")
+):
     mesh = resources.store.mesh(mesh_id)
     if mesh is None:
         raise not_found("mesh", mesh_id)
-    return Response(export_mesh(mesh.vertices, mesh.faces, format), media_type=MEDIA_TYPES[format],
-                    headers={"Content-Disposition": f'attachment; filename="{mesh_id[:12]}.{format}"'})
+    return Response(
+        export_mesh(mesh.vertices, mesh.faces, format),
+        media_type=MEDIA_TYPES[format],
+        headers={"Content-Disposition": f'attachment; filename="{mesh_id[:12]}.{format}"'},
+    )
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)

@@ -55,6 +55,9 @@ def cleanup(connection: redis.Redis, settings: Settings) -> None:
         keys = list(connection.scan_iter(match=pattern, count=1000))
         for i in range(0, len(keys), 500):
             connection.delete(*keys[i : i + 500])
+    ours = [q for q in connection.smembers("rq:queues") if settings.queue_name.encode() in q]
+    if ours:
+        connection.srem("rq:queues", *ours)
 
 
 @pytest.fixture(scope="session")
@@ -82,8 +85,11 @@ def worker_env(settings: Settings) -> dict:
 def workers(settings):
     """Two real rq worker processes (``python -m worker``) on this session's queue."""
     procs = [
-        subprocess.Popen([sys.executable, "-m", "worker", "--name", f"{settings.queue_name}-w{i}"],
-                         cwd=ROOT, env=worker_env(settings))
+        subprocess.Popen(
+            [sys.executable, "-m", "worker", "--name", f"{settings.queue_name}-w{i}"],
+            cwd=ROOT,
+            env=worker_env(settings),
+        )
         for i in range(2)
     ]
     connection = redis.Redis.from_url(settings.redis_url)
@@ -118,7 +124,9 @@ class LiveServer:
 
     def __init__(self, app):
         self.port = free_port()
-        self.server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=self.port, log_level="warning"))
+        self.server = uvicorn.Server(
+            uvicorn.Config(app, host="127.0.0.1", port=self.port, log_level="warning")
+        )
         self.thread = threading.Thread(target=self.server.run, daemon=True)
 
     def __enter__(self) -> str:

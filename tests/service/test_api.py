@@ -94,9 +94,13 @@ def test_decompose_poll_and_filter_matches_the_library(api, cow_id, cow):
     assert np.abs(np.asarray(low["vertices"]) - local.synthesize(transfer=transfer)).max() < 1e-5 * size
 
     for fmt in ("obj", "ply", "stl"):
-        response = api.post(f"/v1/decompositions/{dec_id}/filter", params={"format": fmt}, json={"gains": gains})
+        response = api.post(
+            f"/v1/decompositions/{dec_id}/filter", params={"format": fmt}, json={"gains": gains}
+        )
         assert response.status_code == 200
-        assert len(trimesh.load(io.BytesIO(response.content), file_type=fmt, force="mesh", process=False).faces) == len(cow.faces)
+        assert len(
+            trimesh.load(io.BytesIO(response.content), file_type=fmt, force="mesh", process=False).faces
+        ) == len(cow.faces)
 
     png = api.get(f"/v1/decompositions/{dec_id}/spectrum.png")
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
@@ -109,12 +113,16 @@ def test_twenty_concurrent_identical_requests_make_one_job(base_url, api, cow_id
     connection = redis.Redis.from_url(settings.redis_url)
 
     def done_jobs() -> int:
-        return sum(w.successful_job_count for w in Worker.all(connection=connection)
-                   if settings.queue_name in w.queue_names())
+        return sum(
+            w.successful_job_count
+            for w in Worker.all(connection=connection)
+            if settings.queue_name in w.queue_names()
+        )
 
     before = done_jobs()
     request = {"mesh_id": cow_id, "method": "m1", "params": {"steps": 40, "dt": 2e-5}}
     with concurrent.futures.ThreadPoolExecutor(20) as pool:
+
         def post(_):
             with httpx.Client(base_url=base_url, timeout=60) as client:
                 return client.post("/v1/decompositions", json=request)
@@ -148,10 +156,17 @@ def test_evicted_bands_report_expired_and_are_recomputed(api, cow_id, settings):
 
 def test_failed_job_keeps_a_readable_message(api, settings):
     # A mesh whose flow cannot run: m2 with a dt so large the first step collapses it.
-    response = api.post("/v1/meshes", files={"file": ("tetra.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n")})
+    response = api.post(
+        "/v1/meshes",
+        files={
+            "file": ("tetra.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n")
+        },
+    )
     mesh_id = response.json()["id"]
-    body = api.post("/v1/decompositions", json={"mesh_id": mesh_id, "method": "m2",
-                                                 "params": {"schedule": "uniform", "dt": 5, "steps": 3}}).json()
+    body = api.post(
+        "/v1/decompositions",
+        json={"mesh_id": mesh_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5, "steps": 3}},
+    ).json()
     body, _ = wait_finished(api, body["id"])
     assert body["status"] == "failed"
     assert "the flow stopped after" in body["error"]
@@ -165,7 +180,14 @@ def test_failed_job_keeps_a_readable_message(api, settings):
         ({"content": b"\x00\x01\x02 random"}, 415, "cannot tell the mesh format"),
         ({"content": b""}, 422, "empty"),
         ({"files": {"other": ("cow.obj", b"v 0 0 0")}}, 422, "no field named 'file'"),
-        ({"content": b"ply\nformat ascii 1.0\nelement vertex 1000000000000\nend_header\n", "params": {"format": "ply"}}, 422, "declares"),
+        (
+            {
+                "content": b"ply\nformat ascii 1.0\nelement vertex 1000000000000\nend_header\n",
+                "params": {"format": "ply"},
+            },
+            422,
+            "declares",
+        ),
     ],
 )
 def test_upload_errors(api, kwargs, status, message):
@@ -192,9 +214,17 @@ def test_decomposition_errors(api, cow_id):
     cases = [
         ({"mesh_id": "nope", "method": "m1"}, 404, "no mesh with id 'nope'"),
         ({"mesh_id": cow_id, "method": "m4"}, 422, "method"),
-        ({"mesh_id": cow_id, "method": "m1", "params": {"dt": -1}}, 422, "dt: Input should be greater than 0"),
+        (
+            {"mesh_id": cow_id, "method": "m1", "params": {"dt": -1}},
+            422,
+            "dt: Input should be greater than 0",
+        ),
         ({"mesh_id": cow_id, "method": "m1", "params": {"k": 3}}, 422, "k: is not a parameter of m1"),
-        ({"mesh_id": cow_id, "method": "m1", "params": {"bands": 99, "steps": 10}}, 422, "bands: must be at most"),
+        (
+            {"mesh_id": cow_id, "method": "m1", "params": {"bands": 99, "steps": 10}},
+            422,
+            "bands: must be at most",
+        ),
     ]
     for body, status, message in cases:
         response = api.post("/v1/decompositions", json=body)
@@ -205,7 +235,9 @@ def test_decomposition_errors(api, cow_id):
 
 
 def test_filter_errors(api, cow_id):
-    dec_id = api.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "m1", "params": {"steps": 4}}).json()["id"]
+    dec_id = api.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "m1", "params": {"steps": 4}}
+    ).json()["id"]
     assert wait_finished(api, dec_id)[0]["status"] == "finished"
     for body, message in [
         ({"gains": [1, 2]}, "gains: needs exactly 3 values"),
@@ -216,13 +248,18 @@ def test_filter_errors(api, cow_id):
         response = api.post(f"/v1/decompositions/{dec_id}/filter", json=body)
         assert response.status_code == 422, response.text
         assert message in response.json()["detail"]
-    response = api.post(f"/v1/decompositions/{dec_id}/filter", content=b'{"gains": [NaN, 1, 1]}',
-                        headers={"content-type": "application/json"})
+    response = api.post(
+        f"/v1/decompositions/{dec_id}/filter",
+        content=b'{"gains": [NaN, 1, 1]}',
+        headers={"content-type": "application/json"},
+    )
     assert response.status_code == 422
 
 
 def test_filter_before_finished_is_409(api, cow_id):
-    body = api.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "naive", "params": {"steps": 600}}).json()
+    body = api.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "naive", "params": {"steps": 600}}
+    ).json()
     response = api.post(f"/v1/decompositions/{body['id']}/filter", json={})
     assert response.status_code == 409
     assert "queued" in response.json()["detail"] or "running" in response.json()["detail"]

@@ -1,0 +1,154 @@
+"""`shapespectra serve` with its embedded Redis, and `shapespectra batch` against it, as processes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import httpx
+import numpy as np
+import pytest
+import trimesh
+
+import shapespectra as ss
+from tests.conftest import COW, DATA
+from tests.service.conftest import ROOT, free_port
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """The whole stack from one command, REDIS_URL unset: embedded Redis, API, one worker."""
+    data_dir = tmp_path_factory.mktemp("serve")
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "KEY_PREFIX", "QUEUE_NAME")}
+    env.update(DATA_DIR=str(data_dir), PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", "1"],
+        cwd=tmp_path_factory.mktemp("cwd"),
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    first_line = proc.stdout.readline()
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            if httpx.get(f"{url}/readyz").status_code == 200:
+                break
+        except httpx.TransportError:
+            pass
+        time.sleep(0.2)
+    else:
+        proc.kill()
+        raise RuntimeError(f"serve did not become ready: {first_line}")
+    yield url, first_line, data_dir, proc
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+
+
+def test_serve_prints_the_url_and_is_ready(served):
+    url, first_line, data_dir, _ = served
+    assert url in first_line and "embedded Redis" in first_line
+    ready = httpx.get(f"{url}/readyz").json()
+    assert ready == {"status": "ready", "workers": 1}
+    assert any(data_dir.iterdir())  # the embedded Redis keeps its files there
+
+
+def test_batch_cli_writes_one_result_per_input(served, tmp_path):
+    url = served[0]
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shapespectra",
+            "batch",
+            "--server",
+            url,
+            str(COW),
+            str(DATA / "bob.off"),
+            "-m",
+            "m1",
+            "--steps",
+            "5",
+            "--gains",
+            "0,1,2,1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "100%" in result.stderr
+    written = sorted(out.iterdir())
+    assert [p.name for p in written] == ["bob.m1.glb", "cow.m1.glb"]
+    for path, source in ((out / "cow.m1.glb", COW), (out / "bob.m1.glb", DATA / "bob.off")):
+        mesh = ss.load_mesh(source)
+        expected = ss.decompose(mesh, method="m1", steps=5).synthesize([0, 1, 2, 1])
+        glb = trimesh.load(path, force="mesh", process=False)
+        assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
+
+
+def test_batch_with_an_unusable_mesh_fails_clearly(served, tmp_path):
+    cloud = tmp_path / "cloud.obj"
+    cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shapespectra",
+            "batch",
+            "--server",
+            served[0],
+            str(cloud),
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "422" in result.stderr and "no faces" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_batch_api_reports_items(served):
+    url = served[0]
+    with httpx.Client(base_url=url, timeout=60) as api:
+        mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+        response = api.post(
+            "/v1/batches",
+            json={
+                "mesh_ids": [mesh_id],
+                "method": "m3",
+                "params": {"steps": 4},
+                "filter": {"transfer": {"kind": "lowpass", "cutoff": 1e-3}},
+                "format": "obj",
+            },
+        )
+        assert response.status_code == 202, response.text
+        batch = response.json()
+        while batch["status"] == "running":
+            time.sleep(0.2)
+            batch = api.get(f"/v1/batches/{batch['id']}").json()
+        assert batch["status"] == "finished" and batch["progress"] == 1.0
+        item = batch["items"][0]
+        obj = api.get(item["result"])
+        assert obj.status_code == 200
+        assert (
+            len(trimesh.load(trimesh.util.wrap_as_stream(obj.content), file_type="obj", force="mesh").faces)
+            == 5804
+        )
+        bad = api.post("/v1/batches", json={"mesh_ids": [mesh_id, "nope"], "method": "m3"})
+        assert bad.status_code == 404 and "nope" in bad.json()["detail"]
+        assert api.get("/v1/batches/nope").status_code == 404
