@@ -38,6 +38,10 @@ case "${1:-}" in
         ;;
     test)
         install
+        if [[ ! -x /usr/bin/chromium ]] && command -v apt-get >/dev/null && [[ $(id -u) == 0 ]]; then
+            # the browser test drives Debian's chromium (Playwright's own browser download is not used)
+            apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+        fi
         .venv/bin/ruff check shapespectra service worker tests bench docs
         .venv/bin/ruff format --check shapespectra service worker tests bench docs
         .venv/bin/python -m pytest "${@:2}"

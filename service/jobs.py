@@ -51,9 +51,14 @@ class Jobs:
 
     def submit(self, mesh_id: str, method: str, params: dict) -> tuple[dict, bool]:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
-        if self.store.mesh_meta(mesh_id) is None:
+        mesh = self.store.mesh_meta(mesh_id)
+        if mesh is None:
             raise not_found("mesh", mesh_id)
         resolved = ss.resolve_params(method, **params)
+        if method == "lb" and resolved["k"] >= mesh["vertices"] - 1:
+            raise ss.ParameterError(
+                "k", f"must be below the mesh's vertex count minus one ({mesh['vertices'] - 1})"
+            )
         dec_id = decomposition_id(mesh_id, method, resolved)
         self.store.put_request(
             dec_id,
@@ -62,11 +67,13 @@ class Jobs:
         state = self.state(dec_id)
         if state["status"] == "finished":
             return state, True
-        if state["status"] in ("queued", "running"):
-            return state, False
+        if state["status"] in ("queued", "running") or state["error_kind"] == "input":
+            return state, False  # running already, or failed in a way a rerun would repeat
         with self.redis.lock(f"{self.settings.key_prefix}lock:{dec_id}", timeout=30, blocking_timeout=30):
             state = self.state(dec_id)
-            if state["status"] in ("failed", "expired"):
+            if state["status"] == "expired" or (
+                state["status"] == "failed" and state["error_kind"] != "input"
+            ):
                 old = self.fetch(dec_id)
                 if old is not None:
                     old.delete()
@@ -79,6 +86,7 @@ class Jobs:
                         job_timeout=self.settings.job_timeout_seconds,
                         result_ttl=self.settings.result_ttl_seconds,
                         failure_ttl=self.settings.result_ttl_seconds,
+                        ttl=self.settings.result_ttl_seconds,  # a queued job expires with its inputs
                         retry=Retry(max=self.settings.job_retries) if self.settings.job_retries else None,
                         meta={"progress": 0.0},
                     )
@@ -88,25 +96,33 @@ class Jobs:
         return state, False
 
     def state(self, dec_id: str) -> dict:
-        """``{status, progress, error, request, meta}`` of a decomposition; 404 if unknown."""
+        """``{status, progress, error, error_kind, request, meta}`` of a decomposition; 404 if unknown."""
         request = self.store.request(dec_id)
         if request is None:
             raise not_found("decomposition", dec_id)
+        state = {
+            "status": "expired",
+            "progress": 0.0,
+            "error": None,
+            "error_kind": None,
+            "request": request,
+            "meta": None,
+        }
         meta = self.store.result_meta(dec_id)
         if meta is not None:
-            return {"status": "finished", "progress": 1.0, "error": None, "request": request, "meta": meta}
+            return {**state, "status": "finished", "progress": 1.0, "meta": meta}
         job = self.fetch(dec_id)
         if job is None:
-            return {"status": "expired", "progress": 0.0, "error": None, "request": request, "meta": None}
-        status = _STATE.get(job.get_status(refresh=True), "expired")
+            return state
+        state["status"] = _STATE.get(job.get_status(refresh=True), "expired")
         job_meta = job.get_meta(refresh=True)
-        error = None
-        if status == "failed":
-            error = job_meta.get("error") or _last_line(
-                job.latest_result().exc_string if job.latest_result() else ""
-            )
-        progress = float(job_meta.get("progress", 0.0)) if status == "running" else 0.0
-        return {"status": status, "progress": progress, "error": error, "request": request, "meta": None}
+        if state["status"] == "failed":
+            result = job.latest_result()
+            state["error"] = job_meta.get("error") or _last_line(result.exc_string if result else "")
+            state["error_kind"] = job_meta.get("error_kind", "internal")
+        if state["status"] == "running":
+            state["progress"] = float(job_meta.get("progress", 0.0))
+        return state
 
     def finished_meta(self, dec_id: str) -> dict:
         """The result meta, or 409 with the current status."""

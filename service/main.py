@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 
 import shapespectra as ss
 
 from . import errors
 from .config import Settings, get_settings
 from .deps import Resources
-from .routes import batches, decompositions, health, meshes
+from .routes import batches, decompositions, health, meshes, methods
+
+WEB_DIR = Path(__file__).parent / "web"
+"""The web front end, served at ``/`` (three.js vendored under ``vendor/``)."""
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -47,5 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(meshes.router)
     app.include_router(decompositions.router)
     app.include_router(batches.router)
+    app.include_router(methods.router)
     app.include_router(health.router)
+    app.mount("/", StaticFiles(directory=WEB_DIR, html=True), name="web")  # last: routes win
     return app

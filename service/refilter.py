@@ -48,21 +48,27 @@ class CachedDecomposition:
                 self._bands[b] = self._load(f"band:{b}")
             return self._bands[b]
 
-    def vertices(self, gains: np.ndarray) -> np.ndarray:
-        """Filtered vertices ``(n, 3)`` float32 in input coordinates for per-band ``gains`` ``(B,)``.
-
-        float32 like the stored bands and the GLB it feeds: relative error about 1e-7.
-        """
+    def filtered_state(self, gains: np.ndarray) -> np.ndarray:
+        """``f = f0 + sum_b (g_b - 1) band_b`` ``(n, C)`` float32, reading only the bands with ``g_b != 1``."""
         f = self.f0.copy()
         for b in np.nonzero(gains != 1.0)[0]:
             f += np.float32(gains[b] - 1.0) * self.band(int(b))
-        V = f if self.base is None else self.base + self.direction * f
-        V *= np.float32(self.scale)
-        V += self.center.astype(np.float32)
+        return f
+
+    def vertices(self, gains: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """Filtered vertices ``(n, 3)`` in input coordinates for per-band ``gains`` ``(B,)``.
+
+        float64 by default (OBJ, PLY, STL, JSON: coordinates far from the origin keep their
+        precision); float32 for the GLB, whose positions are float32 anyway.
+        """
+        f = self.filtered_state(gains).astype(dtype, copy=False)
+        V = f if self.base is None else self.base.astype(dtype, copy=False) + self.direction * f
+        V = V * dtype(self.scale)
+        V += self.center.astype(dtype)
         return V
 
     def glb(self, gains: np.ndarray) -> bytes:
-        return self.encoder.encode(self.vertices(gains))
+        return self.encoder.encode(self.vertices(gains, np.float32))
 
 
 class RefilterCache:

@@ -44,6 +44,24 @@ class Spectrum(BaseModel):
     S: list[float]
 
 
+class BandsLayout(BaseModel):
+    """How ``GET /v1/decompositions/{id}/bands`` is laid out (little-endian, no padding).
+
+    float32 ``f0`` ``(vertices, channels)``, then each band ``(vertices, channels)``, then for m3
+    (``has_base``) float32 ``base`` and ``direction`` ``(vertices, 3)``, then uint32 faces
+    ``(faces, 3)``. Input-space vertices are ``center + scale * V`` with ``V = f`` (3 channels) or
+    ``V = base + direction * f`` (1 channel), where ``f = f0 + sum_b (g_b - 1) band_b``.
+    """
+
+    vertices: int
+    faces: int
+    channels: int
+    bands: int
+    has_base: bool
+    center: list[float]
+    scale: float
+
+
 class DecompositionPublic(BaseModel):
     id: str
     status: Status
@@ -56,6 +74,7 @@ class DecompositionPublic(BaseModel):
     spectrum: Spectrum | None = None
     bytes: int | None = Field(None, description="size of the cached bands")
     stop_reason: str | None = None
+    layout: BandsLayout | None = Field(None, description="shape of GET .../bands, when finished")
     links: dict[str, str] = Field(default_factory=dict)
 
 

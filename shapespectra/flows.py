@@ -140,17 +140,18 @@ class Flow:
                 dt = self.times[k] - self.times[k - 1]
                 mass = geom.mass if self._mass is None else self._mass(u)
                 if self._min_area_ratio is not None:
+                    # The state u is kept (it came from a definite system); the step that would
+                    # build its system on u's vanishing mass is not taken.
                     area = mass.sum()  # the normalised initial area is 1
-                    if not np.isfinite(area) or area < self._min_area_ratio:
+                    if not area >= self._min_area_ratio:
                         self.stop_reason = (
                             f"stopped before step {k}: the shape's area fell to {area:.3g} of the "
                             f"initial area, below min_area_ratio = {self._min_area_ratio:g} "
                             "(the shape is collapsing)"
                         )
                         return
-                w = self._weights(u)
                 try:
-                    u_next = self._step(solver, mass, dt, w, u)
+                    u_next = self._step(solver, mass, dt, self._weights(u), u)
                 except NotPositiveDefinite as exc:
                     self.stop_reason = f"stopped before step {k}: the system became singular ({exc})"
                     return
@@ -222,9 +223,10 @@ def m2(
     """Conformalised P-Laplace flow, Eqs. (10)-(11).
 
     The mass matrix of the evolving shape vanishes as the shape collapses to a point, and the
-    system ``M_k + dt K(w_k)`` turns singular (``w -> eps``). The flow stops before the area falls
-    below ``min_area_ratio`` of the initial area, or before a factorisation fails or a solution is
-    not finite. Thin parts that pinch earlier keep the system definite: their rows become
+    system ``M_k + dt K(w_k)`` turns singular (``w -> eps``). The flow does not take a step whose
+    system would be built on a shape of area below ``min_area_ratio`` of the initial area (the
+    last state, which reached that area from a definite system, is kept: it holds the collapse),
+    nor a step whose factorisation fails or whose solution is not finite. Thin parts that pinch earlier keep the system definite: their rows become
     harmonic averages of their neighbours.
     """
     return Flow(

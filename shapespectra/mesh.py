@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import os
 import re
 from dataclasses import dataclass, field
@@ -162,8 +163,15 @@ def clean_mesh(
         raise MeshError(f"face indices must lie in [0, {len(V) - 1}], found {int(F.min())}..{int(F.max())}")
 
     V, F, unreferenced = _drop_unreferenced(V, F)
+    extent = float(np.ptp(V, axis=0).max())
+    if not np.isfinite(extent) or extent > 1e30:
+        raise MeshError(
+            f"the coordinates span {extent:.3g} units, too large to compute with; rescale the mesh"
+        )
     merged = trimesh.Trimesh(V, F, process=False)
-    merged.merge_vertices(merge_tex=True, merge_norm=True)
+    # positions equal to 1e-10 of the mesh's size are one point (trimesh rounds to decimals)
+    digits = int(np.clip(np.ceil(-np.log10(max(extent, 1e-300) * 1e-10)), 0, 300))
+    merged.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=digits)
     report["merged_vertices"] = len(V) - len(merged.vertices)
     V = np.asarray(merged.vertices, dtype=np.float64)
     F = np.asarray(merged.faces, dtype=np.int64)
@@ -271,6 +279,20 @@ class _UploadOnlyResolver(trimesh.resolvers.Resolver):
 _PLY_ELEMENT = re.compile(rb"^element\s+(\w+)\s+(\d+)", re.MULTILINE)
 
 
+def _declared_counts(data: bytes, fmt: str) -> tuple[int, int] | None:
+    """(vertices, faces) an ASCII PLY or OFF header declares, to detect truncated files."""
+    if fmt == "ply":
+        end = data.find(b"end_header")
+        if b"format ascii" not in data[:end]:
+            return None
+        elements = {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(data[:end])}
+        return elements.get("vertex", 0), elements.get("face", 0)
+    if fmt == "off":
+        numbers = re.findall(rb"^\s*(\d+)\s+(\d+)", data[:4096].split(b"OFF", 1)[-1], re.MULTILINE)
+        return (int(numbers[0][0]), int(numbers[0][1])) if numbers else None
+    return None
+
+
 def _check_ply_header(data: bytes, limit: int) -> None:
     end = data.find(b"end_header")
     if end < 0:
@@ -295,6 +317,11 @@ def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.
         data = data.replace(b"\t", b" ").replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     elif fmt == "ply":
         _check_ply_header(data, limit)
+    elif fmt == "gltf":
+        try:
+            json.loads(data)
+        except ValueError as exc:
+            raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
     try:
         loaded = trimesh.load(
             io.BytesIO(data),
@@ -312,4 +339,11 @@ def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.
         raise MeshError(f"cannot read the file as {fmt.upper()}: {exc}") from exc
     V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
     F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))))
+    declared = _declared_counts(data, fmt)
+    # (a file without faces is a point cloud, refused as such by clean_mesh)
+    if declared is not None and F.size and (len(V) < declared[0] or len(F) < declared[1]):
+        raise MeshError(
+            f"the file is truncated: its header declares {declared[0]:,} vertices and {declared[1]:,} faces, "
+            f"it holds {len(V):,} and {len(F):,} (triangles)"
+        )
     return V, F.reshape(-1, 3) if F.size else np.zeros((0, 3), dtype=np.int64)

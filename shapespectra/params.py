@@ -2,7 +2,10 @@
 
 All times, step sizes and epsilons are in normalised units (unit total area, method.md section 2),
 so one set of defaults serves every mesh. A unit-area sphere vanishes under ``m1`` at
-``t = 0.0563`` and under ``m2`` at ``t = 0.0281``: the default time ranges end just past those.
+``t = 0.0563`` and under ``m2`` at ``t = 0.0281`` (the semi-implicit steps about 9 % later). The
+last spectral component sits at ``t_{steps-1}``, one geometric step before ``t_end``, so the
+default ``t_end`` (0.1 and 0.05) puts it past those times: a shape's coarsest scale is in a band,
+not only in the residual.
 
 Schedules
 ---------
@@ -36,7 +39,7 @@ class FlowParams(BaseModel):
 
     steps: int = Field(32, ge=2, le=MAX_STEPS, description="number of flow steps")
     dt: float = Field(1e-5, gt=0, le=10, description="uniform: step size; geometric: first time t_1")
-    t_end: float | None = Field(0.06, gt=0, le=100, description="geometric: last time; uniform: steps * dt")
+    t_end: float | None = Field(0.1, gt=0, le=100, description="geometric: last time; uniform: steps * dt")
     schedule: Literal["uniform", "geometric"] = "geometric"
     eps: float = Field(1e-3, gt=0, le=10, description="regularisation of |grad u|")
     bands: int | None = Field(
@@ -56,21 +59,21 @@ class M1Params(FlowParams):
 
 
 class M2Params(FlowParams):
-    t_end: float | None = Field(0.03, gt=0, le=100)
+    t_end: float | None = Field(0.05, gt=0, le=100, description="geometric: last time; uniform: steps * dt")
     p: Literal[1, 2, 3] = Field(3, description="P of the conformalised P-Laplacian; 3 is zero-homogeneous")
     min_area_ratio: float = Field(
         1e-3,
         gt=0,
         lt=1,
-        description="stop before the shape's area falls below this fraction of the initial area",
+        description="take no step from a shape whose area fell below this fraction of the initial area",
     )
 
 
 class M3Params(FlowParams):
-    steps: int = Field(10, ge=2, le=MAX_STEPS)
-    dt: float = Field(1e-5, gt=0, le=10)
-    t_end: float | None = Field(1e-2, gt=0, le=100)
-    eps: float = Field(5e-2, gt=0, le=10)
+    steps: int = Field(10, ge=2, le=MAX_STEPS, description="number of TV flow steps")
+    dt: float = Field(1e-5, gt=0, le=10, description="uniform: step size; geometric: first time t_1")
+    t_end: float | None = Field(1e-2, gt=0, le=100, description="geometric: last time; uniform: steps * dt")
+    eps: float = Field(5e-2, gt=0, le=10, description="regularisation of |grad f|")
     base_steps: int = Field(3, ge=0, le=1000, description="cMCF steps of the base shape")
     base_dt: float = Field(1e-3, gt=0, le=100, description="cMCF step size (normalised area units)")
 

@@ -1,7 +1,8 @@
 """rq job functions: plain, importable, taking ids.
 
 The job's progress (0..1) goes to ``job.meta["progress"]``; a failure leaves a message a user can
-read in ``job.meta["error"]``.
+read in ``job.meta["error"]``, and ``job.meta["error_kind"]``: ``"input"`` (the mesh or the
+parameters; never retried, since it would fail the same way) or ``"internal"`` (retried).
 """
 
 from __future__ import annotations
@@ -49,13 +50,14 @@ def decompose_job(decomposition_id: str) -> dict:
         meta = store.put_result(decomposition_id, dec)
     except Exception as exc:
         if job is not None:
-            message = (
-                str(exc)
-                if isinstance(exc, ss.ShapeSpectraError | JobInputError)
-                else (f"internal error in the worker ({type(exc).__name__}: {exc})")
+            deterministic = isinstance(exc, ss.ShapeSpectraError | JobInputError)
+            job.meta["error"] = (
+                str(exc) if deterministic else f"internal error in the worker ({type(exc).__name__}: {exc})"
             )
-            job.meta["error"] = message
+            job.meta["error_kind"] = "input" if deterministic else "internal"
             job.save_meta()
+            if deterministic:
+                job.retries_left = 0  # the same input fails the same way: no retry
         raise
     if job is not None:
         job.meta["progress"] = 1.0

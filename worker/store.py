@@ -32,6 +32,9 @@ import redis
 import shapespectra as ss
 from service.config import Settings
 
+STORE_VERSION = 2
+"""Changes whenever this layout changes; part of every decomposition id, so old entries are never misread."""
+
 REQUEST_TTL_FACTOR = 4
 """Requests outlive their results, so an evicted result reports ``expired`` rather than unknown."""
 
@@ -39,7 +42,13 @@ REQUEST_TTL_FACTOR = 4
 def decomposition_id(mesh_id: str, method: str, params: dict) -> str:
     """Content hash of a decomposition request (32 hex digits)."""
     key = json.dumps(
-        {"mesh": mesh_id, "method": method, "params": params, "version": ss.ALGORITHM_VERSION},
+        {
+            "mesh": mesh_id,
+            "method": method,
+            "params": params,
+            "version": ss.ALGORITHM_VERSION,
+            "store": STORE_VERSION,
+        },
         sort_keys=True,
     )
     return hashlib.sha256(key.encode()).hexdigest()[:32]
@@ -132,6 +141,7 @@ class Store:
             "method": dec.method,
             "params": dec.params,
             "vertices": int(dec.residual.shape[0]),
+            "faces": int(len(dec.faces)),
             "channels": int(dec.residual.shape[1]),
             "dtype": "float32",
             "bytes": int(sum(a.size * 4 for a in arrays.values())),
@@ -179,6 +189,10 @@ class Store:
             return None
         columns = 3 if part in ("base", "direction") else meta["channels"]
         return np.frombuffer(raw, dtype="<f4").reshape(meta["vertices"], columns).astype(np.float64)
+
+    def result_bytes(self, dec_id: str, parts: list[str]) -> list[bytes | None]:
+        """Raw stored bytes of several parts, in one round trip."""
+        return self.redis.mget([self.dec_key(dec_id, part) for part in parts])
 
     def result_faces(self, dec_id: str) -> np.ndarray | None:
         raw = self.redis.get(self.dec_key(dec_id, "faces"))

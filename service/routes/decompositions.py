@@ -13,6 +13,7 @@ from shapespectra.filters import check_gains, gains_from_transfer
 from shapespectra.plot import figure_png, plot_spectrum
 
 from ..deps import ResourcesDep
+from ..errors import ApiError
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest
 from .meshes import MEDIA_TYPES
 
@@ -38,9 +39,20 @@ def public(state: dict) -> DecompositionPublic:
             spectrum=meta["spectrum"],
             bytes=meta["bytes"],
             stop_reason=meta["stop_reason"],
+            layout={
+                "vertices": meta["vertices"],
+                "faces": meta["faces"],
+                "channels": meta["channels"],
+                "bands": len(meta["bands"]),
+                "has_base": meta["has_base"],
+                "center": meta["normalization"]["center"],
+                "scale": meta["normalization"]["scale"],
+            },
         )
         body["links"].update(
-            filter=f"/v1/decompositions/{dec_id}/filter", spectrum=f"/v1/decompositions/{dec_id}/spectrum.png"
+            filter=f"/v1/decompositions/{dec_id}/filter",
+            spectrum=f"/v1/decompositions/{dec_id}/spectrum.png",
+            bands=f"/v1/decompositions/{dec_id}/bands",
         )
     return DecompositionPublic(**body)
 
@@ -61,7 +73,7 @@ def create_decomposition(body: DecompositionCreate, resources: ResourcesDep):
     dec = public(state)
     return JSONResponse(
         dec.model_dump(mode="json"),
-        status_code=200 if finished else 202,
+        status_code=202 if dec.status in ("queued", "running") else 200,
         headers={"Location": f"/v1/decompositions/{dec.id}"},
     )
 
@@ -119,6 +131,32 @@ def filter_decomposition(
         )
         return Response(content, media_type="application/json", headers=headers)
     return Response(export_mesh(V, cached.faces, format), media_type=MEDIA_TYPES[format], headers=headers)
+
+
+@router.get(
+    "/{dec_id}/bands",
+    response_class=Response,
+    responses={
+        200: {
+            "description": "every band as raw float32, for recombining on the client (see BandsLayout)",
+            "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
+        },
+        409: {"description": "not finished"},
+    },
+)
+def get_bands(dec_id: str, resources: ResourcesDep):
+    meta = resources.jobs.finished_meta(dec_id)
+    parts = ["f0"] + [f"band:{b}" for b in range(len(meta["bands"]))]
+    if meta["has_base"]:
+        parts += ["base", "direction"]
+    blobs = resources.store.result_bytes(dec_id, parts + ["faces"])
+    if any(blob is None for blob in blobs):
+        raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
+    return Response(
+        b"".join(blobs),
+        media_type="application/octet-stream",
+        headers={"Cache-Control": "private, max-age=3600"},
+    )
 
 
 @router.get(

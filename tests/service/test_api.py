@@ -154,7 +154,7 @@ def test_evicted_bands_report_expired_and_are_recomputed(api, cow_id, settings):
     assert api.post(f"/v1/decompositions/{dec_id}/filter", json={}).status_code == 200
 
 
-def test_failed_job_keeps_a_readable_message(api, settings):
+def test_failed_job_keeps_a_readable_message_and_is_not_rerun(api, settings):
     # A mesh whose flow cannot run: m2 with a dt so large the first step collapses it.
     response = api.post(
         "/v1/meshes",
@@ -170,6 +170,29 @@ def test_failed_job_keeps_a_readable_message(api, settings):
     body, _ = wait_finished(api, body["id"])
     assert body["status"] == "failed"
     assert "the flow stopped after" in body["error"]
+    # the same input would fail the same way: asking again answers at once, without a new job
+    again = api.post(
+        "/v1/decompositions",
+        json={"mesh_id": mesh_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5, "steps": 3}},
+    )
+    assert again.status_code == 200 and again.json()["status"] == "failed"
+    from rq.job import Job
+    from rq.serializers import JSONSerializer
+
+    job = Job.fetch(
+        f"{settings.queue_name}-{body['id']}",
+        connection=redis.Redis.from_url(settings.redis_url),
+        serializer=JSONSerializer,
+    )
+    assert job.retries_left in (0, None) and job.get_status() == "failed"
+
+
+def test_lb_with_too_many_eigenvectors_is_refused_at_once(api, cow_id):
+    response = api.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "lb", "params": {"k": 3000}})
+    assert (
+        response.status_code == 422
+        and "k: must be below the mesh's vertex count" in response.json()["detail"]
+    )
 
 
 @pytest.mark.parametrize(

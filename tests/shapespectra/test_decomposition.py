@@ -161,7 +161,7 @@ def test_flow_yields_states_in_normalised_units(cow):
     flow = ss.flow(cow, method="m1", steps=4)
     states = list(flow)
     assert [s.step for s in states] == [0, 1, 2, 3, 4]
-    assert states[0].t == 0.0 and states[-1].t == pytest.approx(0.06)
+    assert states[0].t == 0.0 and states[-1].t == pytest.approx(0.1)
     assert flow.params["steps"] == 4 and flow.stop_reason is None
     areas = ss.operators.face_areas(states[0].u, cow.faces)
     assert areas.sum() == pytest.approx(1.0)

@@ -231,3 +231,31 @@ def test_truncated_binary_stl_is_refused(cow):
     assert struct.unpack("<I", data[80:84])[0] == len(cow.faces)
     with pytest.raises(ss.MeshError):
         ss.load_mesh(data[: len(data) // 2], format="stl")
+
+
+def test_truncated_ascii_files_are_refused(cow):
+    source = trimesh.Trimesh(cow.vertices, cow.faces, process=False)
+    for fmt, kwargs in (("ply", {"encoding": "ascii"}), ("off", {})):
+        data = source.export(file_type=fmt, **kwargs)
+        data = data.encode() if isinstance(data, str) else data
+        with pytest.raises(
+            ss.MeshError, match="truncated: its header declares 2,903 vertices and 5,804 faces"
+        ):
+            ss.load_mesh(data[: int(len(data) * 0.9)], format=fmt)
+
+
+def test_huge_coordinates_and_broken_gltf_json_are_refused():
+    huge = TETRA_V.replace("v 1 0 0", "v 1e80 0 0") + TETRA_F
+    with pytest.raises(ss.MeshError, match="too large to compute with"):
+        ss.load_mesh(obj(huge), format="obj")
+    with pytest.raises(ss.MeshError, match="JSON does not parse"):
+        ss.load_mesh(b'{"asset":', format="gltf")
+
+
+def test_non_utf8_comments_and_tiny_meshes_are_read():
+    latin1 = b"# Cr\xe9\xe9 par un scanner\n" + COW.read_bytes()
+    assert len(ss.load_mesh(latin1, format="obj").vertices) == 2903
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    for scale in (1e-8, 1e6):  # merging is relative to the mesh's size
+        mesh = ss.clean_mesh(sphere.vertices * scale, sphere.faces)
+        assert len(mesh.vertices) == 162 and mesh.report["merged_vertices"] == 0

@@ -1,0 +1,608 @@
+// ShapeSpectra web front end: upload, decompose on the service's workers, shape the spectrum,
+// see the result live. Slider moves recombine the bands here, in the browser:
+//   f = f0 + sum_b (g_b - 1) band_b,   V = center + scale * (f  or  base + direction * f)
+// (method.md section 5), from one download of GET /v1/decompositions/{id}/bands. The server's
+// re-filter is used for downloads.
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+
+const $ = (id) => document.getElementById(id);
+const MAIN_PARAMS = {
+  m3: ["steps", "bands", "t_end", "eps", "base_steps", "base_dt"],
+  m1: ["steps", "bands", "t_end", "eps"],
+  m2: ["steps", "bands", "t_end", "p"],
+  naive: ["steps", "bands", "t_end", "eps"],
+  lb: ["k", "bands"],
+};
+const GAIN_MAX = 3;
+
+const state = {
+  methods: null,
+  mesh: null, // {id, vertices, faces, ...}
+  dec: null, // GET /v1/decompositions/{id} body, finished
+  arrays: null, // {f0, bands[], base, direction, faces}
+  gains: [],
+  f: null, // current f = f0 + sum (g - 1) band, Float32Array
+  curve: null, // [{x: log t, h}] control points of H(t)
+  mode: "sliders",
+  serverSeq: 0,
+};
+// Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
+window.shapespectra = {
+  state,
+  latencies: [],
+  ready: false,
+  positions: () => filteredMesh?.geometry.attributes.position.array,
+  setGains: (gains) => setGains(gains),
+};
+
+// ---------------------------------------------------------------- errors and the API --------
+
+function showError(message) {
+  $("error-text").textContent = message;
+  $("error").hidden = false;
+}
+$("error-close").onclick = () => ($("error").hidden = true);
+window.addEventListener("unhandledrejection", (e) => showError(String(e.reason?.message || e.reason)));
+
+async function api(path, options = {}) {
+  let response;
+  try {
+    response = await fetch(path, options);
+  } catch (err) {
+    throw new Error(`cannot reach the service (${err.message})`);
+  }
+  if (!response.ok) {
+    let detail = response.statusText;
+    try {
+      detail = (await response.json()).detail ?? detail;
+    } catch {
+      /* not JSON */
+    }
+    throw new Error(`${response.status}: ${typeof detail === "string" ? detail : JSON.stringify(detail)}`);
+  }
+  return response;
+}
+
+// ---------------------------------------------------------------- the 3D view ---------------
+
+const view = $("view");
+const renderer = new THREE.WebGLRenderer({ antialias: true });
+renderer.setPixelRatio(window.devicePixelRatio);
+renderer.setClearColor(0xe3e7ec);
+view.appendChild(renderer.domElement);
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.enableDamping = true;
+scene.add(new THREE.HemisphereLight(0xffffff, 0x445566, 1.2));
+const keyLight = new THREE.DirectionalLight(0xffffff, 1.6);
+keyLight.position.set(1, 1.5, 2);
+camera.add(keyLight);
+scene.add(camera);
+const material = new THREE.MeshStandardMaterial({ color: 0xb9c4cf, roughness: 0.55, metalness: 0.05, side: THREE.DoubleSide });
+const originalMaterial = new THREE.MeshStandardMaterial({ color: 0xd8b48a, roughness: 0.6, side: THREE.DoubleSide });
+let originalMesh = null;
+let filteredMesh = null;
+let frameWaiters = [];
+
+function resize() {
+  const { clientWidth: w, clientHeight: h } = view;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+}
+window.addEventListener("resize", resize);
+resize();
+
+function animate() {
+  controls.update();
+  renderer.render(scene, camera);
+  const waiters = frameWaiters;
+  frameWaiters = [];
+  waiters.forEach((resolve) => resolve(performance.now()));
+  requestAnimationFrame(animate);
+}
+requestAnimationFrame(animate);
+const nextFrame = () => new Promise((resolve) => frameWaiters.push(resolve));
+
+function frame(object) {
+  const sphere = new THREE.Box3().setFromObject(object).getBoundingSphere(new THREE.Sphere());
+  const distance = sphere.radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.1;
+  controls.target.copy(sphere.center);
+  camera.position.copy(sphere.center).add(new THREE.Vector3(0.35, 0.25, 1).normalize().multiplyScalar(distance));
+  camera.near = distance / 100;
+  camera.far = distance * 10;
+  camera.updateProjectionMatrix();
+  controls.update();
+}
+
+function showOriginal(flag) {
+  if (originalMesh) originalMesh.visible = flag || !filteredMesh;
+  if (filteredMesh) filteredMesh.visible = !flag;
+}
+$("show-original").onchange = (e) => showOriginal(e.target.checked);
+
+// glTF is Y-up; many scans are Z-up. The meshes sit in one group that this turns.
+const shapes = new THREE.Group();
+scene.add(shapes);
+$("z-up").onchange = (e) => {
+  shapes.rotation.x = e.target.checked ? -Math.PI / 2 : 0;
+  shapes.updateMatrixWorld(true);
+  frame(shapes);
+};
+
+async function loadOriginal(meshId) {
+  const gltf = await new GLTFLoader().loadAsync(`/v1/meshes/${meshId}/file?format=glb`);
+  if (originalMesh) shapes.remove(originalMesh);
+  if (filteredMesh) shapes.remove(filteredMesh);
+  filteredMesh = null;
+  originalMesh = gltf.scene;
+  originalMesh.traverse((node) => {
+    if (node.isMesh) node.material = originalMaterial;
+  });
+  shapes.add(originalMesh);
+  frame(shapes);
+}
+
+// ---------------------------------------------------------------- 1. mesh upload ------------
+
+async function upload(file) {
+  $("error").hidden = true;
+  $("mesh-info").textContent = `uploading ${file.name} (${(file.size / 1e6).toFixed(1)} MB)...`;
+  const form = new FormData();
+  form.append("file", file, file.name);
+  try {
+    const mesh = await (await api("/v1/meshes", { method: "POST", body: form })).json();
+    state.mesh = mesh;
+    const r = mesh.report;
+    const cleaned = ["merged_vertices", "degenerate_faces_removed", "duplicate_faces_removed", "unreferenced_vertices_removed", "faces_reoriented"]
+      .filter((k) => r[k]).map((k) => `${k.replaceAll("_", " ")}: ${r[k]}`);
+    $("mesh-info").textContent = `${file.name}: ${mesh.vertices.toLocaleString()} vertices, ${mesh.faces.toLocaleString()} faces, `
+      + `${mesh.components} component(s)${cleaned.length ? "; cleaned: " + cleaned.join(", ") : ""}`;
+    $("decompose").disabled = false;
+    await loadOriginal(mesh.id);
+  } catch (err) {
+    $("mesh-info").textContent = "";
+    showError(`Upload failed: ${err.message}`);
+  }
+}
+$("file").onchange = (e) => e.target.files[0] && upload(e.target.files[0]);
+const drop = $("drop");
+drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+drop.addEventListener("drop", (e) => {
+  e.preventDefault();
+  drop.classList.remove("over");
+  if (e.dataTransfer.files[0]) upload(e.dataTransfer.files[0]);
+});
+
+// ---------------------------------------------------------------- 2. method and params -------
+
+function renderParams() {
+  const method = $("method").value;
+  const spec = state.methods[method];
+  $("method-help").textContent = spec.description;
+  const box = $("params");
+  box.innerHTML = "";
+  for (const name of MAIN_PARAMS[method]) {
+    const p = spec.params[name];
+    if (!p) continue;
+    const div = document.createElement("div");
+    div.className = "param";
+    const enumValues = p.enum || (p.anyOf || []).flatMap((a) => a.enum || []);
+    const input = enumValues.length ? document.createElement("select") : document.createElement("input");
+    if (enumValues.length) {
+      for (const v of enumValues) input.append(new Option(String(v), String(v), false, v === p.default));
+    } else {
+      input.type = "number";
+      input.step = "any";
+      input.placeholder = p.default === null ? "default" : String(p.default);
+      if (p.default !== null && p.default !== undefined) input.value = String(p.default);
+    }
+    input.dataset.name = name;
+    input.dataset.integer = String(p.type === "integer" || (p.anyOf || []).some((a) => a.type === "integer"));
+    div.innerHTML = `<label>${name}</label>`;
+    div.querySelector("label").append(input);
+    const help = document.createElement("div");
+    help.className = "help";
+    help.textContent = p.description || "";
+    div.append(help);
+    box.append(div);
+  }
+}
+
+function readParams() {
+  const params = {};
+  for (const input of $("params").querySelectorAll("[data-name]")) {
+    if (input.value === "") continue;
+    const value = Number(input.value);
+    params[input.dataset.name] = input.dataset.integer === "true" ? Math.round(value) : value;
+  }
+  return params;
+}
+
+async function decompose() {
+  $("error").hidden = true;
+  $("decompose").disabled = true;
+  $("progress").hidden = false;
+  $("progress-bar").style.width = "0%";
+  const method = $("method").value;
+  try {
+    let body = await (await api("/v1/decompositions", {
+      method: "POST",
+      headers: { "content-type": "application/json" },
+      body: JSON.stringify({ mesh_id: state.mesh.id, method, params: readParams() }),
+    })).json();
+    const started = performance.now();
+    while (body.status === "queued" || body.status === "running") {
+      $("job-status").textContent = `${body.status}... ${Math.round(100 * body.progress)}% (${((performance.now() - started) / 1000).toFixed(1)} s)`;
+      $("progress-bar").style.width = `${100 * body.progress}%`;
+      await new Promise((r) => setTimeout(r, 250));
+      body = await (await api(`/v1/decompositions/${body.id}`)).json();
+    }
+    if (body.status !== "finished") throw new Error(`the decomposition ${body.status}${body.error ? ": " + body.error : ""}`);
+    $("progress-bar").style.width = "100%";
+    $("job-status").textContent = `finished: ${body.bands.length} bands${body.stop_reason ? " (" + body.stop_reason + ")" : ""}`;
+    await loadBands(body);
+  } catch (err) {
+    $("job-status").textContent = "";
+    showError(`Decomposition failed: ${err.message}`);
+  } finally {
+    $("decompose").disabled = false;
+  }
+}
+$("decompose").onclick = decompose;
+
+// ---------------------------------------------------------------- bands and recombination ----
+
+async function loadBands(dec) {
+  const buffer = await (await api(`/v1/decompositions/${dec.id}/bands`)).arrayBuffer();
+  const L = dec.layout;
+  const nC = L.vertices * L.channels;
+  let offset = 0;
+  const take = (count, Type = Float32Array) => {
+    const array = new Type(buffer, offset, count);
+    offset += count * 4;
+    return array;
+  };
+  const arrays = { f0: take(nC), bands: [] };
+  for (let b = 0; b < L.bands; b++) arrays.bands.push(take(nC));
+  if (L.has_base) {
+    arrays.base = take(L.vertices * 3);
+    arrays.direction = take(L.vertices * 3);
+  }
+  arrays.faces = take(L.faces * 3, Uint32Array);
+  if (offset !== buffer.byteLength) throw new Error(`bands payload has ${buffer.byteLength} bytes, expected ${offset}`);
+  state.dec = dec;
+  state.arrays = arrays;
+  state.gains = new Array(L.bands).fill(1);
+  state.f = Float32Array.from(arrays.f0);
+
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute("position", new THREE.BufferAttribute(new Float32Array(L.vertices * 3), 3));
+  geometry.setIndex(new THREE.BufferAttribute(arrays.faces, 1));
+  if (filteredMesh) shapes.remove(filteredMesh);
+  filteredMesh = new THREE.Mesh(geometry, material);
+  shapes.add(filteredMesh);
+  writePositions();
+  if (!originalMesh) frame(shapes);
+  showOriginal($("show-original").checked);
+  initCurve();
+  buildSliders();
+  drawSpectrum();
+  $("spectrum-section").hidden = false;
+  $("result-section").hidden = false;
+  updateCurl();
+  window.shapespectra.ready = true;
+}
+
+function writePositions() {
+  const { f, arrays } = state;
+  const L = state.dec.layout;
+  const out = filteredMesh.geometry.attributes.position.array;
+  const [cx, cy, cz] = L.center;
+  const s = L.scale;
+  if (L.channels === 3) {
+    for (let i = 0; i < L.vertices * 3; i += 3) {
+      out[i] = cx + s * f[i];
+      out[i + 1] = cy + s * f[i + 1];
+      out[i + 2] = cz + s * f[i + 2];
+    }
+  } else {
+    const { base, direction } = arrays;
+    for (let v = 0, i = 0; v < L.vertices; v++, i += 3) {
+      out[i] = cx + s * (base[i] + direction[i] * f[v]);
+      out[i + 1] = cy + s * (base[i + 1] + direction[i + 1] * f[v]);
+      out[i + 2] = cz + s * (base[i + 2] + direction[i + 2] * f[v]);
+    }
+  }
+  const geometry = filteredMesh.geometry;
+  geometry.attributes.position.needsUpdate = true;
+  geometry.computeVertexNormals();
+  geometry.computeBoundingSphere();
+}
+
+// Set new gains: f changes by (g_new - g_old) band_b for each changed band only.
+async function setGains(gains, source = "program") {
+  const started = performance.now();
+  const { f, arrays } = state;
+  let changed = 0;
+  gains.forEach((g, b) => {
+    const delta = g - state.gains[b];
+    if (delta === 0) return;
+    const band = arrays.bands[b];
+    for (let i = 0; i < f.length; i++) f[i] += delta * band[i];
+    state.gains[b] = g;
+    changed++;
+  });
+  if (!changed) return;
+  writePositions();
+  syncSliders();
+  drawSpectrum();
+  updateCurl();
+  const shown = await nextFrame();
+  const latency = shown - started;
+  if (source === "slider") {
+    window.shapespectra.latencies.push(latency);
+    $("latency").textContent = `slider to frame: ${latency.toFixed(1)} ms (${state.dec.layout.vertices.toLocaleString()} vertices)`;
+  }
+}
+
+// ---------------------------------------------------------------- 3. sliders, presets, curve -
+
+function buildSliders() {
+  const box = $("sliders");
+  box.innerHTML = "";
+  state.dec.bands.forEach((band, b) => {
+    const row = document.createElement("div");
+    row.className = "slider";
+    row.innerHTML = `<span title="t ${band.t_start.toPrecision(3)} .. ${band.t_end.toPrecision(3)}">band ${b}</span>`
+      + `<input type="range" min="0" max="${GAIN_MAX}" step="0.05" value="1" data-band="${b}" aria-label="gain of band ${b}">`
+      + `<output>1.00</output>`;
+    row.querySelector("input").addEventListener("input", (e) => {
+      const gains = state.gains.slice();
+      gains[b] = Number(e.target.value);
+      setMode("sliders");
+      setGains(gains, "slider");
+    });
+    box.append(row);
+  });
+}
+
+function syncSliders() {
+  for (const input of $("sliders").querySelectorAll("input")) {
+    const g = state.gains[Number(input.dataset.band)];
+    input.value = String(g);
+    input.nextElementSibling.textContent = g.toFixed(2);
+  }
+}
+
+function presetGains(name) {
+  const B = state.gains.length;
+  return state.gains.map((_, b) => {
+    const x = B > 1 ? b / (B - 1) : 0; // 0 = finest band, 1 = coarsest
+    if (name === "smooth") return x < 0.5 ? 0 : 1;
+    if (name === "enhance") return x < 0.34 ? 2 : 1;
+    if (name === "exaggerate") return x >= 0.34 && x < 0.8 ? 2 : 1;
+    return 1;
+  });
+}
+for (const button of document.querySelectorAll("[data-preset]")) {
+  button.onclick = () => {
+    setMode("sliders");
+    setGains(presetGains(button.dataset.preset));
+  };
+}
+
+function setMode(mode) {
+  state.mode = mode;
+  $("mode-sliders").classList.toggle("active", mode === "sliders");
+  $("mode-curve").classList.toggle("active", mode === "curve");
+  $("curve-help").hidden = mode !== "curve";
+  drawSpectrum();
+}
+$("mode-sliders").onclick = () => setMode("sliders");
+$("mode-curve").onclick = () => {
+  setMode("curve");
+  setGains(curveGains());
+};
+
+const logScale = () => state.dec.method === "lb" || state.dec.params.schedule === "geometric";
+const axis = (t) => (logScale() ? Math.log(t) : t);
+
+function initCurve() {
+  const t = state.dec.spectrum.t;
+  const lo = axis(t[0]);
+  const hi = axis(t[t.length - 1]);
+  state.curve = Array.from({ length: 6 }, (_, i) => ({ x: lo + ((hi - lo) * i) / 5, h: 1 }));
+}
+
+function curveAt(x) {
+  const pts = state.curve;
+  if (x <= pts[0].x) return pts[0].h;
+  for (let i = 1; i < pts.length; i++) {
+    if (x <= pts[i].x) {
+      const u = (x - pts[i - 1].x) / (pts[i].x - pts[i - 1].x || 1);
+      return pts[i - 1].h + u * (pts[i].h - pts[i - 1].h);
+    }
+  }
+  return pts[pts.length - 1].h;
+}
+
+// A band's gain is the mean of H over its steps (as the server's transfer functions).
+function curveGains() {
+  const t = state.dec.spectrum.t;
+  return state.dec.bands.map((band) => {
+    const steps = t.filter((ti) => ti >= band.t_start && ti <= band.t_end);
+    return Math.round((steps.reduce((sum, ti) => sum + curveAt(axis(ti)), 0) / steps.length) * 1000) / 1000;
+  });
+}
+
+// ---------------------------------------------------------------- the spectrum plot ----------
+
+const canvas = $("spectrum");
+const ctx = canvas.getContext("2d");
+const PAD = { l: 8, r: 8, t: 14, b: 18 };
+
+function plotGeometry() {
+  const t = state.dec.spectrum.t;
+  const xs = t.map(axis);
+  const span = xs.length > 1 ? (xs[xs.length - 1] - xs[0]) / (xs.length - 1) : 1;
+  const x0 = xs[0] - span / 2;
+  const x1 = xs[xs.length - 1] + span / 2;
+  const w = canvas.width - PAD.l - PAD.r;
+  const h = canvas.height - PAD.t - PAD.b;
+  return {
+    xs, span, w, h,
+    px: (x) => PAD.l + ((x - x0) / (x1 - x0)) * w,
+    fromPx: (p) => x0 + ((p - PAD.l) / w) * (x1 - x0),
+    pyS: (s, max) => PAD.t + h - (s / max) * h,
+    pyH: (g) => PAD.t + h - (g / GAIN_MAX) * h,
+    fromPyH: (p) => Math.min(GAIN_MAX, Math.max(0, ((PAD.t + h - p) / h) * GAIN_MAX)),
+  };
+}
+
+function drawSpectrum() {
+  if (!state.dec) return;
+  const { spectrum, bands } = state.dec;
+  const G = plotGeometry();
+  const S = spectrum.S;
+  const max = Math.max(...S) || 1;
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  bands.forEach((band, b) => {
+    const left = G.px(axis(band.t_start) - G.span / 2);
+    const right = G.px(axis(band.t_end) + G.span / 2);
+    ctx.fillStyle = b % 2 ? "rgba(221,132,82,0.16)" : "rgba(76,114,176,0.16)";
+    ctx.fillRect(left, PAD.t, right - left, G.h);
+    // the band's gain as a bar top
+    ctx.strokeStyle = "rgba(43,108,176,0.9)";
+    ctx.lineWidth = 2;
+    ctx.beginPath();
+    ctx.moveTo(left + 1, G.pyH(state.gains[b]));
+    ctx.lineTo(right - 1, G.pyH(state.gains[b]));
+    ctx.stroke();
+    if (bands.length <= 24) {
+      ctx.fillStyle = "#5b6573";
+      ctx.font = "9px sans-serif";
+      ctx.textAlign = "center";
+      ctx.fillText(String(b), (left + right) / 2, PAD.t - 3);
+    }
+  });
+  ctx.strokeStyle = "#222";
+  ctx.lineWidth = 1.3;
+  ctx.beginPath();
+  G.xs.forEach((x, k) => (k ? ctx.lineTo(G.px(x), G.pyS(S[k], max)) : ctx.moveTo(G.px(x), G.pyS(S[k], max))));
+  ctx.stroke();
+  ctx.fillStyle = "#5b6573";
+  ctx.font = "10px sans-serif";
+  ctx.textAlign = "left";
+  ctx.fillText(`t ${spectrum.t[0].toPrecision(2)}`, PAD.l, canvas.height - 4);
+  ctx.textAlign = "right";
+  ctx.fillText(`${spectrum.t[spectrum.t.length - 1].toPrecision(2)}${logScale() ? " (log)" : ""}`, canvas.width - PAD.r, canvas.height - 4);
+  if (state.mode === "curve") {
+    ctx.strokeStyle = "#c0392b";
+    ctx.lineWidth = 2;
+    ctx.beginPath();
+    state.curve.forEach((p, i) => (i ? ctx.lineTo(G.px(p.x), G.pyH(p.h)) : ctx.moveTo(G.px(p.x), G.pyH(p.h))));
+    ctx.stroke();
+    ctx.fillStyle = "#c0392b";
+    for (const p of state.curve) {
+      ctx.beginPath();
+      ctx.arc(G.px(p.x), G.pyH(p.h), 5, 0, 2 * Math.PI);
+      ctx.fill();
+    }
+  }
+}
+
+let dragging = null;
+canvas.addEventListener("pointerdown", (e) => {
+  if (state.mode !== "curve") return;
+  const G = plotGeometry();
+  const r = canvas.getBoundingClientRect();
+  const x = ((e.clientX - r.left) * canvas.width) / r.width;
+  const y = ((e.clientY - r.top) * canvas.height) / r.height;
+  let best = null;
+  state.curve.forEach((p, i) => {
+    const d = Math.hypot(G.px(p.x) - x, G.pyH(p.h) - y);
+    if (d < 14 && (!best || d < best.d)) best = { i, d };
+  });
+  if (best) {
+    dragging = best.i;
+    canvas.setPointerCapture(e.pointerId);
+  }
+});
+canvas.addEventListener("pointermove", (e) => {
+  if (dragging === null) return;
+  const G = plotGeometry();
+  const r = canvas.getBoundingClientRect();
+  state.curve[dragging].h = G.fromPyH(((e.clientY - r.top) * canvas.height) / r.height);
+  setGains(curveGains(), "slider");
+  drawSpectrum();
+});
+canvas.addEventListener("pointerup", () => (dragging = null));
+
+// ---------------------------------------------------------------- 4. download and curl -------
+
+function filterBody() {
+  return JSON.stringify({ gains: state.gains.map((g) => Math.round(g * 1000) / 1000) });
+}
+
+function updateCurl() {
+  if (!state.dec) return;
+  $("curl").textContent = `curl -X POST ${location.origin}/v1/decompositions/${state.dec.id}/filter `
+    + `-H 'content-type: application/json' -d '${filterBody()}' -o filtered.glb`;
+}
+
+$("download").onclick = async () => {
+  const seq = ++state.serverSeq; // a stale response never overwrites a newer one
+  try {
+    const response = await api(`/v1/decompositions/${state.dec.id}/filter`, {
+      method: "POST",
+      headers: { "content-type": "application/json" },
+      body: filterBody(),
+    });
+    const blob = await response.blob();
+    if (seq !== state.serverSeq) return;
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = `${(state.mesh?.id || "mesh").slice(0, 12)}-${state.dec.method}.glb`;
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+  } catch (err) {
+    showError(`Download failed: ${err.message}`);
+  }
+};
+
+$("copy-curl").onclick = async () => {
+  const text = $("curl").textContent;
+  try {
+    await navigator.clipboard.writeText(text);
+    $("copy-curl").textContent = "Copied";
+  } catch {
+    const range = document.createRange(); // no clipboard (plain http): select it for Ctrl-C
+    range.selectNodeContents($("curl"));
+    getSelection().removeAllRanges();
+    getSelection().addRange(range);
+    $("copy-curl").textContent = "Selected: press Ctrl-C";
+  }
+  setTimeout(() => ($("copy-curl").textContent = "Copy curl command"), 2000);
+};
+
+// ---------------------------------------------------------------- start -----------------------
+
+async function start() {
+  try {
+    state.methods = await (await api("/v1/methods")).json();
+  } catch (err) {
+    showError(`The service does not answer: ${err.message}`);
+    return;
+  }
+  for (const [name, spec] of Object.entries(state.methods)) {
+    $("method").append(new Option(`${name}: ${spec.description.split(":")[0]}`, name));
+  }
+  $("method").onchange = renderParams;
+  renderParams();
+}
+start();

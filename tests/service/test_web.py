@@ -1,0 +1,110 @@
+"""The web page in a real browser (Debian's chromium driven by Playwright) against the live stack."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from tests.conftest import COW
+from tests.service.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = ROOT / "test-artifacts"
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not shutil.which(CHROMIUM):
+        pytest.fail(
+            f"{CHROMIUM} is missing: `bash dev.sh test` installs Debian's chromium (apt-get install chromium)"
+        )
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def page(browser, base_url):
+    page = browser.new_page(viewport={"width": 1280, "height": 820})
+    page.problems = []
+    page.on("console", lambda m: m.type == "error" and page.problems.append(m.text))
+    page.on("pageerror", lambda e: page.problems.append(str(e)))
+    page.goto(base_url + "/")
+    page.wait_for_selector("#method option", state="attached")
+    yield page
+    page.close()
+
+
+def positions(page) -> np.ndarray:
+    return np.array(page.evaluate("Array.from(window.shapespectra.positions())")).reshape(-1, 3)
+
+
+def test_upload_decompose_move_a_slider(page, api, tmp_path):
+    page.set_input_files("#file", str(COW))
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    assert "2,903 vertices" in page.inner_text("#mesh-info")
+    page.select_option("#method", "m3")
+    page.fill('[data-name="steps"]', "8")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    assert page.inner_text("#job-status").startswith("finished: 7 bands")
+    assert page.locator("#sliders input").count() == 7
+
+    before = positions(page)
+    slider = page.locator('#sliders input[data-band="3"]')
+    slider.focus()
+    for _ in range(10):  # a real user's keyboard moves: 10 steps of 0.05
+        page.keyboard.press("ArrowRight")
+    page.wait_for_function("window.shapespectra.latencies.length >= 10")
+    after = positions(page)
+    assert after.shape == before.shape == (2903, 3)
+    moved = np.linalg.norm(after - before, axis=1)
+    assert moved.max() > 1e-4 * np.ptp(before), "the mesh in the scene did not change"
+    assert page.input_value('#sliders input[data-band="3"]') == "1.5"
+
+    # the browser's recombination agrees with the server's re-filter of the same gains
+    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    gains = page.evaluate("window.shapespectra.state.gains")
+    assert gains == [1, 1, 1, 1.5, 1, 1, 1]
+    server = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains}).json()
+    assert np.abs(np.asarray(server["vertices"]) - after).max() < 1e-4 * np.ptp(after)
+
+    page.click("[data-preset=exaggerate]")
+    page.wait_for_timeout(300)
+    assert np.abs(positions(page) - after).max() > 0
+    page.check("#show-original")
+    page.uncheck("#show-original")
+    page.check("#z-up")
+    page.uncheck("#z-up")
+    assert "curl -X POST" in page.inner_text("#curl") and dec_id in page.inner_text("#curl")
+    with page.expect_download() as download:
+        page.click("#download")
+    assert download.value.path().read_bytes()[:4] == b"glTF"
+
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "web-e2e.png"))
+    assert page.is_hidden("#error"), page.inner_text("#error")
+    assert page.problems == []
+
+
+def test_api_errors_are_shown(page, tmp_path):
+    cloud = tmp_path / "cloud.obj"
+    cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
+    page.set_input_files("#file", str(cloud))
+    page.wait_for_selector("#error", state="visible")
+    text = page.inner_text("#error-text")
+    assert "Upload failed: 422" in text and "no faces" in text
