@@ -31,6 +31,13 @@ def not_found(kind: str, ident: str) -> ApiError:
     return ApiError(404, f"no {kind} with id {ident!r}")
 
 
+def mesh_missing(store, mesh_id: str) -> ApiError:
+    """410 for a mesh that was stored and has expired or been evicted, 404 for an unknown one."""
+    if store.mesh_evicted(mesh_id):
+        return ApiError(410, f"mesh {mesh_id} is no longer stored (expired or evicted); upload it again")
+    return not_found("mesh", mesh_id)
+
+
 STATUS_OF_DOMAIN_ERROR: dict[type[Exception], int] = {
     ss.MeshError: 422,
     ss.ParameterError: 422,

@@ -19,7 +19,7 @@ import shapespectra as ss
 from worker.store import Store, decomposition_id
 
 from .config import Settings
-from .errors import ApiError, not_found
+from .errors import ApiError, mesh_missing, not_found
 
 _STATE = {
     JobStatus.QUEUED: "queued",
@@ -53,7 +53,7 @@ class Jobs:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
         mesh = self.store.mesh_meta(mesh_id)
         if mesh is None:
-            raise not_found("mesh", mesh_id)
+            raise mesh_missing(self.store, mesh_id)
         resolved = ss.resolve_params(method, **params)
         if method == "lb" and resolved["k"] >= mesh["vertices"] - 1:
             raise ss.ParameterError(

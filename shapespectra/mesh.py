@@ -138,6 +138,11 @@ def clean_mesh(
     F = np.asarray(faces)
     if V.ndim != 2 or V.shape[1] != 3:
         raise MeshError(f"vertices must be an (n, 3) array, got shape {V.shape}")
+    if F.size == 0 and len(V) == 0:
+        fmt = report.get("format", "mesh").upper()
+        raise MeshError(
+            f"no vertices and no faces were found: not a readable {fmt} file, or an empty or truncated one"
+        )
     if F.size == 0:
         raise MeshError(
             "the file has no faces (a point cloud?): spectral processing needs a triangle mesh; "
@@ -336,7 +341,8 @@ def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.
         cause = exc.__cause__ or exc.__context__
         if isinstance(cause, MeshError):
             raise cause from None
-        raise MeshError(f"cannot read the file as {fmt.upper()}: {exc}") from exc
+        reason = str(exc) or type(exc).__name__  # RecursionError and friends say nothing
+        raise MeshError(f"cannot read the file as {fmt.upper()}: {reason}") from exc
     V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
     F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))))
     declared = _declared_counts(data, fmt)

@@ -6,6 +6,7 @@ Keys, under ``Settings.key_prefix`` (``P``), every one with a TTL:
 ``P mesh:{id}:meta``               JSON: counts, area, bbox, cleaning report
 ``P mesh:{id}:vertices``           float64 ``(n, 3)``, raw little-endian bytes
 ``P mesh:{id}:faces``              int32 ``(m, 3)``
+``P mesh:{id}:seen``               a marker that outlives the mesh: evicted, not unknown
 ``P dec:{id}:request``             JSON: mesh id, method, params (defaults filled)
 ``P dec:{id}:band:{b}``            float32 ``(n, C)``, one key per band
 ``P dec:{id}:f0``, ``:residual``   float32 ``(n, C)``: ``f0 = R + sum_b band_b``
@@ -93,6 +94,8 @@ class Store:
             pipe.set(self.mesh_key(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
             pipe.set(self.mesh_key(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.set(self.mesh_key(mesh.hash, "meta"), json.dumps(meta), ex=self.ttl)
+            # outlives the mesh: an evicted mesh is told apart from one never uploaded
+            pipe.set(self.mesh_key(mesh.hash, "seen"), b"1", ex=self.ttl * REQUEST_TTL_FACTOR)
             pipe.execute()
         return meta, True
 
@@ -116,8 +119,13 @@ class Store:
         faces = np.frombuffer(F, dtype="<i4").reshape(-1, 3).astype(np.int64)
         return ss.Mesh(vertices=vertices, faces=faces, report=meta["report"], hash=mesh_id)
 
+    def mesh_evicted(self, mesh_id: str) -> bool:
+        """Whether a mesh once stored here is gone (expired or evicted), as opposed to unknown."""
+        return bool(self.redis.exists(self.mesh_key(mesh_id, "seen")))
+
     def delete_mesh(self, mesh_id: str) -> bool:
-        return bool(self.redis.delete(*(self.mesh_key(mesh_id, p) for p in ("meta", "vertices", "faces"))))
+        parts = ("meta", "vertices", "faces", "seen")
+        return bool(self.redis.delete(*(self.mesh_key(mesh_id, p) for p in parts)))
 
     # -- decompositions ------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ from fastapi.responses import JSONResponse
 from shapespectra.export import export_mesh
 
 from ..deps import ResourcesDep
-from ..errors import not_found
+from ..errors import mesh_missing, not_found
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
 from .decompositions import gains_for
 from .meshes import MEDIA_TYPES
@@ -36,7 +36,7 @@ def _load(resources, batch_id: str) -> dict:
 def create_batch(body: BatchCreate, resources: ResourcesDep):
     for mesh_id in body.mesh_ids:  # refuse the whole batch before queueing any of it
         if resources.store.mesh_meta(mesh_id) is None:
-            raise not_found("mesh", mesh_id)
+            raise mesh_missing(resources.store, mesh_id)
     items = []
     for mesh_id in body.mesh_ids:
         state, _ = resources.jobs.submit(mesh_id, body.method, body.params)

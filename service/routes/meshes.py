@@ -13,7 +13,7 @@ from shapespectra.export import export_mesh
 from shapespectra.mesh import FORMATS, sniff_format
 
 from ..deps import ResourcesDep
-from ..errors import ApiError, not_found
+from ..errors import ApiError, mesh_missing
 from ..schemas import MeshPublic
 from ..upload import read_upload
 
@@ -99,7 +99,7 @@ async def upload_mesh(
 def get_mesh(mesh_id: str, resources: ResourcesDep):
     meta = resources.store.mesh_meta(mesh_id)
     if meta is None:
-        raise not_found("mesh", mesh_id)
+        raise mesh_missing(resources.store, mesh_id)
     return public(meta)
 
 
@@ -121,7 +121,7 @@ def get_mesh_file(
 ):
     mesh = resources.store.mesh(mesh_id)
     if mesh is None:
-        raise not_found("mesh", mesh_id)
+        raise mesh_missing(resources.store, mesh_id)
     return Response(
         export_mesh(mesh.vertices, mesh.faces, format),
         media_type=MEDIA_TYPES[format],
@@ -132,5 +132,5 @@ def get_mesh_file(
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)
 def delete_mesh(mesh_id: str, resources: ResourcesDep):
     if not resources.store.delete_mesh(mesh_id):
-        raise not_found("mesh", mesh_id)
+        raise mesh_missing(resources.store, mesh_id)
     return Response(status_code=204)

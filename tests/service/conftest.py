@@ -105,12 +105,19 @@ def workers(settings):
         raise RuntimeError("the rq workers did not start")
     yield procs
     for p in procs:
-        p.terminate()
-    for p in procs:
+        stop_worker(p)
+
+
+def stop_worker(proc: subprocess.Popen) -> None:
+    """rq's warm shutdown (SIGTERM), then its cold one (a second SIGTERM), then SIGKILL."""
+    for action, wait in ((proc.terminate, 10), (proc.terminate, 5), (proc.kill, 5)):
+        if proc.poll() is not None:
+            return
+        action()
         try:
-            p.wait(timeout=20)
+            proc.wait(timeout=wait)
         except subprocess.TimeoutExpired:
-            p.kill()
+            continue
 
 
 def free_port() -> int:

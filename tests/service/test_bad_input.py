@@ -1,0 +1,179 @@
+"""A corpus of hostile and broken inputs, generated here: each gets a 4xx with a message (or is
+accepted, where the issue says so), and the service stays healthy and keeps what it stored."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+import trimesh
+
+from tests.conftest import COW
+from tests.shapespectra.test_mesh import TETRA_F, TETRA_V, gltf_with_buffer_uri
+
+pytestmark = pytest.mark.slow
+
+RNG = np.random.default_rng(42)
+COW_MESH = trimesh.load(COW, process=False)
+
+
+def export(fmt: str, **kwargs) -> bytes:
+    data = COW_MESH.export(file_type=fmt, **kwargs)
+    return data.encode() if isinstance(data, str) else data
+
+
+def nested_gltf(depth: int, cycle: bool = False) -> bytes:
+    doc = json.loads(gltf_with_buffer_uri("data:application/octet-stream;base64,"))
+    doc["nodes"] = [{"children": [i + 1]} for i in range(depth)] + [{"mesh": 0}]
+    if cycle:
+        doc["nodes"][depth]["children"] = [0]
+    return json.dumps(doc).encode()
+
+
+def ply_ascii(vertex_lines: str, face_lines: str, n_v: int, n_f: int) -> bytes:
+    return (
+        f"ply\nformat ascii 1.0\nelement vertex {n_v}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {n_f}\nproperty list uchar int vertex_indices\nend_header\n{vertex_lines}{face_lines}"
+    ).encode()
+
+
+TETRA_PLY_V = "0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+TETRA_PLY_F = "3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n"
+
+REJECTED = [
+    ("empty-body", b"", "obj"),
+    *[(f"random-{ext}", RNG.bytes(2000), ext) for ext in ("obj", "ply", "stl", "off", "glb", "gltf")],
+    ("truncated-binary-stl", export("stl")[:3000], "stl"),
+    ("truncated-binary-ply", export("ply")[:5000], "ply"),
+    ("truncated-glb", export("glb")[:4000], "glb"),
+    ("truncated-ascii-ply", export("ply", encoding="ascii")[:20000], "ply"),
+    (
+        "ply-declares-1e12-vertices",
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\n"
+        b"property float x\nproperty float y\nproperty float z\nend_header\n" + b"\x00" * 64,
+        "ply",
+    ),
+    ("nan-obj", (TETRA_V.replace("v 0 0 1", "v nan 0 1") + TETRA_F).encode(), "obj"),
+    ("inf-obj", (TETRA_V.replace("v 0 0 1", "v 0 -inf 1") + TETRA_F).encode(), "obj"),
+    ("nan-ply", ply_ascii(TETRA_PLY_V.replace("0 0 1", "nan 0 1"), TETRA_PLY_F, 4, 4), "ply"),
+    ("huge-coordinates", (TETRA_V.replace("v 1 0 0", "v 1e300 0 0") + TETRA_F).encode(), "obj"),
+    ("negative-index-out-of-range", (TETRA_V + "f -9 1 2\n" + TETRA_F).encode(), "obj"),
+    ("index-out-of-range-obj", (TETRA_V + "f 1 2 99\n" + TETRA_F).encode(), "obj"),
+    ("index-out-of-range-off", b"OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 1 7\n", "off"),
+    ("index-out-of-range-ply", ply_ascii(TETRA_PLY_V, "3 0 1 9\n" + TETRA_PLY_F[8:], 4, 4), "ply"),
+    ("single-triangle", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "obj"),
+    ("point-cloud-obj", TETRA_V.encode(), "obj"),
+    (
+        "point-cloud-ply",
+        ply_ascii(TETRA_PLY_V, "", 4, 0).replace(
+            b"element face 0\nproperty list uchar int vertex_indices\n", b""
+        ),
+        "ply",
+    ),
+    (
+        "ply-tristrips",
+        b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        b"element tristrips 1\nproperty list int int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n",
+        "ply",
+    ),
+    ("only-zero-area-faces", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\nf 1 2 4\n", "obj"),
+    ("gltf-relative-path", gltf_with_buffer_uri("../../etc/passwd"), "gltf"),
+    ("gltf-absolute-path", gltf_with_buffer_uri("/etc/passwd"), "gltf"),
+    ("gltf-file-uri", gltf_with_buffer_uri("file:///etc/passwd"), "gltf"),
+    ("gltf-http-uri", gltf_with_buffer_uri("http://127.0.0.1:9/x.bin"), "gltf"),
+    ("gltf-invalid-json", b'{"asset": {"version": "2.0"', "gltf"),
+    ("gltf-deeply-nested-scene", nested_gltf(5000), "gltf"),
+    ("gltf-node-cycle", nested_gltf(3, cycle=True), "gltf"),
+    ("glb-bad-magic", b"glTF" + struct.pack("<II", 99, 12), "glb"),
+    ("glb-length-lies", b"glTF" + struct.pack("<II", 2, 10**9) + b"\x00" * 20, "glb"),
+    ("stl-ascii-empty-solid", b"solid x\nendsolid x\n", "stl"),
+    ("stl-binary-count-lies", b"\x00" * 80 + struct.pack("<I", 10**8) + b"\x00" * 100, "stl"),
+    ("off-bad-header", b"OFF\nnot numbers\n", "off"),
+    ("obj-text-garbage", b"hello world\nthis is not a mesh\n", "obj"),
+    ("unknown-format", b"Kaydara FBX Binary  \x00", "fbx"),
+]
+
+ACCEPTED = [
+    (
+        "quads-and-ngons",
+        b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0.5 1\nf 1 2 3 4\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n",
+        "obj",
+    ),
+    (
+        "non-manifold-bowtie",
+        (TETRA_V + "v 2 2 2\nv 3 2 2\nv 2 3 2\nf 4 5 6\nf 4 6 7\n" + TETRA_F).encode(),
+        "obj",
+    ),
+    ("duplicate-faces", (TETRA_V + TETRA_F + TETRA_F).encode(), "obj"),
+    ("latin1-comment", b"# Cr\xe9\xe9\n" + (TETRA_V + TETRA_F).encode(), "obj"),
+    ("negative-relative-indices", (TETRA_V + "f -1 -2 -3\n" + TETRA_F).encode(), "obj"),
+    ("tabs-and-crlf", (TETRA_V + TETRA_F).replace(" ", "\t").replace("\n", "\r\n").encode(), "obj"),
+]
+
+
+@pytest.fixture(scope="module")
+def stored_cow(base_url):
+    import httpx
+
+    with httpx.Client(base_url=base_url, timeout=60) as client:
+        return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
+
+
+def test_corpus_is_large_enough():
+    assert len(REJECTED) + len(ACCEPTED) >= 40
+
+
+@pytest.mark.parametrize("name, data, fmt", REJECTED, ids=[c[0] for c in REJECTED])
+def test_rejected_with_a_4xx_and_a_message(api, stored_cow, name, data, fmt):
+    response = api.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
+    assert 400 <= response.status_code < 500, (response.status_code, response.text[:300])
+    detail = response.json()["detail"]
+    assert isinstance(detail, str) and len(detail) > 10 and "Traceback" not in detail
+    assert api.get("/healthz").status_code == 200
+    assert api.get(f"/v1/meshes/{stored_cow['id']}").json() == stored_cow  # nothing stored was damaged
+
+
+@pytest.mark.parametrize("name, data, fmt", ACCEPTED, ids=[c[0] for c in ACCEPTED])
+def test_accepted(api, name, data, fmt):
+    response = api.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
+    assert response.status_code in (200, 201), response.text
+    assert response.json()["faces"] >= 4
+
+
+def test_bad_gains_and_params(api, stored_cow):
+    from tests.service.conftest import wait_finished
+
+    dec = api.post(
+        "/v1/decompositions", json={"mesh_id": stored_cow["id"], "method": "m1", "params": {"steps": 4}}
+    ).json()
+    assert wait_finished(api, dec["id"])[0]["status"] == "finished"
+    url = f"/v1/decompositions/{dec['id']}/filter"
+    for raw in (
+        b'{"gains": [NaN, 1, 1]}',
+        b'{"gains": [Infinity, 1, 1]}',
+        b'{"gains": [1e308, 1, 1]}',
+        b'{"gains": [1, 1]}',
+        b'{"gains": "loud"}',
+        b'{"gains": [1, 1, 1], "volume": 11}',
+        b"not json",
+    ):
+        response = api.post(url, content=raw, headers={"content-type": "application/json"})
+        assert response.status_code == 422, (raw, response.text)
+    for body in (
+        {"method": "m9"},
+        {"method": "m1", "params": {"steps": 10**9}},
+        {"method": "m1", "params": {"eps": 0}},
+        {"method": "m2", "params": {"p": 2.5}},
+        {"method": "m1", "params": {"schedule": "cubic"}},
+        {"method": "lb", "params": {"k": -3}},
+        {"method": "m3", "params": {"base_dt": float("inf")}},
+    ):
+        response = api.post(
+            "/v1/decompositions",
+            content=json.dumps({"mesh_id": stored_cow["id"], **body}).encode(),
+            headers={"content-type": "application/json"},
+        )
+        assert response.status_code == 422, (body, response.text)
+    assert api.get("/healthz").status_code == 200
