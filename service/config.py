@@ -23,6 +23,10 @@ class Settings(BaseSettings):
     result_ttl_seconds: int = Field(7 * 24 * 3600, description="lifetime of cached bands and meshes")
     job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed")
     job_retries: int = Field(2, description="re-runs of a job whose worker died")
+    job_heartbeat_seconds: int = Field(
+        10, description="how often a running job proves its worker alive (rq adds 60 s of grace before it is abandoned)"
+    )
+    maintenance_seconds: int = Field(30, description="how often workers look for abandoned jobs and requeue them")
     worker_count: int = Field(1, description="workers `shapespectra serve` starts")
     cors_origins: list[str] = Field(
         default_factory=list, description="origins allowed by CORS (none: CORS off)"

@@ -20,7 +20,17 @@ def main() -> None:
     if not settings.redis_url:
         raise SystemExit("python -m worker: set REDIS_URL (for example redis://127.0.0.1:6379/0)")
     connection = redis.Redis.from_url(settings.redis_url)
-    worker = Worker([settings.queue_name], connection=connection, serializer=JSONSerializer, name=args.name)
+    worker = Worker(
+        [settings.queue_name],
+        connection=connection,
+        serializer=JSONSerializer,
+        name=args.name,
+        job_monitoring_interval=settings.job_heartbeat_seconds,
+        maintenance_interval=settings.maintenance_seconds,
+        # an idle worker wakes from its blocking dequeue this often, so maintenance (requeueing
+        # the jobs of dead workers) runs on time
+        worker_ttl=max(30, 2 * settings.maintenance_seconds),
+    )
     worker.work(burst=args.burst, with_scheduler=True)
 
 

@@ -132,3 +132,71 @@ def test_evicted_mesh_is_410_with_a_hint(stack):
     assert api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).status_code == 201
     assert api.get(f"/v1/meshes/{mesh_id}").status_code == 200
     assert api.get("/v1/meshes/" + "0" * 64).status_code == 404
+
+
+def kill_tree(pid: int) -> None:
+    """SIGKILL a process and all its descendants, children first (as an OOM kill or a crash would)."""
+    import os
+    import signal
+    from pathlib import Path
+
+    children = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        children += [int(c) for c in (task / "children").read_text().split()]
+    for child in children:
+        kill_tree(child)
+    os.kill(pid, signal.SIGKILL)
+
+
+def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
+    """SIGKILL to a worker's whole process group mid-decomposition: once its heartbeat lapses
+    (rq: the heartbeat interval plus 60 s), another worker's maintenance requeues the job (Retry)
+    and it finishes: the client sees running, then finished; never failed, never stuck."""
+    from rq.job import Job
+    from rq.serializers import JSONSerializer
+
+    server = PrivateRedis(tmp_path)
+    server.start()
+    settings = Settings(redis_url=server.url, key_prefix="kill:", queue_name="kill", job_retries=2,
+                        job_heartbeat_seconds=1, maintenance_seconds=3)
+    env = worker_env(settings)
+    env.update(JOB_HEARTBEAT_SECONDS="1", MAINTENANCE_SECONDS="3", JOB_RETRIES="2")
+    workers = {name: subprocess.Popen([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
+               for name in ("kill-a", "kill-b")}
+    try:
+        with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
+            deadline = time.time() + 30
+            while api.get("/readyz").json().get("workers") != 2 and time.time() < deadline:
+                time.sleep(0.2)
+            mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+            request = {"mesh_id": mesh_id, "method": "naive", "params": {"steps": 900, "bands": 8}}
+            dec_id = api.post("/v1/decompositions", json=request).json()["id"]
+            connection = redis.Redis.from_url(server.url)
+            job = Job.fetch(f"kill-{dec_id}", connection=connection, serializer=JSONSerializer)
+            while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05:
+                time.sleep(0.1)
+            victim = Job.fetch(job.id, connection=connection, serializer=JSONSerializer).worker_name
+            assert victim in workers
+            kill_tree(workers[victim].pid)  # the worker and its work horse (rq forks one per job)
+            killed_at = time.time()
+            seen = []
+            deadline = time.time() + 240
+            while time.time() < deadline:
+                body = api.get(f"/v1/decompositions/{dec_id}").json()
+                if not seen or seen[-1] != body["status"]:
+                    seen.append(body["status"])
+                if body["status"] in ("finished", "failed"):
+                    break
+                time.sleep(0.5)
+            assert seen[0] == "running" and seen[-1] == "finished", seen
+            assert "failed" not in seen and "expired" not in seen
+            after = Job.fetch(job.id, connection=connection, serializer=JSONSerializer)
+            assert after.worker_name != victim and after.retries_left == 1  # the other worker, on a retry
+            print(f"killed {victim}; finished by {after.worker_name} {time.time() - killed_at:.0f} s later; {seen}")
+            results = after.results()
+            assert sum(1 for r in results if r.type.name == "SUCCESSFUL") == 1  # one result, not two
+            assert api.post(f"/v1/decompositions/{dec_id}/filter", json={}).status_code == 200
+    finally:
+        for proc in workers.values():
+            stop_worker(proc)
+        server.stop()
