@@ -49,16 +49,60 @@ class Jobs:
         except NoSuchJobError:
             return None
 
-    def submit(self, mesh_id: str, method: str, params: dict) -> tuple[dict, bool]:
+    def check_limits(self, mesh: dict, method: str, params: dict) -> None:
+        """The deployment's limits on a request (422 past them): they protect the workers."""
+        s = self.settings
+        if method == "lb" and params["k"] >= mesh["vertices"] - 1:
+            raise ss.ParameterError(
+                "k", f"must be below the mesh's vertex count minus one ({mesh['vertices'] - 1})"
+            )
+        for name, limit in (
+            ("steps", s.max_steps),
+            ("base_steps", s.max_steps),
+            ("bands", s.max_bands),
+            ("k", s.max_k),
+        ):
+            if name in params and params[name] > limit:
+                raise ss.ParameterError(name, f"must be at most {limit} on this service, got {params[name]}")
+        channels = 1 if method == "m3" else 3
+        size = 4 * mesh["vertices"] * (channels * (params["bands"] + 2) + (6 if method == "m3" else 0))
+        if size > s.max_result_bytes:
+            raise ss.ParameterError(
+                "bands",
+                f"{params['bands']} bands of {mesh['vertices']:,} vertices would take {size / 1e9:.1f} GB, more than "
+                f"this service's {s.max_result_bytes / 1e9:.1f} GB per decomposition; ask for fewer bands",
+            )
+
+    def check_quota(self, client: str) -> None:
+        """429 when ``client`` already has the maximum of queued or running decompositions."""
+        key = f"{self.settings.key_prefix}client:{client}:active"
+        active = 0
+        for member in self.redis.smembers(key):
+            job = self.fetch(member.decode())
+            if job is not None and job.get_status(refresh=False) in (
+                JobStatus.QUEUED,
+                JobStatus.STARTED,
+                JobStatus.DEFERRED,
+                JobStatus.SCHEDULED,
+            ):
+                active += 1
+            else:
+                self.redis.srem(key, member)
+        if active >= self.settings.max_active_jobs_per_client:
+            raise ApiError(
+                429,
+                f"{active} decompositions of yours are queued or running, the most this service allows; "
+                "wait for some to finish",
+                headers={"Retry-After": "10"},
+            )
+
+    def submit(self, mesh_id: str, method: str, params: dict, client: str = "anonymous") -> tuple[dict, bool]:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
         mesh = self.store.mesh_meta(mesh_id)
         if mesh is None:
             raise mesh_missing(self.store, mesh_id)
         resolved = ss.resolve_params(method, **params)
-        if method == "lb" and resolved["k"] >= mesh["vertices"] - 1:
-            raise ss.ParameterError(
-                "k", f"must be below the mesh's vertex count minus one ({mesh['vertices'] - 1})"
-            )
+        self.check_limits(mesh, method, resolved)
         dec_id = decomposition_id(mesh_id, method, resolved)
         self.store.put_request(
             dec_id,
@@ -74,6 +118,7 @@ class Jobs:
             if state["status"] == "expired" or (
                 state["status"] == "failed" and state["error_kind"] != "input"
             ):
+                self.check_quota(client)
                 old = self.fetch(dec_id)
                 if old is not None:
                     old.delete()
@@ -92,6 +137,9 @@ class Jobs:
                     )
                 except DuplicateJobError:
                     pass
+                active = f"{self.settings.key_prefix}client:{client}:active"
+                self.redis.sadd(active, dec_id)
+                self.redis.expire(active, self.settings.result_ttl_seconds)
                 state = self.state(dec_id)
         return state, False
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 import shapespectra as ss
 
 from . import errors
+from .auth import client_id
 from .config import Settings, get_settings
 from .deps import Resources
 from .routes import batches, decompositions, health, meshes, methods
@@ -49,10 +50,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             ).observe(time.perf_counter() - start)
         return response
 
-    app.include_router(meshes.router)
-    app.include_router(decompositions.router)
-    app.include_router(batches.router)
-    app.include_router(methods.router)
+    protected = [Depends(client_id)]  # API keys, when configured
+    app.include_router(meshes.router, dependencies=protected)
+    app.include_router(decompositions.router, dependencies=protected)
+    app.include_router(batches.router, dependencies=protected)
+    app.include_router(methods.router, dependencies=protected)
     app.include_router(health.router)
     app.mount("/", StaticFiles(directory=WEB_DIR, html=True), name="web")  # last: routes win
     return app

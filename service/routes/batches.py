@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 from shapespectra.export import export_mesh
 
+from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import mesh_missing, not_found
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
@@ -33,13 +34,13 @@ def _load(resources, batch_id: str) -> dict:
 @router.post(
     "", response_model=BatchPublic, status_code=202, responses={404: {"description": "an unknown mesh"}}
 )
-def create_batch(body: BatchCreate, resources: ResourcesDep):
+def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     for mesh_id in body.mesh_ids:  # refuse the whole batch before queueing any of it
         if resources.store.mesh_meta(mesh_id) is None:
             raise mesh_missing(resources.store, mesh_id)
     items = []
     for mesh_id in body.mesh_ids:
-        state, _ = resources.jobs.submit(mesh_id, body.method, body.params)
+        state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
         items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
     batch_id = uuid.uuid4().hex
     record = {

@@ -12,6 +12,7 @@ from shapespectra.export import export_mesh
 from shapespectra.filters import check_gains, gains_from_transfer
 from shapespectra.plot import figure_png, plot_spectrum
 
+from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import ApiError
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest
@@ -67,8 +68,8 @@ def public(state: dict) -> DecompositionPublic:
         422: {"description": "bad method or parameters"},
     },
 )
-def create_decomposition(body: DecompositionCreate, resources: ResourcesDep):
-    state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params)
+def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, client: ClientDep):
+    state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params, client)
     resources.metrics.cache.labels("decomposition", "hit" if finished else "miss").inc()
     dec = public(state)
     return JSONResponse(

@@ -46,12 +46,23 @@ function showError(message) {
 $("error-close").onclick = () => ($("error").hidden = true);
 window.addEventListener("unhandledrejection", (e) => showError(String(e.reason?.message || e.reason)));
 
-async function api(path, options = {}) {
+// With API_KEYS set on the service, /v1 needs a key: asked for once, kept in this browser.
+const KEY_STORE = "shapespectra-api-key";
+const authHeaders = () => (localStorage.getItem(KEY_STORE) ? { Authorization: `Bearer ${localStorage.getItem(KEY_STORE)}` } : {});
+
+async function api(path, options = {}, retried = false) {
   let response;
   try {
-    response = await fetch(path, options);
+    response = await fetch(path, { ...options, headers: { ...(options.headers || {}), ...authHeaders() } });
   } catch (err) {
     throw new Error(`cannot reach the service (${err.message})`);
+  }
+  if (response.status === 401 && !retried) {
+    const key = window.prompt("This service needs an API key:");
+    if (key) {
+      localStorage.setItem(KEY_STORE, key.trim());
+      return api(path, options, true);
+    }
   }
   if (!response.ok) {
     let detail = response.statusText;
@@ -134,7 +145,7 @@ $("z-up").onchange = (e) => {
 };
 
 async function loadOriginal(meshId) {
-  const gltf = await new GLTFLoader().loadAsync(`/v1/meshes/${meshId}/file?format=glb`);
+  const gltf = await new GLTFLoader().setRequestHeader(authHeaders()).loadAsync(`/v1/meshes/${meshId}/file?format=glb`);
   if (originalMesh) shapes.remove(originalMesh);
   if (filteredMesh) shapes.remove(filteredMesh);
   filteredMesh = null;

@@ -157,12 +157,20 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
 
     server = PrivateRedis(tmp_path)
     server.start()
-    settings = Settings(redis_url=server.url, key_prefix="kill:", queue_name="kill", job_retries=2,
-                        job_heartbeat_seconds=1, maintenance_seconds=3)
+    settings = Settings(
+        redis_url=server.url,
+        key_prefix="kill:",
+        queue_name="kill",
+        job_retries=2,
+        job_heartbeat_seconds=1,
+        maintenance_seconds=3,
+    )
     env = worker_env(settings)
     env.update(JOB_HEARTBEAT_SECONDS="1", MAINTENANCE_SECONDS="3", JOB_RETRIES="2")
-    workers = {name: subprocess.Popen([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
-               for name in ("kill-a", "kill-b")}
+    workers = {
+        name: subprocess.Popen([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
+        for name in ("kill-a", "kill-b")
+    }
     try:
         with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
             deadline = time.time() + 30
@@ -192,7 +200,9 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
             assert "failed" not in seen and "expired" not in seen
             after = Job.fetch(job.id, connection=connection, serializer=JSONSerializer)
             assert after.worker_name != victim and after.retries_left == 1  # the other worker, on a retry
-            print(f"killed {victim}; finished by {after.worker_name} {time.time() - killed_at:.0f} s later; {seen}")
+            print(
+                f"killed {victim}; finished by {after.worker_name} {time.time() - killed_at:.0f} s later; {seen}"
+            )
             results = after.results()
             assert sum(1 for r in results if r.type.name == "SUCCESSFUL") == 1  # one result, not two
             assert api.post(f"/v1/decompositions/{dec_id}/filter", json={}).status_code == 200
