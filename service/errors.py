@@ -74,3 +74,63 @@ def install(app: FastAPI) -> None:
             status_code=503,
             headers={"Retry-After": "5"},
         )
+
+
+ERROR_SCHEMA = {
+    "title": "Error",
+    "type": "object",
+    "required": ["detail"],
+    "properties": {"detail": {"type": "string", "description": "what went wrong, and what to change"}},
+}
+ERROR_DESCRIPTIONS = {
+    "400": "malformed request body",
+    "401": "an API key is needed (when the service has API_KEYS set)",
+    "404": "no such resource",
+    "409": "not finished (the message says its status)",
+    "410": "the mesh expired or was evicted: upload it again",
+    "413": "larger than the service's limit",
+    "415": "unknown mesh format",
+    "422": "invalid input: the message names the field and the allowed range",
+    "429": "too many queued or running decompositions",
+    "503": "the job store (Redis) is unavailable",
+}
+
+
+def document_errors(app: FastAPI) -> None:
+    """Make the OpenAPI document tell the truth about errors: every /v1 error is ``Error``
+    (``{"detail": str}``, not FastAPI's default list), with the statuses each route can answer."""
+    from fastapi.openapi.utils import get_openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema:
+            return app.openapi_schema
+        schema = get_openapi(title=app.title, version=app.version, summary=app.summary, routes=app.routes)
+        components = schema.setdefault("components", {}).setdefault("schemas", {})
+        components.pop("HTTPValidationError", None)
+        components.pop("ValidationError", None)
+        components["Error"] = ERROR_SCHEMA
+        for path, operations in schema["paths"].items():
+            if not path.startswith("/v1"):
+                continue
+            for method, operation in operations.items():
+                responses = operation.setdefault("responses", {})
+                codes = {"401", "422", "503"}
+                if "{" in path:
+                    codes.add("404")
+                if method == "post" and path in ("/v1/decompositions", "/v1/batches"):
+                    codes.update({"404", "410", "429"})
+                if path == "/v1/meshes" and method == "post":
+                    codes.update({"400", "413", "415"})
+                codes.update(code for code in responses if code[0] in "45")
+                for code in sorted(codes):
+                    entry = responses.setdefault(code, {})
+                    entry["description"] = entry.get("description") or ERROR_DESCRIPTIONS.get(code, "error")
+                    if entry["description"] == "Validation Error":
+                        entry["description"] = ERROR_DESCRIPTIONS["422"]
+                    entry["content"] = {
+                        "application/json": {"schema": {"$ref": "#/components/schemas/Error"}}
+                    }
+        app.openapi_schema = schema
+        return schema
+
+    app.openapi = openapi

@@ -33,6 +33,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.redis_url:
         app.state.resources = Resources.create(settings)
     errors.install(app)
+    errors.document_errors(app)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"]

@@ -8,6 +8,7 @@ import numpy as np
 import trimesh
 
 from .errors import ParameterError
+from .mesh import TRIMESH_LOCK
 
 EXPORT_FORMATS = ("glb", "obj", "ply", "stl")
 
@@ -18,9 +19,10 @@ def export_mesh(vertices: np.ndarray, faces: np.ndarray, format: str = "glb") ->
     if fmt not in EXPORT_FORMATS:
         raise ParameterError("format", f"must be one of {', '.join(EXPORT_FORMATS)}, got {format!r}")
     mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces), process=False)
-    if fmt == "glb":
-        return mesh.export(file_type="glb", include_normals=True)
-    data = mesh.export(file_type=fmt)
+    with TRIMESH_LOCK:
+        data = (
+            mesh.export(file_type=fmt, include_normals=True) if fmt == "glb" else mesh.export(file_type=fmt)
+        )
     return data.encode() if isinstance(data, str) else data
 
 

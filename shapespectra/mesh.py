@@ -21,6 +21,7 @@ import io
 import json
 import os
 import re
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -281,6 +282,11 @@ class _UploadOnlyResolver(trimesh.resolvers.Resolver):
         return iter(())
 
 
+TRIMESH_LOCK = threading.Lock()
+"""trimesh's readers are not thread-safe (concurrent PLY reads in one process raised
+"AST constructor recursion depth mismatch" in the service's soak test): one read or write at a
+time (:mod:`shapespectra.export` takes it too)."""
+
 _PLY_ELEMENT = re.compile(rb"^element\s+(\w+)\s+(\d+)", re.MULTILINE)
 
 
@@ -328,13 +334,14 @@ def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.
         except ValueError as exc:
             raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
     try:
-        loaded = trimesh.load(
-            io.BytesIO(data),
-            file_type=fmt,
-            process=False,
-            force="mesh",
-            resolver=_UploadOnlyResolver(base_dir),
-        )
+        with TRIMESH_LOCK:
+            loaded = trimesh.load(
+                io.BytesIO(data),
+                file_type=fmt,
+                process=False,
+                force="mesh",
+                resolver=_UploadOnlyResolver(base_dir),
+            )
     except MeshError:
         raise
     except Exception as exc:  # the readers raise anything from KeyError to struct.error
