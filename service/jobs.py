@@ -49,7 +49,7 @@ class Jobs:
         except NoSuchJobError:
             return None
 
-    def check_limits(self, mesh: dict, method: str, params: dict) -> None:
+    def check_limits(self, mesh: dict, method: str, params: dict, band_dtype: str = "float32") -> None:
         """The deployment's limits on a request (422 past them): they protect the workers."""
         s = self.settings
         if method == "lb" and params["k"] >= mesh["vertices"] - 1:
@@ -65,7 +65,10 @@ class Jobs:
             if name in params and params[name] > limit:
                 raise ss.ParameterError(name, f"must be at most {limit} on this service, got {params[name]}")
         channels = 1 if method == "m3" else 3
-        size = 4 * mesh["vertices"] * (channels * (params["bands"] + 2) + (6 if method == "m3" else 0))
+        band_bytes = 2 if band_dtype == "float16" else 4
+        size = mesh["vertices"] * (
+            channels * (band_bytes * params["bands"] + 8) + (24 if method == "m3" else 0)
+        )
         if size > s.max_result_bytes:
             raise ss.ParameterError(
                 "bands",
@@ -96,17 +99,26 @@ class Jobs:
                 headers={"Retry-After": "10"},
             )
 
-    def submit(self, mesh_id: str, method: str, params: dict, client: str = "anonymous") -> tuple[dict, bool]:
+    def submit(
+        self, mesh_id: str, method: str, params: dict, client: str = "anonymous", band_dtype: str = "float32"
+    ) -> tuple[dict, bool]:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
         mesh = self.store.mesh_meta(mesh_id)
         if mesh is None:
             raise mesh_missing(self.store, mesh_id)
         resolved = ss.resolve_params(method, **params)
-        self.check_limits(mesh, method, resolved)
-        dec_id = decomposition_id(mesh_id, method, resolved)
+        self.check_limits(mesh, method, resolved, band_dtype)
+        dec_id = decomposition_id(mesh_id, method, resolved, band_dtype)
         self.store.put_request(
             dec_id,
-            {"id": dec_id, "mesh_id": mesh_id, "method": method, "params": resolved, "created": time.time()},
+            {
+                "id": dec_id,
+                "mesh_id": mesh_id,
+                "method": method,
+                "params": resolved,
+                "band_dtype": band_dtype,
+                "created": time.time(),
+            },
         )
         state = self.state(dec_id)
         if state["status"] == "finished":

@@ -30,6 +30,10 @@ class DecompositionCreate(BaseModel):
     params: dict[str, Any] = Field(
         default_factory=dict, description="method parameters; defaults fill the rest"
     )
+    band_dtype: Literal["float32", "float16"] = Field(
+        "float32",
+        description="storage of the cached bands; float16 halves them (error about 7e-5 of the mesh size, bench/README.md)",
+    )
 
 
 class Band(BaseModel):
@@ -69,6 +73,7 @@ class DecompositionPublic(BaseModel):
     mesh_id: str
     method: str
     params: dict[str, Any]
+    band_dtype: str = "float32"
     error: str | None = None
     bands: list[Band] | None = None
     spectrum: Spectrum | None = None

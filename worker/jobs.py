@@ -47,7 +47,7 @@ def decompose_job(decomposition_id: str) -> dict:
                 job.save_meta()
 
         dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
-        meta = store.put_result(decomposition_id, dec)
+        meta = store.put_result(decomposition_id, dec, request.get("band_dtype", "float32"))
     except Exception as exc:
         if job is not None:
             deterministic = isinstance(exc, ss.ShapeSpectraError | JobInputError)

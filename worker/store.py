@@ -8,7 +8,7 @@ Keys, under ``Settings.key_prefix`` (``P``), every one with a TTL:
 ``P mesh:{id}:faces``              int32 ``(m, 3)``
 ``P mesh:{id}:seen``               a marker that outlives the mesh: evicted, not unknown
 ``P dec:{id}:request``             JSON: mesh id, method, params (defaults filled)
-``P dec:{id}:band:{b}``            float32 ``(n, C)``, one key per band
+``P dec:{id}:band:{b}``            float32 (or float16 on request) ``(n, C)``, one key per band
 ``P dec:{id}:f0``, ``:residual``   float32 ``(n, C)``: ``f0 = R + sum_b band_b``
 ``P dec:{id}:base``, ``:direction`` float32 ``(n, 3)``, m3 only
 ``P dec:{id}:faces``               int32 ``(m, 3)`` of the output mesh
@@ -40,7 +40,11 @@ REQUEST_TTL_FACTOR = 4
 """Requests outlive their results, so an evicted result reports ``expired`` rather than unknown."""
 
 
-def decomposition_id(mesh_id: str, method: str, params: dict) -> str:
+BAND_DTYPES = {"float32": "<f4", "float16": "<f2"}
+"""How bands may be stored; f0, the residual and m3's base stay float32 whatever is chosen."""
+
+
+def decomposition_id(mesh_id: str, method: str, params: dict, band_dtype: str = "float32") -> str:
     """Content hash of a decomposition request (32 hex digits)."""
     key = json.dumps(
         {
@@ -49,6 +53,7 @@ def decomposition_id(mesh_id: str, method: str, params: dict) -> str:
             "params": params,
             "version": ss.ALGORITHM_VERSION,
             "store": STORE_VERSION,
+            "band_dtype": band_dtype,
         },
         sort_keys=True,
     )
@@ -136,13 +141,18 @@ class Store:
         raw = self.redis.get(self.dec_key(dec_id, "request"))
         return None if raw is None else json.loads(raw)
 
-    def put_result(self, dec_id: str, dec: ss.Decomposition) -> dict:
-        """Store the arrays of a decomposition, then its meta record (the completion marker)."""
+    def put_result(self, dec_id: str, dec: ss.Decomposition, band_dtype: str = "float32") -> dict:
+        """Store the arrays of a decomposition, then its meta record (the completion marker).
+
+        ``band_dtype="float16"`` halves the bands' size; ``f0`` stays float32, so the all-pass
+        result is unchanged; a re-filter errs by about 7e-5 of the mesh size (bench/README.md).
+        """
         f0 = dec.residual + dec.bands.sum(axis=0)
-        arrays = {"f0": f0, "residual": dec.residual}
-        arrays.update({f"band:{b}": band for b, band in enumerate(dec.bands)})
+        arrays = {"f0": (f0, "<f4"), "residual": (dec.residual, "<f4")}
+        arrays.update({f"band:{b}": (band, BAND_DTYPES[band_dtype]) for b, band in enumerate(dec.bands)})
         if dec.base is not None:
-            arrays.update(base=dec.base, direction=dec.direction)
+            arrays.update(base=(dec.base, "<f4"), direction=(dec.direction, "<f4"))
+        encoded = {part: np.ascontiguousarray(a, dtype=dt).tobytes() for part, (a, dt) in arrays.items()}
         energies = dec.band_energies
         meta = {
             "id": dec_id,
@@ -152,7 +162,8 @@ class Store:
             "faces": int(len(dec.faces)),
             "channels": int(dec.residual.shape[1]),
             "dtype": "float32",
-            "bytes": int(sum(a.size * 4 for a in arrays.values())),
+            "band_dtype": band_dtype,
+            "bytes": int(sum(len(blob) for blob in encoded.values())),
             "bands": [
                 {"index": b, "t_start": float(t0), "t_end": float(t1), "energy": float(e)}
                 for b, ((t0, t1), e) in enumerate(zip(dec.band_times, energies, strict=True))
@@ -166,12 +177,8 @@ class Store:
             "finished": time.time(),
         }
         with self.redis.pipeline(transaction=False) as pipe:
-            for part, array in arrays.items():
-                pipe.set(
-                    self.dec_key(dec_id, part),
-                    np.ascontiguousarray(array, dtype="<f4").tobytes(),
-                    ex=self.ttl,
-                )
+            for part, blob in encoded.items():
+                pipe.set(self.dec_key(dec_id, part), blob, ex=self.ttl)
             pipe.set(self.dec_key(dec_id, "faces"), dec.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.execute()
         self.redis.set(self.dec_key(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
@@ -196,7 +203,8 @@ class Store:
         if raw is None:
             return None
         columns = 3 if part in ("base", "direction") else meta["channels"]
-        return np.frombuffer(raw, dtype="<f4").reshape(meta["vertices"], columns).astype(np.float64)
+        dtype = BAND_DTYPES[meta.get("band_dtype", "float32")] if part.startswith("band:") else "<f4"
+        return np.frombuffer(raw, dtype=dtype).reshape(meta["vertices"], columns).astype(np.float64)
 
     def result_bytes(self, dec_id: str, parts: list[str]) -> list[bytes | None]:
         """Raw stored bytes of several parts, in one round trip."""

@@ -31,6 +31,7 @@ def public(state: dict) -> DecompositionPublic:
         "mesh_id": request["mesh_id"],
         "method": request["method"],
         "params": request["params"],
+        "band_dtype": request.get("band_dtype", "float32"),
         "error": state["error"],
         "links": {"self": f"/v1/decompositions/{dec_id}", "mesh": f"/v1/meshes/{request['mesh_id']}"},
     }
@@ -69,7 +70,7 @@ def public(state: dict) -> DecompositionPublic:
     },
 )
 def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, client: ClientDep):
-    state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params, client)
+    state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params, client, body.band_dtype)
     resources.metrics.cache.labels("decomposition", "hit" if finished else "miss").inc()
     dec = public(state)
     return JSONResponse(
@@ -153,6 +154,11 @@ def get_bands(dec_id: str, resources: ResourcesDep):
     blobs = resources.store.result_bytes(dec_id, parts + ["faces"])
     if any(blob is None for blob in blobs):
         raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
+    if meta.get("band_dtype") == "float16":  # the layout is float32 whatever the storage
+        blobs = [
+            np.frombuffer(b, "<f2").astype("<f4").tobytes() if p.startswith("band:") else b
+            for p, b in zip(parts + ["faces"], blobs, strict=True)
+        ]
     return Response(
         b"".join(blobs),
         media_type="application/octet-stream",

@@ -304,3 +304,37 @@ def test_health_ready_metrics(api):
     metrics = api.get("/metrics").text
     assert "shapespectra_request_seconds_bucket" in metrics
     assert 'shapespectra_jobs{state="finished"}' in metrics
+
+
+def test_float16_bands_halve_the_cache_and_stay_close(api, cow_id, cow):
+    params = {"steps": 9, "bands": 8}
+    ids = {}
+    for dtype in ("float32", "float16"):
+        body = api.post(
+            "/v1/decompositions",
+            json={"mesh_id": cow_id, "method": "m1", "params": params, "band_dtype": dtype},
+        ).json()
+        finished, _ = wait_finished(api, body["id"])
+        assert finished["status"] == "finished" and finished["band_dtype"] == dtype
+        ids[dtype] = finished
+    assert ids["float16"]["id"] != ids["float32"]["id"]
+    n = len(cow.vertices)
+    assert ids["float32"]["bytes"] - ids["float16"]["bytes"] == 8 * n * 3 * 2  # 8 bands, 2 bytes saved each
+    gains = [0, 2, 1, 3, 1, 0.5, 1, 2]
+    out = {
+        d: np.asarray(
+            api.post(f"/v1/decompositions/{ids[d]['id']}/filter?format=json", json={"gains": gains}).json()[
+                "vertices"
+            ]
+        )
+        for d in ids
+    }
+    error = np.abs(out["float16"] - out["float32"]).max() / np.ptp(cow.vertices)
+    assert 0 < error < 2e-3
+    allpass = np.asarray(
+        api.post(f"/v1/decompositions/{ids['float16']['id']}/filter?format=json", json={}).json()["vertices"]
+    )
+    assert np.abs(allpass - cow.vertices).max() < 1e-5 * np.ptp(cow.vertices)  # f0 stays float32
+    raw = api.get(f"/v1/decompositions/{ids['float16']['id']}/bands").content
+    layout = ids["float16"]["layout"]
+    assert len(raw) == 4 * layout["vertices"] * 3 * (1 + layout["bands"]) + 4 * 3 * layout["faces"]

@@ -1,0 +1,132 @@
+"""Scaling: the same shape at growing resolution, time and peak memory against n for m1 and m3.
+
+    .venv/bin/python bench/scaling.py [--meshes ../shared/meshes] [--sizes 10k 50k 200k 800k]
+
+Meshes: nefertiti decimated by libigl (10k), as it is (50k), and midpoint-subdivided once (200k)
+and twice (800k). Each case runs in its own process (peak RSS is that process's own); times are
+the flow's wall time, split into assembly, numeric factorisation and solves by timing the
+library's solver calls. The fitted exponent is the slope of log(time) against log(n).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CASES = {"m1": {"steps": 32}, "m3": {}}
+
+
+def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
+    import igl
+    import trimesh
+
+    import shapespectra as ss
+
+    target = out / f"nefertiti-{size}.npz"
+    if target.exists():
+        return target
+    mesh = ss.load_mesh(mesh_dir / "nefertiti.obj")
+    V, F = mesh.vertices, mesh.faces
+    if size == "10k":
+        V, F, *_ = igl.decimate(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), 20000)
+    for _ in range({"200k": 1, "800k": 2}.get(size, 0)):
+        V, F = trimesh.remesh.subdivide(V, F)
+    clean = ss.clean_mesh(np.asarray(V), np.asarray(F), max_vertices=10**8)
+    np.savez(target, V=clean.vertices, F=clean.faces)
+    return target
+
+
+def run_case(path: str, method: str) -> dict:
+    """In a fresh process: one decomposition, timed by phase."""
+    import shapespectra as ss
+    from shapespectra import operators, solver
+
+    data = np.load(path)
+    V, F = data["V"], data["F"]
+    phases = {"assembly": 0.0, "factorisation": 0.0, "solve": 0.0}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                phases[name] += time.perf_counter() - t
+
+        return wrapper
+
+    operators.StiffnessAssembler.system_data = timed("assembly", operators.StiffnessAssembler.system_data)
+    solver.SPDSolver.factor = timed("factorisation", solver.SPDSolver.factor)
+    solver.SPDSolver.solve = timed("solve", solver.SPDSolver.solve)
+    t = time.perf_counter()
+    dec = ss.decompose(V, F, method=method, **CASES[method])
+    total = time.perf_counter() - t
+    steps = dec.steps_run + dec.params.get("base_steps", 0)
+    return {
+        "n": len(V),
+        "method": method,
+        "seconds": total,
+        "steps": steps,
+        **phases,
+        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
+    )
+    parser.add_argument("--sizes", nargs="+", default=["10k", "50k", "200k", "800k"])
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    parser.add_argument("--case", nargs=2, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.case:
+        print(json.dumps(run_case(*args.case)))
+        return
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for size in args.sizes:
+        path = build_mesh(args.meshes, size, args.out)
+        for method in CASES:
+            result = subprocess.run(
+                [sys.executable, __file__, "--case", str(path), method],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            rows.append(json.loads(result.stdout.strip().splitlines()[-1]))
+            r = rows[-1]
+            print(
+                f"  {method} n={r['n']:,}: {r['seconds']:.1f} s, {r['peak_rss_gb']:.2f} GB", file=sys.stderr
+            )
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
+    print("| method | vertices | steps | total s | assembly s | factorisation s | solve s | peak GB |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['method']} | {r['n']:,} | {r['steps']} | {r['seconds']:.2f} | {r['assembly']:.2f} | "
+            f"{r['factorisation']:.2f} | {r['solve']:.2f} | {r['peak_rss_gb']:.2f} |"
+        )
+    print()
+    for method in CASES:
+        n = np.array([r["n"] for r in rows if r["method"] == method], float)
+        s = np.array([r["seconds"] for r in rows if r["method"] == method])
+        if len(n) > 1:
+            print(f"{method}: time ~ n^{np.polyfit(np.log(n), np.log(s), 1)[0]:.2f}")
+    (args.out / "scaling.json").write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
