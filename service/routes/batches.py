@@ -15,7 +15,7 @@ from ..deps import ResourcesDep
 from ..errors import mesh_missing, not_found
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
 from .decompositions import gains_for
-from .meshes import MEDIA_TYPES
+from .meshes import MEDIA_TYPES, MESH_FILE_RESPONSE
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 
@@ -93,13 +93,7 @@ def get_batch(batch_id: str, resources: ResourcesDep):
     "/{batch_id}/items/{index}/result",
     response_class=Response,
     responses={
-        200: {
-            "content": {
-                t: {"schema": {"type": "string", "format": "binary"}}
-                for t in MEDIA_TYPES.values()
-                if t != "application/json"
-            }
-        },
+        200: MESH_FILE_RESPONSE,
         409: {"description": "the item is not finished"},
     },
 )

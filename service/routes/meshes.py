@@ -28,6 +28,16 @@ MEDIA_TYPES = {
 }
 
 
+MESH_FILE_RESPONSE = {
+    "description": "the mesh file",
+    "content": {
+        t: {"schema": {"type": "string", "format": "binary"}}
+        for t in MEDIA_TYPES.values()
+        if t != "application/json"
+    },
+}
+
+
 def _format_of(explicit: str | None, filename: str | None, data: bytes) -> str:
     fmt = (
         explicit
@@ -106,15 +116,7 @@ def get_mesh(mesh_id: str, resources: ResourcesDep):
 @router.get(
     "/{mesh_id}/file",
     response_class=Response,
-    responses={
-        200: {
-            "content": {
-                t: {"schema": {"type": "string", "format": "binary"}}
-                for t in MEDIA_TYPES.values()
-                if t != "application/json"
-            }
-        }
-    },
+    responses={200: MESH_FILE_RESPONSE},
 )
 def get_mesh_file(
     mesh_id: str, resources: ResourcesDep, format: str = Query("glb", pattern="^(glb|obj|ply|stl)$")

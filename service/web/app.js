@@ -554,6 +554,14 @@ canvas.addEventListener("pointermove", (e) => {
 });
 canvas.addEventListener("pointerup", () => (dragging = null));
 
+// Page coordinates of curve point i (for tests and tools driving the page).
+window.shapespectra.curvePoint = (i) => {
+  const G = plotGeometry();
+  const r = canvas.getBoundingClientRect();
+  const p = state.curve[i];
+  return [r.left + (G.px(p.x) * r.width) / canvas.width, r.top + (G.pyH(p.h) * r.height) / canvas.height];
+};
+
 // ---------------------------------------------------------------- 4. download and curl -------
 
 function filterBody() {

@@ -78,3 +78,15 @@ def test_limits_and_quota(guarded):
         assert other.status_code == 202 and other.json()["id"] == first.json()["id"]
         assert wait_finished(client, first.json()["id"], timeout=180)[0]["status"] == "finished"
         assert submit({"steps": 640, "bands": 4}).status_code in (200, 202)
+
+
+def test_cors_is_off_by_default_and_configurable(settings, workers, base_url):
+    preflight = {"Origin": "http://viewer.test", "Access-Control-Request-Method": "POST"}
+    off = httpx.options(f"{base_url}/v1/meshes", headers=preflight)
+    assert "access-control-allow-origin" not in off.headers
+    open_app = create_app(settings.model_copy(update={"cors_origins": ["http://viewer.test"]}))
+    with LiveServer(open_app) as url:
+        on = httpx.options(f"{url}/v1/meshes", headers=preflight)
+        assert on.status_code == 200 and on.headers["access-control-allow-origin"] == "http://viewer.test"
+        other = httpx.options(f"{url}/v1/meshes", headers={**preflight, "Origin": "http://elsewhere.test"})
+        assert "access-control-allow-origin" not in other.headers

@@ -83,6 +83,17 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     server = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains}).json()
     assert np.abs(np.asarray(server["vertices"]) - after).max() < 1e-4 * np.ptp(after)
 
+    # the transfer curve: drag its middle point up with the mouse; the gains follow H
+    page.click("#mode-curve")
+    assert page.evaluate("window.shapespectra.state.gains") == [1] * 7  # H = 1 to begin with
+    x, y = page.evaluate("window.shapespectra.curvePoint(3)")
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x, y - 40, steps=5)
+    page.mouse.up()
+    curved = page.evaluate("window.shapespectra.state.gains")
+    assert max(curved) > 1.3 and min(curved) >= 1 and curved[0] == 1, curved
+    assert np.abs(positions(page) - after).max() > 0
     page.click("[data-preset=exaggerate]")
     page.wait_for_timeout(300)
     assert np.abs(positions(page) - after).max() > 0
