@@ -38,6 +38,35 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
+def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float], float]:
+    """``requests`` re-filters spread over ``clients`` threads; latencies (ms) and requests/s."""
+    import threading
+
+    latencies: list[float] = []
+    lock = threading.Lock()
+
+    def client(seed: int, count: int) -> None:
+        rng = np.random.default_rng(seed)
+        with httpx.Client(base_url=base, timeout=120) as http:
+            for _ in range(count):
+                gains = np.ones(32)
+                gains[rng.choice(32, 4, replace=False)] = rng.uniform(0, 3, 4)
+                t = time.perf_counter()
+                response = http.post(url, json={"gains": gains.tolist()})
+                elapsed = 1e3 * (time.perf_counter() - t)
+                assert response.status_code == 200 and response.content[:4] == b"glTF"
+                with lock:
+                    latencies.append(elapsed)
+
+    threads = [threading.Thread(target=client, args=(i, requests // clients)) for i in range(clients)]
+    start = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return latencies, len(latencies) / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -80,16 +109,10 @@ def main() -> None:
                 dec = client.get(f"/v1/decompositions/{dec['id']}").json()
             assert dec["status"] == "finished", dec
             url = f"/v1/decompositions/{dec['id']}/filter"
-            rng = np.random.default_rng(0)
             client.post(url, json={"gains": [1.0] * 32})  # warm the cache
-            latencies = []
-            for _ in range(args.requests):
-                gains = np.ones(32)
-                gains[rng.choice(32, 4, replace=False)] = rng.uniform(0, 3, 4)
-                t = time.perf_counter()
-                response = client.post(url, json={"gains": gains.tolist()})
-                latencies.append(1e3 * (time.perf_counter() - t))
-                assert response.status_code == 200 and response.content[:4] == b"glTF"
+            concurrency = {}
+            for clients in (1, 4, 16):
+                concurrency[clients] = load(f"http://127.0.0.1:{port}", url, clients, args.requests)
     finally:
         server.terminate()
         server.wait(timeout=30)
@@ -110,14 +133,19 @@ def main() -> None:
     print(
         f"machine: {os.cpu_count()} cores; nefertiti {len(mesh.vertices):,} vertices, 32 bands, 4 gains changed\n"
     )
-    print("| measure | p50 ms | p95 ms |")
-    print("|---|---:|---:|")
+    print("| measure | p50 ms | p95 ms | requests/s |")
+    print("|---|---:|---:|---:|")
+    for clients, (lat, rate) in concurrency.items():
+        print(
+            f"| POST /filter over HTTP, {clients} client(s), {len(lat)} requests | {percentile(lat, 50):.1f} | "
+            f"{percentile(lat, 95):.1f} | {rate:.0f} |"
+        )
     print(
-        f"| POST /filter over HTTP ({args.requests} requests) | {percentile(latencies, 50):.1f} | {percentile(latencies, 95):.1f} |"
+        f"| GLB encoding, direct writer (face setup included) | {statistics.median(direct):.1f} | "
+        f"{percentile(direct, 95):.1f} | |"
     )
-    print(f"| GLB encoding, direct writer | {statistics.median(direct):.1f} | {percentile(direct, 95):.1f} |")
     print(
-        f"| GLB encoding, trimesh exporter | {statistics.median(via_trimesh):.1f} | {percentile(via_trimesh, 95):.1f} |"
+        f"| GLB encoding, trimesh exporter | {statistics.median(via_trimesh):.1f} | {percentile(via_trimesh, 95):.1f} | |"
     )
 
 

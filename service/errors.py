@@ -10,6 +10,7 @@ import logging
 import redis
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
@@ -99,7 +100,6 @@ ERROR_DESCRIPTIONS = {
 def document_errors(app: FastAPI) -> None:
     """Make the OpenAPI document tell the truth about errors: every /v1 error is ``Error``
     (``{"detail": str}``, not FastAPI's default list), with the statuses each route can answer."""
-    from fastapi.openapi.utils import get_openapi
 
     def openapi() -> dict:
         if app.openapi_schema:

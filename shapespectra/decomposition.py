@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DecompositionFileError
+from .errors import DecompositionFileError, ParameterError
 from .filters import Transfer, check_gains, gains_from_transfer
 from .flows import Geometry, _build_flow, mesh_arrays
 from .harmonics import lb_bands
@@ -78,8 +78,6 @@ class Decomposition:
     ) -> np.ndarray:
         """Per-band gains ``(B,)`` from explicit gains or a transfer function (all 1 by default)."""
         if gains is not None and transfer is not None:
-            from .errors import ParameterError
-
             raise ParameterError("gains", "give gains or transfer, not both")
         if transfer is not None:
             return gains_from_transfer(transfer, self.spectrum_times, self.band_steps)
