@@ -45,13 +45,17 @@ def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
     return target
 
 
-def run_case(path: str, method: str) -> dict:
+def run_case(path: str, method: str, params: dict | None = None) -> dict:
     """In a fresh process: one decomposition, timed by phase."""
     import shapespectra as ss
     from shapespectra import operators, solver
 
-    data = np.load(path)
-    V, F = data["V"], data["F"]
+    if path.endswith(".npz"):
+        data = np.load(path)
+        V, F = data["V"], data["F"]
+    else:
+        mesh = ss.load_mesh(path)
+        V, F = mesh.vertices, mesh.faces
     phases = {"assembly": 0.0, "factorisation": 0.0, "solve": 0.0}
 
     def timed(name, fn):
@@ -68,9 +72,9 @@ def run_case(path: str, method: str) -> dict:
     solver.SPDSolver.factor = timed("factorisation", solver.SPDSolver.factor)
     solver.SPDSolver.solve = timed("solve", solver.SPDSolver.solve)
     t = time.perf_counter()
-    dec = ss.decompose(V, F, method=method, **CASES[method])
+    dec = ss.decompose(V, F, method=method, **(CASES[method] if params is None else params))
     total = time.perf_counter() - t
-    steps = dec.steps_run + dec.params.get("base_steps", 0)
+    steps = dec.steps_run + dec.params.get("base_steps", 0) if method != "lb" else 0
     return {
         "n": len(V),
         "method": method,
