@@ -10,6 +10,11 @@ import numpy as np
 from .decomposition import Decomposition
 
 
+def log_time_axis(method: str, params: dict) -> bool:
+    """Whether a spectrum reads best on a log time axis: geometric schedules and the LB baseline."""
+    return method == "lb" or params.get("schedule") == "geometric"
+
+
 def spectrum_figure(dec: Decomposition):
     """A matplotlib figure of ``dec``'s spectrum ``S(t)`` with its band boundaries."""
     return plot_spectrum(
@@ -17,7 +22,7 @@ def spectrum_figure(dec: Decomposition):
         dec.spectrum,
         dec.band_steps,
         method=dec.method,
-        log_scale=dec.method == "lb" or dec.params.get("schedule") == "geometric",
+        log_scale=log_time_axis(dec.method, dec.params),
         stopped=bool(dec.stop_reason),
     )
 

@@ -184,15 +184,19 @@ class Store:
         self.redis.set(self.dec_key(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
         return meta
 
+    @staticmethod
+    def field_parts(meta: dict) -> list[str]:
+        """The parts a synthesis reads, in the order of ``GET .../bands``: f0, bands, (base, direction)."""
+        parts = ["f0"] + [f"band:{b}" for b in range(len(meta["bands"]))]
+        return parts + (["base", "direction"] if meta["has_base"] else [])
+
     def result_meta(self, dec_id: str) -> dict | None:
         """The meta record if every array of the result is still stored, else ``None``."""
         raw = self.redis.get(self.dec_key(dec_id, "meta"))
         if raw is None:
             return None
         meta = json.loads(raw)
-        parts = ["f0", "residual", "faces"] + [f"band:{b}" for b in range(len(meta["bands"]))]
-        if meta["has_base"]:
-            parts += ["base", "direction"]
+        parts = ["residual", "faces", *self.field_parts(meta)]
         if self.redis.exists(*(self.dec_key(dec_id, p) for p in parts)) != len(parts):
             return None
         return meta
@@ -213,10 +217,3 @@ class Store:
     def result_faces(self, dec_id: str) -> np.ndarray | None:
         raw = self.redis.get(self.dec_key(dec_id, "faces"))
         return None if raw is None else np.frombuffer(raw, dtype="<i4").reshape(-1, 3).astype(np.int64)
-
-    def delete_result(self, dec_id: str) -> None:
-        """Remove the arrays and meta (not the request)."""
-        keys = list(self.redis.scan_iter(match=self.dec_key(dec_id, "*"), count=1000))
-        keys = [k for k in keys if not k.endswith(b":request")]
-        if keys:
-            self.redis.delete(*keys)

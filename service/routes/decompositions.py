@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from shapespectra.export import export_mesh
 from shapespectra.filters import check_gains, gains_from_transfer
-from shapespectra.plot import figure_png, plot_spectrum
+from shapespectra.plot import figure_png, log_time_axis, plot_spectrum
 
 from ..auth import ClientDep
 from ..deps import ResourcesDep
@@ -148,16 +148,14 @@ def filter_decomposition(
 )
 def get_bands(dec_id: str, resources: ResourcesDep):
     meta = resources.jobs.finished_meta(dec_id)
-    parts = ["f0"] + [f"band:{b}" for b in range(len(meta["bands"]))]
-    if meta["has_base"]:
-        parts += ["base", "direction"]
-    blobs = resources.store.result_bytes(dec_id, parts + ["faces"])
+    parts = resources.store.field_parts(meta) + ["faces"]
+    blobs = resources.store.result_bytes(dec_id, parts)
     if any(blob is None for blob in blobs):
         raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
     if meta.get("band_dtype") == "float16":  # the layout is float32 whatever the storage
         blobs = [
             np.frombuffer(b, "<f2").astype("<f4").tobytes() if p.startswith("band:") else b
-            for p, b in zip(parts + ["faces"], blobs, strict=True)
+            for p, b in zip(parts, blobs, strict=True)
         ]
     return Response(
         b"".join(blobs),
@@ -178,7 +176,7 @@ def spectrum_plot(dec_id: str, resources: ResourcesDep):
         meta["spectrum"]["S"],
         meta["band_steps"],
         method=meta["method"],
-        log_scale=meta["method"] == "lb" or meta["params"].get("schedule") == "geometric",
+        log_scale=log_time_axis(meta["method"], meta["params"]),
         stopped=bool(meta["stop_reason"]),
     )
     return Response(figure_png(fig), media_type="image/png")
