@@ -1,9 +1,10 @@
 """Scaling: the same shape at growing resolution, time and peak memory against n for m1 and m3.
 
-    .venv/bin/python bench/scaling.py [--meshes ../shared/meshes] [--sizes 10k 50k 200k 800k]
+    .venv/bin/python bench/scaling.py [--meshes ../shared/meshes] [--sizes 10k 50k 200k 1m]
 
-Meshes: nefertiti decimated by libigl (10k), as it is (50k), and midpoint-subdivided once (200k)
-and twice (800k). Each case runs in its own process (peak RSS is that process's own); times are
+Meshes: the same shape at each size: nefertiti (50k vertices) decimated by libigl to the size, or
+to the size / 4^k and then midpoint-subdivided k times (200k: nefertiti subdivided once; 1m:
+decimated to 15.6k, subdivided three times). Each case runs in its own process (peak RSS is that process's own); times are
 the flow's wall time, split into assembly, numeric factorisation and solves by timing the
 library's solver calls. The fitted exponent is the slope of log(time) against log(n).
 """
@@ -25,6 +26,12 @@ import numpy as np
 CASES = {"m1": {"steps": 32}, "m3": {}}
 
 
+def vertex_count(size: str) -> int:
+    """``"10k"`` -> 10,000; ``"1m"`` -> 1,000,000."""
+    scale = {"k": 10**3, "m": 10**6}[size[-1].lower()]
+    return round(float(size[:-1]) * scale)
+
+
 def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
     import igl
     import trimesh
@@ -36,9 +43,13 @@ def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
         return target
     mesh = ss.load_mesh(mesh_dir / "nefertiti.obj")
     V, F = mesh.vertices, mesh.faces
-    if size == "10k":
-        V, F, *_ = igl.decimate(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), 20000)
-    for _ in range({"200k": 1, "800k": 2}.get(size, 0)):
+    wanted = vertex_count(size)
+    # midpoint subdivision multiplies the vertex count by about 4
+    times = max(0, int(np.ceil(np.log(wanted / len(V)) / np.log(4) - 0.01)))
+    base = wanted / 4**times
+    if base < 0.98 * len(V):
+        V, F, *_ = igl.decimate(np.asfortranarray(V), np.asfortranarray(F.astype(np.int32)), round(2 * base))
+    for _ in range(times):
         V, F = trimesh.remesh.subdivide(V, F)
     clean = ss.clean_mesh(np.asarray(V), np.asarray(F), max_vertices=10**8)
     np.savez(target, V=clean.vertices, F=clean.faces)
@@ -92,7 +103,7 @@ def main() -> None:
     parser.add_argument(
         "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
     )
-    parser.add_argument("--sizes", nargs="+", default=["10k", "50k", "200k", "800k"])
+    parser.add_argument("--sizes", nargs="+", default=["10k", "50k", "200k", "1m"])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     parser.add_argument("--case", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args()

@@ -1,63 +1,114 @@
-"""Reading an upload with bounded memory and a byte limit checked while it streams in."""
+"""Reading an upload into a temporary file, with a byte limit checked while it streams in.
+
+The body is never held in memory whole: a raw body goes to a spooled temporary file, and a
+multipart body is parsed as it arrives, its ``file`` part written straight to a temporary file
+(python-multipart keeps parts up to :data:`SPOOL_BYTES` in memory, larger ones on disk). The
+library then reads binary PLY, STL and GLB from that file straight into arrays.
+"""
 
 from __future__ import annotations
 
 import tempfile
+from dataclasses import dataclass
+from typing import BinaryIO
 
 from fastapi import Request
-from python_multipart import parse_form
+from python_multipart import create_form_parser
 
 from .errors import ApiError
 
 SPOOL_BYTES = 8 * 1024 * 1024
 """Uploads larger than this go to a temporary file instead of memory."""
 
+MULTIPART_OVERHEAD = 64 * 1024
+"""Bytes of multipart framing allowed on top of the limit."""
+
+
+@dataclass
+class Upload:
+    """An uploaded file: ``file`` is positioned at its start; close it (or use ``with``) when done."""
+
+    file: BinaryIO
+    name: str | None
+    size: int
+
+    def __enter__(self) -> Upload:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.file.close()
+
 
 def _too_large(limit: int) -> ApiError:
     return ApiError(413, f"the upload is larger than the limit of {limit:,} bytes")
 
 
-async def read_upload(request: Request, limit: int) -> tuple[bytes, str | None]:
-    """The mesh file's bytes and its file name (multipart field ``file``, or the raw body).
+async def read_upload(request: Request, limit: int) -> Upload:
+    """The mesh file: multipart field ``file``, or the raw body.
 
-    Raises 413 as soon as more than ``limit`` bytes have arrived (or the declared length is larger).
+    Raises 413 as soon as more than ``limit`` bytes have arrived (or the declared length is larger),
+    400 for a multipart body that does not parse, 422 for one without a ``file`` field.
     """
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit + 64 * 1024:
+    if declared is not None and declared.isdigit() and int(declared) > limit + MULTIPART_OVERHEAD:
         raise _too_large(limit)
-    spool = tempfile.SpooledTemporaryFile(max_size=SPOOL_BYTES)
-    received = 0
-    async for chunk in request.stream():
-        received += len(chunk)
-        if received > limit + 64 * 1024:  # multipart framing is allowed some overhead
-            spool.close()
-            raise _too_large(limit)
-        spool.write(chunk)
-    spool.seek(0)
     content_type = request.headers.get("content-type", "")
-    if not content_type.startswith("multipart/form-data"):
-        data = spool.read()
+    if content_type.startswith("multipart/form-data"):
+        return await _read_multipart(request, content_type, limit)
+    spool = tempfile.SpooledTemporaryFile(max_size=SPOOL_BYTES)
+    try:
+        size = 0
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > limit:
+                raise _too_large(limit)
+            spool.write(chunk)
+    except BaseException:
         spool.close()
-        if len(data) > limit:
-            raise _too_large(limit)
-        return data, None
-    found: dict = {}
+        raise
+    spool.seek(0)
+    return Upload(spool, None, size)
 
-    def on_file(file) -> None:
-        if file.field_name == b"file" and "data" not in found:
-            handle = file.file_object
-            handle.seek(0)
-            found["data"] = handle.read()
-            found["name"] = file.file_name.decode(errors="replace") if file.file_name else None
+
+async def _read_multipart(request: Request, content_type: str, limit: int) -> Upload:
+    found: list[Upload] = []
+
+    def on_file(part) -> None:
+        if part.field_name == b"file" and not found:
+            part.file_object.seek(0)
+            name = part.file_name.decode(errors="replace") if part.file_name else None
+            found.append(Upload(part.file_object, name, part.size))
+        else:
+            part.close()
 
     try:
-        parse_form({"Content-Type": content_type.encode()}, spool, on_field=None, on_file=on_file)
+        parser = create_form_parser(
+            {"Content-Type": content_type.encode()},
+            on_field=None,
+            on_file=on_file,
+            config={"MAX_MEMORY_FILE_SIZE": SPOOL_BYTES},
+        )
+        received = 0
+        async for chunk in request.stream():
+            received += len(chunk)
+            if received > limit + MULTIPART_OVERHEAD:
+                raise _too_large(limit)
+            parser.write(chunk)
+        parser.finalize()
+    except ApiError:
+        _close(found)
+        raise
     except Exception as exc:  # python-multipart raises its own parse errors
+        _close(found)
         raise ApiError(400, f"the multipart body could not be parsed: {exc}") from None
-    finally:
-        spool.close()
-    if "data" not in found:
+    if not found:
         raise ApiError(422, "the multipart body has no field named 'file'")
-    if len(found["data"]) > limit:
+    if found[0].size > limit:
+        _close(found)
         raise _too_large(limit)
-    return found["data"], found["name"]
+    return found[0]
+
+
+def _close(uploads: list[Upload]) -> None:
+    for upload in uploads:
+        upload.file.close()

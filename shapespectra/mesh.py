@@ -7,8 +7,8 @@ Cleaning (method.md section 8), in this order, each step counted in :attr:`Mesh.
 2. faces that repeat a vertex, or have zero area, dropped;
 3. duplicate faces (the same three vertices) dropped;
 4. unreferenced vertices dropped;
-5. faces re-oriented consistently per orientable patch (libigl ``bfs_orient``); ``m3``'s sign
-   depends on it.
+5. faces re-oriented consistently per orientable patch (libigl ``bfs_orient``, when any face
+   needs it); ``m3``'s sign depends on it.
 
 Polygons are triangulated by the readers (fans). The hash depends only on the cleaned geometry:
 vertex positions rounded to float32 and the faces, in order.
@@ -24,10 +24,13 @@ import re
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO
 
 import igl
 import numpy as np
+import scipy.sparse as sp
 import trimesh
+from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshError
 from .operators import face_areas
@@ -35,6 +38,13 @@ from .operators import face_areas
 FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
 DEFAULT_MAX_VERTICES = 5_000_000
 """Vertex limit when none is given; ``SHAPESPECTRA_MAX_VERTICES`` overrides it."""
+
+SOUP_CORNERS = 6
+"""A triangle soup (STL) stores each corner: about 6 per vertex of a closed mesh. The vertex limit
+applies after merging; before it, files with more than this many times the limit are refused."""
+
+HEAD_BYTES = 1 << 20
+"""How much of a file is read to tell its format and check its header."""
 
 _ZERO_AREA = 1e-14
 """A face is degenerate below this fraction of the squared bounding-box diagonal."""
@@ -86,16 +96,20 @@ def max_vertices_default() -> int:
 
 
 def load_mesh(
-    source: str | os.PathLike | bytes,
+    source: str | os.PathLike | bytes | BinaryIO,
     format: str | None = None,
     max_vertices: int | None = None,
 ) -> Mesh:
     """Read, check and clean a mesh.
 
+    Binary PLY, binary STL and GLB are read from the file straight into arrays, so reading a
+    large file costs about the size of its arrays in memory, not the size of the file on top;
+    the text formats (OBJ, OFF, ASCII PLY and STL, glTF) are read whole.
+
     Parameters
     ----------
-    source : a path, or the file's bytes
-    format : one of :data:`FORMATS`; default from the path's suffix, or sniffed from the bytes
+    source : a path, the file's bytes, or a seekable binary file object (read from its start)
+    format : one of :data:`FORMATS`; default from the path's suffix, or sniffed from the content
     max_vertices : refuse meshes with more vertices (default :data:`DEFAULT_MAX_VERTICES`)
 
     Returns
@@ -109,20 +123,27 @@ def load_mesh(
         range, fewer than 4 vertices, more than ``max_vertices``.
     """
     limit = max_vertices_default() if max_vertices is None else int(max_vertices)
-    base_dir = None
     if isinstance(source, (bytes, bytearray, memoryview)):
-        data = bytes(source)
-    else:
-        path = Path(source)
-        if format is None:
-            format = path.suffix.lstrip(".").lower()
-        try:
-            data = path.read_bytes()
-        except OSError as exc:
-            raise MeshError(f"cannot read {path}: {exc.strerror}") from exc
-        base_dir = path.resolve().parent
-    fmt = _resolve_format(format, data)
-    V, F = _read(data, fmt, limit, base_dir)
+        return _load(io.BytesIO(source), format, limit, None)
+    if hasattr(source, "read"):
+        source.seek(0)
+        return _load(source, format, limit, None)
+    path = Path(source)
+    if format is None:
+        format = path.suffix.lstrip(".").lower()
+    try:
+        with path.open("rb") as stream:
+            return _load(stream, format, limit, path.resolve().parent)
+    except OSError as exc:
+        raise MeshError(f"cannot read {path}: {exc.strerror}") from exc
+
+
+def _load(stream: BinaryIO, format: str | None, limit: int, base_dir: Path | None) -> Mesh:
+    head = stream.read(HEAD_BYTES)
+    size = stream.seek(0, io.SEEK_END)
+    stream.seek(0)
+    fmt = _resolve_format(format, head, size)
+    V, F = _read(stream, head, size, fmt, limit, base_dir)
     return clean_mesh(V, F, max_vertices=limit, report={"format": fmt})
 
 
@@ -156,9 +177,10 @@ def clean_mesh(
             raise MeshError("face indices must be integers")
     F = F.astype(np.int64)
     report.update(input_vertices=len(V), input_faces=len(F))
-    if len(V) > limit:
+    if len(V) > SOUP_CORNERS * limit:
         raise MeshError(
-            f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
+            f"the file has {len(V):,} vertices, more than {SOUP_CORNERS} x the limit of {limit:,} even "
+            "before merging; decimate it first"
         )
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():
@@ -181,6 +203,10 @@ def clean_mesh(
     report["merged_vertices"] = len(V) - len(merged.vertices)
     V = np.asarray(merged.vertices, dtype=np.float64)
     F = np.asarray(merged.faces, dtype=np.int64)
+    if len(V) > limit:
+        raise MeshError(
+            f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
+        )
 
     diag2 = float(np.sum((V.max(axis=0) - V.min(axis=0)) ** 2))
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
@@ -199,13 +225,38 @@ def clean_mesh(
     if len(V) < 4:
         raise MeshError(f"the mesh has {len(V)} vertices after cleaning; at least 4 are needed")
 
-    oriented, component = igl.bfs_orient(F)
+    oriented, components = _orient(F, len(V))
     report["faces_reoriented"] = int(np.any(oriented != F, axis=1).sum())
-    report["components"] = int(component.max()) + 1 if len(component) else 0
+    report["components"] = components
     F = np.ascontiguousarray(oriented, dtype=np.int64)
     report.update(vertices=len(V), faces=len(F))
     V = np.ascontiguousarray(V)
     return Mesh(vertices=V, faces=F, report=report, hash=geometry_hash(V, F))
+
+
+def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
+    """Faces oriented consistently per edge-connected patch, and the number of patches.
+
+    Most meshes already are: no two faces run along a shared edge in the same direction. That is
+    checked with a sort of the half-edges and the patches counted from the shared edges, which on
+    2M faces takes a fifth of the memory of libigl's ``bfs_orient`` (858 MB) and half its time;
+    only a mesh that needs flipping goes through ``bfs_orient``.
+    """
+    tails = F.ravel()
+    heads = F[:, [1, 2, 0]].ravel()
+    directed = np.sort(tails * n + heads)
+    if np.any(directed[1:] == directed[:-1]):
+        oriented, component = igl.bfs_orient(F)
+        return oriented, int(component.max()) + 1 if len(component) else 0
+    del directed
+    undirected = np.minimum(tails, heads) * n + np.maximum(tails, heads)
+    order = np.argsort(undirected, kind="stable")
+    shared = np.nonzero(undirected[order[1:]] == undirected[order[:-1]])[0]
+    faces = order // 3  # half-edge h belongs to face h // 3
+    m = len(F)
+    graph = sp.coo_matrix((np.ones(len(shared), np.int8), (faces[shared], faces[shared + 1])), shape=(m, m))
+    count, _ = connected_components(graph, directed=False)
+    return F, int(count)
 
 
 def _drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -215,20 +266,21 @@ def _drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
     return V[used], remap[F], int((~used).sum())
 
 
-def _resolve_format(format: str | None, data: bytes) -> str:
+def _resolve_format(format: str | None, head: bytes, size: int) -> str:
     if format:
         fmt = format.lower().lstrip(".")
         if fmt not in FORMATS:
             raise MeshError(f"unknown mesh format {format!r}; use one of {', '.join(FORMATS)}")
         return fmt
-    fmt = sniff_format(data)
+    fmt = sniff_format(head, size)
     if fmt is None:
         raise MeshError(f"cannot tell the mesh format from the content; name it, one of {', '.join(FORMATS)}")
     return fmt
 
 
-def sniff_format(data: bytes) -> str | None:
-    """Guess the format from the first bytes, or ``None``."""
+def sniff_format(data: bytes, size: int | None = None) -> str | None:
+    """Guess the format from the first bytes of a file of ``size`` bytes (default ``len(data)``), or ``None``."""
+    size = len(data) if size is None else size
     head = data[:512]
     if head.startswith(b"glTF"):
         return "glb"
@@ -238,13 +290,24 @@ def sniff_format(data: bytes) -> str | None:
         return "off"
     if head.lstrip().startswith(b"{"):
         return "gltf"
-    if len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little"):
+    if _is_binary_stl(data, size):
         return "stl"
     if head.lstrip().startswith(b"solid"):
         return "stl"
     if re.search(rb"(^|\n)\s*v\s", head):
         return "obj"
     return None
+
+
+def _is_binary_stl(head: bytes, size: int) -> bool:
+    return len(head) >= 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little")
+
+
+def _is_binary(fmt: str, head: bytes, size: int) -> bool:
+    """Whether trimesh reads this file's arrays from the stream (no text to decode)."""
+    if fmt == "ply":
+        return b"format binary" in head[: max(head.find(b"end_header"), 0)]
+    return fmt == "glb" or (fmt == "stl" and _is_binary_stl(head, size))
 
 
 class _UploadOnlyResolver(trimesh.resolvers.Resolver):
@@ -320,28 +383,57 @@ def _check_ply_header(data: bytes, limit: int) -> None:
         )
 
 
-def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.ndarray, np.ndarray]:
-    if not data.strip():
+def _trimesh_arrays(stream: BinaryIO, fmt: str, resolver: trimesh.resolvers.Resolver) -> tuple:
+    """Vertices and faces from trimesh's reader for ``fmt``.
+
+    The format's own loader is called, not ``trimesh.load``: that builds a Trimesh (and for
+    ``force="mesh"`` a scene and deep copies of it, raw PLY elements included), which took 8x the
+    memory of the arrays on a 1M-vertex PLY. A scene that is not one geometry placed once without
+    a transform (instancing, node transforms) still goes through ``trimesh.load`` to be flattened.
+    """
+    start = stream.tell()
+    kwargs = trimesh.exchange.load.mesh_loaders[fmt](stream, resolver=resolver, skip_materials=True)
+    if "geometry" in kwargs:  # a scene: OBJ, glTF, GLB
+        geometry = list(kwargs["geometry"].values())
+        placements = [edge for edge in kwargs.get("graph") or () if edge.get("geometry") is not None]
+        single = len(geometry) == 1 and isinstance(geometry[0], dict) and len(placements) <= 1
+        if single and all(np.allclose(edge.get("matrix", np.eye(4)), np.eye(4)) for edge in placements):
+            kwargs = geometry[0]
+        else:
+            stream.seek(start)
+            loaded = trimesh.load(stream, file_type=fmt, process=False, force="mesh", resolver=resolver)
+            kwargs = {"vertices": getattr(loaded, "vertices", None), "faces": getattr(loaded, "faces", None)}
+    empty = np.zeros((0, 3))
+    V, F = kwargs.get("vertices"), kwargs.get("faces")
+    return (empty if V is None else V), (empty if F is None else F)
+
+
+def _read(
+    stream: BinaryIO, head: bytes, size: int, fmt: str, limit: int, base_dir: Path | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces as the reader gives them; ``head`` is the file's first bytes."""
+    if size <= len(head) and not head.strip():
         raise MeshError("the file is empty")
-    if fmt == "obj":
-        # trimesh's OBJ reader splits on single spaces: tabs and CR would lose every face.
-        data = data.replace(b"\t", b" ").replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    elif fmt == "ply":
-        _check_ply_header(data, limit)
-    elif fmt == "gltf":
-        try:
-            json.loads(data)
-        except ValueError as exc:
-            raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
+    if fmt == "ply":
+        _check_ply_header(head, limit)
+    declared = None
+    if not _is_binary(fmt, head, size):
+        data = stream.read()
+        if fmt == "obj":
+            # trimesh's OBJ reader splits on single spaces: tabs and CR would lose every face.
+            data = data.replace(b"\t", b" ").replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        elif fmt == "gltf":
+            try:
+                json.loads(data)
+            except ValueError as exc:
+                raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
+        declared = _declared_counts(data, fmt)
+        stream = io.BytesIO(data)
     try:
         with TRIMESH_LOCK:
-            loaded = trimesh.load(
-                io.BytesIO(data),
-                file_type=fmt,
-                process=False,
-                force="mesh",
-                resolver=_UploadOnlyResolver(base_dir),
-            )
+            V, F = _trimesh_arrays(stream, fmt, _UploadOnlyResolver(base_dir))
+        V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+        F = np.asarray(F)
     except MeshError:
         raise
     except Exception as exc:  # the readers raise anything from KeyError to struct.error
@@ -349,10 +441,12 @@ def _read(data: bytes, fmt: str, limit: int, base_dir: Path | None) -> tuple[np.
         if isinstance(cause, MeshError):
             raise cause from None
         reason = str(exc) or type(exc).__name__  # RecursionError and friends say nothing
+        if declared is not None:
+            reason = (
+                f"it is truncated or malformed (its header declares {declared[0]:,} vertices and "
+                f"{declared[1]:,} faces; the reader said: {reason})"
+            )
         raise MeshError(f"cannot read the file as {fmt.upper()}: {reason}") from exc
-    V = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
-    F = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))))
-    declared = _declared_counts(data, fmt)
     # (a file without faces is a point cloud, refused as such by clean_mesh)
     if declared is not None and F.size and (len(V) < declared[0] or len(F) < declared[1]):
         raise MeshError(

@@ -16,6 +16,9 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
+_CHUNK = 1 << 16
+"""Faces per chunk of the per-face computations that would otherwise make mesh-sized temporaries."""
+
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Triangle areas.
@@ -29,9 +32,13 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     -------
     (m,) float array
     """
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    areas = np.empty(len(F))
+    for start in range(0, len(F), _CHUNK):  # in chunks: the temporaries stay small on big meshes
+        f = F[start : start + _CHUNK]
+        e1 = V[f[:, 1]] - V[f[:, 0]]
+        e2 = V[f[:, 2]] - V[f[:, 0]]
+        areas[start : start + len(f)] = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    return areas
 
 
 def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -10,12 +10,12 @@ from fastapi.responses import JSONResponse
 
 import shapespectra as ss
 from shapespectra.export import export_mesh
-from shapespectra.mesh import FORMATS, sniff_format
+from shapespectra.mesh import FORMATS, HEAD_BYTES, sniff_format
 
 from ..deps import ResourcesDep
 from ..errors import ApiError, mesh_missing
 from ..schemas import MeshPublic
-from ..upload import read_upload
+from ..upload import Upload, read_upload
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
 
@@ -38,12 +38,11 @@ MESH_FILE_RESPONSE = {
 }
 
 
-def _format_of(explicit: str | None, filename: str | None, data: bytes) -> str:
-    fmt = (
-        explicit
-        or (PurePath(filename).suffix.lstrip(".").lower() if filename else None)
-        or sniff_format(data)
-    )
+def _format_of(explicit: str | None, upload: Upload) -> str:
+    fmt = explicit or (PurePath(upload.name).suffix.lstrip(".").lower() if upload.name else None)
+    if not fmt:
+        fmt = sniff_format(upload.file.read(HEAD_BYTES), upload.size)
+        upload.file.seek(0)
     if not fmt:
         raise ApiError(
             415, f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})"
@@ -92,12 +91,12 @@ async def upload_mesh(
     ),
 ):
     limit = resources.settings.max_upload_bytes
-    data, filename = await read_upload(request, limit)
-    if not data:
-        raise ApiError(422, "the upload is empty")
-    fmt = _format_of(format, filename, data)
-    mesh = await run_in_threadpool(ss.load_mesh, data, fmt, resources.settings.max_vertices)
-    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, filename)
+    with await read_upload(request, limit) as upload:
+        if not upload.size:
+            raise ApiError(422, "the upload is empty")
+        fmt = _format_of(format, upload)
+        mesh = await run_in_threadpool(ss.load_mesh, upload.file, fmt, resources.settings.max_vertices)
+    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name)
     return JSONResponse(
         public(meta).model_dump(),
         status_code=201 if created else 200,

@@ -238,10 +238,11 @@ def test_truncated_ascii_files_are_refused(cow):
     for fmt, kwargs in (("ply", {"encoding": "ascii"}), ("off", {})):
         data = source.export(file_type=fmt, **kwargs)
         data = data.encode() if isinstance(data, str) else data
-        with pytest.raises(
-            ss.MeshError, match="truncated: its header declares 2,903 vertices and 5,804 faces"
-        ):
-            ss.load_mesh(data[: int(len(data) * 0.9)], format=fmt)
+        for kept in (0.5, 0.9):  # cut in the vertices (the reader fails) and in the faces
+            with pytest.raises(
+                ss.MeshError, match="truncated.*header declares 2,903 vertices and 5,804 faces"
+            ):
+                ss.load_mesh(data[: int(len(data) * kept)], format=fmt)
 
 
 def test_huge_coordinates_and_broken_gltf_json_are_refused():
@@ -259,3 +260,70 @@ def test_non_utf8_comments_and_tiny_meshes_are_read():
     for scale in (1e-8, 1e6):  # merging is relative to the mesh's size
         mesh = ss.clean_mesh(sphere.vertices * scale, sphere.faces)
         assert len(mesh.vertices) == 162 and mesh.report["merged_vertices"] == 0
+
+
+@pytest.mark.parametrize("fmt", ["ply", "stl", "glb", "obj"])
+def test_paths_file_objects_and_bytes_read_alike(cow, tmp_path, fmt):
+    path = tmp_path / f"cow.{fmt}"
+    ss.export.write_mesh(path, cow.vertices, cow.faces)
+    from_path = ss.load_mesh(path)
+    with path.open("rb") as stream:
+        stream.read(7)  # a file object is read from its start wherever it stands
+        from_stream = ss.load_mesh(stream)
+    from_bytes = ss.load_mesh(path.read_bytes())
+    assert from_path.hash == from_stream.hash == from_bytes.hash
+    assert from_path.report["format"] == fmt
+
+
+def test_binary_ply_is_read_without_a_copy_of_the_file(cow, tmp_path):
+    import tracemalloc
+
+    V, F = cow.vertices, cow.faces
+    for _ in range(2):
+        V, F = trimesh.remesh.subdivide(V, F)
+    path = tmp_path / "big.ply"
+    ss.export.write_mesh(path, V, F)
+    size = path.stat().st_size
+
+    def peak(read) -> int:
+        tracemalloc.start()
+        try:
+            read()
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    streamed = peak(lambda: ss.load_mesh(path))
+    whole = peak(lambda: ss.load_mesh(path.read_bytes(), "ply"))
+    assert whole - streamed > 0.9 * size, (streamed, whole, size)
+
+
+def test_the_vertex_limit_counts_merged_vertices_of_a_triangle_soup(cow):
+    data = trimesh.Trimesh(cow.vertices, cow.faces, process=False).export(file_type="stl")
+    assert len(ss.load_mesh(data, format="stl", max_vertices=2903).vertices) == 2903
+    with pytest.raises(ss.MeshError, match="more than the limit of 2,902"):
+        ss.load_mesh(data, format="stl", max_vertices=2902)
+    with pytest.raises(ss.MeshError, match="even before merging"):
+        ss.load_mesh(data, format="stl", max_vertices=1000)
+
+
+def test_truncated_binary_ply_is_refused(cow):
+    data = trimesh.Trimesh(cow.vertices, cow.faces, process=False).export(file_type="ply")
+    assert b"format binary" in data[:200]
+    with pytest.raises(ss.MeshError):
+        ss.load_mesh(data[: len(data) - 100], format="ply")
+
+
+def test_components_are_counted_by_shared_edges(cow):
+    import igl
+
+    bob = ss.load_mesh(DATA / "bob.off")
+    # two triangles that share only a vertex are two patches (as libigl's bfs_orient counts them)
+    bowtie = np.array([[20, 0, 0], [21, 0, 0], [20, 1, 0], [19, 0, 0], [20, -1, 0]], float)
+    V = np.vstack([cow.vertices, bob.vertices + 10.0, bowtie])
+    start = len(cow.vertices) + len(bob.vertices)
+    F = np.vstack([cow.faces, bob.faces + len(cow.vertices), [[0, 1, 2], [0, 3, 4]] + np.int64(start)])
+    mesh = ss.clean_mesh(V, F)
+    _, component = igl.bfs_orient(mesh.faces)
+    assert mesh.components == int(component.max()) + 1 == 4
+    assert mesh.report["faces_reoriented"] == 0
