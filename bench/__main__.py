@@ -1,24 +1,32 @@
-"""``python -m bench``: every method on every bundled mesh; a markdown table and a JSON file.
+"""``python -m bench``: the benchmark suite; a markdown table per section and one JSON file.
 
-    .venv/bin/python -m bench [--meshes ../shared/meshes] [--repeats 3] [--methods m1 m3 ...]
+    .venv/bin/python -m bench [--meshes ../shared/meshes] [--repeats 3] [--sections methods refilter lb]
 
-Each figure is the median of ``--repeats`` runs, each in a fresh process (so its peak RSS is its
-own): total time, time per step, the assembly / factorisation / solve split (of all steps), and
-peak memory, with the defaults of each method (lb: k = 200). The other scripts in this folder
-measure the solver choice (solvers.py), re-filters over HTTP (refilter.py), scaling with n
-(scaling.py) and the paper's LB comparison (lb_vs_m3.py).
+Sections (all by default; about 20 minutes on 2 cores, most of it lb with k = 2000):
+
+* ``methods``: every method on every bundled mesh with its defaults (lb: k = 200): total time,
+  time per step, the assembly / factorisation / solve split (of all steps) and peak memory;
+  medians of ``--repeats`` runs, each in a fresh process (so its peak RSS is its own);
+* ``refilter``: re-filter latency (p50, p95) and throughput over HTTP with 1, 4 and 16 concurrent
+  clients on nefertiti (``shapespectra serve`` in a subprocess); medians of ``--repeats`` rounds;
+* ``lb``: the paper's comparison, m3 against lb with k = 200 and 2000 on 18k vertices (``--lb-k``).
+
+The solver comparison (solvers.py), the scaling curve to 1M vertices (scaling.py) and large
+uploads (upload.py) are scripts of their own in this folder.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+from bench import lb_vs_m3, refilter
+from bench.machine import machine, machine_line
 
 MESHES = [
     "cow.obj",
@@ -30,6 +38,7 @@ MESHES = [
     "nefertiti.obj",
 ]
 METHODS = {"naive": {}, "m1": {}, "m2": {}, "m3": {}, "lb": {"k": 200}}
+SECTIONS = ("methods", "refilter", "lb")
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -44,33 +53,22 @@ def one_run(path: Path, method: str) -> dict:
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--meshes", type=Path, default=ROOT / ".." / "shared" / "meshes")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
-    parser.add_argument("--only", nargs="+", default=MESHES, metavar="MESH", help="mesh files to use")
-    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "methods.json")
-    args = parser.parse_args()
+def methods_section(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
     rows = []
-    for name in args.only:
-        for method in args.methods:
-            runs = [one_run(args.meshes / name, method) for _ in range(args.repeats)]
+    for name in names:
+        for method in methods:
+            runs = [one_run(mesh_dir / name, method) for _ in range(repeats)]
             row = {
                 key: statistics.median(r[key] for r in runs)
                 for key in ("seconds", "assembly", "factorisation", "solve", "peak_rss_gb")
             }
-            row.update(mesh=name, method=method, n=runs[0]["n"], steps=runs[0]["steps"], repeats=args.repeats)
+            row.update(mesh=name, method=method, n=runs[0]["n"], steps=runs[0]["steps"], repeats=repeats)
             rows.append(row)
             print(f"  {name} {method}: {row['seconds']:.2f} s", file=sys.stderr, flush=True)
-    machine = {
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-    }
-    print(f"machine: {machine['cpu']}, {machine['cores']} cores; medians of {args.repeats} runs\n")
+    return rows
+
+
+def print_methods(rows: list[dict]) -> None:
     print(
         "| mesh | vertices | method | steps | total s | per step ms | assembly s | factorisation s | solve s | peak GB |"
     )
@@ -81,8 +79,42 @@ def main() -> None:
             f"| {r['mesh']} | {r['n']:,} | {r['method']} | {r['steps'] or '-'} | {r['seconds']:.2f} | {per_step} | "
             f"{r['assembly']:.2f} | {r['factorisation']:.2f} | {r['solve']:.2f} | {r['peak_rss_gb']:.2f} |"
         )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--meshes", type=Path, default=ROOT / ".." / "shared" / "meshes")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    parser.add_argument("--only", nargs="+", default=MESHES, metavar="MESH", help="mesh files to use")
+    parser.add_argument("--lb-k", nargs="+", type=int, default=[200, 2000], help="eigenvector counts for lb")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "bench.json")
+    args = parser.parse_args()
+    report: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "repeats": args.repeats}
+    if "methods" in args.sections:
+        report["methods"] = methods_section(args.meshes, args.only, args.methods, args.repeats)
+    if "refilter" in args.sections:
+        nefertiti = args.meshes / "nefertiti.obj"
+        report["refilter"] = refilter.measure(nefertiti, repeats=args.repeats)
+        report["glb_encoding"] = refilter.encoding_ms(nefertiti)
+    if "lb" in args.sections:
+        report["lb_vs_m3"] = lb_vs_m3.measure(args.meshes, args.lb_k, args.repeats)
+
+    print(f"machine: {machine_line()}; medians of {args.repeats} runs\n")
+    if "methods" in report:
+        print("## Every method on every bundled mesh\n")
+        print_methods(report["methods"])
+    if "refilter" in report:
+        print("\n## Re-filter over HTTP (nefertiti, 32 bands, 4 gains changed per request)\n")
+        refilter.print_table(report["refilter"], report["glb_encoding"])
+    if "lb_vs_m3" in report:
+        print("\n## m3 against Laplace-Beltrami filtering (the paper's Fig. 6)\n")
+        lb_vs_m3.print_table(report["lb_vs_m3"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"machine": machine, "rows": rows}, indent=2))
+    args.out.write_text(json.dumps(report, indent=2))
     print(f"\n(JSON in {args.out})")
 
 

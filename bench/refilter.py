@@ -1,22 +1,19 @@
 """Re-filter latency over HTTP on loopback (issue 3's target: p50 under 20 ms on nefertiti).
 
-    .venv/bin/python bench/refilter.py [--meshes ../shared/meshes] [--requests 200]
+    .venv/bin/python -m bench.refilter [--meshes ../shared/meshes] [--requests 200] [--repeats 3]
 
 Starts ``shapespectra serve`` (embedded Redis, one worker) in a subprocess on a free port, uploads
 nefertiti (50k vertices), decomposes it with m1 into 32 bands, then times POST .../filter with 4
-random gains changed per request (the first request warms the in-process cache and is not counted).
-Also times the GLB encoding alone: the direct writer against trimesh's exporter.
+random gains changed per request (the first request warms the in-process cache and is not counted),
+from 1, 4 and 16 concurrent clients (threads of this process); each figure is the median of
+``--repeats`` rounds of ``--requests`` requests. Also times the GLB encoding alone: the direct
+writer against trimesh's exporter.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import socket
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -25,13 +22,9 @@ import numpy as np
 import trimesh
 
 import shapespectra as ss
+from bench.machine import machine_line
+from bench.service_process import running_service
 from service.glb import encode_glb
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -67,36 +60,11 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
     return latencies, len(latencies) / (time.perf_counter() - start)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
-    )
-    parser.add_argument("--requests", type=int, default=200)
-    args = parser.parse_args()
-    mesh_path = args.meshes / "nefertiti.obj"
-
-    port = free_port()
-    data_dir = tempfile.mkdtemp(prefix="shapespectra-bench-")
-    env = {k: v for k, v in os.environ.items() if k != "REDIS_URL"}
-    env.update(DATA_DIR=data_dir, KEY_PREFIX="bench:", QUEUE_NAME="bench")
-    server = subprocess.Popen(
-        [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", "1"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=300) as client:
-            for _ in range(200):
-                try:
-                    if client.get("/readyz").status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                time.sleep(0.1)
+def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 4, 16)) -> list[dict]:
+    """Re-filter latency and throughput over HTTP: one row per client count, medians of ``repeats`` rounds."""
+    rows = []
+    with running_service(workers=1) as (base, _):
+        with httpx.Client(base_url=base, timeout=300) as client:
             mesh_id = client.post(
                 "/v1/meshes", files={"file": (mesh_path.name, mesh_path.read_bytes())}
             ).json()["id"]
@@ -110,43 +78,67 @@ def main() -> None:
             assert dec["status"] == "finished", dec
             url = f"/v1/decompositions/{dec['id']}/filter"
             client.post(url, json={"gains": [1.0] * 32})  # warm the cache
-            concurrency = {}
-            for clients in (1, 4, 16):
-                concurrency[clients] = load(f"http://127.0.0.1:{port}", url, clients, args.requests)
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
+            for count in clients:
+                rounds = [load(base, url, count, requests) for _ in range(repeats)]
+                rows.append(
+                    {
+                        "clients": count,
+                        "requests": sum(len(lat) for lat, _ in rounds),
+                        "p50_ms": statistics.median(percentile(lat, 50) for lat, _ in rounds),
+                        "p95_ms": statistics.median(percentile(lat, 95) for lat, _ in rounds),
+                        "requests_per_s": statistics.median(rate for _, rate in rounds),
+                        "repeats": repeats,
+                    }
+                )
+    return rows
 
+
+def encoding_ms(mesh_path: Path, repeats: int = 20) -> dict:
+    """Median and p95 ms of the GLB encoding alone: the service's direct writer and trimesh's exporter."""
     mesh = ss.load_mesh(mesh_path)
-    direct = []
-    via_trimesh = []
-    for _ in range(20):
+    times: dict[str, list[float]] = {"direct": [], "trimesh": []}
+    for _ in range(repeats):
         t = time.perf_counter()
         encode_glb(mesh.vertices, mesh.faces)
-        direct.append(1e3 * (time.perf_counter() - t))
+        times["direct"].append(1e3 * (time.perf_counter() - t))
         t = time.perf_counter()
         trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(
             file_type="glb", include_normals=True
         )
-        via_trimesh.append(1e3 * (time.perf_counter() - t))
+        times["trimesh"].append(1e3 * (time.perf_counter() - t))
+    return {k: {"p50_ms": statistics.median(v), "p95_ms": percentile(v, 95)} for k, v in times.items()}
 
-    print(
-        f"machine: {os.cpu_count()} cores; nefertiti {len(mesh.vertices):,} vertices, 32 bands, 4 gains changed\n"
-    )
+
+def print_table(rows: list[dict], encoding: dict | None = None) -> None:
     print("| measure | p50 ms | p95 ms | requests/s |")
     print("|---|---:|---:|---:|")
-    for clients, (lat, rate) in concurrency.items():
+    for r in rows:
         print(
-            f"| POST /filter over HTTP, {clients} client(s), {len(lat)} requests | {percentile(lat, 50):.1f} | "
-            f"{percentile(lat, 95):.1f} | {rate:.0f} |"
+            f"| POST /filter over HTTP, {r['clients']} client(s), {r['requests']} requests | {r['p50_ms']:.1f} | "
+            f"{r['p95_ms']:.1f} | {r['requests_per_s']:.0f} |"
         )
-    print(
-        f"| GLB encoding, direct writer (face setup included) | {statistics.median(direct):.1f} | "
-        f"{percentile(direct, 95):.1f} | |"
+    for name, label in (("direct", "direct writer (face setup included)"), ("trimesh", "trimesh exporter")):
+        if encoding:
+            e = encoding[name]
+            print(f"| GLB encoding, {label} | {e['p50_ms']:.1f} | {e['p95_ms']:.1f} | |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    print(
-        f"| GLB encoding, trimesh exporter | {statistics.median(via_trimesh):.1f} | {percentile(via_trimesh, 95):.1f} | |"
+    parser.add_argument(
+        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
     )
+    parser.add_argument("--requests", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    mesh_path = args.meshes / "nefertiti.obj"
+    rows = measure(mesh_path, args.requests, args.repeats)
+    print(
+        f"machine: {machine_line()}; nefertiti, 32 bands, 4 gains changed; medians of {args.repeats} rounds\n"
+    )
+    print_table(rows, encoding_ms(mesh_path))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Scaling: the same shape at growing resolution, time and peak memory against n for m1 and m3.
 
-    .venv/bin/python bench/scaling.py [--meshes ../shared/meshes] [--sizes 10k 50k 200k 1m]
+    .venv/bin/python -m bench.scaling [--meshes ../shared/meshes] [--sizes 10k 50k 200k 1m]
 
 Meshes: the same shape at each size: nefertiti (50k vertices) decimated by libigl to the size, or
 to the size / 4^k and then midpoint-subdivided k times (200k: nefertiti subdivided once; 1m:
@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import resource
 import subprocess
 import sys
@@ -22,6 +20,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from bench.machine import machine, machine_line
 
 CASES = {"m1": {"steps": 32}, "m3": {}}
 
@@ -116,7 +116,8 @@ def main() -> None:
         path = build_mesh(args.meshes, size, args.out)
         for method in CASES:
             result = subprocess.run(
-                [sys.executable, __file__, "--case", str(path), method],
+                [sys.executable, "-m", "bench.scaling", "--case", str(path), method],
+                cwd=Path(__file__).resolve().parents[1],
                 capture_output=True,
                 text=True,
                 check=True,
@@ -126,7 +127,7 @@ def main() -> None:
             print(
                 f"  {method} n={r['n']:,}: {r['seconds']:.1f} s, {r['peak_rss_gb']:.2f} GB", file=sys.stderr
             )
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores\n")
+    print(f"machine: {machine_line()}\n")
     print("| method | vertices | steps | total s | assembly s | factorisation s | solve s | peak GB |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
@@ -140,7 +141,7 @@ def main() -> None:
         s = np.array([r["seconds"] for r in rows if r["method"] == method])
         if len(n) > 1:
             print(f"{method}: time ~ n^{np.polyfit(np.log(n), np.log(s), 1)[0]:.2f}")
-    (args.out / "scaling.json").write_text(json.dumps(rows, indent=2))
+    (args.out / "scaling.json").write_text(json.dumps({"machine": machine(), "rows": rows}, indent=2))
 
 
 if __name__ == "__main__":

@@ -15,8 +15,6 @@ GLB and OBJ. Two measurements:
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 import tracemalloc
 from pathlib import Path
@@ -25,6 +23,7 @@ import httpx
 import numpy as np
 
 import shapespectra as ss
+from bench.machine import machine_line
 from bench.scaling import build_mesh
 from bench.service_process import memory_mb, running_service
 from shapespectra.cli import EXAMPLE_MESH
@@ -85,7 +84,7 @@ def main() -> None:
         rows.append((fmt, file_mb, streamed, whole, seconds, peak - before))
         print(f"  {fmt}: {file_mb:.0f} MB, upload {seconds:.1f} s", flush=True)
     print(
-        f"\nmachine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; nefertiti "
+        f"\nmachine: {machine_line()}; nefertiti "
         f"{len(V):,} vertices, {len(F):,} faces; cleaned arrays (float64 vertices, int64 faces) {arrays_mb:.0f} MB\n"
     )
     print(
