@@ -18,8 +18,18 @@ from .flows import Geometry
 from .spectral import SpectralBands, band_assignment
 
 
+SLICE = 100
+"""Eigenpairs per shift-invert solve: more than this are found slice by slice (spectrum slicing).
+On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200, 71 s in slices of 400
+and 618 s in one solve; k = 200 about the same either way (4.4 s in one solve, 4.6 s in slices)."""
+
+
 def manifold_harmonics(geom: Geometry, k: int) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest generalised eigenpairs of ``(K(1), M)``.
+
+    Up to :data:`SLICE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
+    them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's cost grows with
+    the square of its pair count: see :func:`sliced_eigenpairs`.
 
     Returns
     -------
@@ -30,10 +40,58 @@ def manifold_harmonics(geom: Geometry, k: int) -> tuple[np.ndarray, np.ndarray]:
     asm = geom.assembler
     K = asm.full_matrix(asm.stiffness_data(np.ones(len(geom.F)))).tocsc()
     M = sp.diags(geom.mass).tocsc()
-    # Shift-invert just below 0: K is only semi-definite.
-    values, vectors = spla.eigsh(K, k=k, M=M, sigma=-1e-8, which="LM")
+    if k <= SLICE:
+        return _nearest(K, M, k, SHIFT_BELOW_ZERO)
+    return sliced_eigenpairs(K, M, k)
+
+
+SHIFT_BELOW_ZERO = -1e-8
+"""Shift for the smallest pairs: just below 0, as K is only semi-definite."""
+
+
+def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` generalised eigenpairs nearest ``shift``, ascending."""
+    values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM")
     order = np.argsort(values)
     return values[order], vectors[:, order]
+
+
+def sliced_eigenpairs(
+    K: sp.spmatrix, M: sp.spmatrix, k: int, per_slice: int = SLICE, rtol: float = 1e-7
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` smallest eigenpairs of ``K phi = lambda M phi`` by spectrum slicing.
+
+    Each slice takes the ``per_slice`` pairs nearest a shift ``s``; they are every eigenvalue
+    within their radius ``r`` of ``s``, so the slice is complete on ``[s - r, s + r]``. A slice
+    keeps the eigenvalues above those already kept and not at its upper edge (a cluster of equal
+    eigenvalues, as on a sphere, may be cut there; it is found whole by the next slice), and the
+    next shift is placed so its window overlaps the last one's; a shift whose window would leave a
+    gap is pulled back. Eigenvectors of distinct eigenvalues are M-orthogonal, so the slices'
+    vectors together are an M-orthonormal set.
+    """
+    kept_values, kept_vectors = [], []
+    top = -np.inf  # the largest eigenvalue kept so far
+    shift = SHIFT_BELOW_ZERO
+    count = 0
+    while count < k:
+        values, vectors = _nearest(K, M, per_slice, shift)
+        radius = np.abs(values - shift).max()
+        tol = rtol * np.abs(values).max()
+        if top > -np.inf and shift - radius > top + tol:  # a gap below this window: step back
+            shift = (shift + top) / 2
+            continue
+        new = (values > top + tol) & (values < shift + radius - tol)
+        if not new.any():  # the window holds one cluster, cut at its edge: widen it
+            per_slice = min(2 * per_slice, K.shape[0] - 2)
+            continue
+        kept_values.append(values[new])
+        kept_vectors.append(vectors[:, new])
+        count += int(new.sum())
+        top = values[new].max()
+        shift = top + 0.8 * (values.max() - values.min()) / 2
+    values = np.concatenate(kept_values)[:k]
+    vectors = np.concatenate(kept_vectors, axis=1)[:, :k]
+    return values, vectors
 
 
 def lb_bands(geom: Geometry, k: int, bands: int, progress=None) -> SpectralBands:
