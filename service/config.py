@@ -43,6 +43,9 @@ class Settings(BaseSettings):
     max_bands: int = Field(64, description="largest `bands`")
     max_k: int = Field(2000, description="largest `k` of the lb baseline")
     max_result_bytes: int = Field(4 * 1024**3, description="largest cached decomposition (float32 bands)")
+    max_job_memory_bytes: int = Field(
+        8 * 1024**3, description="largest estimated working memory of one decomposition on a worker"
+    )
     max_active_jobs_per_client: int = Field(
         20, description="queued or running decompositions one API key (or, without keys, everyone) may have"
     )

@@ -16,6 +16,7 @@ from rq.job import Job, JobStatus
 from rq.serializers import JSONSerializer
 
 import shapespectra as ss
+from shapespectra.memory import peak_bytes
 from worker.store import Store, decomposition_id
 
 from .config import Settings
@@ -74,6 +75,15 @@ class Jobs:
                 "bands",
                 f"{params['bands']} bands of {mesh['vertices']:,} vertices would take {size / 1e9:.1f} GB, more than "
                 f"this service's {s.max_result_bytes / 1e9:.1f} GB per decomposition; ask for fewer bands",
+            )
+        working = peak_bytes(method, mesh["vertices"], params)
+        if working > s.max_job_memory_bytes:
+            knob = "k" if method == "lb" else "bands"
+            raise ss.ParameterError(
+                knob,
+                f"{method} on {mesh['vertices']:,} vertices with {knob} = {params[knob]} would need about "
+                f"{working / 1e9:.1f} GB of worker memory, more than this service's "
+                f"{s.max_job_memory_bytes / 1e9:.1f} GB; ask for a smaller {knob} or decimate the mesh",
             )
 
     def check_quota(self, client: str) -> None:

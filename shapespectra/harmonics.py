@@ -17,7 +17,6 @@ from .errors import ParameterError
 from .flows import Geometry
 from .spectral import SpectralBands, band_assignment
 
-
 SLICE = 100
 """Eigenpairs per shift-invert solve: more than this are found slice by slice (spectrum slicing).
 On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200, 71 s in slices of 400

@@ -193,3 +193,31 @@ def test_m2_with_p_1_and_2_stops_before_collapse(cow, p):
     assert dec.stop_reason is not None and "min_area_ratio" in dec.stop_reason
     assert dec.steps_run < 32 and dec.n_bands == dec.steps_run - 1
     assert np.abs(dec.synthesize() - cow.vertices).max() < 1e-10 * np.abs(cow.vertices).max()
+
+
+@pytest.mark.parametrize("method", ["m1", "m3"])
+def test_memory_estimate_bounds_the_measured_peak(cow, tmp_path, method):
+    """A fresh process decomposing a 46k-vertex mesh stays under the estimate the service checks."""
+    import json
+    import subprocess
+    import sys
+
+    import trimesh
+
+    from shapespectra.memory import peak_bytes
+
+    V, F = cow.vertices, cow.faces
+    for _ in range(2):
+        V, F = trimesh.remesh.subdivide(V, F)
+    np.savez(tmp_path / "mesh.npz", V=V, F=F)
+    code = (
+        "import json, resource, sys, numpy as np, shapespectra as ss; "
+        f"d = np.load({str(tmp_path / 'mesh.npz')!r}); "
+        f"dec = ss.decompose(d['V'], d['F'], method={method!r}); "
+        "print(json.dumps({'params': dec.params, 'peak': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))"
+    )
+    out = json.loads(
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    )
+    estimate = peak_bytes(method, len(V), out["params"])
+    assert out["peak"] < estimate < 3 * out["peak"], (out["peak"], estimate)

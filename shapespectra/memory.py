@@ -1,0 +1,33 @@
+"""What a decomposition costs in memory while it runs: an upper estimate from measurements.
+
+``peak_bytes(method, n, params)`` is a fixed overhead (the interpreter, NumPy, SciPy and MKL
+loaded) plus a cost per vertex: the operators, the factorisation and the flow's state (measured
+per method), the float64 band sums (``bands x channels x 8`` bytes) and, for ``lb``, the
+eigenvectors and the Lanczos basis (``16 k`` bytes). Calibrated on nefertiti at 200k, 1M and 2M
+vertices (``bench/scaling.py``) and lb at 10k and 50k: it lies 5-30 % above every measured peak
+RSS (m1 at 1M: measured 2.78 GB, estimated 3.1 GB).
+"""
+
+from __future__ import annotations
+
+OVERHEAD_BYTES = 400 * 1024**2
+"""Before any mesh: the process with its libraries loaded (about 0.1-0.15 GB) and some margin."""
+
+PER_VERTEX_BYTES = {"naive": 2000, "m1": 2000, "m2": 2000, "m3": 1900, "lb": 6500}
+"""Working memory per vertex besides the bands (measured peak RSS per vertex, rounded up)."""
+
+
+def peak_bytes(method: str, vertices: int, params: dict) -> int:
+    """Estimated peak memory of one decomposition, bytes.
+
+    Parameters
+    ----------
+    method : one of :data:`shapespectra.METHODS`
+    vertices : the mesh's vertex count
+    params : the resolved parameters (``bands``; ``k`` for lb)
+    """
+    channels = 1 if method == "m3" else 3
+    per_vertex = PER_VERTEX_BYTES[method] + 8 * channels * params["bands"]
+    if method == "lb":
+        per_vertex += 16 * params["k"]
+    return OVERHEAD_BYTES + vertices * per_vertex
