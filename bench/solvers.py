@@ -1,6 +1,6 @@
 """Flow speed: the library's solver backends against a straightforward ``spsolve`` loop.
 
-    .venv/bin/python bench/solvers.py [--meshes ../shared/meshes] [--repeats 3]
+    .venv/bin/python -m bench.solvers [--meshes ../shared/meshes] [--repeats 3]
 
 Cases (issue 2's targets):
 

@@ -327,3 +327,21 @@ def test_components_are_counted_by_shared_edges(cow):
     _, component = igl.bfs_orient(mesh.faces)
     assert mesh.components == int(component.max()) + 1 == 4
     assert mesh.report["faces_reoriented"] == 0
+
+
+def test_glb_scenes_are_flattened_with_their_transforms(cow):
+    bob = ss.load_mesh(DATA / "bob.off")
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), geom_name="cow")
+    shift = np.eye(4)
+    shift[:3, 3] = [100.0, 0.0, 0.0]
+    scene.add_geometry(trimesh.Trimesh(bob.vertices, bob.faces, process=False), geom_name="bob", transform=shift)
+    mesh = ss.load_mesh(scene.export(file_type="glb"), format="glb")
+    assert len(mesh.vertices) == len(cow.vertices) + len(bob.vertices)
+    assert mesh.components == 2
+    assert mesh.vertices[:, 0].max() == pytest.approx(bob.vertices[:, 0].max() + 100.0, rel=1e-6)
+    # one geometry moved by its node: the transform is applied too
+    moved = trimesh.Scene()
+    moved.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), transform=shift)
+    placed = ss.load_mesh(moved.export(file_type="glb"), format="glb")
+    np.testing.assert_allclose(placed.bbox[0], np.array(cow.bbox[0]) + [100, 0, 0], rtol=1e-6)
