@@ -23,12 +23,14 @@ On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200, 71 
 and 618 s in one solve; k = 200 about the same either way (4.4 s in one solve, 4.6 s in slices)."""
 
 
-def manifold_harmonics(geom: Geometry, k: int) -> tuple[np.ndarray, np.ndarray]:
+def manifold_harmonics(geom: Geometry, k: int, progress=None) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest generalised eigenpairs of ``(K(1), M)``.
 
     Up to :data:`SLICE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
     them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's cost grows with
     the square of its pair count: see :func:`sliced_eigenpairs`.
+
+    ``progress(found, k)`` is called after each slice.
 
     Returns
     -------
@@ -41,7 +43,7 @@ def manifold_harmonics(geom: Geometry, k: int) -> tuple[np.ndarray, np.ndarray]:
     M = sp.diags(geom.mass).tocsc()
     if k <= SLICE:
         return _nearest(K, M, k, SHIFT_BELOW_ZERO)
-    return sliced_eigenpairs(K, M, k)
+    return sliced_eigenpairs(K, M, k, progress=progress)
 
 
 SHIFT_BELOW_ZERO = -1e-8
@@ -56,7 +58,7 @@ def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[
 
 
 def sliced_eigenpairs(
-    K: sp.spmatrix, M: sp.spmatrix, k: int, per_slice: int = SLICE, rtol: float = 1e-7
+    K: sp.spmatrix, M: sp.spmatrix, k: int, per_slice: int = SLICE, rtol: float = 1e-7, progress=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest eigenpairs of ``K phi = lambda M phi`` by spectrum slicing.
 
@@ -86,6 +88,8 @@ def sliced_eigenpairs(
         kept_values.append(values[new])
         kept_vectors.append(vectors[:, new])
         count += int(new.sum())
+        if progress is not None:
+            progress(min(count, k), k)
         top = values[new].max()
         shift = top + 0.8 * (values.max() - values.min()) / 2
     values = np.concatenate(kept_values)[:k]
@@ -95,9 +99,12 @@ def sliced_eigenpairs(
 
 def lb_bands(geom: Geometry, k: int, bands: int, progress=None) -> SpectralBands:
     """Manifold-harmonic bands of the coordinates (see the module docstring)."""
-    values, vectors = manifold_harmonics(geom, k)
+    # progress in eigenpairs found, then one more unit for the bands
+    values, vectors = manifold_harmonics(
+        geom, k, None if progress is None else lambda found, _: progress(found, k + 1)
+    )
     if progress is not None:
-        progress(1, 2)
+        progress(k, k + 1)
     u0 = geom.V
     coeffs = vectors.T @ (geom.mass[:, None] * u0)  # (k, 3)
     modes = values > 1e-8 * values.max()
@@ -115,7 +122,7 @@ def lb_bands(geom: Geometry, k: int, bands: int, progress=None) -> SpectralBands
     last = np.array([len(band_of) - 1 - np.argmax(band_of[::-1] == b) for b in range(bands)])
     residual = u0 - acc.sum(axis=0)
     if progress is not None:
-        progress(2, 2)
+        progress(k + 1, k + 1)
     return SpectralBands(
         bands=acc,
         residual=residual,

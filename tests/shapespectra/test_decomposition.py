@@ -157,6 +157,14 @@ def test_progress_is_reported_every_step(cow):
     assert calls == [(k, 7) for k in range(1, 8)]
 
 
+def test_lb_progress_counts_eigenpairs_slice_by_slice(cow):
+    calls = []
+    ss.decompose(cow, method="lb", k=250, progress=lambda done, total: calls.append((done, total)))
+    done = [d for d, _ in calls]
+    assert {t for _, t in calls} == {251}
+    assert len(calls) >= 4 and done == sorted(done) and done[-1] == 251 and done[-2] == 250
+
+
 def test_flow_yields_states_in_normalised_units(cow):
     flow = ss.flow(cow, method="m1", steps=4)
     states = list(flow)
