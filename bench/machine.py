@@ -1,4 +1,4 @@
-"""What the benchmarks ran on: every table and JSON file names it."""
+"""What the benchmarks ran on (every table and JSON file names it), and what a process used."""
 
 from __future__ import annotations
 
@@ -41,3 +41,17 @@ def machine_line() -> str:
         f"{m['cpu']}, {m['cores']} cores, {m['memory_gb']} GB; Python {m['python']}, numpy {m['numpy']}, "
         f"scipy {m['scipy']}, solver {m['solver']}"
     )
+
+
+def memory_mb(pid: int) -> tuple[float, float]:
+    """A Linux process's resident memory now and its peak so far (``VmRSS``, ``VmHWM``), MB.
+
+    ``VmHWM`` starts afresh at ``exec``; ``getrusage``'s ``ru_maxrss`` does not, and a child
+    started from a large process reports at least its parent's size.
+    """
+    fields = {}
+    with open(f"/proc/{pid}/status") as status:
+        for line in status:
+            key, _, value = line.partition(":")
+            fields[key] = value
+    return int(fields["VmRSS"].split()[0]) / 1024, int(fields["VmHWM"].split()[0]) / 1024

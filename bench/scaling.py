@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import subprocess
 import sys
 import time
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.machine import machine, machine_line
+from bench.machine import machine, machine_line, memory_mb
 
 CASES = {"m1": {"steps": 32}, "m3": {}}
 
@@ -92,7 +92,7 @@ def run_case(path: str, method: str, params: dict | None = None) -> dict:
         "seconds": total,
         "steps": steps,
         **phases,
-        "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2,
+        "peak_rss_gb": memory_mb(os.getpid())[1] / 1024,
     }
 
 

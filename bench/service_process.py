@@ -54,13 +54,3 @@ def running_service(workers: int = 1, **settings: str) -> Iterator[tuple[str, su
     finally:
         server.terminate()
         server.wait(timeout=60)
-
-
-def memory_mb(pid: int) -> tuple[float, float]:
-    """A Linux process's resident memory now and its peak so far (``VmRSS``, ``VmHWM``), MB."""
-    fields = {}
-    with open(f"/proc/{pid}/status") as status:
-        for line in status:
-            key, _, value = line.partition(":")
-            fields[key] = value
-    return int(fields["VmRSS"].split()[0]) / 1024, int(fields["VmHWM"].split()[0]) / 1024

@@ -23,9 +23,9 @@ import httpx
 import numpy as np
 
 import shapespectra as ss
-from bench.machine import machine_line
+from bench.machine import machine_line, memory_mb
 from bench.scaling import build_mesh
-from bench.service_process import memory_mb, running_service
+from bench.service_process import running_service
 from shapespectra.cli import EXAMPLE_MESH
 from shapespectra.export import write_mesh
 

@@ -205,7 +205,10 @@ def test_m2_with_p_1_and_2_stops_before_collapse(cow, p):
 
 @pytest.mark.parametrize("method", ["m1", "m3"])
 def test_memory_estimate_bounds_the_measured_peak(cow, tmp_path, method):
-    """A fresh process decomposing a 46k-vertex mesh stays under the estimate the service checks."""
+    """A fresh process decomposing a 46k-vertex mesh stays under the estimate the service checks.
+
+    (Its peak is read from ``VmHWM``, which starts afresh at exec; ``ru_maxrss`` would count the
+    test process it was started from.)"""
     import json
     import subprocess
     import sys
@@ -219,10 +222,11 @@ def test_memory_estimate_bounds_the_measured_peak(cow, tmp_path, method):
         V, F = trimesh.remesh.subdivide(V, F)
     np.savez(tmp_path / "mesh.npz", V=V, F=F)
     code = (
-        "import json, resource, sys, numpy as np, shapespectra as ss; "
+        "import json, sys, numpy as np, shapespectra as ss; "
         f"d = np.load({str(tmp_path / 'mesh.npz')!r}); "
         f"dec = ss.decompose(d['V'], d['F'], method={method!r}); "
-        "print(json.dumps({'params': dec.params, 'peak': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))"
+        "hwm = next(line for line in open('/proc/self/status') if line.startswith('VmHWM')); "
+        "print(json.dumps({'params': dec.params, 'peak': int(hwm.split()[1]) * 1024}))"
     )
     out = json.loads(
         subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -335,7 +335,9 @@ def test_glb_scenes_are_flattened_with_their_transforms(cow):
     scene.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), geom_name="cow")
     shift = np.eye(4)
     shift[:3, 3] = [100.0, 0.0, 0.0]
-    scene.add_geometry(trimesh.Trimesh(bob.vertices, bob.faces, process=False), geom_name="bob", transform=shift)
+    scene.add_geometry(
+        trimesh.Trimesh(bob.vertices, bob.faces, process=False), geom_name="bob", transform=shift
+    )
     mesh = ss.load_mesh(scene.export(file_type="glb"), format="glb")
     assert len(mesh.vertices) == len(cow.vertices) + len(bob.vertices)
     assert mesh.components == 2
