@@ -4,9 +4,10 @@
 
 Meshes: the same shape at each size: nefertiti (50k vertices) decimated by libigl to the size, or
 to the size / 4^k and then midpoint-subdivided k times (200k: nefertiti subdivided once; 1m:
-decimated to 15.6k, subdivided three times). Each case runs in its own process (peak RSS is that process's own); times are
-the flow's wall time, split into assembly, numeric factorisation and solves by timing the
-library's solver calls. The fitted exponent is the slope of log(time) against log(n).
+decimated to 15.6k, subdivided three times). Each case runs in its own process, whose peak RSS
+(``VmHWM``) is its own; times are the decomposition's wall time, split into assembly, numeric
+factorisation and solves by timing the library's solver calls. The fitted exponent is the slope
+of log(time) against log(n).
 """
 
 from __future__ import annotations

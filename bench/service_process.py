@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -28,9 +29,8 @@ def running_service(workers: int = 1, **settings: str) -> Iterator[tuple[str, su
     """
     port = free_port()
     env = {k: v for k, v in os.environ.items() if k != "REDIS_URL"}
-    env.update(
-        DATA_DIR=tempfile.mkdtemp(prefix="shapespectra-bench-"), KEY_PREFIX="bench:", QUEUE_NAME="bench"
-    )
+    data_dir = tempfile.mkdtemp(prefix="shapespectra-bench-")
+    env.update(DATA_DIR=data_dir, KEY_PREFIX="bench:", QUEUE_NAME="bench")
     env.update(settings)
     server = subprocess.Popen(
         [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", str(workers)],
@@ -54,3 +54,4 @@ def running_service(workers: int = 1, **settings: str) -> Iterator[tuple[str, su
     finally:
         server.terminate()
         server.wait(timeout=60)
+        shutil.rmtree(data_dir, ignore_errors=True)

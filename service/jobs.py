@@ -83,7 +83,7 @@ class Jobs:
                 knob,
                 f"{method} on {mesh['vertices']:,} vertices with {knob} = {params[knob]} would need about "
                 f"{working / 1e9:.1f} GB of worker memory, more than this service's "
-                f"{s.max_job_memory_bytes / 1e9:.1f} GB; ask for a smaller {knob} or decimate the mesh",
+                f"{s.max_job_memory_bytes / 1e9:.1f} GB; decimate the mesh or ask for a smaller {knob}",
             )
 
     def check_quota(self, client: str) -> None:

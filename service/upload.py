@@ -3,7 +3,8 @@
 The body is never held in memory whole: a raw body goes to a spooled temporary file, and a
 multipart body is parsed as it arrives, its ``file`` part written straight to a temporary file
 (python-multipart keeps parts up to :data:`SPOOL_BYTES` in memory, larger ones on disk). The
-library then reads binary PLY, STL and GLB from that file straight into arrays.
+library then reads binary PLY, STL and GLB from that file straight into arrays. A part still
+being written when the upload fails is deleted when the parser is collected.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from typing import BinaryIO
 
 from fastapi import Request
 from python_multipart import create_form_parser
+from python_multipart.multipart import File
+from starlette.requests import ClientDisconnect
 
 from .errors import ApiError
 
@@ -35,12 +38,16 @@ class Upload:
     def __enter__(self) -> Upload:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.file.close()
 
 
 def _too_large(limit: int) -> ApiError:
     return ApiError(413, f"the upload is larger than the limit of {limit:,} bytes")
+
+
+def _interrupted() -> ApiError:
+    return ApiError(400, "the upload was interrupted before its end; send it again")
 
 
 async def read_upload(request: Request, limit: int) -> Upload:
@@ -63,6 +70,9 @@ async def read_upload(request: Request, limit: int) -> Upload:
             if size > limit:
                 raise _too_large(limit)
             spool.write(chunk)
+    except ClientDisconnect:
+        spool.close()
+        raise _interrupted() from None
     except BaseException:
         spool.close()
         raise
@@ -73,7 +83,7 @@ async def read_upload(request: Request, limit: int) -> Upload:
 async def _read_multipart(request: Request, content_type: str, limit: int) -> Upload:
     found: list[Upload] = []
 
-    def on_file(part) -> None:
+    def on_file(part: File) -> None:
         if part.field_name == b"file" and not found:
             part.file_object.seek(0)
             name = part.file_name.decode(errors="replace") if part.file_name else None
@@ -98,6 +108,9 @@ async def _read_multipart(request: Request, content_type: str, limit: int) -> Up
     except ApiError:
         _close(found)
         raise
+    except ClientDisconnect:
+        _close(found)
+        raise _interrupted() from None
     except Exception as exc:  # python-multipart raises its own parse errors
         _close(found)
         raise ApiError(400, f"the multipart body could not be parsed: {exc}") from None

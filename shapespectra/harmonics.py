@@ -9,11 +9,13 @@ So ``sum_b band_b + R = u0`` exactly, and gains and synthesis work as for the fl
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import ParameterError
+from .errors import FlowError, ParameterError
 from .flows import Geometry
 from .spectral import SpectralBands, band_assignment
 
@@ -23,7 +25,9 @@ On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200, 71 
 and 618 s in one solve; k = 200 about the same either way (4.4 s in one solve, 4.6 s in slices)."""
 
 
-def manifold_harmonics(geom: Geometry, k: int, progress=None) -> tuple[np.ndarray, np.ndarray]:
+def manifold_harmonics(
+    geom: Geometry, k: int, progress: Callable[[int, int], None] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest generalised eigenpairs of ``(K(1), M)``.
 
     Up to :data:`SLICE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
@@ -42,12 +46,20 @@ def manifold_harmonics(geom: Geometry, k: int, progress=None) -> tuple[np.ndarra
     K = asm.full_matrix(asm.stiffness_data(np.ones(len(geom.F)))).tocsc()
     M = sp.diags(geom.mass).tocsc()
     if k <= SLICE:
-        return _nearest(K, M, k, SHIFT_BELOW_ZERO)
+        return _nearest(K, M, k, BELOW_ZERO * spectral_scale(K, M))
     return sliced_eigenpairs(K, M, k, progress=progress)
 
 
-SHIFT_BELOW_ZERO = -1e-8
-"""Shift for the smallest pairs: just below 0, as K is only semi-definite."""
+BELOW_ZERO = -1e-3
+"""Shift for the smallest pairs, times :func:`spectral_scale`: below 0, as K is only semi-definite
+(constants are in its null space, one per component). Much closer to 0, as -1e-8, the null space
+swamps shift-invert: with 110 components the first non-zero eigenvalues came out 2.4e-5 off, at
+-1e-3 of the scale 7e-13."""
+
+
+def spectral_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
+    """The mean generalised eigenvalue, ``trace(M^-1 K) / n`` (M diagonal)."""
+    return float(np.mean(K.diagonal() / M.diagonal()))
 
 
 def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,40 +70,59 @@ def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[
 
 
 def sliced_eigenpairs(
-    K: sp.spmatrix, M: sp.spmatrix, k: int, per_slice: int = SLICE, rtol: float = 1e-7, progress=None
+    K: sp.spmatrix,
+    M: sp.spmatrix,
+    k: int,
+    per_slice: int = SLICE,
+    rtol: float = 1e-7,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest eigenpairs of ``K phi = lambda M phi`` by spectrum slicing.
 
     Each slice takes the ``per_slice`` pairs nearest a shift ``s``; they are every eigenvalue
-    within their radius ``r`` of ``s``, so the slice is complete on ``[s - r, s + r]``. A slice
-    keeps the eigenvalues above those already kept and not at its upper edge (a cluster of equal
-    eigenvalues, as on a sphere, may be cut there; it is found whole by the next slice), and the
-    next shift is placed so its window overlaps the last one's; a shift whose window would leave a
-    gap is pulled back. Eigenvectors of distinct eigenvalues are M-orthogonal, so the slices'
-    vectors together are an M-orthonormal set.
+    within their radius ``r`` of ``s``, so the slice is complete on ``[s - r, s + r]``. Slices
+    meet at cuts: a slice keeps the eigenvalues from the last cut up to a new cut, placed in a gap
+    of at least ``rtol`` times the spectrum's scale below its upper edge (so a cluster of equal
+    eigenvalues, as on a sphere, is never split; the next slice finds it whole). The next shift
+    is placed so its window overlaps the cut; a shift whose window would leave a gap is pulled
+    back, and a window with nothing new (one wide cluster) is widened. Eigenvectors of distinct
+    eigenvalues are M-orthogonal, so the slices' vectors together are an M-orthonormal set.
+    ``progress(found, k)`` is called after each slice.
     """
+    n = K.shape[0]
+    scale = spectral_scale(K, M)
+    tol = rtol * scale
     kept_values, kept_vectors = [], []
-    top = -np.inf  # the largest eigenvalue kept so far
-    shift = SHIFT_BELOW_ZERO
+    cut = -np.inf  # every eigenvalue below it is kept, every one above it is not yet
+    shift = BELOW_ZERO * scale
+    size = per_slice
     count = 0
     while count < k:
-        values, vectors = _nearest(K, M, per_slice, shift)
+        values, vectors = _nearest(K, M, size, shift)
         radius = np.abs(values - shift).max()
-        tol = rtol * np.abs(values).max()
-        if top > -np.inf and shift - radius > top + tol:  # a gap below this window: step back
-            shift = (shift + top) / 2
+        if cut > -np.inf and shift - radius > cut:  # a gap below this window: step back
+            shift = max((shift + cut) / 2, cut + tol)
             continue
-        new = (values > top + tol) & (values < shift + radius - tol)
-        if not new.any():  # the window holds one cluster, cut at its edge: widen it
-            per_slice = min(2 * per_slice, K.shape[0] - 2)
+        # the new cut: in a gap of at least tol, below the window's edge (values are ascending)
+        gap_after = (np.diff(values) > tol) & (values[:-1] < shift + radius - tol)
+        last = np.nonzero(gap_after)[0]
+        new_cut = (values[last[-1]] + values[last[-1] + 1]) / 2 if len(last) else cut
+        new = (values >= cut) & (values < new_cut)
+        if not new.any():  # the window is one cluster, cut at its edge: widen it
+            if size >= n - 2:
+                raise FlowError(f"spectrum slicing found no new eigenpair near {shift:.6g} with {size} pairs")
+            size = min(2 * size, n - 2)
             continue
         kept_values.append(values[new])
         kept_vectors.append(vectors[:, new])
         count += int(new.sum())
         if progress is not None:
             progress(min(count, k), k)
-        top = values[new].max()
-        shift = top + 0.8 * (values.max() - values.min()) / 2
+        cut = new_cut
+        # overlap the cut by a fifth of the window; never closer to it than tol (a shift on an
+        # eigenvalue, the null space above all, makes K - s M singular)
+        shift = cut + max(0.8 * (values.max() - values.min()) / 2, 1e3 * tol)
+        size = per_slice
     values = np.concatenate(kept_values)[:k]
     vectors = np.concatenate(kept_vectors, axis=1)[:, :k]
     return values, vectors

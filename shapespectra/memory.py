@@ -4,8 +4,9 @@
 loaded) plus a cost per vertex: the operators, the factorisation and the flow's state (measured
 per method), the float64 band sums (``bands x channels x 8`` bytes) and, for ``lb``, the
 eigenvectors and the Lanczos basis (``16 k`` bytes). Calibrated on nefertiti at 200k, 1M and 2M
-vertices (``bench/scaling.py``) and lb at 10k and 50k: it lies 5-30 % above every measured peak
-RSS (m1 at 1M: measured 2.78 GB, estimated 3.1 GB).
+vertices (``bench/scaling.py``) and lb at 10k and 50k (plus the growth of its LU factor to 186k):
+it lies 5-30 % above every measured peak RSS of the flows (m1 at 1M: measured 2.78 GB, estimated
+3.1 GB), and is most uncertain for lb on large meshes.
 """
 
 from __future__ import annotations
@@ -13,8 +14,11 @@ from __future__ import annotations
 OVERHEAD_BYTES = 400 * 1024**2
 """Before any mesh: the process with its libraries loaded (about 0.1-0.15 GB) and some margin."""
 
-PER_VERTEX_BYTES = {"naive": 2000, "m1": 2000, "m2": 2000, "m3": 1900, "lb": 6500}
-"""Working memory per vertex besides the bands (measured peak RSS per vertex, rounded up)."""
+PER_VERTEX_BYTES = {"naive": 2000, "m1": 2000, "m2": 2000, "m3": 1900, "lb": 9000}
+"""Working memory per vertex besides the bands (measured peak RSS per vertex, rounded up). lb's
+was measured at 6.5 kB up to 50k vertices; its shift-invert LU factor grows faster than n (548 to
+1,667 bytes per vertex from 2.9k to 186k vertices, about n^0.27 per vertex), so 2.5 kB more
+cover it to about 2M vertices."""
 
 
 def peak_bytes(method: str, vertices: int, params: dict) -> int:

@@ -379,9 +379,10 @@ def _check_ply_header(data: bytes, limit: int) -> None:
     if end < 0:
         raise MeshError("not a PLY file: no end_header line")
     elements = {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(data[:end])}
-    if elements.get("vertex", 0) > limit:
+    if elements.get("vertex", 0) > SOUP_CORNERS * limit:  # the limit itself applies after merging
         raise MeshError(
-            f"the PLY header declares {elements['vertex']:,} vertices, more than the limit of {limit:,}"
+            f"the PLY header declares {elements['vertex']:,} vertices, more than {SOUP_CORNERS} x the "
+            f"limit of {limit:,} even before merging; decimate it first"
         )
     if elements.get("tristrips", 0) and not elements.get("face", 0):
         raise MeshError(
@@ -390,21 +391,25 @@ def _check_ply_header(data: bytes, limit: int) -> None:
         )
 
 
-def _trimesh_arrays(stream: BinaryIO, fmt: str, resolver: trimesh.resolvers.Resolver) -> tuple:
+def _trimesh_arrays(
+    stream: BinaryIO, fmt: str, resolver: trimesh.resolvers.Resolver
+) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces from trimesh's reader for ``fmt``.
 
     The format's own loader is called, not ``trimesh.load``: that builds a Trimesh (and for
     ``force="mesh"`` a scene and deep copies of it, raw PLY elements included), which took 8x the
-    memory of the arrays on a 1M-vertex PLY. A scene that is not one geometry placed once without
-    a transform (instancing, node transforms) still goes through ``trimesh.load`` to be flattened.
+    memory of the arrays on a 1M-vertex PLY. A scene that is not one geometry placed once, with no
+    transform on any node (instancing, node or parent transforms), still goes through
+    ``trimesh.load`` to be flattened.
     """
     start = stream.tell()
     kwargs = trimesh.exchange.load.mesh_loaders[fmt](stream, resolver=resolver, skip_materials=True)
     if "geometry" in kwargs:  # a scene: OBJ, glTF, GLB
         geometry = list(kwargs["geometry"].values())
-        placements = [edge for edge in kwargs.get("graph") or () if edge.get("geometry") is not None]
+        graph = list(kwargs.get("graph") or ())
+        placements = [edge for edge in graph if edge.get("geometry") is not None]
         single = len(geometry) == 1 and isinstance(geometry[0], dict) and len(placements) <= 1
-        if single and all(np.allclose(edge.get("matrix", np.eye(4)), np.eye(4)) for edge in placements):
+        if single and all(np.allclose(edge.get("matrix", np.eye(4)), np.eye(4)) for edge in graph):
             kwargs = geometry[0]
         else:
             stream.seek(start)

@@ -64,7 +64,7 @@ def test_limits_and_quota(guarded):
         assert too_many.status_code == 422 and "at most 700 on this service" in too_many.json()["detail"]
         too_big = submit({"steps": 61, "bands": 60}, method="m1")  # 62 x 2903 x 3 float32 > 2 MB
         assert too_big.status_code == 422 and "ask for fewer bands" in too_big.json()["detail"]
-        # lb with k = 1000: 400 MiB + 2903 x (6500 + 16 x 1000 + 8 x 3 x 16) bytes = 463 MiB > 450 MiB
+        # lb with k = 1000: 400 MiB + 2903 x (9000 + 16 x 1000 + 8 x 3 x 16) bytes = 470 MiB > 450 MiB
         too_hungry = submit({"k": 1000}, method="lb")
         assert too_hungry.status_code == 422, too_hungry.text
         assert "GB of worker memory" in too_hungry.json()["detail"]

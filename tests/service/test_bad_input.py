@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import struct
+import time
 
 import numpy as np
 import pytest
@@ -176,4 +177,36 @@ def test_bad_gains_and_params(api, stored_cow):
             headers={"content-type": "application/json"},
         )
         assert response.status_code == 422, (body, response.text)
+    assert api.get("/healthz").status_code == 200
+
+
+@pytest.mark.parametrize("multipart", [False, True])
+def test_an_upload_cut_off_midway_is_answered_with_a_400(api, base_url, multipart):
+    """The client promises a million bytes, sends a thousand and hangs up: the API records a 400
+    for it (an unhandled error would record nothing and log a traceback) and keeps serving."""
+    import socket
+    from urllib.parse import urlsplit
+
+    def answered_400() -> float:
+        line = 'shapespectra_request_seconds_count{method="POST",route="/v1/meshes",status="400"} '
+        found = [row for row in api.get("/metrics").text.splitlines() if row.startswith(line)]
+        return float(found[0].split()[-1]) if found else 0.0
+
+    before = answered_400()
+    body = COW.read_bytes()[:1000]
+    content_type = "application/octet-stream"
+    if multipart:
+        content_type = "multipart/form-data; boundary=XyZ"
+        body = b'--XyZ\r\nContent-Disposition: form-data; name="file"; filename="cow.obj"\r\n\r\n' + body
+    url = urlsplit(base_url)
+    with socket.create_connection((url.hostname, url.port)) as sock:
+        head = (
+            f"POST /v1/meshes?format=obj HTTP/1.1\r\nHost: {url.hostname}\r\n"
+            f"Content-Type: {content_type}\r\nContent-Length: 1000000\r\n\r\n"
+        )
+        sock.sendall(head.encode() + body)
+    deadline = time.monotonic() + 10
+    while answered_400() == before and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert answered_400() == before + 1
     assert api.get("/healthz").status_code == 200

@@ -347,3 +347,9 @@ def test_glb_scenes_are_flattened_with_their_transforms(cow):
     moved.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), transform=shift)
     placed = ss.load_mesh(moved.export(file_type="glb"), format="glb")
     np.testing.assert_allclose(placed.bbox[0], np.array(cow.bbox[0]) + [100, 0, 0], rtol=1e-6)
+    # ... and one moved by its parent node
+    nested = trimesh.Scene()
+    nested.graph.update(frame_from=nested.graph.base_frame, frame_to="parent", matrix=shift)
+    nested.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), parent_node_name="parent")
+    inherited = ss.load_mesh(nested.export(file_type="glb"), format="glb")
+    np.testing.assert_allclose(inherited.bbox[0], np.array(cow.bbox[0]) + [100, 0, 0], rtol=1e-6)
