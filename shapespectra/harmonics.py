@@ -19,10 +19,14 @@ from .errors import FlowError, ParameterError
 from .flows import Geometry
 from .spectral import SpectralBands, band_assignment
 
+ONE_SOLVE = 200
+"""Up to this many eigenpairs come from one shift-invert solve (k = 200 on 18k vertices: 4.4 s);
+more are found slice by slice (spectrum slicing), :data:`SLICE` pairs per solve."""
+
 SLICE = 100
-"""Eigenpairs per shift-invert solve: more than this are found slice by slice (spectrum slicing).
-On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200, 71 s in slices of 400
-and 618 s in one solve; k = 200 about the same either way (4.4 s in one solve, 4.6 s in slices)."""
+"""Pairs per slice. On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200,
+71 s in slices of 400 (before slices kept only their trusted part, which costs about a quarter
+more) and 618 s in one solve."""
 
 
 def manifold_harmonics(
@@ -30,7 +34,7 @@ def manifold_harmonics(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest generalised eigenpairs of ``(K(1), M)``.
 
-    Up to :data:`SLICE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
+    Up to :data:`ONE_SOLVE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
     them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's cost grows with
     the square of its pair count: see :func:`sliced_eigenpairs`.
 
@@ -45,7 +49,7 @@ def manifold_harmonics(
     asm = geom.assembler
     K = asm.full_matrix(asm.stiffness_data(np.ones(len(geom.F)))).tocsc()
     M = sp.diags(geom.mass).tocsc()
-    if k <= SLICE:
+    if k <= ONE_SOLVE:
         return _nearest(K, M, k, BELOW_ZERO * spectral_scale(K, M))
     return sliced_eigenpairs(K, M, k, progress=progress)
 
@@ -63,10 +67,19 @@ def spectral_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
 
 
 def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
-    """The ``count`` generalised eigenpairs nearest ``shift``, ascending."""
-    values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM")
+    """The ``count`` generalised eigenpairs nearest ``shift``, ascending.
+
+    The Lanczos start vector is fixed (ARPACK's default is random), so the same mesh gives the
+    same bands every time.
+    """
+    start = np.random.default_rng(0).standard_normal(K.shape[0])
+    values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM", v0=start)
     order = np.argsort(values)
     return values[order], vectors[:, order]
+
+
+TRUSTED = 0.7
+"""The part of a slice's radius whose eigenvalues are kept (see :func:`sliced_eigenpairs`)."""
 
 
 def sliced_eigenpairs(
@@ -79,13 +92,15 @@ def sliced_eigenpairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest eigenpairs of ``K phi = lambda M phi`` by spectrum slicing.
 
-    Each slice takes the ``per_slice`` pairs nearest a shift ``s``; they are every eigenvalue
-    within their radius ``r`` of ``s``, so the slice is complete on ``[s - r, s + r]``. Slices
-    meet at cuts: a slice keeps the eigenvalues from the last cut up to a new cut, placed in a gap
-    of at least ``rtol`` times the spectrum's scale below its upper edge (so a cluster of equal
-    eigenvalues, as on a sphere, is never split; the next slice finds it whole). The next shift
-    is placed so its window overlaps the cut; a shift whose window would leave a gap is pulled
-    back, and a window with nothing new (one wide cluster) is widened. Eigenvectors of distinct
+    Each slice takes the ``per_slice`` pairs nearest a shift ``s``: in exact arithmetic every
+    eigenvalue within their radius ``r`` of ``s``. Lanczos can miss a copy of a multiple
+    eigenvalue near the rim of that window (seen on an icosphere, whose eigenvalues come in
+    clusters of 2l + 1), so a slice is trusted only within :data:`TRUSTED` ``r`` of its shift.
+    Slices meet at cuts: a slice keeps the eigenvalues from the last cut up to a new cut, placed
+    in a gap of at least ``rtol`` times the spectrum's scale inside its trusted part (so a
+    cluster of equal eigenvalues is never split; the next slice finds it whole). The next shift
+    is placed so its trusted part overlaps the cut; a shift whose trusted part would leave a gap
+    is pulled back, and a window with nothing new (one wide cluster) is widened. Eigenvectors of distinct
     eigenvalues are M-orthogonal, so the slices' vectors together are an M-orthonormal set.
     ``progress(found, k)`` is called after each slice.
     """
@@ -100,11 +115,11 @@ def sliced_eigenpairs(
     while count < k:
         values, vectors = _nearest(K, M, size, shift)
         radius = np.abs(values - shift).max()
-        if cut > -np.inf and shift - radius > cut:  # a gap below this window: step back
+        if cut > -np.inf and shift - TRUSTED * radius > cut:  # a gap below the trusted part: step back
             shift = max((shift + cut) / 2, cut + tol)
             continue
         # the new cut: in a gap of at least tol, below the window's edge (values are ascending)
-        gap_after = (np.diff(values) > tol) & (values[:-1] < shift + radius - tol)
+        gap_after = (np.diff(values) > tol) & (values[:-1] < shift + TRUSTED * radius - tol)
         last = np.nonzero(gap_after)[0]
         new_cut = (values[last[-1]] + values[last[-1] + 1]) / 2 if len(last) else cut
         new = (values >= cut) & (values < new_cut)
@@ -119,9 +134,9 @@ def sliced_eigenpairs(
         if progress is not None:
             progress(min(count, k), k)
         cut = new_cut
-        # overlap the cut by a fifth of the window; never closer to it than tol (a shift on an
-        # eigenvalue, the null space above all, makes K - s M singular)
-        shift = cut + max(0.8 * (values.max() - values.min()) / 2, 1e3 * tol)
+        # the next trusted part reaches a tenth of a window below the cut; the shift is never
+        # close to it (a shift on an eigenvalue, the null space above all, makes K - s M singular)
+        shift = cut + max((TRUSTED - 0.1) * (values.max() - values.min()) / 2, 1e3 * tol)
         size = per_slice
     values = np.concatenate(kept_values)[:k]
     vectors = np.concatenate(kept_vectors, axis=1)[:, :k]
