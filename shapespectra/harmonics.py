@@ -34,9 +34,9 @@ def manifold_harmonics(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` smallest generalised eigenpairs of ``(K(1), M)``.
 
-    Up to :data:`ONE_SOLVE` pairs come from one shift-invert Lanczos solve; beyond, from a sequence of
-    them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's cost grows with
-    the square of its pair count: see :func:`sliced_eigenpairs`.
+    Up to :data:`ONE_SOLVE` pairs come from one shift-invert Lanczos solve; beyond, from a
+    sequence of them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's
+    cost grows with the square of its pair count: see :func:`sliced_eigenpairs`.
 
     ``progress(found, k)`` is called after each slice.
 
@@ -100,9 +100,9 @@ def sliced_eigenpairs(
     in a gap of at least ``rtol`` times the spectrum's scale inside its trusted part (so a
     cluster of equal eigenvalues is never split; the next slice finds it whole). The next shift
     is placed so its trusted part overlaps the cut; a shift whose trusted part would leave a gap
-    is pulled back, and a window with nothing new (one wide cluster) is widened. Eigenvectors of distinct
-    eigenvalues are M-orthogonal, so the slices' vectors together are an M-orthonormal set.
-    ``progress(found, k)`` is called after each slice.
+    is pulled back, and a window with nothing new (one wide cluster) is widened. Eigenvectors of
+    distinct eigenvalues are M-orthogonal, so the slices' vectors together are an M-orthonormal
+    set (checked to 1e-13 up to k = n - 2). ``progress(found, k)`` is called after each slice.
     """
     n = K.shape[0]
     scale = spectral_scale(K, M)
