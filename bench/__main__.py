@@ -20,13 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from bench import lb_vs_m3, refilter
+from bench import MESH_DIR, ROOT, lb_vs_m3, refilter
 from bench.machine import machine, machine_line
+from bench.scaling import run_case_in_fresh_process
 
 MESHES = [
     "cow.obj",
@@ -39,25 +39,15 @@ MESHES = [
 ]
 METHODS = {"naive": {}, "m1": {}, "m2": {}, "m3": {}, "lb": {"k": 200}}
 SECTIONS = ("methods", "refilter", "lb")
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def one_run(path: Path, method: str) -> dict:
-    code = (
-        "import json, sys; from bench.scaling import run_case; "
-        f"print(json.dumps(run_case({str(path)!r}, {method!r}, {METHODS[method]!r})))"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
-    )
-    return json.loads(result.stdout.strip().splitlines()[-1])
 
 
 def methods_section(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
     rows = []
     for name in names:
         for method in methods:
-            runs = [one_run(mesh_dir / name, method) for _ in range(repeats)]
+            runs = [
+                run_case_in_fresh_process(mesh_dir / name, method, METHODS[method]) for _ in range(repeats)
+            ]
             row = {
                 key: statistics.median(r[key] for r in runs)
                 for key in ("seconds", "assembly", "factorisation", "solve", "peak_rss_gb")
@@ -85,7 +75,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         prog="python -m bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--meshes", type=Path, default=ROOT / ".." / "shared" / "meshes")
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))

@@ -10,25 +10,15 @@ process (lb once per k at k >= 1000: it is the slow side).
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import igl
 import numpy as np
 
 import shapespectra as ss
+from bench import MESH_DIR, timed
 from bench.machine import machine_line
-
-
-def timed(fn, repeats: int) -> float:
-    samples = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - t)
-    return statistics.median(samples)
 
 
 def measure(mesh_dir: Path, ks=(200, 2000), repeats: int = 3) -> list[dict]:
@@ -38,13 +28,13 @@ def measure(mesh_dir: Path, ks=(200, 2000), repeats: int = 3) -> list[dict]:
         np.asfortranarray(nef.vertices), np.asfortranarray(nef.faces.astype(np.int32)), 36000
     )
     mesh = ss.clean_mesh(np.asarray(V), np.asarray(F))
-    m3 = timed(lambda: ss.decompose(mesh, method="m3"), repeats)
+    m3, _ = timed(lambda: ss.decompose(mesh, method="m3"), repeats)
     rows = [
         {"method": "m3", "k": None, "n": len(mesh.vertices), "seconds": m3, "vs_m3": 1.0, "repeats": repeats}
     ]
     for k in ks:
         runs = 1 if k >= 1000 else repeats
-        seconds = timed(lambda k=k: ss.decompose(mesh, method="lb", k=k), runs)
+        seconds, _ = timed(lambda k=k: ss.decompose(mesh, method="lb", k=k), runs)
         rows.append(
             {
                 "method": "lb",
@@ -73,9 +63,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
-    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--k", type=int, nargs="+", default=[200, 2000])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()

@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 
 import shapespectra as ss
+from bench import MESH_DIR
 from bench.machine import machine_line
 from bench.service_process import running_service
 from service.glb import encode_glb
@@ -127,9 +128,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
-    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()

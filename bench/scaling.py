@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import MESH_DIR, ROOT
 from bench.machine import machine, machine_line, memory_mb
 
 CASES = {"m1": {"steps": 32}, "m3": {}}
@@ -97,33 +98,32 @@ def run_case(path: str, method: str, params: dict | None = None) -> dict:
     }
 
 
+def run_case_in_fresh_process(path: str | Path, method: str, params: dict | None = None) -> dict:
+    """:func:`run_case` in a new Python process, so the peak memory is that case's own."""
+    command = [sys.executable, "-m", "bench.scaling", "--case", str(path), method, json.dumps(params)]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
-    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--sizes", nargs="+", default=["10k", "50k", "200k", "1m"])
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
-    parser.add_argument("--case", nargs=2, help=argparse.SUPPRESS)
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument("--case", nargs=3, help=argparse.SUPPRESS)  # path, method, params as JSON
     args = parser.parse_args()
     if args.case:
-        print(json.dumps(run_case(*args.case)))
+        path, method, params = args.case
+        print(json.dumps(run_case(path, method, json.loads(params))))
         return
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for size in args.sizes:
         path = build_mesh(args.meshes, size, args.out)
         for method in CASES:
-            result = subprocess.run(
-                [sys.executable, "-m", "bench.scaling", "--case", str(path), method],
-                cwd=Path(__file__).resolve().parents[1],
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            rows.append(json.loads(result.stdout.strip().splitlines()[-1]))
+            rows.append(run_case_in_fresh_process(path, method))
             r = rows[-1]
             print(
                 f"  {method} n={r['n']:,}: {r['seconds']:.1f} s, {r['peak_rss_gb']:.2f} GB", file=sys.stderr

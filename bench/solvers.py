@@ -19,8 +19,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
-import time
 from pathlib import Path
 
 import igl
@@ -29,6 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import shapespectra as ss
+from bench import MESH_DIR, timed
 from shapespectra.flows import FlowState, Geometry
 from shapespectra.operators import face_gradient_norms2
 from shapespectra.params import flow_times, resolve_params
@@ -74,15 +73,6 @@ def baseline(V, F, method: str, **params) -> np.ndarray:
     return spectral_bands(spsolve_flow(geom, u0, times, p["eps"]), geom.mass, p["steps"], p["bands"]).bands
 
 
-def timed(fn, repeats: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), result
-
-
 def load_cases(mesh_dir: Path):
     nef = ss.load_mesh(mesh_dir / "nefertiti.obj")
     V, F, *_ = igl.decimate(
@@ -99,9 +89,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--meshes", type=Path, default=Path(__file__).resolve().parents[1] / ".." / "shared" / "meshes"
-    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
 

@@ -23,13 +23,12 @@ import httpx
 import numpy as np
 
 import shapespectra as ss
+from bench import MESH_DIR, ROOT
 from bench.machine import machine_line, memory_mb
 from bench.scaling import build_mesh
 from bench.service_process import running_service
 from shapespectra.cli import EXAMPLE_MESH
 from shapespectra.export import write_mesh
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def traced_peak_mb(fn, *args) -> float:
@@ -63,7 +62,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--meshes", type=Path, default=ROOT / ".." / "shared" / "meshes")
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--size", default="3m")
     parser.add_argument("--formats", nargs="+", default=["ply", "stl", "glb", "obj"])
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
