@@ -12,6 +12,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
+from starlette.requests import ClientDisconnect
 
 import shapespectra as ss
 
@@ -66,6 +67,13 @@ def install(app: FastAPI) -> None:
             where = ".".join(str(p) for p in error["loc"] if p != "body")
             messages.append(f"{where}: {error['msg']}" if where else error["msg"])
         return JSONResponse({"detail": "; ".join(messages)}, status_code=422)
+
+    @app.exception_handler(ClientDisconnect)
+    async def client_gone(request: Request, exc: ClientDisconnect):
+        # nobody reads this answer; it is counted as a 400 (the client left), not a server error
+        return JSONResponse(
+            {"detail": "the request body was interrupted before its end; send it again"}, status_code=400
+        )
 
     @app.exception_handler(redis.RedisError)
     async def redis_down(request: Request, exc: redis.RedisError):

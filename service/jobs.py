@@ -16,7 +16,7 @@ from rq.job import Job, JobStatus
 from rq.serializers import JSONSerializer
 
 import shapespectra as ss
-from shapespectra.memory import peak_bytes
+from shapespectra.memory import peak_bytes, stored_bytes
 from worker.store import Store, decomposition_id
 
 from .config import Settings
@@ -65,11 +65,7 @@ class Jobs:
         ):
             if name in params and params[name] > limit:
                 raise ss.ParameterError(name, f"must be at most {limit} on this service, got {params[name]}")
-        channels = 1 if method == "m3" else 3
-        band_bytes = 2 if band_dtype == "float16" else 4
-        size = mesh["vertices"] * (
-            channels * (band_bytes * params["bands"] + 8) + (24 if method == "m3" else 0)
-        )
+        size = stored_bytes(method, mesh["vertices"], params, band_dtype)
         if size > s.max_result_bytes:
             raise ss.ParameterError(
                 "bands",

@@ -46,10 +46,6 @@ def _too_large(limit: int) -> ApiError:
     return ApiError(413, f"the upload is larger than the limit of {limit:,} bytes")
 
 
-def _interrupted() -> ApiError:
-    return ApiError(400, "the upload was interrupted before its end; send it again")
-
-
 async def read_upload(request: Request, limit: int) -> Upload:
     """The mesh file: multipart field ``file``, or the raw body.
 
@@ -70,9 +66,6 @@ async def read_upload(request: Request, limit: int) -> Upload:
             if size > limit:
                 raise _too_large(limit)
             spool.write(chunk)
-    except ClientDisconnect:
-        spool.close()
-        raise _interrupted() from None
     except BaseException:
         spool.close()
         raise
@@ -108,9 +101,9 @@ async def _read_multipart(request: Request, content_type: str, limit: int) -> Up
     except ApiError:
         _close(found)
         raise
-    except ClientDisconnect:
+    except ClientDisconnect:  # answered by the app's handler (service.errors)
         _close(found)
-        raise _interrupted() from None
+        raise
     except Exception as exc:  # python-multipart raises its own parse errors
         _close(found)
         raise ApiError(400, f"the multipart body could not be parsed: {exc}") from None

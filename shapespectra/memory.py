@@ -1,4 +1,7 @@
-"""What a decomposition costs in memory while it runs: an upper estimate from measurements.
+"""What a decomposition costs in memory: stored, exactly, and while it runs, an upper estimate.
+
+``stored_bytes(method, n, params, band_dtype)`` is the size of its cached parts: float32 ``f0``
+and residual, the bands in ``band_dtype``, and for m3 the float32 base surface and directions.
 
 ``peak_bytes(method, n, params)`` is a fixed overhead (the interpreter, NumPy, SciPy and MKL
 loaded) plus a cost per vertex: the operators, the factorisation and the flow's state (measured
@@ -21,6 +24,18 @@ was measured at 6.5 kB up to 50k vertices; its shift-invert LU factor grows fast
 cover it to about 2M vertices."""
 
 
+def channels(method: str) -> int:
+    """Values per vertex of a method's bands: m3's are scalar offsets, the others x, y, z."""
+    return 1 if method == "m3" else 3
+
+
+def stored_bytes(method: str, vertices: int, params: dict, band_dtype: str = "float32") -> int:
+    """Bytes a decomposition takes in the cache (``params``: the resolved parameters)."""
+    band_bytes = 2 if band_dtype == "float16" else 4
+    base_and_directions = 24 if method == "m3" else 0  # two (n, 3) float32 arrays
+    return vertices * (channels(method) * (band_bytes * params["bands"] + 8) + base_and_directions)
+
+
 def peak_bytes(method: str, vertices: int, params: dict) -> int:
     """Estimated peak memory of one decomposition, bytes.
 
@@ -30,8 +45,7 @@ def peak_bytes(method: str, vertices: int, params: dict) -> int:
     vertices : the mesh's vertex count
     params : the resolved parameters (``bands``; ``k`` for lb)
     """
-    channels = 1 if method == "m3" else 3
-    per_vertex = PER_VERTEX_BYTES[method] + 8 * channels * params["bands"]
+    per_vertex = PER_VERTEX_BYTES[method] + 8 * channels(method) * params["bands"]
     if method == "lb":
         per_vertex += 16 * params["k"]
     return OVERHEAD_BYTES + vertices * per_vertex

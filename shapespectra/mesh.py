@@ -177,11 +177,7 @@ def clean_mesh(
             raise MeshError("face indices must be integers")
     F = F.astype(np.int64)
     report.update(input_vertices=len(V), input_faces=len(F))
-    if len(V) > SOUP_CORNERS * limit:
-        raise MeshError(
-            f"the file has {len(V):,} vertices, more than {SOUP_CORNERS} x the limit of {limit:,} even "
-            "before merging; decimate it first"
-        )
+    _check_unmerged_count("the file has", len(V), limit)
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():
         raise MeshError(
@@ -266,6 +262,15 @@ def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
     return F, int(count)
 
 
+def _check_unmerged_count(subject: str, count: int, limit: int) -> None:
+    """Refuse more than :data:`SOUP_CORNERS` x the limit before merging (the limit applies after)."""
+    if count > SOUP_CORNERS * limit:
+        raise MeshError(
+            f"{subject} {count:,} vertices, more than {SOUP_CORNERS} x the limit of {limit:,} even "
+            "before merging; decimate it first"
+        )
+
+
 def _drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     used = np.zeros(len(V), dtype=bool)
     used[F] = True
@@ -313,7 +318,7 @@ def _is_binary_stl(head: bytes, size: int) -> bool:
 def _is_binary(fmt: str, head: bytes, size: int) -> bool:
     """Whether trimesh reads this file's arrays from the stream (no text to decode)."""
     if fmt == "ply":
-        return b"format binary" in head[: max(head.find(b"end_header"), 0)]
+        return b"format binary" in (_ply_header(head) or b"")
     return fmt == "glb" or (fmt == "stl" and _is_binary_stl(head, size))
 
 
@@ -360,13 +365,24 @@ time (:mod:`shapespectra.export` takes it too)."""
 _PLY_ELEMENT = re.compile(rb"^element\s+(\w+)\s+(\d+)", re.MULTILINE)
 
 
+def _ply_header(data: bytes) -> bytes | None:
+    """A PLY file's header, up to ``end_header``; ``None`` without one."""
+    end = data.find(b"end_header")
+    return None if end < 0 else data[:end]
+
+
+def _ply_elements(header: bytes) -> dict[str, int]:
+    """Element counts a PLY header declares: ``{"vertex": n, "face": m, ...}``."""
+    return {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(header)}
+
+
 def _declared_counts(data: bytes, fmt: str) -> tuple[int, int] | None:
     """(vertices, faces) an ASCII PLY or OFF header declares, to detect truncated files."""
     if fmt == "ply":
-        end = data.find(b"end_header")
-        if b"format ascii" not in data[:end]:
+        header = _ply_header(data)
+        if header is None or b"format ascii" not in header:
             return None
-        elements = {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(data[:end])}
+        elements = _ply_elements(header)
         return elements.get("vertex", 0), elements.get("face", 0)
     if fmt == "off":
         numbers = re.findall(rb"^\s*(\d+)\s+(\d+)", data[:4096].split(b"OFF", 1)[-1], re.MULTILINE)
@@ -375,15 +391,11 @@ def _declared_counts(data: bytes, fmt: str) -> tuple[int, int] | None:
 
 
 def _check_ply_header(data: bytes, limit: int) -> None:
-    end = data.find(b"end_header")
-    if end < 0:
+    header = _ply_header(data)
+    if header is None:
         raise MeshError("not a PLY file: no end_header line")
-    elements = {name.decode(): int(count) for name, count in _PLY_ELEMENT.findall(data[:end])}
-    if elements.get("vertex", 0) > SOUP_CORNERS * limit:  # the limit itself applies after merging
-        raise MeshError(
-            f"the PLY header declares {elements['vertex']:,} vertices, more than {SOUP_CORNERS} x the "
-            f"limit of {limit:,} even before merging; decimate it first"
-        )
+    elements = _ply_elements(header)
+    _check_unmerged_count("the PLY header declares", elements.get("vertex", 0), limit)
     if elements.get("tristrips", 0) and not elements.get("face", 0):
         raise MeshError(
             "the PLY stores its surface as triangle strips (element tristrips), which are not "

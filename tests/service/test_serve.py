@@ -61,31 +61,27 @@ def test_serve_prints_the_url_and_is_ready(served):
     assert any(data_dir.iterdir())  # the embedded Redis keeps its files there
 
 
+def run_batch(url: str, *args, cwd) -> subprocess.CompletedProcess:
+    """``shapespectra batch --server url args...`` in a subprocess."""
+    command = [sys.executable, "-m", "shapespectra", "batch", "--server", url, *map(str, args)]
+    return subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
 def test_batch_cli_writes_one_result_per_input(served, tmp_path):
     url = served[0]
     out = tmp_path / "out"
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapespectra",
-            "batch",
-            "--server",
-            url,
-            str(COW),
-            str(DATA / "bob.off"),
-            "-m",
-            "m1",
-            "--steps",
-            "5",
-            "--gains",
-            "0,1,2,1",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    result = run_batch(
+        url,
+        COW,
+        DATA / "bob.off",
+        "-m",
+        "m1",
+        "--steps",
+        "5",
+        "--gains",
+        "0,1,2,1",
+        "--out",
+        out,
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
@@ -102,22 +98,7 @@ def test_batch_cli_writes_one_result_per_input(served, tmp_path):
 def test_batch_with_an_unusable_mesh_fails_clearly(served, tmp_path):
     cloud = tmp_path / "cloud.obj"
     cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapespectra",
-            "batch",
-            "--server",
-            served[0],
-            str(cloud),
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = run_batch(served[0], cloud, "--out", tmp_path, cwd=tmp_path)
     assert result.returncode == 2
     assert "422" in result.stderr and "no faces" in result.stderr and "Traceback" not in result.stderr
 
