@@ -4,9 +4,10 @@ ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY shapespectra ./shapespectra
+COPY store ./store
 COPY service ./service
 COPY worker ./worker
-RUN pip install .
+RUN pip install ".[service]"
 RUN useradd --create-home shapespectra
 USER shapespectra
 EXPOSE 8000

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The project's entry points on a fresh machine (Python 3.11+), each installing into .venv first:
+# The project's entry points on a fresh machine (Python 3.11+), each installing into .venv first
+# (the library with its service extra, and the test tools):
 #   bash dev.sh serve  the service: API, one worker, embedded Redis unless REDIS_URL is set
-#   bash dev.sh test   ruff and the whole test suite
+#   bash dev.sh test   ruff and the whole test suite (and the glTF validator, with npm, when node is here)
 #   bash dev.sh demo   decompose and filter the bundled example offline, print where the files went
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -20,7 +21,7 @@ install() {
     fi
     if [[ ! -f $stamp ]]; then
         .venv/bin/python -m pip install --quiet --upgrade pip
-        .venv/bin/python -m pip install --quiet -e ".[test]"
+        .venv/bin/python -m pip install --quiet -e ".[service,test]"
         rm -f .venv/.installed-*
         touch "$stamp"
     fi
@@ -42,8 +43,12 @@ case "${1:-}" in
             # the browser test drives Debian's chromium (Playwright's own browser download is not used)
             apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
         fi
-        .venv/bin/ruff check shapespectra service worker tests bench docs
-        .venv/bin/ruff format --check shapespectra service worker tests bench docs
+        if command -v npm >/dev/null && [[ ! tests/gltf/node_modules/.installed -nt tests/gltf/package-lock.json ]]; then
+            # the Khronos glTF validator, which the tests run on every GLB the project writes
+            npm ci --silent --no-audit --no-fund --prefix tests/gltf && touch tests/gltf/node_modules/.installed
+        fi
+        .venv/bin/ruff check shapespectra store service worker tests bench docs
+        .venv/bin/ruff format --check shapespectra store service worker tests bench docs
         .venv/bin/python -m pytest "${@:2}"
         ;;
     *)

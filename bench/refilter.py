@@ -25,7 +25,6 @@ import shapespectra as ss
 from bench import MESH_DIR
 from bench.machine import machine_line
 from bench.service_process import running_service
-from service.glb import encode_glb
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -100,7 +99,7 @@ def encoding_ms(mesh_path: Path, repeats: int = 20) -> dict:
     times: dict[str, list[float]] = {"direct": [], "trimesh": []}
     for _ in range(repeats):
         t = time.perf_counter()
-        encode_glb(mesh.vertices, mesh.faces)
+        ss.export_mesh(mesh.vertices, mesh.faces, "glb")
         times["direct"].append(1e3 * (time.perf_counter() - t))
         t = time.perf_counter()
         trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(

@@ -28,9 +28,9 @@ import scipy.sparse.linalg as spla
 
 import shapespectra as ss
 from bench import MESH_DIR, timed
-from shapespectra.flows import FlowState, Geometry
-from shapespectra.operators import face_gradient_norms2
-from shapespectra.params import flow_times, resolve_params
+from shapespectra.flows import FlowState
+from shapespectra.operators import Geometry, face_gradient_norms2
+from shapespectra.params import flow_times
 from shapespectra.solver import BACKENDS, _fastest_available
 from shapespectra.spectral import spectral_bands
 
@@ -60,7 +60,7 @@ def spsolve_m3_base(geom: Geometry, steps: int, tau: float) -> np.ndarray:
 
 def baseline(V, F, method: str, **params) -> np.ndarray:
     """Bands of ``method`` by the spsolve loop (m1 or m3)."""
-    p = resolve_params(method, **params)
+    p = ss.resolve_params(method, **params)
     geom = Geometry.from_mesh(V, F)
     times = flow_times(p)
     if method == "m1":
@@ -105,7 +105,7 @@ def main() -> None:
             return baseline(mesh.vertices, mesh.faces, method, **params)
 
         base_s, base_bands = timed(run_baseline, max(1, args.repeats - 1))
-        resolved = resolve_params(method, **params)
+        resolved = ss.resolve_params(method, **params)
         steps = resolved["steps"] + resolved.get("base_steps", 0)
         print(
             f"| {label} | {method} | {steps} | spsolve loop | {base_s:.3f} | {1e3 * base_s / steps:.1f} | 1.0x |"

@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from .errors import ApiError
+from .errors import NotAuthenticated
 
 bearer = HTTPBearer(auto_error=False, description="an API key, when the service has API_KEYS set")
 
@@ -23,11 +23,9 @@ def client_id(
         return "anonymous"
     given = credentials.credentials if credentials is not None else ""
     if not any(hmac.compare_digest(given.encode(), key.encode()) for key in keys):
-        raise ApiError(
-            401,
+        raise NotAuthenticated(
             "this service needs an API key: send `Authorization: Bearer <key>`"
-            + (" (the key given is not valid)" if given else ""),
-            headers={"WWW-Authenticate": "Bearer"},
+            + (" (the key given is not valid)" if given else "")
         )
     return "key-" + hashlib.sha256(given.encode()).hexdigest()[:16]
 

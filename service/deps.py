@@ -8,11 +8,9 @@ from typing import Annotated
 import redis
 from fastapi import Depends, Request
 
-from worker.store import Store
+from store import Jobs, Settings, Store
 
-from .config import Settings
-from .errors import ApiError
-from .jobs import Jobs
+from .errors import NotConfigured
 from .metrics import Metrics
 from .refilter import RefilterCache
 
@@ -29,17 +27,17 @@ class Resources:
     @classmethod
     def create(cls, settings: Settings) -> Resources:
         if not settings.redis_url:
-            raise RuntimeError("REDIS_URL is not set (shapespectra serve starts an embedded Redis)")
+            raise NotConfigured("REDIS_URL is not set (shapespectra serve starts an embedded Redis)")
         connection = redis.Redis.from_url(
             settings.redis_url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10
         )
-        store = Store(connection, settings)
+        store = Store.from_settings(connection, settings)
         return cls(
             settings=settings,
             redis=connection,
             store=store,
             jobs=Jobs(connection, store, settings),
-            refilter=RefilterCache(settings.refilter_cache_items),
+            refilter=RefilterCache(store, settings.refilter_cache_items),
             metrics=Metrics(),
         )
 
@@ -47,8 +45,15 @@ class Resources:
 def get_resources(request: Request) -> Resources:
     resources = getattr(request.app.state, "resources", None)
     if resources is None:
-        raise ApiError(503, "the service has no Redis configured: set REDIS_URL, or run `shapespectra serve`")
+        raise NotConfigured("the service has no Redis configured: set REDIS_URL, or run `shapespectra serve`")
     return resources
 
 
 ResourcesDep = Annotated[Resources, Depends(get_resources)]
+
+
+def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]

@@ -1,6 +1,8 @@
 """Every error the API answers with, mapped to HTTP in one place.
 
-Bodies are ``{"detail": "<message a user can act on>"}`` (FastAPI's own shape), never a traceback.
+The library, the store and the service's own modules raise domain errors; :data:`STATUS` maps
+each class to a status (and headers), and :func:`install` answers them. Bodies are
+``{"detail": "<message a user can act on>"}`` (FastAPI's own shape), never a traceback.
 """
 
 from __future__ import annotations
@@ -15,50 +17,73 @@ from fastapi.responses import JSONResponse
 from starlette.requests import ClientDisconnect
 
 import shapespectra as ss
+from store import MeshEvicted, NotFinished, NotFound, QuotaExceeded, ResultExpired
 
 log = logging.getLogger("shapespectra.service")
 
 
-class ApiError(Exception):
-    """An error with its HTTP status; raised by routes, answered by :func:`install`."""
-
-    def __init__(self, status: int, detail: str, headers: dict | None = None):
-        super().__init__(detail)
-        self.status = status
-        self.detail = detail
-        self.headers = headers
+class ServiceError(Exception):
+    """Base class of the service's own domain errors."""
 
 
-def not_found(kind: str, ident: str) -> ApiError:
-    return ApiError(404, f"no {kind} with id {ident!r}")
+class UploadTooLarge(ServiceError):
+    def __init__(self, limit: int):
+        super().__init__(f"the upload is larger than the limit of {limit:,} bytes")
 
 
-def mesh_missing(store, mesh_id: str) -> ApiError:
-    """410 for a mesh that was stored and has expired or been evicted, 404 for an unknown one."""
-    if store.mesh_evicted(mesh_id):
-        return ApiError(410, f"mesh {mesh_id} is no longer stored (expired or evicted); upload it again")
-    return not_found("mesh", mesh_id)
+class UnsupportedFormat(ServiceError):
+    """The upload's format is unknown, or could not be told."""
 
 
-STATUS_OF_DOMAIN_ERROR: dict[type[Exception], int] = {
-    ss.MeshError: 422,
-    ss.ParameterError: 422,
-    ss.FlowError: 422,
-    ss.DecompositionFileError: 422,
+class MalformedBody(ServiceError):
+    """The request body does not parse (multipart framing, a body cut off midway)."""
+
+
+class NotAuthenticated(ServiceError):
+    """An API key is needed and was not given, or is not valid."""
+
+
+class NotConfigured(ServiceError):
+    """The service runs without a Redis to talk to."""
+
+
+STATUS: dict[type[Exception], tuple[int, dict[str, str]]] = {
+    ss.MeshError: (422, {}),
+    ss.ParameterError: (422, {}),
+    ss.FlowError: (422, {}),
+    ss.DecompositionFileError: (422, {}),
+    ss.ShapeSpectraError: (422, {}),  # any other error of the library's input checks
+    NotFound: (404, {}),
+    MeshEvicted: (410, {}),
+    NotFinished: (409, {}),
+    ResultExpired: (409, {}),
+    QuotaExceeded: (429, {"Retry-After": str(QuotaExceeded.retry_after_seconds)}),
+    UploadTooLarge: (413, {}),
+    UnsupportedFormat: (415, {}),
+    MalformedBody: (400, {}),
+    NotAuthenticated: (401, {"WWW-Authenticate": "Bearer"}),
+    NotConfigured: (503, {}),
 }
+"""Domain error class -> (HTTP status, headers)."""
+
+
+def status_of(exc: Exception) -> tuple[int, dict[str, str]]:
+    """The status and headers of a domain error (its nearest class in :data:`STATUS`)."""
+    for cls in type(exc).__mro__:
+        if cls in STATUS:
+            return STATUS[cls]
+    raise LookupError(f"{type(exc).__name__} has no HTTP status")
 
 
 def install(app: FastAPI) -> None:
     """Register the handlers on ``app``."""
 
-    @app.exception_handler(ApiError)
-    async def api_error(request: Request, exc: ApiError):
-        return JSONResponse({"detail": exc.detail}, status_code=exc.status, headers=exc.headers)
+    async def domain_error(request: Request, exc: Exception):
+        status, headers = status_of(exc)
+        return JSONResponse({"detail": str(exc)}, status_code=status, headers=headers or None)
 
-    @app.exception_handler(ss.ShapeSpectraError)
-    async def domain_error(request: Request, exc: ss.ShapeSpectraError):
-        status = next((s for t, s in STATUS_OF_DOMAIN_ERROR.items() if isinstance(exc, t)), 422)
-        return JSONResponse({"detail": str(exc)}, status_code=status)
+    for cls in STATUS:
+        app.add_exception_handler(cls, domain_error)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError):

@@ -10,10 +10,10 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 import shapespectra as ss
+from store import Settings, get_settings
 
 from . import errors
 from .auth import client_id
-from .config import Settings, get_settings
 from .deps import Resources
 from .routes import batches, decompositions, health, meshes, methods
 

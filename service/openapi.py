@@ -9,7 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from .config import Settings
+from store import Settings
+
 from .main import create_app
 
 DEFAULT_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"

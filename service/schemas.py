@@ -1,15 +1,48 @@
-"""Request and response bodies, one family per resource."""
+"""Request and response bodies, one family per resource.
+
+Method names and export formats are checked against the library's registries when a request
+arrives (and listed from them in the OpenAPI document), so a new method or format needs nothing
+here.
+"""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
 
+import shapespectra as ss
 from shapespectra.filters import Transfer
-from shapespectra.params import METHODS
 
 Status = Literal["queued", "running", "finished", "failed", "expired"]
+DEFAULT_METHOD = "m3"
+DEFAULT_FORMAT = "glb"
+
+
+def _registered(registry):
+    """A validator that accepts the names in ``registry`` (read when a request arrives)."""
+
+    def check(name: str) -> str:
+        if name not in registry:
+            raise PydanticCustomError(
+                "unknown", "must be one of {names}, got '{got}'", {"names": ", ".join(registry), "got": name}
+            )
+        return name
+
+    return AfterValidator(check)
+
+
+MethodName = Annotated[
+    str,
+    _registered(ss.METHODS),
+    Field(description="a method of /v1/methods", json_schema_extra=lambda s: s.update(enum=list(ss.METHODS))),
+]
+FormatName = Annotated[
+    str,
+    _registered(ss.EXPORT_FORMATS),
+    Field(description="an export format", json_schema_extra=lambda s: s.update(enum=list(ss.EXPORT_FORMATS))),
+]
 
 
 class MeshPublic(BaseModel):
@@ -26,9 +59,9 @@ class DecompositionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mesh_id: str
-    method: Literal["naive", "m1", "m2", "m3", "lb"] = "m3"
+    method: MethodName = DEFAULT_METHOD
     params: dict[str, Any] = Field(
-        default_factory=dict, description="method parameters; defaults fill the rest"
+        default_factory=dict, description="method parameters (see /v1/methods); defaults fill the rest"
     )
     band_dtype: Literal["float32", "float16"] = Field(
         "float32",
@@ -46,24 +79,22 @@ class Band(BaseModel):
 class Spectrum(BaseModel):
     t: list[float]
     S: list[float]
+    time_axis: Literal["log", "linear"] = Field(
+        description="how t reads best: geometric schedules and lb are log"
+    )
 
 
 class BandsLayout(BaseModel):
-    """How ``GET /v1/decompositions/{id}/bands`` is laid out (little-endian, no padding).
+    """How ``GET /v1/decompositions/{id}/bands`` is laid out (little-endian float32, no padding).
 
-    float32 ``f0`` ``(vertices, channels)``, then each band ``(vertices, channels)``, then for m3
-    (``has_base``) float32 ``base`` and ``direction`` ``(vertices, 3)``, then uint32 faces
-    ``(faces, 3)``. Input-space vertices are ``center + scale * V`` with ``V = f`` (3 channels) or
-    ``V = base + direction * f`` (1 channel), where ``f = f0 + sum_b (g_b - 1) band_b``.
+    The all-pass vertices ``(vertices, 3)``, then for each band its displacement per unit of gain
+    ``D_b`` ``(vertices, 3)``, then uint32 faces ``(faces, 3)``. The filtered mesh for gains
+    ``g_b`` is ``V = allpass + sum_b (g_b - 1) D_b``, for every method.
     """
 
     vertices: int
     faces: int
-    channels: int
     bands: int
-    has_base: bool
-    center: list[float]
-    scale: float
 
 
 class DecompositionPublic(BaseModel):
@@ -77,6 +108,9 @@ class DecompositionPublic(BaseModel):
     error: str | None = None
     bands: list[Band] | None = None
     spectrum: Spectrum | None = None
+    presets: dict[str, list[float]] | None = Field(
+        None, description="named gains: smooth, enhance, exaggerate"
+    )
     bytes: int | None = Field(None, description="size of the cached bands")
     stop_reason: str | None = None
     layout: BandsLayout | None = Field(None, description="shape of GET .../bands, when finished")
@@ -86,7 +120,7 @@ class DecompositionPublic(BaseModel):
 class FilterRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    gains: list[float] | None = Field(None, description="one gain per band; 1 keeps a band as it is")
+    gains: list[float] | None = Field(None, description="one gain per band, finest first; 1 keeps a band")
     transfer: Transfer | None = Field(None, description="a transfer function H(t) instead of gains")
 
     @model_validator(mode="after")
@@ -96,14 +130,18 @@ class FilterRequest(BaseModel):
         return self
 
 
+class Gains(BaseModel):
+    gains: list[float] = Field(description="one gain per band, finest first")
+
+
 class BatchCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mesh_ids: list[str] = Field(min_length=1, max_length=1000)
-    method: Literal["naive", "m1", "m2", "m3", "lb"] = "m3"
+    method: MethodName = DEFAULT_METHOD
     params: dict[str, Any] = Field(default_factory=dict)
     filter: FilterRequest = Field(default_factory=FilterRequest)
-    format: Literal["glb", "obj", "ply", "stl"] = "glb"
+    format: FormatName = DEFAULT_FORMAT
 
 
 class BatchItem(BaseModel):
@@ -122,4 +160,11 @@ class BatchPublic(BaseModel):
     items: list[BatchItem]
 
 
-assert set(METHODS) == {"naive", "m1", "m2", "m3", "lb"}
+class MethodPublic(BaseModel):
+    description: str = Field(description="what it is, in one line")
+    reference: str = Field(description="where it is in the paper")
+    channels: int = Field(description="values per vertex of its bands")
+    form: list[str] = Field(description="the parameters a form shows first")
+    params: dict[str, dict[str, Any]] = Field(
+        description="JSON schema of each parameter, its range bounded by this service's limits"
+    )

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import uvicorn
 
-from .config import Settings, get_settings
+from store import Settings, get_settings
+
 from .main import create_app
 
 

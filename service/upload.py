@@ -18,7 +18,9 @@ from python_multipart import create_form_parser
 from python_multipart.multipart import File
 from starlette.requests import ClientDisconnect
 
-from .errors import ApiError
+from shapespectra import ParameterError
+
+from .errors import MalformedBody, UploadTooLarge
 
 SPOOL_BYTES = 8 * 1024 * 1024
 """Uploads larger than this go to a temporary file instead of memory."""
@@ -42,19 +44,16 @@ class Upload:
         self.file.close()
 
 
-def _too_large(limit: int) -> ApiError:
-    return ApiError(413, f"the upload is larger than the limit of {limit:,} bytes")
-
-
 async def read_upload(request: Request, limit: int) -> Upload:
     """The mesh file: multipart field ``file``, or the raw body.
 
-    Raises 413 as soon as more than ``limit`` bytes have arrived (or the declared length is larger),
-    400 for a multipart body that does not parse, 422 for one without a ``file`` field.
+    Raises :class:`UploadTooLarge` as soon as more than ``limit`` bytes have arrived (or the
+    declared length is larger), :class:`MalformedBody` for a multipart body that does not parse,
+    :class:`~shapespectra.ParameterError` for one without a ``file`` field.
     """
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit + MULTIPART_OVERHEAD:
-        raise _too_large(limit)
+        raise UploadTooLarge(limit)
     content_type = request.headers.get("content-type", "")
     if content_type.startswith("multipart/form-data"):
         return await _read_multipart(request, content_type, limit)
@@ -64,7 +63,7 @@ async def read_upload(request: Request, limit: int) -> Upload:
         async for chunk in request.stream():
             size += len(chunk)
             if size > limit:
-                raise _too_large(limit)
+                raise UploadTooLarge(limit)
             spool.write(chunk)
     except BaseException:
         spool.close()
@@ -95,10 +94,10 @@ async def _read_multipart(request: Request, content_type: str, limit: int) -> Up
         async for chunk in request.stream():
             received += len(chunk)
             if received > limit + MULTIPART_OVERHEAD:
-                raise _too_large(limit)
+                raise UploadTooLarge(limit)
             parser.write(chunk)
         parser.finalize()
-    except ApiError:
+    except UploadTooLarge:
         _close(found)
         raise
     except ClientDisconnect:  # answered by the app's handler (service.errors)
@@ -106,12 +105,12 @@ async def _read_multipart(request: Request, content_type: str, limit: int) -> Up
         raise
     except Exception as exc:  # python-multipart raises its own parse errors
         _close(found)
-        raise ApiError(400, f"the multipart body could not be parsed: {exc}") from None
+        raise MalformedBody(f"the multipart body could not be parsed: {exc}") from None
     if not found:
-        raise ApiError(422, "the multipart body has no field named 'file'")
+        raise ParameterError("file", "the multipart body has no field named 'file'")
     if found[0].size > limit:
         _close(found)
-        raise _too_large(limit)
+        raise UploadTooLarge(limit)
     return found[0]
 
 

@@ -9,34 +9,44 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
+from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
-from .export import export_mesh
-from .filters import Transfer
-from .flows import Flow, FlowState, flow
+from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh
+from .filters import PRESETS, Transfer
+from .flows import Flow, FlowState
 from .mesh import FORMATS, Mesh, clean_mesh, load_mesh
-from .params import METHODS, resolve_params
+from .methods import METHODS, FlowMethod, Method, flow, register, resolve_params
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ALGORITHM_VERSION",
+    "EXPORT_FORMATS",
     "FORMATS",
     "METHODS",
+    "PRESETS",
+    "BandTable",
     "Decomposition",
     "DecompositionFileError",
     "Flow",
     "FlowError",
+    "FlowMethod",
     "FlowState",
     "Mesh",
     "MeshError",
+    "Method",
     "ParameterError",
     "ShapeSpectraError",
+    "Synthesizer",
     "Transfer",
     "clean_mesh",
     "decompose",
     "export_mesh",
     "flow",
     "load_mesh",
+    "mesh_encoder",
+    "register",
     "resolve_params",
+    "write_mesh",
 ]

@@ -1,21 +1,29 @@
-"""The ``shapespectra`` command: decompose, filter, spectrum, info, demo."""
+"""The ``shapespectra`` command: decompose, filter, spectrum, info, demo.
+
+Methods, their parameters (with defaults and which methods take them), solver backends and output
+formats come from the registries. Other packages add commands through the ``shapespectra.commands``
+entry-point group: each entry is a function ``add(subparsers)`` (the service adds ``serve`` and
+``batch``), so the library never imports them.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
-
-import numpy as np
+from typing import Literal, get_args, get_origin
 
 from .decomposition import Decomposition, decompose
-from .errors import ShapeSpectraError
+from .errors import ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, write_mesh
 from .mesh import load_mesh
-from .params import METHODS, param_types
+from .methods import METHODS
+from .solver import BACKENDS
 
 EXAMPLE_MESH = Path(__file__).parent / "data" / "cow.obj"
+DEFAULT_METHOD = "m1"
 
 
 def _progress_bar(label: str):
@@ -31,12 +39,18 @@ def _progress_bar(label: str):
     return bar, progress
 
 
+def method_params(args: argparse.Namespace) -> dict:
+    """The method parameters given on the command line."""
+    return {name: getattr(args, name) for name in parameter_flags() if getattr(args, name, None) is not None}
+
+
 def cmd_decompose(args: argparse.Namespace) -> int:
     mesh = load_mesh(args.mesh)
-    params = {name: getattr(args, name) for name in param_types() if getattr(args, name) is not None}
     bar, progress = _progress_bar(f"{args.method} on {Path(args.mesh).name}")
     try:
-        dec = decompose(mesh, method=args.method, progress=progress, solver=args.solver, **params)
+        dec = decompose(
+            mesh, method=args.method, progress=progress, solver=args.solver, **method_params(args)
+        )
     finally:
         bar.close()
     out = args.output or Path(args.mesh).with_suffix(f".{args.method}.npz").name
@@ -47,9 +61,13 @@ def cmd_decompose(args: argparse.Namespace) -> int:
     return 0
 
 
-def _filter_spec(args: argparse.Namespace) -> dict:
+def filter_spec(args: argparse.Namespace) -> dict:
+    """``{"gains": [...]}``, ``{"transfer": {...}}`` or ``{}`` (all-pass) from the filter flags."""
     if args.gains is not None:
-        return {"gains": [float(g) for g in args.gains.split(",") if g.strip()]}
+        try:
+            return {"gains": [float(g) for g in args.gains.split(",") if g.strip()]}
+        except ValueError:
+            raise ParameterError("gains", f"must be comma-separated numbers, got {args.gains!r}") from None
     if args.lowpass is not None:
         return {"transfer": {"kind": "lowpass", "cutoff": args.lowpass}}
     if args.highpass is not None:
@@ -62,14 +80,22 @@ def _filter_spec(args: argparse.Namespace) -> dict:
         t1, t2, gain = args.exaggerate
         return {"transfer": {"kind": "bandpass", "t1": t1, "t2": t2, "gain": gain, "stop": 1.0}}
     if args.transfer is not None:
-        return {"transfer": json.loads(args.transfer)}
-    return {}
+        try:
+            return {"transfer": json.loads(args.transfer)}
+        except json.JSONDecodeError as exc:
+            raise ParameterError("transfer", f"is not valid JSON ({exc})") from None
+    if args.allpass:
+        return {}
+    raise ParameterError(
+        "filter",
+        "give one of --gains, --lowpass, --highpass, --bandpass, --bandstop, --exaggerate, "
+        "--transfer, or --allpass for the unfiltered shape",
+    )
 
 
 def cmd_filter(args: argparse.Namespace) -> int:
     dec = Decomposition.load(args.decomposition)
-    spec = _filter_spec(args)
-    gains = dec.gains(**spec)
+    gains = dec.gains(**filter_spec(args))
     write_mesh(args.output, dec.synthesize(gains), dec.faces)
     print(f"wrote {args.output} (gains {', '.join(f'{g:.3g}' for g in gains)})")
     return 0
@@ -79,7 +105,7 @@ def cmd_spectrum(args: argparse.Namespace) -> int:
     from .plot import save_spectrum
 
     dec = Decomposition.load(args.decomposition)
-    save_spectrum(dec, args.output)
+    save_spectrum(dec.table, args.output)
     print(f"wrote {args.output}")
     return 0
 
@@ -100,7 +126,9 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Decompose the bundled cow with m3 and write a smoothed and an exaggerated GLB."""
+    """Decompose the bundled cow with m3 and write it smoothed and exaggerated (the presets)."""
+    from .plot import save_spectrum
+
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     mesh = load_mesh(EXAMPLE_MESH)
@@ -109,49 +137,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
         dec = decompose(mesh, method="m3", progress=progress)
     finally:
         bar.close()
-    from .plot import save_spectrum
-
-    B = dec.n_bands
-    dec.save(out / "cow.m3.npz")
-    smooth = np.where(np.arange(B) < B // 2, 0.0, 1.0)  # drop the fine half of the spectrum
-    exaggerated = np.where(np.arange(B) >= B // 2, 2.0, 1.0)  # double the coarse details
-    write_mesh(out / "cow-original.glb", mesh.vertices, mesh.faces)
-    write_mesh(out / "cow-smooth.glb", dec.synthesize(smooth), dec.faces)
-    write_mesh(out / "cow-exaggerated.glb", dec.synthesize(exaggerated), dec.faces)
-    save_spectrum(dec, out / "cow-spectrum.png")
-    for name in (
-        "cow.m3.npz",
-        "cow-original.glb",
-        "cow-smooth.glb",
-        "cow-exaggerated.glb",
-        "cow-spectrum.png",
-    ):
+    presets = dec.table.presets()
+    written = {
+        "cow.m3.npz": lambda path: dec.save(path),
+        "cow-original.glb": lambda path: write_mesh(path, mesh.vertices, mesh.faces),
+        "cow-smooth.glb": lambda path: write_mesh(path, dec.synthesize(presets["smooth"]), dec.faces),
+        "cow-exaggerated.glb": lambda path: write_mesh(
+            path, dec.synthesize(presets["exaggerate"]), dec.faces
+        ),
+        "cow-spectrum.png": lambda path: save_spectrum(dec.table, path),
+    }
+    for name, write in written.items():
+        write(out / name)
         print(out / name)
     return 0
 
 
-def cmd_serve(args: argparse.Namespace) -> int:
-    from service.serve import serve
-
-    return serve(args.host, args.port, args.workers)
-
-
-def cmd_batch(args: argparse.Namespace) -> int:
-    from .batch_client import run_batch
-
-    params = {name: getattr(args, name) for name in param_types() if getattr(args, name) is not None}
-    written = run_batch(
-        args.server, args.meshes, args.method, params, _filter_spec(args), args.out, args.format
-    )
-    for path in written:
-        print(path)
-    return 0 if len(written) == len(args.meshes) else 1
-
-
-def _add_filter_flags(p: argparse.ArgumentParser) -> None:
+def add_filter_flags(p: argparse.ArgumentParser) -> None:
+    """The filter options (one of them, or ``--allpass``)."""
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--gains", help="comma-separated gain per band, e.g. 0,0,1,1,2")
-    group.add_argument("--lowpass", type=float, metavar="T", help="remove detail finer than time T")
+    group.add_argument("--gains", help="comma-separated gain per band, finest first, e.g. 0,0,1,1,2")
+    group.add_argument("--lowpass", type=float, metavar="T", help="remove detail finer than time T (smooth)")
     group.add_argument("--highpass", type=float, metavar="T", help="keep only detail finer than time T")
     group.add_argument("--bandpass", type=float, nargs=2, metavar=("T1", "T2"), help="keep only times T1..T2")
     group.add_argument("--bandstop", type=float, nargs=2, metavar=("T1", "T2"), help="remove times T1..T2")
@@ -166,12 +172,58 @@ def _add_filter_flags(p: argparse.ArgumentParser) -> None:
         "--transfer",
         help='a transfer function as JSON, e.g. \'{"kind": "piecewise", "points": [[0, 2], [0.01, 1]]}\'',
     )
+    group.add_argument("--allpass", action="store_true", help="no filter: every gain 1 (the input back)")
 
 
-def _add_param_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-m", "--method", choices=METHODS, default="m1")
-    for name, kind in param_types().items():
-        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=kind, help=f"method parameter {name}")
+def parameter_flags() -> dict[str, dict]:
+    """Every parameter of every method: its argparse options, with a help naming defaults and methods."""
+    flags: dict[str, dict] = {}
+    descriptions: dict[str, list[str]] = {}
+    for method in METHODS.values():
+        for name, field in method.Params.model_fields.items():
+            entry = flags.setdefault(name, {"defaults": {}})
+            descriptions.setdefault(name, []).append(field.description or name)
+            entry["defaults"].setdefault(_shown(field.default), []).append(method.name)
+            annotation = field.annotation
+            if get_origin(annotation) is Literal:
+                choices = list(get_args(annotation))
+                entry.update(type=type(choices[0]), choices=choices)
+            else:
+                types = [a for a in get_args(annotation) if a is not type(None)] or [annotation]
+                entry["type"] = types[0]
+    for name, entry in flags.items():
+        defaults = entry.pop("defaults")
+        said = descriptions[name]
+        given = {value: methods for value, methods in defaults.items() if value is not None}
+        uses = (
+            "default " + "; ".join(f"{value} ({', '.join(methods)})" for value, methods in given.items())
+            if given
+            else "for " + ", ".join(defaults[None])
+        )
+        entry["help"] = f"{max(said, key=said.count)}; {uses}"
+    return flags
+
+
+def _shown(value) -> str | None:
+    if value is None:
+        return None
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def add_param_flags(p: argparse.ArgumentParser) -> None:
+    """``-m/--method`` and every method parameter as ``--name``."""
+    summaries = "; ".join(f"{m.name}: {m.summary}" for m in METHODS.values())
+    p.add_argument(
+        "-m",
+        "--method",
+        choices=list(METHODS),
+        default=DEFAULT_METHOD,
+        help=f"default {DEFAULT_METHOD}. {summaries}",
+    )
+    group = p.add_argument_group("method parameters (each applies to the methods named in its help)")
+    for name, options in parameter_flags().items():
+        metavar = None if "choices" in options else name.upper()
+        group.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar=metavar, **options)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -180,18 +232,23 @@ def build_parser() -> argparse.ArgumentParser:
         description="Nonlinear spectral processing of 3D shapes (Brokman & Gilboa, SSVM 2021).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    formats = ", ".join(EXPORT_FORMATS)
 
     p = sub.add_parser("decompose", help="decompose a mesh into spectral bands (.npz)")
     p.add_argument("mesh", help="OBJ, PLY, STL, OFF, GLB or glTF file")
     p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
-    p.add_argument("--solver", choices=("pardiso", "qdldl", "superlu"), help="sparse solver backend")
-    _add_param_flags(p)
+    p.add_argument(
+        "--solver", choices=BACKENDS, help="sparse solver backend (default: the fastest installed)"
+    )
+    add_param_flags(p)
     p.set_defaults(run=cmd_decompose)
 
     p = sub.add_parser("filter", help="filter a decomposition and write the mesh")
-    p.add_argument("decomposition")
-    _add_filter_flags(p)
-    p.add_argument("-o", "--output", required=True, help=f"output mesh ({', '.join(EXPORT_FORMATS)})")
+    p.add_argument("decomposition", help="a .npz written by `shapespectra decompose`")
+    add_filter_flags(p)
+    p.add_argument(
+        "-o", "--output", required=True, help=f"output mesh; the format follows the suffix ({formats})"
+    )
     p.set_defaults(run=cmd_filter)
 
     p = sub.add_parser("spectrum", help="plot S(t) with the band boundaries")
@@ -204,27 +261,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_info)
 
     p = sub.add_parser("demo", help="decompose and filter the bundled example mesh")
-    p.add_argument("-o", "--output", default="shapespectra-demo", help="output folder")
+    p.add_argument(
+        "-o", "--output", default="shapespectra-demo", help="output folder (default shapespectra-demo)"
+    )
     p.set_defaults(run=cmd_demo)
 
-    p = sub.add_parser(
-        "serve", help="run the HTTP service, its workers and (without REDIS_URL) an embedded Redis"
-    )
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8000)
-    p.add_argument("--workers", type=int, help="worker processes (default: WORKER_COUNT, 1)")
-    p.set_defaults(run=cmd_serve)
-
-    p = sub.add_parser(
-        "batch", help="upload meshes to a service, decompose and filter them all, save the results"
-    )
-    p.add_argument("meshes", nargs="+", metavar="MESH")
-    p.add_argument("--server", required=True, help="the service's URL, e.g. http://127.0.0.1:8000")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--format", choices=EXPORT_FORMATS, default="glb")
-    _add_param_flags(p)
-    _add_filter_flags(p)
-    p.set_defaults(run=cmd_batch)
+    for entry in entry_points(group="shapespectra.commands"):
+        entry.load()(sub)
     return parser
 
 
@@ -232,9 +275,16 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ShapeSpectraError, json.JSONDecodeError) as exc:
+    except ShapeSpectraError as exc:
         print(f"shapespectra: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"shapespectra: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("shapespectra: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

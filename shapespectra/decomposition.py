@@ -1,30 +1,32 @@
 """Decompositions: run a method, keep its bands, synthesise filtered shapes, save and load.
 
 Synthesis with gains ``g_b`` (method.md section 5): ``f = R + sum_b g_b band_b``, then the
-method's map to vertices (identity for x, y, z; ``S_hat + d_hat f`` for ``m3``), then
-de-normalisation ``V = center + scale * V_norm``.
+method's map to vertices and the de-normalisation, both :meth:`BandTable.to_vertices`.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Sequence
+import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DecompositionFileError, ParameterError
-from .filters import Transfer, check_gains, gains_from_transfer
-from .flows import Geometry, _build_flow, mesh_arrays
-from .harmonics import lb_bands
-from .params import check_method, resolve_params
-from .spectral import spectral_bands
+from .bands import BandTable, Synthesizer
+from .errors import DecompositionFileError
+from .filters import Transfer
+from .mesh import mesh_arrays
+from .methods import METHODS, Progress
+from .operators import Geometry
 
 ALGORITHM_VERSION = "1"
 """Changes whenever a decomposition's numbers would change; part of every cache key."""
 
-_ARRAYS = ("bands", "residual", "band_times", "band_steps", "spectrum_times", "spectrum", "faces")
+FILE_FORMAT = "shapespectra.decomposition"
+
+_TABLE_ARRAYS = ("band_steps", "spectrum_times", "spectrum")
 
 
 @dataclass
@@ -33,57 +35,51 @@ class Decomposition:
 
     Attributes
     ----------
-    method : str; params : dict, every parameter used, defaults filled in
+    table : the :class:`~shapespectra.bands.BandTable` (band times, spectrum, method, params, ...)
     bands : (B, n, C) float; C = 3, or 1 for ``m3``
     residual : (n, C)
-    band_times : (B, 2) first and last step time of each band
-    band_steps : (B, 2) int, first and last step index (into ``spectrum_times``) of each band
-    spectrum_times, spectrum : (K,) per-step time and ``S(t)``
     faces : (m, 3) faces of the output mesh
-    normalization : ``{"center": [x, y, z], "scale": s}``; ``V = center + scale * V_norm``
     base, direction : (n, 3) ``S_hat`` and ``d_hat`` of ``m3`` (normalised), else ``None``
-    stop_reason : why the flow stopped early, or ``None``
-    steps_run : flow steps taken (``k`` for ``lb``)
+    mesh_hash : the mesh's hash, when decomposed from a :class:`~shapespectra.mesh.Mesh`
     """
 
-    method: str
-    params: dict
+    table: BandTable
     bands: np.ndarray
     residual: np.ndarray
-    band_times: np.ndarray
-    band_steps: np.ndarray
-    spectrum_times: np.ndarray
-    spectrum: np.ndarray
     faces: np.ndarray
-    normalization: dict
     base: np.ndarray | None = None
     direction: np.ndarray | None = None
-    stop_reason: str | None = None
-    steps_run: int = 0
     mesh_hash: str | None = None
     version: str = ALGORITHM_VERSION
     info: dict = field(default_factory=dict)
 
-    @property
-    def n_bands(self) -> int:
-        return len(self.bands)
+    # the band table's fields, read through
+    method = property(lambda self: self.table.method)
+    params = property(lambda self: self.table.params)
+    band_steps = property(lambda self: self.table.band_steps)
+    band_times = property(lambda self: self.table.band_times)
+    spectrum_times = property(lambda self: self.table.spectrum_times)
+    spectrum = property(lambda self: self.table.spectrum)
+    band_energies = property(lambda self: self.table.energies)
+    stop_reason = property(lambda self: self.table.stop_reason)
+    steps_run = property(lambda self: self.table.steps_run)
+    n_bands = property(lambda self: self.table.n_bands)
 
     @property
-    def band_energies(self) -> np.ndarray:
-        """``(B,)`` sum of the spectrum over each band's steps."""
-        return np.array([self.spectrum[a : b + 1].sum() for a, b in self.band_steps])
+    def normalization(self) -> dict:
+        """``{"center": [x, y, z], "scale": s}``; ``V = center + scale * V_norm``."""
+        return {"center": self.table.center.tolist(), "scale": self.table.scale}
+
+    @property
+    def f0(self) -> np.ndarray:
+        """``(n, C)`` the all-pass state ``R + sum_b band_b`` (the input, to rounding)."""
+        return self.residual + self.bands.sum(axis=0)
 
     def gains(
         self, gains: Sequence[float] | None = None, transfer: Transfer | dict | None = None
     ) -> np.ndarray:
         """Per-band gains ``(B,)`` from explicit gains or a transfer function (all 1 by default)."""
-        if gains is not None and transfer is not None:
-            raise ParameterError("gains", "give gains or transfer, not both")
-        if transfer is not None:
-            return gains_from_transfer(transfer, self.spectrum_times, self.band_steps)
-        if gains is None:
-            return np.ones(self.n_bands)
-        return check_gains(gains, self.n_bands)
+        return self.table.gains(gains, transfer)
 
     def synthesize(
         self, gains: Sequence[float] | None = None, transfer: Transfer | dict | None = None
@@ -96,67 +92,88 @@ class Decomposition:
         transfer : a :class:`~shapespectra.filters.Transfer` (or its dict) instead of gains
         """
         g = self.gains(gains, transfer)
-        f = self.residual + np.tensordot(g, self.bands, axes=1)
-        return self.to_vertices(f)
+        return self.table.to_vertices(
+            self.residual + np.tensordot(g, self.bands, axes=1), self.base, self.direction
+        )
 
-    def to_vertices(self, f: np.ndarray) -> np.ndarray:
-        """The method's map from a filtered state ``f`` ``(n, C)`` to input-space vertices ``(n, 3)``."""
-        V = f if self.base is None else self.base + self.direction * f
-        return np.asarray(self.normalization["center"]) + self.normalization["scale"] * V
+    def synthesizer(self) -> Synthesizer:
+        """A :class:`~shapespectra.bands.Synthesizer` over these bands (the re-filter's form)."""
+        return Synthesizer(self.table, self.f0, lambda b: self.bands[b], self.base, self.direction)
 
     # -- files ---------------------------------------------------------------------------------
 
-    def meta(self) -> dict:
-        """Everything but the arrays, as JSON-ready values."""
-        return {
-            "format": "shapespectra.decomposition",
+    def save(self, path: str | os.PathLike) -> None:
+        """Write one ``.npz`` (no pickles: arrays and a JSON string)."""
+        t = self.table
+        meta = {
+            "format": FILE_FORMAT,
             "version": self.version,
-            "method": self.method,
-            "params": self.params,
-            "normalization": {
-                "center": [float(c) for c in self.normalization["center"]],
-                "scale": float(self.normalization["scale"]),
-            },
-            "stop_reason": self.stop_reason,
-            "steps_run": int(self.steps_run),
+            "method": t.method,
+            "params": t.params,
+            "stop_reason": t.stop_reason,
+            "steps_run": t.steps_run,
+            "normalization": self.normalization,
             "mesh_hash": self.mesh_hash,
             "info": self.info,
         }
-
-    def save(self, path: str | os.PathLike) -> None:
-        """Write one ``.npz`` (no pickles: arrays and a JSON string)."""
-        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays = {name: getattr(t, name) for name in _TABLE_ARRAYS}
+        arrays.update(bands=self.bands, residual=self.residual, faces=self.faces)
         if self.base is not None:
             arrays["base"], arrays["direction"] = self.base, self.direction
-        np.savez_compressed(path, meta=np.array(json.dumps(self.meta())), **arrays)
+        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Decomposition:
         """Read a file written by :meth:`save`; raises :class:`DecompositionFileError`."""
+        not_ours = DecompositionFileError(
+            f"{path} is not a ShapeSpectra decomposition (a .npz written by `shapespectra decompose` "
+            "or Decomposition.save)"
+        )
+        if not os.path.isfile(path):
+            raise DecompositionFileError(f"cannot read {path}: no such file")
+        if not zipfile.is_zipfile(path):
+            raise not_ours
         try:
             with np.load(path, allow_pickle=False) as npz:
+                if "meta" not in npz.files:
+                    raise not_ours
                 meta = json.loads(str(npz["meta"]))
-                arrays = {name: npz[name] for name in _ARRAYS}
+                if meta.get("format") != FILE_FORMAT:
+                    raise not_ours
+                arrays = {name: npz[name] for name in (*_TABLE_ARRAYS, "bands", "residual", "faces")}
                 extra = {name: npz[name] for name in ("base", "direction") if name in npz.files}
-        except (OSError, KeyError, ValueError) as exc:
-            raise DecompositionFileError(f"{path} is not a ShapeSpectra decomposition: {exc}") from exc
-        if meta.get("format") != "shapespectra.decomposition":
-            raise DecompositionFileError(f"{path} is not a ShapeSpectra decomposition")
+        except DecompositionFileError:
+            raise
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            raise DecompositionFileError(
+                f"{path} is not a readable ShapeSpectra decomposition: {exc}"
+            ) from exc
         B, n, C = arrays["bands"].shape
         if arrays["residual"].shape != (n, C) or arrays["band_steps"].shape != (B, 2):
             raise DecompositionFileError(f"{path}: inconsistent array shapes")
-        return cls(
+        table = BandTable(
             method=meta["method"],
             params=meta["params"],
-            normalization=meta["normalization"],
+            band_steps=arrays["band_steps"],
+            spectrum_times=arrays["spectrum_times"],
+            spectrum=arrays["spectrum"],
+            center=meta["normalization"]["center"],
+            scale=meta["normalization"]["scale"],
+            channels=C,
+            has_base="base" in extra,
             stop_reason=meta.get("stop_reason"),
             steps_run=meta.get("steps_run", 0),
+        )
+        return cls(
+            table=table,
+            bands=arrays["bands"],
+            residual=arrays["residual"],
+            faces=arrays["faces"],
+            base=extra.get("base"),
+            direction=extra.get("direction"),
             mesh_hash=meta.get("mesh_hash"),
             version=meta.get("version", "?"),
             info=meta.get("info", {}),
-            base=extra.get("base"),
-            direction=extra.get("direction"),
-            **arrays,
         )
 
 
@@ -164,7 +181,7 @@ def decompose(
     vertices,
     faces=None,
     method: str = "m1",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
     solver: str | None = None,
     **params,
 ) -> Decomposition:
@@ -174,43 +191,41 @@ def decompose(
     ----------
     vertices : (n, 3) array, or a :class:`~shapespectra.mesh.Mesh` (then ``faces`` is ``None``)
     faces : (m, 3) int array
-    method : ``"naive"``, ``"m1"``, ``"m2"``, ``"m3"`` or ``"lb"``
+    method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``)
     progress : ``progress(step, total)``, called as the flow advances
     solver : sparse solver backend (see :mod:`shapespectra.solver`)
-    **params : see :mod:`shapespectra.params`
+    **params : the method's parameters (see its module in :mod:`shapespectra.methods`)
 
     Returns
     -------
     Decomposition
     """
-    check_method(method)
+    chosen = METHODS.lookup(method)
     mesh_hash = getattr(vertices, "hash", None) if faces is None else None
     V, F = mesh_arrays(vertices, faces)
-    resolved = resolve_params(method, **params)
+    resolved = chosen.resolve(params)
+    chosen.check_vertices(resolved, len(V))
     geom = Geometry.from_mesh(V, F)
-    base = direction = None
-    stop_reason = None
-    if method == "lb":
-        result = lb_bands(geom, resolved["k"], resolved["bands"], progress)
-    else:
-        flow = _build_flow(geom, method, resolved, solver)
-        result = spectral_bands(flow, geom.mass, resolved["steps"], resolved["bands"], progress)
-        base, direction, stop_reason = flow.base, flow.direction, flow.stop_reason
-    t = result.spectrum_times
-    return Decomposition(
+    result = chosen.decompose(geom, resolved, progress, solver)
+    table = BandTable(
         method=method,
         params=resolved,
+        band_steps=result.band_steps,
+        spectrum_times=result.spectrum_times,
+        spectrum=result.spectrum,
+        center=geom.center,
+        scale=geom.scale,
+        channels=chosen.channels,
+        has_base=chosen.has_base,
+        stop_reason=result.stop_reason,
+        steps_run=result.steps_run,
+    )
+    return Decomposition(
+        table=table,
         bands=result.bands,
         residual=result.residual,
-        band_times=np.column_stack([t[result.band_steps[:, 0]], t[result.band_steps[:, 1]]]),
-        band_steps=result.band_steps,
-        spectrum_times=t,
-        spectrum=result.spectrum,
         faces=geom.F,
-        normalization={"center": geom.center.tolist(), "scale": geom.scale},
-        base=base,
-        direction=direction,
-        stop_reason=stop_reason,
-        steps_run=result.steps_run,
+        base=result.base,
+        direction=result.direction,
         mesh_hash=mesh_hash,
     )

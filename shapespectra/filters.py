@@ -9,14 +9,19 @@ lowpass    ``stop`` for ``t < cutoff``, ``gain`` from there on  smoothing (stop 
 highpass   ``gain`` for ``t < cutoff``, ``stop`` from there on  keeping only detail
 bandpass   ``gain`` on ``[t1, t2]``, ``stop`` elsewhere          exaggeration (gain > 1, stop = 1)
 bandstop   ``stop`` on ``[t1, t2]``, ``gain`` elsewhere
-piecewise  linear through ``points`` ``[(t, H), ...]``, constant outside
+piecewise  linear through ``points`` ``[(t, H), ...]`` (in log t with ``log_t``), constant outside
 ========== =================================================== ==========================
 
 A band's gain is the mean of ``H`` over the times of its steps.
+
+Presets (:data:`PRESETS`) are gains by a band's position in the spectrum, 0 for the finest band
+and 1 for the coarsest: ``smooth`` drops the finer half, ``enhance`` doubles the finest third,
+``exaggerate`` doubles the middle bands (a caricature).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -26,6 +31,14 @@ from .errors import ParameterError
 
 MAX_GAIN = 1e3
 """Largest allowed absolute gain: beyond it a filter only produces numerical noise."""
+
+
+PRESETS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "smooth": lambda x: np.where(x < 0.5, 0.0, 1.0),
+    "enhance": lambda x: np.where(x < 0.34, 2.0, 1.0),
+    "exaggerate": lambda x: np.where((x >= 0.34) & (x < 0.8), 2.0, 1.0),
+}
+"""Gain presets: ``rule(position)`` with ``position`` ``(B,)`` from 0 (finest band) to 1 (coarsest)."""
 
 
 class Transfer(BaseModel):
@@ -39,6 +52,9 @@ class Transfer(BaseModel):
     t2: float | None = Field(None, ge=0, description="bandpass, bandstop: end time")
     points: list[tuple[float, float]] | None = Field(
         None, description="piecewise: (t, H) pairs, t increasing"
+    )
+    log_t: bool = Field(
+        False, description="piecewise: interpolate linearly in log t (a straight line on a log time axis)"
     )
     gain: float = Field(1.0, ge=-MAX_GAIN, le=MAX_GAIN, description="H in the pass region")
     stop: float = Field(0.0, ge=-MAX_GAIN, le=MAX_GAIN, description="H in the stop region")
@@ -64,6 +80,8 @@ class Transfer(BaseModel):
                 raise ValueError("points must be a non-empty list of finite (t, H) pairs")
             if np.any(np.diff(t) <= 0):
                 raise ValueError("points must have strictly increasing t")
+            if self.log_t and t[0] <= 0:
+                raise ValueError("with log_t, every point's t must be positive")
             if np.abs(h).max() > MAX_GAIN:
                 raise ValueError(f"H must lie within +-{MAX_GAIN:g}")
         return self
@@ -73,6 +91,8 @@ class Transfer(BaseModel):
         t = np.asarray(t, dtype=float)
         if self.kind == "piecewise":
             pts = np.asarray(self.points, dtype=float)
+            if self.log_t:
+                return np.interp(np.log(t), np.log(pts[:, 0]), pts[:, 1])
             return np.interp(t, pts[:, 0], pts[:, 1])
         if self.kind == "lowpass":
             inside = t >= self.cutoff

@@ -16,17 +16,16 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import FlowError, ParameterError
-from .flows import Geometry
+from .operators import Geometry
 from .spectral import SpectralBands, band_assignment
 
 ONE_SOLVE = 200
-"""Up to this many eigenpairs come from one shift-invert solve (k = 200 on 18k vertices: 4.4 s);
-more are found slice by slice (spectrum slicing), :data:`SLICE` pairs per solve."""
+"""Up to this many eigenpairs come from one shift-invert solve; more are found slice by slice
+(spectrum slicing), :data:`SLICE` pairs per solve: one solve's cost grows with the square of its
+pair count (bench/README.md, "m3 against Laplace-Beltrami filtering")."""
 
 SLICE = 100
-"""Pairs per slice. On 18k vertices, k = 2000 took 35 s in slices of 100, 37 s in slices of 200,
-71 s in slices of 400 (before slices kept only their trusted part, which costs about a quarter
-more) and 618 s in one solve."""
+"""Pairs per slice: the fastest of the sizes measured (bench/README.md)."""
 
 
 def manifold_harmonics(

@@ -11,7 +11,7 @@ Cleaning (method.md section 8), in this order, each step counted in :attr:`Mesh.
    needs it); ``m3``'s sign depends on it.
 
 Polygons are triangulated by the readers (fans). The hash depends only on the cleaned geometry:
-vertex positions rounded to float32 and the faces, in order.
+vertex positions at float32 precision and the faces, in order (:func:`geometry_hash`).
 """
 
 from __future__ import annotations
@@ -84,9 +84,19 @@ class Mesh:
 
 
 def geometry_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
-    """Hex SHA-256 of vertex positions (rounded to float32) and faces, in order."""
+    """Hex SHA-256 of the vertex positions at float32 precision and the faces, in order.
+
+    Positions are rounded to float32, so a mesh keeps its id through a float32 file (PLY, STL,
+    GLB) or a text one that prints float32 digits. Coordinates below the float32 resolution of the
+    mesh's largest one (``2^-24 max |V|``) count as 0: near zero float32 keeps digits no file
+    agrees on (``-0.0`` against ``0.0``, ``1e-16`` against ``0`` after a round trip through
+    arithmetic).
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    resolution = float(np.abs(V).max()) * 2.0**-24 if V.size else 0.0
+    V = np.where(np.abs(V) <= resolution, 0.0, V)
     h = hashlib.sha256()
-    h.update(np.ascontiguousarray(vertices, dtype="<f4").tobytes())
+    h.update(np.ascontiguousarray(V, dtype="<f4").tobytes())
     h.update(np.ascontiguousarray(faces, dtype="<i8").tobytes())
     return h.hexdigest()
 
@@ -123,28 +133,41 @@ def load_mesh(
         range, fewer than 4 vertices, more than ``max_vertices``.
     """
     limit = max_vertices_default() if max_vertices is None else int(max_vertices)
+    V, F, fmt = read_arrays(source, format, limit)
+    return clean_mesh(V, F, max_vertices=limit, report={"format": fmt})
+
+
+def read_arrays(
+    source: str | os.PathLike | bytes | BinaryIO, format: str | None = None, max_vertices: int | None = None
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """The vertices ``(n, 3)`` and faces ``(m, 3)`` a file holds, before any cleaning, and its format.
+
+    The reading half of :func:`load_mesh` (same parameters and errors); files declaring more
+    than :data:`SOUP_CORNERS` times ``max_vertices`` vertices are refused before they are read.
+    """
+    limit = max_vertices_default() if max_vertices is None else int(max_vertices)
     if isinstance(source, (bytes, bytearray, memoryview)):
-        return _load(io.BytesIO(source), format, limit, None)
+        return _read_stream(io.BytesIO(source), format, limit, None)
     if hasattr(source, "read"):
         source.seek(0)
-        return _load(source, format, limit, None)
+        return _read_stream(source, format, limit, None)
     path = Path(source)
     if format is None:
         format = path.suffix.lstrip(".").lower()
     try:
         with path.open("rb") as stream:
-            return _load(stream, format, limit, path.resolve().parent)
+            return _read_stream(stream, format, limit, path.resolve().parent)
     except OSError as exc:
         raise MeshError(f"cannot read {path}: {exc.strerror}") from exc
 
 
-def _load(stream: BinaryIO, format: str | None, limit: int, base_dir: Path | None) -> Mesh:
+def _read_stream(stream: BinaryIO, format: str | None, limit: int, base_dir: Path | None):
     head = stream.read(HEAD_BYTES)
     size = stream.seek(0, io.SEEK_END)
     stream.seek(0)
     fmt = _resolve_format(format, head, size)
     V, F = _read(stream, head, size, fmt, limit, base_dir)
-    return clean_mesh(V, F, max_vertices=limit, report={"format": fmt})
+    return V, F, fmt
 
 
 def clean_mesh(
@@ -153,9 +176,61 @@ def clean_mesh(
     max_vertices: int | None = None,
     report: dict | None = None,
 ) -> Mesh:
-    """Check and clean raw arrays (see the module docstring); raises :class:`MeshError`."""
+    """Check and clean raw arrays in the steps of the module docstring; raises :class:`MeshError`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float array
+    faces : (m, 3) int array
+    max_vertices : refuse more vertices after merging (default :data:`DEFAULT_MAX_VERTICES`)
+    report : entries to start the report with (the reader puts the format there)
+    """
     limit = max_vertices_default() if max_vertices is None else int(max_vertices)
     report = dict(report or {})
+    V, F = _checked_arrays(vertices, faces, limit, report)
+    V, F, unreferenced = _drop_unreferenced(V, F)
+    V, F = _merge_by_position(V, F, report)  # 1
+    if len(V) > limit:
+        raise MeshError(
+            f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
+        )
+    F = _drop_degenerate_faces(V, F, report)  # 2
+    F = _drop_duplicate_faces(F, report)  # 3
+    V, F, dropped = _drop_unreferenced(V, F)  # 4
+    report["unreferenced_vertices_removed"] = unreferenced + dropped
+    if len(V) < 4:
+        raise MeshError(f"the mesh has {len(V)} vertices after cleaning; at least 4 are needed")
+    oriented, components = _orient(F, len(V))  # 5
+    report["faces_reoriented"] = int(np.any(oriented != F, axis=1).sum())
+    report["components"] = components
+    F = np.ascontiguousarray(oriented, dtype=np.int64)
+    report.update(vertices=len(V), faces=len(F))
+    V = np.ascontiguousarray(V)
+    return Mesh(vertices=V, faces=F, report=report, hash=geometry_hash(V, F))
+
+
+def mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(n, 3)`` and faces ``(m, 3)`` from a :class:`Mesh`, or checked raw arrays.
+
+    Raw arrays are checked like a loaded file; arrays that would need vertices merged or dropped
+    are refused (the output must keep the caller's vertex order): clean them with
+    :func:`clean_mesh` first.
+    """
+    if faces is None:
+        if not hasattr(vertices, "faces"):
+            raise MeshError("give faces, or pass a Mesh as the first argument")
+        return vertices.vertices, vertices.faces
+    V = np.asarray(vertices, dtype=np.float64)
+    mesh = clean_mesh(V, faces)
+    if mesh.vertices.shape != V.shape:
+        raise MeshError(
+            f"the arrays need cleaning ({mesh.report}); pass shapespectra.clean_mesh(V, F) instead"
+        )
+    return V, mesh.faces
+
+
+def _checked_arrays(vertices, faces, limit: int, report: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Arrays of the right shapes and types, finite coordinates, indices in range."""
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces)
     if V.ndim != 2 or V.shape[1] != 3:
@@ -185,58 +260,50 @@ def clean_mesh(
         )
     if F.min() < 0 or F.max() >= len(V):
         raise MeshError(f"face indices must lie in [0, {len(V) - 1}], found {int(F.min())}..{int(F.max())}")
+    return V, F
 
-    V, F, unreferenced = _drop_unreferenced(V, F)
+
+def _merge_by_position(V: np.ndarray, F: np.ndarray, report: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1: vertices at one position (to 1e-10 of the mesh's size) become one."""
     extent = float(np.ptp(V, axis=0).max())
     if not np.isfinite(extent) or extent > 1e30:
         raise MeshError(
             f"the coordinates span {extent:.3g} units, too large to compute with; rescale the mesh"
         )
     merged = trimesh.Trimesh(V, F, process=False)
-    # positions equal to 1e-10 of the mesh's size are one point (trimesh rounds to decimals)
-    digits = int(np.clip(np.ceil(-np.log10(max(extent, 1e-300) * 1e-10)), 0, 300))
+    digits = int(
+        np.clip(np.ceil(-np.log10(max(extent, 1e-300) * 1e-10)), 0, 300)
+    )  # trimesh rounds to decimals
     merged.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=digits)
     report["merged_vertices"] = len(V) - len(merged.vertices)
-    V = np.asarray(merged.vertices, dtype=np.float64)
-    F = np.asarray(merged.faces, dtype=np.int64)
-    if len(V) > limit:
-        raise MeshError(
-            f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
-        )
+    return np.asarray(merged.vertices, dtype=np.float64), np.asarray(merged.faces, dtype=np.int64)
 
+
+def _drop_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.ndarray:
+    """Step 2: faces that repeat a vertex or have zero area (to :data:`_ZERO_AREA`) go."""
     diag2 = float(np.sum((V.max(axis=0) - V.min(axis=0)) ** 2))
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
     degenerate = repeated | (face_areas(V, F) <= _ZERO_AREA * diag2)
-    F = F[~degenerate]
     report["degenerate_faces_removed"] = int(degenerate.sum())
+    return F[~degenerate]
 
+
+def _drop_duplicate_faces(F: np.ndarray, report: dict) -> np.ndarray:
+    """Step 3: of faces on the same three vertices, the first stays."""
     _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
     report["duplicate_faces_removed"] = len(F) - len(first)
-    F = F[np.sort(first)]
-    if len(F) == 0:
+    if len(first) == 0:
         raise MeshError("every face has zero area: nothing is left to process")
-
-    V, F, dropped = _drop_unreferenced(V, F)
-    report["unreferenced_vertices_removed"] = unreferenced + dropped
-    if len(V) < 4:
-        raise MeshError(f"the mesh has {len(V)} vertices after cleaning; at least 4 are needed")
-
-    oriented, components = _orient(F, len(V))
-    report["faces_reoriented"] = int(np.any(oriented != F, axis=1).sum())
-    report["components"] = components
-    F = np.ascontiguousarray(oriented, dtype=np.int64)
-    report.update(vertices=len(V), faces=len(F))
-    V = np.ascontiguousarray(V)
-    return Mesh(vertices=V, faces=F, report=report, hash=geometry_hash(V, F))
+    return F[np.sort(first)]
 
 
 def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
     """Faces oriented consistently per edge-connected patch, and the number of patches.
 
     Most meshes already are: no two faces run along a shared edge in the same direction. That is
-    checked with a sort of the half-edges and the patches counted from the shared edges, which on
-    2M faces takes 149 MB and 0.87 s against libigl's ``bfs_orient``'s 858 MB and 2.28 s; only a
-    mesh that needs flipping goes through ``bfs_orient``.
+    checked with a sort of the half-edges and the patches counted from the shared edges, in a
+    fraction of the memory and time of libigl's ``bfs_orient`` (bench/README.md, "Uploads");
+    only a mesh that needs flipping goes through ``bfs_orient``.
     """
     tails = F.ravel()
     heads = np.roll(F, -1, axis=1).ravel()  # half-edge 3f + i runs F[f, i] -> F[f, i + 1]

@@ -12,9 +12,13 @@ Conventions
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import igl
 import numpy as np
 import scipy.sparse as sp
+
+from .solver import SPDSolver
 
 _CHUNK = 1 << 16
 """Faces per chunk of the per-face computations that would otherwise make mesh-sized temporaries."""
@@ -155,3 +159,51 @@ class StiffnessAssembler:
         """The whole symmetric matrix, ``(n, n)``."""
         U = self.upper_matrix(data)
         return (U + U.T - sp.diags(U.diagonal())).tocsr()
+
+
+@dataclass
+class Geometry:
+    """A mesh in normalised units with the operators of its fixed metric (method.md section 2).
+
+    Attributes
+    ----------
+    V : (n, 3) normalised vertices (area-weighted centroid 0, total area 1)
+    F : (m, 3) faces
+    center : (3,), scale : float -- ``V_input = center + scale * V``
+    G : (3m, n) gradient; areas : (m,) face areas; mass : (n,) lumped mass
+    assembler : the fixed pattern of ``M + dt K(w)``
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    center: np.ndarray
+    scale: float
+    G: sp.csr_matrix
+    areas: np.ndarray
+    mass: np.ndarray
+    assembler: StiffnessAssembler
+
+    @classmethod
+    def from_mesh(cls, vertices: np.ndarray, faces: np.ndarray) -> Geometry:
+        """Normalise ``vertices`` ``(n, 3)`` and build the operators of the mesh with ``faces`` ``(m, 3)``."""
+        V0 = np.asarray(vertices, dtype=np.float64)
+        F = np.ascontiguousarray(faces, dtype=np.int64)
+        center, scale = normalization(V0, F)
+        V = (V0 - center) / scale
+        G = gradient(V, F)
+        areas = face_areas(V, F)
+        return cls(V, F, center, scale, G, areas, lumped_mass(V, F), StiffnessAssembler(G, F, areas))
+
+    @property
+    def n(self) -> int:
+        return len(self.V)
+
+    def solver(self, backend: SPDSolver | str | None = None) -> SPDSolver:
+        """A solver for this mesh's fixed pattern (``backend`` may already be one: it is returned)."""
+        if isinstance(backend, SPDSolver):
+            return backend
+        return SPDSolver(self.assembler.indptr, self.assembler.indices, self.n, backend)
+
+    def stiffness(self, w: np.ndarray) -> sp.csr_matrix:
+        """The whole weighted stiffness ``K(w)`` ``(n, n)`` for per-face weights ``w`` ``(m,)``."""
+        return self.assembler.full_matrix(self.assembler.stiffness_data(w))

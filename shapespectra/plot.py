@@ -7,28 +7,16 @@ import os
 
 import numpy as np
 
-from .decomposition import Decomposition
+from .bands import BandTable
 
 
-def log_time_axis(method: str, params: dict) -> bool:
-    """Whether a spectrum reads best on a log time axis: geometric schedules and the LB baseline."""
-    return method == "lb" or params.get("schedule") == "geometric"
+def spectrum_figure(table: BandTable):
+    """A matplotlib figure of a decomposition's spectrum ``S(t)`` with its bands shaded and numbered.
 
-
-def spectrum_figure(dec: Decomposition):
-    """A matplotlib figure of ``dec``'s spectrum ``S(t)`` with its band boundaries."""
-    return plot_spectrum(
-        dec.spectrum_times,
-        dec.spectrum,
-        dec.band_steps,
-        method=dec.method,
-        log_scale=log_time_axis(dec.method, dec.params),
-        stopped=bool(dec.stop_reason),
-    )
-
-
-def plot_spectrum(t, S, band_steps, *, method: str, log_scale: bool, stopped: bool = False):
-    """A matplotlib figure of ``S(t)`` ``(K,)`` with the bands ``band_steps`` ``(B, 2)`` shaded."""
+    Parameters
+    ----------
+    table : the decomposition's :class:`~shapespectra.bands.BandTable` (``dec.table``)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -36,12 +24,12 @@ def plot_spectrum(t, S, band_steps, *, method: str, log_scale: bool, stopped: bo
 
     fig = Figure(figsize=(8, 4.2), dpi=110)
     ax = fig.add_subplot()
-    t, S, log = np.asarray(t), np.asarray(S), log_scale
+    t, S, log = table.spectrum_times, table.spectrum, table.log_time_axis
     edges = _step_edges(t, log)
-    for b, (lo, hi) in enumerate(band_steps):
+    for b, (lo, hi) in enumerate(table.band_steps):
         left, right = edges[lo], edges[hi + 1]
         ax.axvspan(left, right, color="#4c72b0" if b % 2 == 0 else "#dd8452", alpha=0.12, lw=0)
-        if len(band_steps) <= 40:
+        if table.n_bands <= 40:
             ax.text(
                 np.sqrt(left * right) if log else (left + right) / 2,
                 1.0,
@@ -56,8 +44,8 @@ def plot_spectrum(t, S, band_steps, *, method: str, log_scale: bool, stopped: bo
         ax.set_xscale("log")
     ax.set_xlabel("time t (normalised units: small t = fine detail, large t = coarse shape)")
     ax.set_ylabel("S(t) = sum of mass x |phi(t)|")
-    title = f"{method} spectrum: {len(band_steps)} bands (shaded, numbered)"
-    if stopped:
+    title = f"{table.method} spectrum: {table.n_bands} bands (shaded, numbered)"
+    if table.stop_reason:
         title += " - stopped early"
     ax.set_title(title, fontsize=10, pad=14)
     ax.set_ylim(bottom=0)
@@ -73,9 +61,9 @@ def figure_png(fig) -> bytes:
     return buf.getvalue()
 
 
-def save_spectrum(dec: Decomposition, path: str | os.PathLike) -> None:
+def save_spectrum(table: BandTable, path: str | os.PathLike) -> None:
     """Write the spectrum plot; the format follows the suffix (png, svg, pdf)."""
-    spectrum_figure(dec).savefig(path)
+    spectrum_figure(table).savefig(path)
 
 
 def _step_edges(t: np.ndarray, log: bool) -> np.ndarray:

@@ -6,8 +6,7 @@ then refactorised numerically for each step. Backends, chosen by measurement (``
 
 ``pardiso``
     Intel MKL PARDISO through ``pypardiso`` (x86-64 wheels): analysis once (phase 11), numeric
-    Cholesky per step (22), solve (33). About 7 times faster per step than ``scipy.sparse.linalg.spsolve``
-    on a 50k-vertex mesh.
+    Cholesky per step (22), solve (33); the fastest (bench/README.md, "Solver choice").
 ``qdldl``
     The QDLDL LDL^T solver (wheels everywhere): AMD ordering once, ``update`` per step.
 ``superlu``
@@ -42,8 +41,8 @@ def _pardiso_available() -> bool:
         solver = pypardiso.PyPardisoSolver()
     except Exception:
         return False
-    # pypardiso searches the whole environment for libmkl_rt on every construction (0.3 s);
-    # point it at the library once found.
+    # pypardiso searches the whole environment for libmkl_rt on every construction (a noticeable
+    # fraction of a second); point it at the library once found.
     os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)
     return True
 
@@ -86,8 +85,8 @@ def single_threaded_openblas():
     """Context manager: NumPy's OpenBLAS on one thread while a flow runs.
 
     Its idle threads, woken by the small BLAS calls between steps, spin and take the cores from
-    the sparse factorisation: ``m1`` on 50k vertices measured 2.1 s with one OpenBLAS thread and
-    3.9 s with two. The flow's own NumPy work is memory-bound and loses nothing.
+    the sparse factorisation (bench/README.md, "Solver choice": m1 took almost twice as long with
+    them). The flow's own NumPy work is memory-bound and loses nothing.
     """
     return _openblas_pools().limit(limits=1)
 
@@ -133,7 +132,7 @@ class SPDSolver:
         """Solve for every column of ``B`` ``(n, C)`` with the current factor; returns ``(n, C)``."""
         B = np.asarray(B, dtype=np.float64)
         if self.backend == "pardiso":
-            # One right-hand side at a time: PARDISO's multi-column solve measured 3x slower.
+            # One right-hand side at a time: PARDISO's multi-column solve measured slower (bench/README.md).
             self._impl.set_phase(33)
             X = np.column_stack(
                 [self._impl._call_pardiso(self._upper, B[:, c].copy()) for c in range(B.shape[1])]

@@ -31,6 +31,8 @@ class SpectralBands:
     spectrum_times : (K,) time ``t_k`` of each component
     spectrum : (K,) ``S_k = sum_v m_v |Phi_k(v)|``
     steps_run : flow steps actually taken
+    base, direction : (n, 3) for a method whose state is an offset from a base shape (m3)
+    stop_reason : why the flow stopped early, or ``None``
     """
 
     bands: np.ndarray
@@ -39,6 +41,9 @@ class SpectralBands:
     spectrum_times: np.ndarray
     spectrum: np.ndarray
     steps_run: int
+    base: np.ndarray | None = None
+    direction: np.ndarray | None = None
+    stop_reason: str | None = None
 
 
 def band_assignment(components: int, bands: int) -> np.ndarray:

@@ -8,7 +8,7 @@ import redis
 from rq import Worker
 from rq.serializers import JSONSerializer
 
-from service.config import get_settings
+from store import get_settings
 
 
 def main() -> None:

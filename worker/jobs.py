@@ -7,29 +7,26 @@ parameters; never retried, since it would fail the same way) or ``"internal"`` (
 
 from __future__ import annotations
 
-import redis
 from rq import get_current_job
 
 import shapespectra as ss
-from service.config import get_settings
-
-from .store import Store
+from store import Store
 
 
 class JobInputError(Exception):
     """What the job needs is no longer in Redis."""
 
 
-def _store() -> Store:
-    job = get_current_job()
-    connection = job.connection if job is not None else redis.Redis.from_url(get_settings().redis_url)
-    return Store(connection, get_settings())
+def decompose_job(decomposition_id: str, layout: dict) -> dict:
+    """Run the decomposition ``decomposition_id`` (its request is in the store) and store its bands.
 
-
-def decompose_job(decomposition_id: str) -> dict:
-    """Run the decomposition ``decomposition_id`` (its request is in Redis) and store its bands."""
-    store = _store()
+    Parameters
+    ----------
+    decomposition_id : the decomposition's id
+    layout : where its data is, :attr:`store.Store.layout` of the service that queued it
+    """
     job = get_current_job()
+    store = Store(job.connection, **layout)
     try:
         request = store.request(decomposition_id)
         if request is None:
@@ -41,7 +38,7 @@ def decompose_job(decomposition_id: str) -> dict:
 
         def progress(step: int, total: int) -> None:
             value = round(step / total, 3)
-            if job is not None and value - last[0] >= 0.01:
+            if value - last[0] >= 0.01:
                 last[0] = value
                 job.meta["progress"] = value
                 job.save_meta()
@@ -49,17 +46,15 @@ def decompose_job(decomposition_id: str) -> dict:
         dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
         meta = store.put_result(decomposition_id, dec, request.get("band_dtype", "float32"))
     except Exception as exc:
-        if job is not None:
-            deterministic = isinstance(exc, ss.ShapeSpectraError | JobInputError)
-            job.meta["error"] = (
-                str(exc) if deterministic else f"internal error in the worker ({type(exc).__name__}: {exc})"
-            )
-            job.meta["error_kind"] = "input" if deterministic else "internal"
-            job.save_meta()
-            if deterministic:
-                job.retries_left = 0  # the same input fails the same way: no retry
-        raise
-    if job is not None:
-        job.meta["progress"] = 1.0
+        deterministic = isinstance(exc, ss.ShapeSpectraError | JobInputError)
+        job.meta["error"] = (
+            str(exc) if deterministic else f"internal error in the worker ({type(exc).__name__}: {exc})"
+        )
+        job.meta["error_kind"] = "input" if deterministic else "internal"
         job.save_meta()
-    return {"bands": len(meta["bands"]), "bytes": meta["bytes"]}
+        if deterministic:
+            job.retries_left = 0  # the same input fails the same way: no retry
+        raise
+    job.meta["progress"] = 1.0
+    job.save_meta()
+    return {"bands": dec.n_bands, "bytes": meta["bytes"]}

@@ -2,42 +2,47 @@
 
 from __future__ import annotations
 
-import json
 import uuid
 
 from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse
 
-from shapespectra.export import export_mesh
+import shapespectra as ss
+from store import NotFound
 
 from ..auth import ClientDep
-from ..deps import ResourcesDep
-from ..errors import mesh_missing, not_found
+from ..deps import Resources, ResourcesDep
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
-from .decompositions import gains_for
-from .meshes import MEDIA_TYPES, MESH_FILE_RESPONSE
+from .decompositions import finished
+from .meshes import MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 
 
-def _key(resources, batch_id: str) -> str:
-    return f"{resources.settings.key_prefix}batch:{batch_id}"
+def batch_gains(spec: FilterRequest, table: ss.BandTable) -> list[float] | None:
+    """The gains of a batch's filter for one item's bands.
 
-
-def _load(resources, batch_id: str) -> dict:
-    raw = resources.redis.get(_key(resources, batch_id))
-    if raw is None:
-        raise not_found("batch", batch_id)
-    return json.loads(raw)
+    A batch's explicit gains are checked against the planned band count before anything is
+    queued; a flow that stopped early (m2 collapsing) has fewer bands, and its gains are the
+    first ones given.
+    """
+    if spec.gains is not None and table.stop_reason and len(spec.gains) > table.n_bands:
+        return spec.gains[: table.n_bands]
+    return spec.gains
 
 
 @router.post(
     "", response_model=BatchPublic, status_code=202, responses={404: {"description": "an unknown mesh"}}
 )
 def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
-    for mesh_id in body.mesh_ids:  # refuse the whole batch before queueing any of it
-        if resources.store.mesh_meta(mesh_id) is None:
-            raise mesh_missing(resources.store, mesh_id)
+    # every item is checked (mesh, parameters, limits, gains) before any of it is queued
+    requests = [resources.jobs.prepare(mesh_id, body.method, body.params) for mesh_id in body.mesh_ids]
+    planned = requests[0]["params"]["bands"]
+    if body.filter.gains is not None and len(body.filter.gains) != planned:
+        raise ss.ParameterError(
+            "filter.gains",
+            f"needs exactly {planned} values (one per band of {body.method}), got {len(body.filter.gains)}",
+        )
     items = []
     for mesh_id in body.mesh_ids:
         state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
@@ -49,9 +54,7 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
         "filter": body.filter.model_dump(mode="json"),
         "format": body.format,
     }
-    resources.redis.set(
-        _key(resources, batch_id), json.dumps(record), ex=resources.settings.result_ttl_seconds
-    )
+    resources.store.put_batch(batch_id, record)
     return JSONResponse(
         _public(resources, record).model_dump(mode="json"),
         status_code=202,
@@ -59,11 +62,11 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     )
 
 
-def _public(resources, record: dict) -> BatchPublic:
+def _public(resources: Resources, record: dict) -> BatchPublic:
     items = []
     for i, item in enumerate(record["items"]):
         state = resources.jobs.state(item["decomposition_id"])
-        finished = state["status"] == "finished"
+        done = state["status"] == "finished"
         items.append(
             BatchItem(
                 mesh_id=item["mesh_id"],
@@ -71,7 +74,7 @@ def _public(resources, record: dict) -> BatchPublic:
                 status=state["status"],
                 progress=state["progress"],
                 error=state["error"],
-                result=f"/v1/batches/{record['id']}/items/{i}/result" if finished else None,
+                result=f"/v1/batches/{record['id']}/items/{i}/result" if done else None,
             )
         )
     statuses = {item.status for item in items}
@@ -86,25 +89,19 @@ def _public(resources, record: dict) -> BatchPublic:
 
 @router.get("/{batch_id}", response_model=BatchPublic)
 def get_batch(batch_id: str, resources: ResourcesDep):
-    return _public(resources, _load(resources, batch_id))
+    return _public(resources, resources.store.batch(batch_id))
 
 
 @router.get(
     "/{batch_id}/items/{index}/result",
     response_class=Response,
-    responses={
-        200: MESH_FILE_RESPONSE,
-        409: {"description": "the item is not finished"},
-    },
+    responses={200: MESH_FILE_RESPONSE, 409: {"description": "the item is not finished"}},
 )
 def batch_result(batch_id: str, index: int, resources: ResourcesDep):
-    record = _load(resources, batch_id)
+    record = resources.store.batch(batch_id)
     if not 0 <= index < len(record["items"]):
-        raise not_found("batch item", f"{batch_id}/{index}")
-    dec_id = record["items"][index]["decomposition_id"]
-    meta = resources.jobs.finished_meta(dec_id)
-    gains = gains_for(FilterRequest(**record["filter"]), meta)
-    cached = resources.refilter.get(resources.store, dec_id, meta)
-    fmt = record["format"]
-    content = cached.glb(gains) if fmt == "glb" else export_mesh(cached.vertices(gains), cached.faces, fmt)
-    return Response(content, media_type=MEDIA_TYPES[fmt])
+        raise NotFound("batch item", f"{batch_id}/{index}")
+    cached = finished(resources, record["items"][index]["decomposition_id"])
+    spec = FilterRequest(**record["filter"])
+    gains = cached.table.gains(batch_gains(spec, cached.table), spec.transfer)
+    return mesh_file(cached.encode(gains, record["format"]), record["format"])

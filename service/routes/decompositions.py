@@ -1,22 +1,19 @@
-"""/v1/decompositions: submit, poll, re-filter, plot."""
+"""/v1/decompositions: submit, poll, re-filter, the gains of a filter, the bands, the spectrum plot."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse
 
-from shapespectra.export import export_mesh
-from shapespectra.filters import check_gains, gains_from_transfer
-from shapespectra.plot import figure_png, log_time_axis, plot_spectrum
+import shapespectra as ss
+from shapespectra.plot import figure_png, spectrum_figure
+from store import Store
 
 from ..auth import ClientDep
-from ..deps import ResourcesDep
-from ..errors import ApiError
-from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest
-from .meshes import MEDIA_TYPES
+from ..deps import Resources, ResourcesDep
+from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
+from .meshes import FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/decompositions", tags=["decompositions"])
 
@@ -36,27 +33,44 @@ def public(state: dict) -> DecompositionPublic:
         "links": {"self": f"/v1/decompositions/{dec_id}", "mesh": f"/v1/meshes/{request['mesh_id']}"},
     }
     if meta is not None:
+        table = Store.table(meta)
         body.update(
-            bands=meta["bands"],
-            spectrum=meta["spectrum"],
-            bytes=meta["bytes"],
-            stop_reason=meta["stop_reason"],
-            layout={
-                "vertices": meta["vertices"],
-                "faces": meta["faces"],
-                "channels": meta["channels"],
-                "bands": len(meta["bands"]),
-                "has_base": meta["has_base"],
-                "center": meta["normalization"]["center"],
-                "scale": meta["normalization"]["scale"],
+            bands=[
+                {"index": b, "t_start": t0, "t_end": t1, "energy": e}
+                for b, ((t0, t1), e) in enumerate(
+                    zip(table.band_times.tolist(), table.energies.tolist(), strict=True)
+                )
+            ],
+            spectrum={
+                "t": table.spectrum_times.tolist(),
+                "S": table.spectrum.tolist(),
+                "time_axis": "log" if table.log_time_axis else "linear",
             },
+            presets={name: gains.tolist() for name, gains in table.presets().items()},
+            bytes=meta["bytes"],
+            stop_reason=table.stop_reason,
+            layout={"vertices": meta["vertices"], "faces": meta["faces"], "bands": table.n_bands},
         )
         body["links"].update(
             filter=f"/v1/decompositions/{dec_id}/filter",
+            gains=f"/v1/decompositions/{dec_id}/gains",
             spectrum=f"/v1/decompositions/{dec_id}/spectrum.png",
             bands=f"/v1/decompositions/{dec_id}/bands",
         )
     return DecompositionPublic(**body)
+
+
+def gains_for(body: FilterRequest, table: ss.BandTable) -> np.ndarray:
+    """The per-band gains a filter request implies (all 1 for an empty one)."""
+    return table.gains(body.gains, body.transfer)
+
+
+def finished(resources: Resources, dec_id: str):
+    """The finished decomposition ``dec_id`` ready to re-filter (raises while it is not finished)."""
+    meta = resources.jobs.finished_meta(dec_id)
+    cached, hit = resources.refilter.get(dec_id, meta)
+    resources.metrics.cache.labels("refilter", "hit" if hit else "miss").inc()
+    return cached
 
 
 @router.post(
@@ -70,8 +84,8 @@ def public(state: dict) -> DecompositionPublic:
     },
 )
 def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, client: ClientDep):
-    state, finished = resources.jobs.submit(body.mesh_id, body.method, body.params, client, body.band_dtype)
-    resources.metrics.cache.labels("decomposition", "hit" if finished else "miss").inc()
+    state, done = resources.jobs.submit(body.mesh_id, body.method, body.params, client, body.band_dtype)
+    resources.metrics.cache.labels("decomposition", "hit" if done else "miss").inc()
     dec = public(state)
     return JSONResponse(
         dec.model_dump(mode="json"),
@@ -85,54 +99,35 @@ def get_decomposition(dec_id: str, resources: ResourcesDep):
     return public(resources.jobs.state(dec_id))
 
 
-def gains_for(body: FilterRequest, meta: dict) -> np.ndarray:
-    B = len(meta["bands"])
-    if body.transfer is not None:
-        return gains_from_transfer(
-            body.transfer, np.asarray(meta["spectrum"]["t"]), np.asarray(meta["band_steps"])
-        )
-    return check_gains(body.gains if body.gains is not None else np.ones(B), B)
-
-
 @router.post(
     "/{dec_id}/filter",
     response_class=Response,
     responses={
-        200: {
-            "description": "the filtered mesh (binary glTF by default)",
-            "content": {
-                "model/gltf-binary": {"schema": {"type": "string", "format": "binary"}},
-                "model/obj": {"schema": {"type": "string", "format": "binary"}},
-                "application/x-ply": {"schema": {"type": "string", "format": "binary"}},
-                "model/stl": {"schema": {"type": "string", "format": "binary"}},
-                "application/json": {"schema": {"type": "object"}},
-            },
-        },
+        200: {**MESH_FILE_RESPONSE, "description": "the filtered mesh (binary glTF by default)"},
         409: {"description": "not finished (the message says its status)"},
         422: {"description": "wrong number of gains, or a bad transfer function"},
     },
 )
 def filter_decomposition(
-    dec_id: str,
-    body: FilterRequest,
-    resources: ResourcesDep,
-    format: str = Query("glb", pattern="^(glb|obj|ply|stl|json)$"),
+    dec_id: str, body: FilterRequest, resources: ResourcesDep, format: str = FORMAT_QUERY
 ):
-    meta = resources.jobs.finished_meta(dec_id)
-    gains = gains_for(body, meta)
-    before = resources.refilter.hits
-    cached = resources.refilter.get(resources.store, dec_id, meta)
-    resources.metrics.cache.labels("refilter", "hit" if resources.refilter.hits > before else "miss").inc()
+    chosen = ss.EXPORT_FORMATS.lookup(format)
+    cached = finished(resources, dec_id)
+    gains = gains_for(body, cached.table)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
-    if format == "glb":
-        return Response(cached.glb(gains), media_type=MEDIA_TYPES["glb"], headers=headers)
-    V = cached.vertices(gains)
-    if format == "json":
-        content = json.dumps(
-            {"vertices": V.tolist(), "faces": cached.faces.tolist(), "gains": gains.tolist()}
-        )
-        return Response(content, media_type="application/json", headers=headers)
-    return Response(export_mesh(V, cached.faces, format), media_type=MEDIA_TYPES[format], headers=headers)
+    return mesh_file(cached.encode(gains, chosen.name), chosen.name, headers=headers)
+
+
+@router.post(
+    "/{dec_id}/gains",
+    response_model=Gains,
+    responses={409: {"description": "not finished"}, 422: {"description": "a bad transfer function"}},
+)
+def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep) -> Gains:
+    """The per-band gains a filter implies: a transfer function's gain for a band is the mean of H
+    over the band's steps (the rule the re-filter applies)."""
+    table = Store.table(resources.jobs.finished_meta(dec_id))
+    return Gains(gains=gains_for(body, table).tolist())
 
 
 @router.get(
@@ -140,25 +135,20 @@ def filter_decomposition(
     response_class=Response,
     responses={
         200: {
-            "description": "every band as raw float32, for recombining on the client (see BandsLayout)",
+            "description": "the all-pass vertices and every band's displacement, raw float32 (see BandsLayout)",
             "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
         },
         409: {"description": "not finished"},
     },
 )
 def get_bands(dec_id: str, resources: ResourcesDep):
-    meta = resources.jobs.finished_meta(dec_id)
-    parts = resources.store.field_parts(meta) + ["faces"]
-    blobs = resources.store.result_bytes(dec_id, parts)
-    if any(blob is None for blob in blobs):
-        raise ApiError(409, f"decomposition {dec_id} has expired; POST it again to recompute")
-    if meta.get("band_dtype") == "float16":  # the layout is float32 whatever the storage
-        blobs = [
-            np.frombuffer(b, "<f2").astype("<f4").tobytes() if p.startswith("band:") else b
-            for p, b in zip(parts, blobs, strict=True)
-        ]
+    cached = finished(resources, dec_id)
+    synth = cached.synthesizer
+    parts = [synth.allpass.astype("<f4")]
+    parts += [synth.displacement(b).astype("<f4", copy=False) for b in range(cached.table.n_bands)]
+    parts.append(cached.faces.astype("<u4"))
     return Response(
-        b"".join(blobs),
+        b"".join(memoryview(np.ascontiguousarray(p)).cast("B") for p in parts),
         media_type="application/octet-stream",
         headers={"Cache-Control": "private, max-age=3600"},
     )
@@ -170,13 +160,5 @@ def get_bands(dec_id: str, resources: ResourcesDep):
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
 def spectrum_plot(dec_id: str, resources: ResourcesDep):
-    meta = resources.jobs.finished_meta(dec_id)
-    fig = plot_spectrum(
-        meta["spectrum"]["t"],
-        meta["spectrum"]["S"],
-        meta["band_steps"],
-        method=meta["method"],
-        log_scale=log_time_axis(meta["method"], meta["params"]),
-        stopped=bool(meta["stop_reason"]),
-    )
-    return Response(figure_png(fig), media_type="image/png")
+    table = Store.table(resources.jobs.finished_meta(dec_id))
+    return Response(figure_png(spectrum_figure(table)), media_type="image/png")

@@ -9,33 +9,24 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
-from shapespectra.export import export_mesh
 from shapespectra.mesh import FORMATS, HEAD_BYTES, sniff_format
 
 from ..deps import ResourcesDep
-from ..errors import ApiError, mesh_missing
-from ..schemas import MeshPublic
+from ..errors import UnsupportedFormat
+from ..schemas import DEFAULT_FORMAT, MeshPublic
 from ..upload import Upload, read_upload
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
 
-MEDIA_TYPES = {
-    "glb": "model/gltf-binary",
-    "obj": "model/obj",
-    "ply": "application/x-ply",
-    "stl": "model/stl",
-    "json": "application/json",
-}
-
-
 MESH_FILE_RESPONSE = {
     "description": "the mesh file",
     "content": {
-        t: {"schema": {"type": "string", "format": "binary"}}
-        for t in MEDIA_TYPES.values()
-        if t != "application/json"
+        f.media_type: {"schema": {"type": "string", "format": "binary"}} for f in ss.EXPORT_FORMATS.values()
     },
 }
+"""The 200 response of every route that answers a mesh file, one content type per export format."""
+
+FORMAT_QUERY = Query(DEFAULT_FORMAT, description=f"the file format: {', '.join(ss.EXPORT_FORMATS)}")
 
 
 def _format_of(explicit: str | None, upload: Upload) -> str:
@@ -44,13 +35,23 @@ def _format_of(explicit: str | None, upload: Upload) -> str:
         fmt = sniff_format(upload.file.read(HEAD_BYTES), upload.size)
         upload.file.seek(0)
     if not fmt:
-        raise ApiError(
-            415, f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})"
+        raise UnsupportedFormat(
+            f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})"
         )
     fmt = fmt.lower()
     if fmt not in FORMATS:
-        raise ApiError(415, f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
+        raise UnsupportedFormat(f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
     return fmt
+
+
+def mesh_file(
+    content: bytes, format: str, filename: str | None = None, headers: dict | None = None
+) -> Response:
+    """A response carrying a mesh file of ``format`` (its media type from the export registry)."""
+    headers = dict(headers or {})
+    if filename:
+        headers["Content-Disposition"] = f'attachment; filename="{filename}"'
+    return Response(content, media_type=ss.EXPORT_FORMATS[format].media_type, headers=headers)
 
 
 def public(meta: dict) -> MeshPublic:
@@ -93,7 +94,7 @@ async def upload_mesh(
     limit = resources.settings.max_upload_bytes
     with await read_upload(request, limit) as upload:
         if not upload.size:
-            raise ApiError(422, "the upload is empty")
+            raise ss.MeshError("the upload is empty")
         fmt = _format_of(format, upload)
         mesh = await run_in_threadpool(ss.load_mesh, upload.file, fmt, resources.settings.max_vertices)
     meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name)
@@ -106,32 +107,18 @@ async def upload_mesh(
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
 def get_mesh(mesh_id: str, resources: ResourcesDep):
-    meta = resources.store.mesh_meta(mesh_id)
-    if meta is None:
-        raise mesh_missing(resources.store, mesh_id)
-    return public(meta)
+    return public(resources.store.require_mesh_meta(mesh_id))
 
 
-@router.get(
-    "/{mesh_id}/file",
-    response_class=Response,
-    responses={200: MESH_FILE_RESPONSE},
-)
-def get_mesh_file(
-    mesh_id: str, resources: ResourcesDep, format: str = Query("glb", pattern="^(glb|obj|ply|stl)$")
-):
-    mesh = resources.store.mesh(mesh_id)
-    if mesh is None:
-        raise mesh_missing(resources.store, mesh_id)
-    return Response(
-        export_mesh(mesh.vertices, mesh.faces, format),
-        media_type=MEDIA_TYPES[format],
-        headers={"Content-Disposition": f'attachment; filename="{mesh_id[:12]}.{format}"'},
-    )
+@router.get("/{mesh_id}/file", response_class=Response, responses={200: MESH_FILE_RESPONSE})
+def get_mesh_file(mesh_id: str, resources: ResourcesDep, format: str = FORMAT_QUERY):
+    chosen = ss.EXPORT_FORMATS.lookup(format)
+    mesh = resources.store.require_mesh(mesh_id)
+    content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name)
+    return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)
 def delete_mesh(mesh_id: str, resources: ResourcesDep):
-    if not resources.store.delete_mesh(mesh_id):
-        raise mesh_missing(resources.store, mesh_id)
+    resources.store.delete_mesh(mesh_id)
     return Response(status_code=204)

@@ -2,26 +2,43 @@
 
 from __future__ import annotations
 
+import copy
+
 from fastapi import APIRouter
 
-from shapespectra.params import PARAM_MODELS
+import shapespectra as ss
+from store.limits import parameter_limits
+
+from ..deps import SettingsDep
+from ..schemas import MethodPublic
 
 router = APIRouter(prefix="/v1", tags=["methods"])
 
-DESCRIPTIONS = {
-    "m3": "Directional shape TV (Sec. 3.4): TV flow of the offset from a smoothed base; edge-preserving detail.",
-    "m1": "Shape spectral TV (Eq. 9): x, y, z share one TV weight; robust smoothing and enhancement.",
-    "m2": "Conformalised 3-Laplace (Eq. 11): edits extremities (limbs, heads) as a whole.",
-    "naive": "Per-coordinate TV (Sec. 3.1): each coordinate alone; squares shapes toward the axes.",
-    "lb": "Linear baseline: Laplace-Beltrami eigenvectors (manifold harmonics), grouped by eigenvalue.",
-}
+
+def bounded(schema: dict, limit: int) -> dict:
+    """A parameter's JSON schema with its maximum lowered to ``limit`` (in every branch of an ``anyOf``)."""
+    schema = copy.deepcopy(schema)
+    for part in [schema, *schema.get("anyOf", [])]:
+        if "maximum" in part:
+            part["maximum"] = min(part["maximum"], limit)
+    return schema
 
 
-@router.get("/methods")
-def list_methods() -> dict:
-    """Every method with a one-line description and the JSON schema of its parameters."""
+@router.get("/methods", response_model=dict[str, MethodPublic])
+def list_methods(settings: SettingsDep) -> dict[str, MethodPublic]:
+    """Every method, in listing order, with its parameters' JSON schema bounded by this service's limits."""
+    limits = parameter_limits(settings)
     out = {}
-    for method in ("m3", "m1", "m2", "naive", "lb"):
-        schema = PARAM_MODELS[method].model_json_schema()
-        out[method] = {"description": DESCRIPTIONS[method], "params": schema["properties"]}
+    for method in ss.METHODS.values():
+        params = method.Params.model_json_schema()["properties"]
+        out[method.name] = MethodPublic(
+            description=method.summary,
+            reference=method.reference,
+            channels=method.channels,
+            form=list(method.form),
+            params={
+                name: bounded(schema, limits[name]) if name in limits else schema
+                for name, schema in params.items()
+            },
+        )
     return out

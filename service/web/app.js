@@ -1,32 +1,26 @@
 // ShapeSpectra web front end: upload, decompose on the service's workers, shape the spectrum,
-// see the result live. Slider moves recombine the bands here, in the browser:
-//   f = f0 + sum_b (g_b - 1) band_b,   V = center + scale * (f  or  base + direction * f)
-// (method.md section 5), from one download of GET /v1/decompositions/{id}/bands. The server's
-// re-filter is used for downloads.
+// see the result live. Every rule comes from the service: the methods and their forms
+// (/v1/methods), the presets and the time axis (the decomposition), the gains a transfer curve
+// implies (POST .../gains). Slider moves recombine the bands here, in the browser, from one
+// download of GET .../bands: V = allpass + sum_b (g_b - 1) D_b, the same for every method
+// (shapespectra/bands.py). The server's re-filter is used for downloads.
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
 
 const $ = (id) => document.getElementById(id);
-const MAIN_PARAMS = {
-  m3: ["steps", "bands", "t_end", "eps", "base_steps", "base_dt"],
-  m1: ["steps", "bands", "t_end", "eps"],
-  m2: ["steps", "bands", "t_end", "p"],
-  naive: ["steps", "bands", "t_end", "eps"],
-  lb: ["k", "bands"],
-};
 const GAIN_MAX = 3;
 
 const state = {
   methods: null,
   mesh: null, // {id, vertices, faces, ...}
   dec: null, // GET /v1/decompositions/{id} body, finished
-  arrays: null, // {f0, bands[], base, direction, faces}
+  displacements: null, // D_b per band, Float32Array (vertices x 3)
   gains: [],
-  f: null, // current f = f0 + sum (g - 1) band, Float32Array
-  curve: null, // [{x: log t, h}] control points of H(t)
+  curve: null, // [{x: axis(t), h}] control points of H(t)
   mode: "sliders",
   serverSeq: 0,
+  curveSeq: 0,
 };
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
 window.shapespectra = {
@@ -35,6 +29,7 @@ window.shapespectra = {
   ready: false,
   positions: () => filteredMesh?.geometry.attributes.position.array,
   setGains: (gains) => setGains(gains),
+  curveTransfer: () => curveTransfer(),
 };
 
 // ---------------------------------------------------------------- errors and the API --------
@@ -197,7 +192,7 @@ function renderParams() {
   $("method-help").textContent = spec.description;
   const box = $("params");
   box.innerHTML = "";
-  for (const name of MAIN_PARAMS[method]) {
+  for (const name of spec.form) {
     const p = spec.params[name];
     if (!p) continue;
     const div = document.createElement("div");
@@ -271,33 +266,22 @@ $("decompose").onclick = decompose;
 async function loadBands(dec) {
   const buffer = await (await api(`/v1/decompositions/${dec.id}/bands`)).arrayBuffer();
   const L = dec.layout;
-  const nC = L.vertices * L.channels;
-  let offset = 0;
-  const take = (count, Type = Float32Array) => {
-    const array = new Type(buffer, offset, count);
-    offset += count * 4;
-    return array;
-  };
-  const arrays = { f0: take(nC), bands: [] };
-  for (let b = 0; b < L.bands; b++) arrays.bands.push(take(nC));
-  if (L.has_base) {
-    arrays.base = take(L.vertices * 3);
-    arrays.direction = take(L.vertices * 3);
-  }
-  arrays.faces = take(L.faces * 3, Uint32Array);
-  if (offset !== buffer.byteLength) throw new Error(`bands payload has ${buffer.byteLength} bytes, expected ${offset}`);
+  const size = L.vertices * 3;
+  const expected = 4 * (size * (1 + L.bands) + L.faces * 3);
+  if (buffer.byteLength !== expected) throw new Error(`bands payload has ${buffer.byteLength} bytes, expected ${expected}`);
+  const positions = Float32Array.from(new Float32Array(buffer, 0, size)); // the all-pass shape, moved in place
+  state.displacements = Array.from({ length: L.bands }, (_, b) => new Float32Array(buffer, 4 * size * (1 + b), size));
+  const faces = new Uint32Array(buffer, 4 * size * (1 + L.bands), L.faces * 3);
   state.dec = dec;
-  state.arrays = arrays;
   state.gains = new Array(L.bands).fill(1);
-  state.f = Float32Array.from(arrays.f0);
 
   const geometry = new THREE.BufferGeometry();
-  geometry.setAttribute("position", new THREE.BufferAttribute(new Float32Array(L.vertices * 3), 3));
-  geometry.setIndex(new THREE.BufferAttribute(arrays.faces, 1));
+  geometry.setAttribute("position", new THREE.BufferAttribute(positions, 3));
+  geometry.setIndex(new THREE.BufferAttribute(faces, 1));
   if (filteredMesh) shapes.remove(filteredMesh);
   filteredMesh = new THREE.Mesh(geometry, material);
   shapes.add(filteredMesh);
-  writePositions();
+  positionsChanged();
   if (!originalMesh) frame(shapes);
   showOriginal($("show-original").checked);
   initCurve();
@@ -309,47 +293,28 @@ async function loadBands(dec) {
   window.shapespectra.ready = true;
 }
 
-function writePositions() {
-  const { f, arrays } = state;
-  const L = state.dec.layout;
-  const out = filteredMesh.geometry.attributes.position.array;
-  const [cx, cy, cz] = L.center;
-  const s = L.scale;
-  if (L.channels === 3) {
-    for (let i = 0; i < L.vertices * 3; i += 3) {
-      out[i] = cx + s * f[i];
-      out[i + 1] = cy + s * f[i + 1];
-      out[i + 2] = cz + s * f[i + 2];
-    }
-  } else {
-    const { base, direction } = arrays;
-    for (let v = 0, i = 0; v < L.vertices; v++, i += 3) {
-      out[i] = cx + s * (base[i] + direction[i] * f[v]);
-      out[i + 1] = cy + s * (base[i + 1] + direction[i + 1] * f[v]);
-      out[i + 2] = cz + s * (base[i + 2] + direction[i + 2] * f[v]);
-    }
-  }
+function positionsChanged() {
   const geometry = filteredMesh.geometry;
   geometry.attributes.position.needsUpdate = true;
   geometry.computeVertexNormals();
   geometry.computeBoundingSphere();
 }
 
-// Set new gains: f changes by (g_new - g_old) band_b for each changed band only.
+// Set new gains: the vertices move by (g_new - g_old) D_b for each changed band only.
 async function setGains(gains, source = "program") {
   const started = performance.now();
-  const { f, arrays } = state;
+  const V = filteredMesh.geometry.attributes.position.array;
   let changed = 0;
   gains.forEach((g, b) => {
     const delta = g - state.gains[b];
     if (delta === 0) return;
-    const band = arrays.bands[b];
-    for (let i = 0; i < f.length; i++) f[i] += delta * band[i];
+    const D = state.displacements[b];
+    for (let i = 0; i < V.length; i++) V[i] += delta * D[i];
     state.gains[b] = g;
     changed++;
   });
   if (!changed) return;
-  writePositions();
+  positionsChanged();
   syncSliders();
   drawSpectrum();
   updateCurl();
@@ -390,20 +355,12 @@ function syncSliders() {
   }
 }
 
-function presetGains(name) {
-  const B = state.gains.length;
-  return state.gains.map((_, b) => {
-    const x = B > 1 ? b / (B - 1) : 0; // 0 = finest band, 1 = coarsest
-    if (name === "smooth") return x < 0.5 ? 0 : 1;
-    if (name === "enhance") return x < 0.34 ? 2 : 1;
-    if (name === "exaggerate") return x >= 0.34 && x < 0.8 ? 2 : 1;
-    return 1;
-  });
-}
+// The presets are the service's (shapespectra.filters.PRESETS); reset is every gain at 1.
 for (const button of document.querySelectorAll("[data-preset]")) {
   button.onclick = () => {
     setMode("sliders");
-    setGains(presetGains(button.dataset.preset));
+    const name = button.dataset.preset;
+    setGains(name === "reset" ? state.gains.map(() => 1) : state.dec.presets[name]);
   };
 }
 
@@ -417,11 +374,12 @@ function setMode(mode) {
 $("mode-sliders").onclick = () => setMode("sliders");
 $("mode-curve").onclick = () => {
   setMode("curve");
-  setGains(curveGains());
+  applyCurve();
 };
 
-const logScale = () => state.dec.method === "lb" || state.dec.params.schedule === "geometric";
+const logScale = () => state.dec.spectrum.time_axis === "log";
 const axis = (t) => (logScale() ? Math.log(t) : t);
+const fromAxis = (x) => (logScale() ? Math.exp(x) : x);
 
 function initCurve() {
   const t = state.dec.spectrum.t;
@@ -430,25 +388,23 @@ function initCurve() {
   state.curve = Array.from({ length: 6 }, (_, i) => ({ x: lo + ((hi - lo) * i) / 5, h: 1 }));
 }
 
-function curveAt(x) {
-  const pts = state.curve;
-  if (x <= pts[0].x) return pts[0].h;
-  for (let i = 1; i < pts.length; i++) {
-    if (x <= pts[i].x) {
-      const u = (x - pts[i - 1].x) / (pts[i].x - pts[i - 1].x || 1);
-      return pts[i - 1].h + u * (pts[i].h - pts[i - 1].h);
-    }
-  }
-  return pts[pts.length - 1].h;
+// H(t) through the control points, straight on the plot's axis; the gains it implies are the
+// service's rule (the mean of H over each band's steps), asked for as the curve moves: a reply
+// that a newer request has overtaken is dropped.
+function curveTransfer() {
+  const points = state.curve.map((p) => [fromAxis(p.x), Math.round(p.h * 1000) / 1000]);
+  return { kind: "piecewise", points, log_t: logScale() };
 }
 
-// A band's gain is the mean of H over its steps (as the server's transfer functions).
-function curveGains() {
-  const t = state.dec.spectrum.t;
-  return state.dec.bands.map((band) => {
-    const steps = t.filter((ti) => ti >= band.t_start && ti <= band.t_end);
-    return Math.round((steps.reduce((sum, ti) => sum + curveAt(axis(ti)), 0) / steps.length) * 1000) / 1000;
+async function applyCurve(source = "program") {
+  const seq = ++state.curveSeq;
+  const response = await api(`/v1/decompositions/${state.dec.id}/gains`, {
+    method: "POST",
+    headers: { "content-type": "application/json" },
+    body: JSON.stringify({ transfer: curveTransfer() }),
   });
+  const { gains } = await response.json();
+  if (seq === state.curveSeq && state.mode === "curve") await setGains(gains, source);
 }
 
 // ---------------------------------------------------------------- the spectrum plot ----------
@@ -549,8 +505,8 @@ canvas.addEventListener("pointermove", (e) => {
   const G = plotGeometry();
   const r = canvas.getBoundingClientRect();
   state.curve[dragging].h = G.fromPyH(((e.clientY - r.top) * canvas.height) / r.height);
-  setGains(curveGains(), "slider");
   drawSpectrum();
+  applyCurve("slider");
 });
 canvas.addEventListener("pointerup", () => (dragging = null));
 

@@ -1,5 +1,6 @@
 """A corpus of hostile and broken inputs, generated here: each gets a 4xx with a message (or is
-accepted, where the issue says so), and the service stays healthy and keeps what it stored."""
+accepted, where the issue says so), and the service stays healthy and keeps what it stored.
+In this process; the cut-off upload needs a real socket and a real server."""
 
 from __future__ import annotations
 
@@ -12,9 +13,7 @@ import pytest
 import trimesh
 
 from tests.conftest import COW
-from tests.shapespectra.test_mesh import TETRA_F, TETRA_V, gltf_with_buffer_uri
-
-pytestmark = pytest.mark.slow
+from tests.samples import TETRA_F, TETRA_V, gltf_with_buffer_uri
 
 RNG = np.random.default_rng(42)
 COW_MESH = trimesh.load(COW, process=False)
@@ -114,12 +113,9 @@ ACCEPTED = [
 ]
 
 
-@pytest.fixture(scope="module")
-def stored_cow(base_url):
-    import httpx
-
-    with httpx.Client(base_url=base_url, timeout=60) as client:
-        return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
+@pytest.fixture
+def stored_cow(client):
+    return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
 
 
 def test_corpus_is_large_enough():
@@ -127,41 +123,23 @@ def test_corpus_is_large_enough():
 
 
 @pytest.mark.parametrize("name, data, fmt", REJECTED, ids=[c[0] for c in REJECTED])
-def test_rejected_with_a_4xx_and_a_message(api, stored_cow, name, data, fmt):
-    response = api.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
+def test_rejected_with_a_4xx_and_a_message(client, stored_cow, name, data, fmt):
+    response = client.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
     assert 400 <= response.status_code < 500, (response.status_code, response.text[:300])
     detail = response.json()["detail"]
     assert isinstance(detail, str) and len(detail) > 10 and "Traceback" not in detail
-    assert api.get("/healthz").status_code == 200
-    assert api.get(f"/v1/meshes/{stored_cow['id']}").json() == stored_cow  # nothing stored was damaged
+    assert client.get("/healthz").status_code == 200
+    assert client.get(f"/v1/meshes/{stored_cow['id']}").json() == stored_cow  # nothing stored was damaged
 
 
 @pytest.mark.parametrize("name, data, fmt", ACCEPTED, ids=[c[0] for c in ACCEPTED])
-def test_accepted(api, name, data, fmt):
-    response = api.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
+def test_accepted(client, name, data, fmt):
+    response = client.post("/v1/meshes", files={"file": (f"{name}.{fmt}", data)})
     assert response.status_code in (200, 201), response.text
     assert response.json()["faces"] >= 4
 
 
-def test_bad_gains_and_params(api, stored_cow):
-    from tests.service.conftest import wait_finished
-
-    dec = api.post(
-        "/v1/decompositions", json={"mesh_id": stored_cow["id"], "method": "m1", "params": {"steps": 4}}
-    ).json()
-    assert wait_finished(api, dec["id"])[0]["status"] == "finished"
-    url = f"/v1/decompositions/{dec['id']}/filter"
-    for raw in (
-        b'{"gains": [NaN, 1, 1]}',
-        b'{"gains": [Infinity, 1, 1]}',
-        b'{"gains": [1e308, 1, 1]}',
-        b'{"gains": [1, 1]}',
-        b'{"gains": "loud"}',
-        b'{"gains": [1, 1, 1], "volume": 11}',
-        b"not json",
-    ):
-        response = api.post(url, content=raw, headers={"content-type": "application/json"})
-        assert response.status_code == 422, (raw, response.text)
+def test_bad_params(client, stored_cow):
     for body in (
         {"method": "m9"},
         {"method": "m1", "params": {"steps": 10**9}},
@@ -171,15 +149,16 @@ def test_bad_gains_and_params(api, stored_cow):
         {"method": "lb", "params": {"k": -3}},
         {"method": "m3", "params": {"base_dt": float("inf")}},
     ):
-        response = api.post(
+        response = client.post(
             "/v1/decompositions",
             content=json.dumps({"mesh_id": stored_cow["id"], **body}).encode(),
             headers={"content-type": "application/json"},
         )
         assert response.status_code == 422, (body, response.text)
-    assert api.get("/healthz").status_code == 200
+    assert client.get("/healthz").status_code == 200
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("multipart", [False, True])
 def test_an_upload_cut_off_midway_is_answered_with_a_400(api, base_url, multipart):
     """The client promises a million bytes, sends a thousand and hangs up: the API records a 400

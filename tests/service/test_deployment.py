@@ -44,8 +44,9 @@ def test_dockerfile_default_command_is_the_api():
     text = (ROOT / "Dockerfile").read_text()
     cmd = next(line for line in text.splitlines() if line.startswith("CMD"))
     check_command(json.loads(cmd[3:].strip()))
-    for package in ("shapespectra", "service", "worker"):
+    for package in ("shapespectra", "store", "service", "worker"):
         assert f"COPY {package} ./{package}" in text
+    assert 'RUN pip install ".[service]"' in text
 
 
 def test_openapi_document_is_current():

@@ -10,8 +10,8 @@ import httpx
 import pytest
 import redis
 
-from service.config import Settings
 from service.main import create_app
+from store import Keys, Settings
 from tests.conftest import COW
 from tests.service.conftest import ROOT, LiveServer, free_port, stop_worker, wait_finished, worker_env
 
@@ -115,25 +115,6 @@ def test_redis_stopped_answers_503_and_recovers_without_restarts(stack):
     assert wait_finished(api, again["id"], timeout=120)[0]["status"] == "finished"
 
 
-def test_evicted_mesh_is_410_with_a_hint(stack):
-    api, server = stack
-    mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
-    connection = redis.Redis.from_url(server.url)
-    connection.delete(
-        f"faults:mesh:{mesh_id}:meta", f"faults:mesh:{mesh_id}:vertices"
-    )  # as LRU eviction would
-    for response in (
-        api.get(f"/v1/meshes/{mesh_id}"),
-        api.get(f"/v1/meshes/{mesh_id}/file"),
-        api.post("/v1/decompositions", json={"mesh_id": mesh_id, "method": "m1"}),
-    ):
-        assert response.status_code == 410, response.text
-        assert "upload it again" in response.json()["detail"]
-    assert api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).status_code == 201
-    assert api.get(f"/v1/meshes/{mesh_id}").status_code == 200
-    assert api.get("/v1/meshes/" + "0" * 64).status_code == 404
-
-
 def kill_tree(pid: int) -> None:
     """SIGKILL a process and all its descendants, children first (as an OOM kill or a crash would)."""
     import os
@@ -180,7 +161,8 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
             request = {"mesh_id": mesh_id, "method": "naive", "params": {"steps": 900, "bands": 8}}
             dec_id = api.post("/v1/decompositions", json=request).json()["id"]
             connection = redis.Redis.from_url(server.url)
-            job = Job.fetch(f"kill-{dec_id}", connection=connection, serializer=JSONSerializer)
+            job_id = Keys(settings.key_prefix, settings.queue_name).job_id(dec_id)
+            job = Job.fetch(job_id, connection=connection, serializer=JSONSerializer)
             while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05:
                 time.sleep(0.1)
             victim = Job.fetch(job.id, connection=connection, serializer=JSONSerializer).worker_name

@@ -85,7 +85,7 @@ def test_batch_cli_writes_one_result_per_input(served, tmp_path):
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    assert "100%" in result.stderr
+    assert "100%" in result.stderr and "2.0/2 items" in result.stderr
     written = sorted(out.iterdir())
     assert [p.name for p in written] == ["bob.m1.glb", "cow.m1.glb"]
     for path, source in ((out / "cow.m1.glb", COW), (out / "bob.m1.glb", DATA / "bob.off")):
@@ -98,9 +98,46 @@ def test_batch_cli_writes_one_result_per_input(served, tmp_path):
 def test_batch_with_an_unusable_mesh_fails_clearly(served, tmp_path):
     cloud = tmp_path / "cloud.obj"
     cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
-    result = run_batch(served[0], cloud, "--out", tmp_path, cwd=tmp_path)
+    result = run_batch(served[0], cloud, "--allpass", "--out", tmp_path, cwd=tmp_path)
     assert result.returncode == 2
     assert "422" in result.stderr and "no faces" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["missing.obj", "--allpass"], "missing.obj: no such file"),
+        (
+            [str(COW), "-m", "m1", "--steps", "5", "--gains", "1,2"],
+            "gains: needs exactly 4 values (one per band of m1), got 2",
+        ),
+        (
+            [str(COW), "--steps", "1", "--allpass"],
+            "steps: Input should be greater than or equal to 2 (got 1)",
+        ),
+        (
+            [str(COW)],
+            "filter: give one of --gains, --lowpass, --highpass, --bandpass, --bandstop, --exaggerate, --transfer, or --allpass for the unfiltered shape",
+        ),
+    ],
+)
+def test_batch_checks_before_anything_is_uploaded(served, tmp_path, args, message):
+    url = served[0]
+    before = httpx.get(f"{url}/metrics").text.count('route="/v1/meshes"')
+    result = run_batch(url, *args, "--out", tmp_path / "out", cwd=tmp_path)
+    assert result.returncode == 2 and result.stderr.strip() == f"shapespectra: error: {message}", (
+        result.stderr
+    )
+    assert httpx.get(f"{url}/metrics").text.count('route="/v1/meshes"') == before  # nothing was sent
+    assert not (tmp_path / "out").exists()
+
+
+def test_batch_against_a_server_that_is_down(tmp_path):
+    result = run_batch(f"http://127.0.0.1:{free_port()}", COW, "--allpass", "--out", tmp_path, cwd=tmp_path)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert (
+        "cannot reach the service at http://127.0.0.1:" in result.stderr and "is it running?" in result.stderr
+    )
 
 
 def test_batch_api_reports_items(served):

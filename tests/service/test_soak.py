@@ -39,9 +39,9 @@ def perturbed_cow(seed: int) -> bytes:
     return mesh.export(file_type="ply")
 
 
-def test_fifty_clients_for_a_minute(settings, workers):
+def test_fifty_clients_for_a_minute(live_settings, workers):
     port = free_port()
-    env = worker_env(settings)
+    env = worker_env(live_settings)
     api_proc = subprocess.Popen(
         [sys.executable, "-m", "uvicorn", "service.asgi:app", "--port", str(port), "--log-level", "warning"],
         cwd=ROOT,

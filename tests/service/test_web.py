@@ -9,6 +9,7 @@ import pytest
 
 from tests.conftest import COW
 from tests.service.conftest import ROOT
+from tests.toy_method import toy_registered
 
 pytestmark = pytest.mark.slow
 CHROMIUM = "/usr/bin/chromium"
@@ -83,19 +84,30 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     server = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains}).json()
     assert np.abs(np.asarray(server["vertices"]) - after).max() < 1e-4 * np.ptp(after)
 
-    # the transfer curve: drag its middle point up with the mouse; the gains follow H
+    # the transfer curve: drag its middle point up with the mouse; the gains follow H, as the
+    # service computes them for that curve
     page.click("#mode-curve")
-    assert page.evaluate("window.shapespectra.state.gains") == [1] * 7  # H = 1 to begin with
-    x, y = page.evaluate("window.shapespectra.curvePoint(3)")
+    page.wait_for_function("window.shapespectra.state.gains.every((g) => g === 1)")  # H = 1 to begin with
+    x, y = page.evaluate("window.shapespectra.state.gains.length && window.shapespectra.curvePoint(3)")
     page.mouse.move(x, y)
     page.mouse.down()
     page.mouse.move(x, y - 40, steps=5)
     page.mouse.up()
+    page.wait_for_function("Math.max(...window.shapespectra.state.gains) > 1.3")
+    page.wait_for_timeout(300)  # the last reply of the drag
     curved = page.evaluate("window.shapespectra.state.gains")
     assert max(curved) > 1.3 and min(curved) >= 1 and curved[0] == 1, curved
+    transfer = page.evaluate("JSON.parse(JSON.stringify(window.shapespectra.curveTransfer()))")
+    assert (
+        api.post(f"/v1/decompositions/{dec_id}/gains", json={"transfer": transfer}).json()["gains"] == curved
+    )
     assert np.abs(positions(page) - after).max() > 0
     page.click("[data-preset=exaggerate]")
-    page.wait_for_timeout(300)
+    presets = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]
+    page.wait_for_function(
+        "(want) => JSON.stringify(window.shapespectra.state.gains) === JSON.stringify(want)",
+        arg=presets["exaggerate"],
+    )
     assert np.abs(positions(page) - after).max() > 0
     page.check("#show-original")
     page.uncheck("#show-original")
@@ -109,6 +121,20 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "web-e2e.png"))
     assert page.is_hidden("#error"), page.inner_text("#error")
+    assert page.problems == []
+
+
+def test_a_registered_method_gets_its_form(page):
+    with toy_registered():
+        page.reload()
+        page.wait_for_selector("#method option[value=toy]", state="attached")
+        page.select_option("#method", "toy")
+        names = page.eval_on_selector_all(
+            "#params [data-name]", "inputs => inputs.map((i) => i.dataset.name)"
+        )
+        assert names == ["steps", "stiffness"]
+        assert page.input_value('[data-name="stiffness"]') == "1"
+        assert "how strongly the toy flow smooths" in page.inner_text("#params")
     assert page.problems == []
 
 

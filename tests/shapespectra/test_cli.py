@@ -1,4 +1,4 @@
-"""The command line, end to end on the bundled cow, in a real subprocess."""
+"""The command line: end to end on the bundled cow in a real subprocess, its errors in this process."""
 
 import subprocess
 import sys
@@ -8,6 +8,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
+from shapespectra.cli import main
 from tests.conftest import COW
 
 
@@ -45,10 +46,65 @@ def test_decompose_filter_spectrum_info(tmp_path, cow):
     assert result.stdout.count("\n") >= 7 + 5  # header plus one line per band
 
 
-def test_errors_are_one_line_without_a_traceback(tmp_path):
+def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
+    """``shapespectra args`` run by its ``main`` in this process: exit code, stdout, stderr."""
+    monkeypatch.chdir(cwd)
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # argparse's own errors and --help
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["decompose", "cloud.obj"], "no faces"),
+        (["decompose", str(COW), "--dt", "-1"], "dt: Input should be greater than 0"),
+        (["filter", str(COW), "--allpass", "-o", "x.glb"], "is not a ShapeSpectra decomposition"),
+        (["filter", "missing.npz", "--allpass", "-o", "x.glb"], "cannot read missing.npz: no such file"),
+        (["decompose", "missing.obj"], "cannot read missing.obj"),
+        (["decompose", str(COW), "-o", "no/such/dir/x.npz", "--steps", "3"], "No such file or directory"),
+        (["filter", "dec.npz", "-o", "out.glb"], "--allpass for the unfiltered shape"),
+        (["filter", "dec.npz", "--gains", "1,x", "-o", "out.glb"], "gains: must be comma-separated numbers"),
+        (["filter", "dec.npz", "--transfer", "{kind", "-o", "out.glb"], "transfer: is not valid JSON"),
+        (["filter", "dec.npz", "--gains", "1,2", "-o", "out.glb"], "gains: needs exactly 3 values"),
+    ],
+)
+def test_errors_are_one_line(tmp_path, capsys, monkeypatch, cow, args, message):
     (tmp_path / "cloud.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
-    result = run("decompose", "cloud.obj", cwd=tmp_path)
-    assert result.returncode == 2
-    assert "no faces" in result.stderr and "Traceback" not in result.stderr
-    result = run("decompose", str(COW), "--dt", "-1", cwd=tmp_path)
-    assert result.returncode == 2 and "dt: " in result.stderr
+    ss.decompose(cow, method="m1", steps=4).save(tmp_path / "dec.npz")
+    code, _, err = in_process(capsys, monkeypatch, tmp_path, *args)
+    lines = [line for line in err.splitlines() if line.startswith("shapespectra")]
+    assert code == 2 and len(lines) == 1 and message in lines[0], err
+    assert not (tmp_path / "out.glb").exists()
+
+
+def test_filter_allpass_gives_the_input_back(tmp_path, capsys, monkeypatch, cow):
+    ss.decompose(cow, method="m1", steps=4).save(tmp_path / "dec.npz")
+    code, out, _ = in_process(capsys, monkeypatch, tmp_path, "filter", "dec.npz", "--allpass", "-o", "out.ply")
+    assert code == 0 and out == "wrote out.ply (gains 1, 1, 1)\n"
+    assert ss.load_mesh(tmp_path / "out.ply").hash == cow.hash  # the input back, to float32
+
+
+def test_help_names_each_default_and_its_methods(tmp_path, capsys, monkeypatch):
+    code, out, _ = in_process(capsys, monkeypatch, tmp_path, "decompose", "--help")
+    text = " ".join(out.split())
+    assert code == 0
+    assert "--eps EPS how much small gradients are rounded off" in text
+    assert "default 0.05 (m3); 0.001 (m1, m2, naive)" in text
+    assert "--k K how many Laplace-Beltrami eigenvectors are computed (k); default 200 (lb)" in text
+    assert "--solver {pardiso,qdldl,superlu}" in text
+
+
+@pytest.mark.slow
+def test_demo_writes_every_file(tmp_path):
+    result = run("demo", "-o", "out", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["cow-exaggerated.glb", "cow-original.glb", "cow-smooth.glb", "cow-spectrum.png", "cow.m3.npz"]
+    dec = ss.Decomposition.load(tmp_path / "out" / "cow.m3.npz")
+    smooth = ss.load_mesh(tmp_path / "out" / "cow-smooth.glb")
+    expected = dec.synthesize(dec.table.presets()["smooth"])
+    assert np.abs(smooth.vertices - expected).max() < 1e-5 * np.ptp(expected)

@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 from shapespectra import harmonics
-from shapespectra.flows import Geometry
+from shapespectra.operators import Geometry
 
 
 def operators(V, F):

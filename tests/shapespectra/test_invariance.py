@@ -1,26 +1,38 @@
-"""Invariances (method.md section 6) and zero-homogeneity of every operator."""
+"""Invariances (method.md section 6) and zero-homogeneity of every flow's operator, over the registry."""
 
 import numpy as np
 import pytest
 
 import shapespectra as ss
-from shapespectra.flows import Geometry, velocity
+from shapespectra.operators import Geometry
 from tests.conftest import random_similarity
 
-GAINS = {
-    "m1": [0.0, 2.5, 1.0, 0.5],
-    "m2": [1.5, 0.0, 2.0, 1.0],
-    "m3": [0.0, 3.0, 1.0, 1.0],
-    "naive": [2.0, 0.0, 1.0, 1.5],
-}
+FLOWS = [name for name, method in ss.METHODS.items() if isinstance(method, ss.FlowMethod)]
+INVARIANT = [name for name in FLOWS if ss.METHODS[name].rotation_invariant]
 
 
 def filtered(V, F, method):
     dec = ss.decompose(V, F, method=method, steps=9, bands=4)
-    return dec.synthesize(GAINS[method])
+    gains = np.random.default_rng(len(method)).permutation([0.0, 2.5, 1.0, 0.5])
+    return dec.synthesize(gains)
 
 
-@pytest.mark.parametrize("method", ["m1", "m2", "m3"])
+def velocity(geom: Geometry, method: str, u: np.ndarray, **params) -> np.ndarray:
+    """The operator ``p(u) = M(u)^-1 K(w(u)) u`` ``(n, C)`` of a flow: ``u_t = -p(u)``."""
+    chosen = ss.METHODS[method]
+    resolved = chosen.resolve(params)
+    w = chosen.weights(geom, u, resolved)
+    mass = chosen.mass(geom, u, resolved)[:, None]
+    if chosen.per_channel:
+        return np.column_stack([geom.stiffness(w[:, c]) @ u[:, c] for c in range(u.shape[1])]) / mass
+    return (geom.stiffness(w) @ u) / mass
+
+
+def test_the_lists_cover_the_registry():
+    assert set(FLOWS) == set(ss.METHODS) - {"lb"} and "naive" not in INVARIANT and "m1" in INVARIANT
+
+
+@pytest.mark.parametrize("method", INVARIANT)
 def test_commutes_with_rotation_translation_and_scaling(cow, method):
     s, R, b = random_similarity(7)
     V, F = cow.vertices, cow.faces
@@ -32,24 +44,24 @@ def test_commutes_with_rotation_translation_and_scaling(cow, method):
     assert np.abs(got - (s * V @ R.T + b)).max() > 1e-3 * size
 
 
-def test_naive_commutes_with_translation_and_scaling_but_not_rotation(cow):
+@pytest.mark.parametrize("method", sorted(set(FLOWS) - set(INVARIANT)))
+def test_the_others_commute_with_translation_and_scaling_but_not_rotation(cow, method):
     s, R, b = random_similarity(8)
     V, F = cow.vertices, cow.faces
-    base = filtered(V, F, "naive")
+    base = filtered(V, F, method)
     size = np.ptp(V, axis=0).max()
-    np.testing.assert_allclose(filtered(s * V + b, F, "naive"), s * base + b, atol=1e-8 * s * size)
-    rotated = filtered(V @ R.T, F, "naive")
+    np.testing.assert_allclose(filtered(s * V + b, F, method), s * base + b, atol=1e-8 * s * size)
+    rotated = filtered(V @ R.T, F, method)
     assert np.abs(rotated - base @ R.T).max() > 1e-3 * size
 
 
-@pytest.mark.parametrize("method", ["naive", "m1", "m2", "m3"])
+@pytest.mark.parametrize("method", FLOWS)
 def test_operator_is_zero_homogeneous(cow, method):
-    """p(a u) = sign(a) p(u) as eps -> 0 (m2 with P = 3)."""
+    """p(a u) = sign(a) p(u) as eps -> 0 (m2 with its default P = 3)."""
     geom = Geometry.from_mesh(cow.vertices, cow.faces)
     rng = np.random.default_rng(5)
     u = geom.V + 0.01 * rng.normal(size=geom.V.shape)
-    if method == "m3":
-        u = u[:, :1]
+    u = u[:, : ss.METHODS[method].channels]
     base = velocity(geom, method, u, eps=1e-9)
     for a in (3.7, 0.2, -0.5):
         scaled = velocity(geom, method, a * u, eps=1e-9)

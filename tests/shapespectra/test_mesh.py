@@ -9,10 +9,9 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from tests.conftest import COW, DATA
-
-TETRA_V = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
-TETRA_F = "f 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n"
+from shapespectra.mesh import geometry_hash, read_arrays
+from tests.conftest import COW, DATA, REAL_MESHES
+from tests.samples import TETRA_F, TETRA_V, gltf_with_buffer_uri
 
 
 def obj(text: str) -> bytes:
@@ -179,30 +178,6 @@ def test_vertex_limit(cow):
     assert len(ss.load_mesh(data, format="obj", max_vertices=2903).vertices) == 2903
 
 
-def gltf_with_buffer_uri(uri: str) -> bytes:
-    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype="<f4")
-    doc = {
-        "asset": {"version": "2.0"},
-        "buffers": [{"uri": uri, "byteLength": positions.nbytes}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": positions.nbytes}],
-        "accessors": [
-            {
-                "bufferView": 0,
-                "componentType": 5126,
-                "count": 4,
-                "type": "VEC3",
-                "min": [0, 0, 0],
-                "max": [1, 1, 1],
-            }
-        ],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 4}]}],
-        "nodes": [{"mesh": 0}],
-        "scenes": [{"nodes": [0]}],
-        "scene": 0,
-    }
-    return json.dumps(doc).encode()
-
-
 @pytest.mark.parametrize(
     "uri", ["../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "http://127.0.0.1:9/x.bin"]
 )
@@ -282,7 +257,7 @@ def test_binary_ply_is_read_without_a_copy_of_the_file(cow, tmp_path):
     for _ in range(2):
         V, F = trimesh.remesh.subdivide(V, F)
     path = tmp_path / "big.ply"
-    ss.export.write_mesh(path, V, F)
+    ss.write_mesh(path, V, F)
     size = path.stat().st_size
 
     def peak(read) -> int:
@@ -293,8 +268,8 @@ def test_binary_ply_is_read_without_a_copy_of_the_file(cow, tmp_path):
         finally:
             tracemalloc.stop()
 
-    streamed = peak(lambda: ss.load_mesh(path))
-    whole = peak(lambda: ss.load_mesh(path.read_bytes(), "ply"))
+    streamed = peak(lambda: read_arrays(path))
+    whole = peak(lambda: read_arrays(path.read_bytes(), "ply"))
     assert whole - streamed > 0.9 * size, (streamed, whole, size)
 
 
@@ -353,3 +328,25 @@ def test_glb_scenes_are_flattened_with_their_transforms(cow):
     nested.add_geometry(trimesh.Trimesh(cow.vertices, cow.faces, process=False), parent_node_name="parent")
     inherited = ss.load_mesh(nested.export(file_type="glb"), format="glb")
     np.testing.assert_allclose(inherited.bbox[0], np.array(cow.bbox[0]) + [100, 0, 0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("path", REAL_MESHES, ids=lambda p: p.name)
+def test_an_all_pass_output_keeps_its_id(path):
+    """The unfiltered shape written as float32 PLY, GLB and 8-decimal OBJ is the same mesh:
+    positions at float32 precision, near-zero coordinates (1e-16 after the arithmetic) as 0."""
+    mesh = ss.load_mesh(path)
+    dec = ss.decompose(mesh, method="m1", steps=4)
+    V = dec.synthesize()
+    for fmt in ("ply", "glb", "obj"):
+        assert ss.load_mesh(ss.export_mesh(V, dec.faces, fmt), format=fmt).hash == mesh.hash, fmt
+
+
+def test_signed_zeros_and_float32_noise_hash_alike():
+    V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    F = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    h = geometry_hash(V, F)
+    assert geometry_hash(np.where(V == 0, -0.0, V), F) == h
+    assert geometry_hash(V + 1e-12 * (V == 0), F) == h
+    assert geometry_hash(V.astype(np.float32).astype(np.float64), F) == h
+    assert geometry_hash(V + 1e-6, F) != h  # a real difference is one
+    assert geometry_hash(V, F[::-1]) != h

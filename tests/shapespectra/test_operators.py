@@ -6,8 +6,7 @@ import pytest
 import scipy.sparse as sp
 
 import shapespectra as ss
-from shapespectra.flows import Geometry
-from shapespectra.operators import StiffnessAssembler, face_areas
+from shapespectra.operators import Geometry, StiffnessAssembler, face_areas
 from shapespectra.solver import BACKENDS, SPDSolver
 from tests.conftest import REAL_MESHES
 

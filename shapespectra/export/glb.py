@@ -1,8 +1,9 @@
-"""A direct binary glTF writer: positions, normals, indices, in memory.
+"""GLB: binary glTF 2.0, written directly: positions, area-weighted normals, indices, a material.
 
-Measured against trimesh's exporter on nefertiti (50k vertices): see bench/README.md. The faces
-never change between re-filters of one decomposition, so :class:`GlbEncoder` prepares everything
-that depends on them once.
+Every GLB the project writes comes from here (the re-filter, mesh downloads, the command line,
+batches). The faces never change between re-filters of one decomposition, so :class:`GlbEncoder`
+prepares everything that depends on them once (against trimesh's exporter: bench/README.md).
+The output passes the Khronos glTF validator with no errors, warnings or hints.
 """
 
 from __future__ import annotations
@@ -13,8 +14,22 @@ import struct
 import numpy as np
 import scipy.sparse as sp
 
+from . import EXPORT_FORMATS, ExportFormat
+
 _FLOAT, _UINT32 = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+MATERIAL = {
+    "name": "shapespectra",
+    "pbrMetallicRoughness": {
+        "baseColorFactor": [0.72, 0.76, 0.81, 1.0],
+        "metallicFactor": 0.0,
+        "roughnessFactor": 0.6,
+    },
+    "doubleSided": True,
+}
+"""A matte light grey, both sides lit (glTF's default material is fully metallic, which renders
+black without an environment; scans are often open)."""
 
 
 class GlbEncoder:
@@ -28,14 +43,18 @@ class GlbEncoder:
     def __init__(self, F: np.ndarray):
         F = np.ascontiguousarray(F, dtype=np.int32)
         self.faces = F
-        self.n = int(F.max()) + 1 if len(F) else 0
         self._corners = [np.ascontiguousarray(F[:, i]) for i in range(3)]
-        # vertex-face incidence: sums face normals into their vertices with one sparse product
-        self._incidence = sp.csr_matrix(
-            (np.ones(F.size, np.float32), (F.ravel(), np.repeat(np.arange(len(F)), 3))),
-            shape=(self.n, len(F)),
-        )
+        self._incidence: sp.csr_matrix | None = None
         self.indices = F.astype("<u4").tobytes()
+
+    def _vertex_faces(self, n: int) -> sp.csr_matrix:
+        """``(n, m)`` vertex-face incidence: sums face normals into vertices with one sparse product."""
+        if self._incidence is None or self._incidence.shape[0] != n:
+            F = self.faces
+            self._incidence = sp.csr_matrix(
+                (np.ones(F.size, np.float32), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F))
+            )
+        return self._incidence
 
     def normals(self, VT: np.ndarray) -> np.ndarray:
         """Area-weighted unit vertex normals ``(n, 3)`` float32 of float32 vertices ``VT`` ``(3, n)``."""
@@ -46,8 +65,10 @@ class GlbEncoder:
         face_n[:, 0] = a[1] * b[2] - a[2] * b[1]
         face_n[:, 1] = a[2] * b[0] - a[0] * b[2]
         face_n[:, 2] = a[0] * b[1] - a[1] * b[0]
-        N = self._incidence @ face_n
-        N /= np.maximum(np.sqrt(np.einsum("ij,ij->i", N, N)), 1e-30)[:, None]
+        N = self._vertex_faces(VT.shape[1]) @ face_n
+        length = np.sqrt(np.einsum("ij,ij->i", N, N))
+        N /= np.maximum(length, 1e-30)[:, None]
+        N[length < 1e-30] = (0.0, 0.0, 1.0)  # a vertex of only degenerate faces, or of none: any unit vector
         return N.astype("<f4", copy=False)
 
     def encode(self, V: np.ndarray) -> bytes:
@@ -58,11 +79,6 @@ class GlbEncoder:
         return _glb(positions, self.normals(VT), self.indices, bounds)
 
 
-def encode_glb(V: np.ndarray, F: np.ndarray) -> bytes:
-    """GLB bytes of a triangle mesh ``V`` ``(n, 3)``, ``F`` ``(m, 3)``."""
-    return GlbEncoder(F).encode(V)
-
-
 def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: tuple[list, list]) -> bytes:
     sizes = [positions.nbytes, normals.nbytes, len(index_blob)]
     offsets = np.cumsum([0] + sizes)
@@ -71,7 +87,14 @@ def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: 
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "mode": 4}]}],
+        "meshes": [
+            {
+                "primitives": [
+                    {"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "material": 0, "mode": 4}
+                ]
+            }
+        ],
+        "materials": [MATERIAL],
         "buffers": [{"byteLength": int(offsets[-1])}],
         "bufferViews": [
             {"buffer": 0, "byteOffset": int(offsets[i]), "byteLength": sizes[i], "target": target}
@@ -107,3 +130,15 @@ def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: 
             pad,
         ]
     )
+
+
+EXPORT_FORMATS.register(
+    ExportFormat(
+        "glb",
+        "model/gltf-binary",
+        "binary glTF 2.0 with normals",
+        lambda faces: GlbEncoder(faces).encode,
+        rank=0,
+        vertex_dtype="float32",
+    )
+)

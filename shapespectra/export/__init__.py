@@ -1,0 +1,72 @@
+"""Writing meshes, one module per format; :data:`EXPORT_FORMATS` is their registry.
+
+A format is an :class:`ExportFormat` registered by its module: a name, a media type and an
+``encoder(faces)`` that prepares what depends on the faces once and returns ``encode(vertices)``
+(a re-filter encodes many vertex sets of one face list). The command line, the library and every
+route of the service write through :func:`export_mesh` or :func:`mesh_encoder`; adding a format
+is one module here.
+
+>>> import shapespectra as ss
+>>> list(ss.EXPORT_FORMATS)
+['glb', 'obj', 'ply', 'stl', 'json']
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..registry import Registry
+
+MeshEncoder = Callable[[np.ndarray], bytes]
+"""``encode(vertices)``: file bytes of vertices ``(n, 3)`` with the faces it was made for."""
+
+
+@dataclass(frozen=True)
+class ExportFormat:
+    """An export format.
+
+    Attributes
+    ----------
+    name : the format's name and file suffix (``"glb"``)
+    media_type : its HTTP content type
+    description : one line for listings and help
+    encoder : ``encoder(faces)`` for faces ``(m, 3)`` -> a :data:`MeshEncoder`
+    rank : position in listings, lowest first
+    vertex_dtype : the precision the format keeps (a caller may compute vertices in it)
+    """
+
+    name: str
+    media_type: str
+    description: str
+    encoder: Callable[[np.ndarray], MeshEncoder]
+    rank: int = 100
+    vertex_dtype: str = "float64"
+
+
+EXPORT_FORMATS: Registry[ExportFormat] = Registry("format")
+"""Every export format by name, in listing order."""
+
+
+def mesh_encoder(faces: np.ndarray, format: str = "glb") -> MeshEncoder:
+    """``encode(vertices)`` for meshes with ``faces`` ``(m, 3)`` in ``format``."""
+    return EXPORT_FORMATS.lookup(format.lower().lstrip(".")).encoder(np.asarray(faces))
+
+
+def export_mesh(vertices: np.ndarray, faces: np.ndarray, format: str = "glb") -> bytes:
+    """File bytes of a mesh ``(n, 3)``, ``(m, 3)`` in ``format`` (a name in :data:`EXPORT_FORMATS`)."""
+    return mesh_encoder(faces, format)(np.asarray(vertices, dtype=np.float64))
+
+
+def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """Write a mesh to ``path``, the format taken from its suffix (GLB without one)."""
+    suffix = os.path.splitext(os.fspath(path))[1]
+    data = export_mesh(vertices, faces, suffix or "glb")
+    with open(path, "wb") as fh:
+        fh.write(data)
+
+
+EXPORT_FORMATS.discover(__name__)

@@ -1,0 +1,214 @@
+"""The decomposition methods, one module each, and :data:`METHODS`, their registry.
+
+A method is a subclass of :class:`Method` (a linear one, as ``lb``) or :class:`FlowMethod` (a
+zero-homogeneous flow) decorated with :func:`register`, in a module of this package. It declares
+everything the rest of the project needs to know about it: its name, a one-line summary, its
+paper reference, its parameter model, the channels of its bands, whether its bands are offsets
+from a base shape, its working memory per vertex, the parameters a form shows first and its rank
+in listings. Parameter resolution, memory estimates, the API's schemas and ``/v1/methods``, the
+command line and the web page's forms all read :data:`METHODS`; adding a method is one module here
+plus its test.
+
+>>> import shapespectra as ss
+>>> list(ss.METHODS)
+['m3', 'm1', 'm2', 'naive', 'lb']
+>>> ss.METHODS["m1"].channels
+3
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from pydantic import BaseModel
+
+from ..errors import ParameterError
+from ..flows import Flow
+from ..mesh import mesh_arrays
+from ..operators import Geometry
+from ..params import finish_schedule, flow_times, validated
+from ..registry import Registry
+from ..solver import SPDSolver
+from ..spectral import SpectralBands, spectral_bands
+
+Progress = Callable[[int, int], None]
+"""``progress(done, total)``, called as a decomposition advances."""
+
+
+class Method:
+    """A decomposition method. Subclasses set the class attributes below and :meth:`decompose`."""
+
+    name: ClassVar[str]
+    """Short lowercase name, as in the API and on the command line."""
+    summary: ClassVar[str]
+    """What it is and what it is good for, in one line."""
+    reference: ClassVar[str]
+    """Where it is in the paper (or what it is, for a baseline)."""
+    Params: ClassVar[type[BaseModel]]
+    """Its parameters: a pydantic model with ``extra="forbid"``, each field described."""
+    channels: ClassVar[int] = 3
+    """Values per vertex of its bands: 3 (x, y, z) or 1 (an offset along :attr:`has_base`'s directions)."""
+    has_base: ClassVar[bool] = False
+    """Its bands are scalar offsets from a base shape along unit directions (``V = base + direction f``)."""
+    bytes_per_vertex: ClassVar[int]
+    """Working memory per vertex while it runs, besides the band sums (measured, rounded up)."""
+    form: ClassVar[tuple[str, ...]] = ()
+    """The parameters a form shows first (the rest keep their defaults)."""
+    rank: ClassVar[int] = 100
+    """Position in listings, lowest first."""
+    rotation_invariant: ClassVar[bool] = True
+    """Whether filtering commutes with rotations of the input (method.md section 6)."""
+
+    def resolve(self, params: dict) -> dict:
+        """Every parameter checked, defaults filled in; raises :class:`ParameterError`."""
+        return self.finish_params(validated(self.Params, self.name, params), params)
+
+    def finish_params(self, values: dict, given: dict) -> dict:
+        """Cross-field rules and derived defaults, after the model's own checks."""
+        return values
+
+    def check_vertices(self, params: dict, vertices: int) -> None:
+        """Refuse ``params`` that cannot work on a mesh of ``vertices`` vertices (before any work)."""
+
+    def working_bytes_per_vertex(self, params: dict) -> int:
+        """Working memory per vertex for resolved ``params`` (default :attr:`bytes_per_vertex`)."""
+        return self.bytes_per_vertex
+
+    def decompose(
+        self,
+        geom: Geometry,
+        params: dict,
+        progress: Progress | None = None,
+        solver: SPDSolver | str | None = None,
+    ) -> SpectralBands:
+        """The bands of ``geom`` for resolved ``params``."""
+        raise NotImplementedError
+
+
+@dataclass
+class FlowStart:
+    """Where a flow starts: ``u0`` ``(n, C)``, and for an offset flow its base and directions ``(n, 3)``."""
+
+    u0: np.ndarray
+    base: np.ndarray | None = None
+    direction: np.ndarray | None = None
+
+
+class FlowMethod(Method):
+    """A method that runs a flow ``(M_k + dt_k K(w_k)) u_{k+1} = M_k u_k`` and takes its spectral bands."""
+
+    per_channel: ClassVar[bool] = False
+    """Each channel has weights and a factorisation of its own (the unpaired flow)."""
+
+    def weights(self, geom: Geometry, u: np.ndarray, params: dict) -> np.ndarray:
+        """Per-face weights ``w(u)``, ``(m,)`` (or ``(m, C)`` with :attr:`per_channel`)."""
+        raise NotImplementedError
+
+    def mass(self, geom: Geometry, u: np.ndarray, params: dict) -> np.ndarray:
+        """The lumped mass ``(n,)`` a step from ``u`` uses (default: the fixed mass of ``geom``)."""
+        return geom.mass
+
+    def min_area_ratio(self, params: dict) -> float | None:
+        """Take no step from a state whose mass fell below this fraction of the initial area."""
+        return None
+
+    def start(self, geom: Geometry, params: dict, solver: SPDSolver) -> FlowStart:
+        """The initial state (default: the normalised vertices)."""
+        return FlowStart(geom.V)
+
+    def finish_params(self, values: dict, given: dict) -> dict:
+        return finish_schedule(values, given)
+
+    def flow(self, geom: Geometry, params: dict, solver: SPDSolver | str | None = None) -> Flow:
+        """The flow on ``geom`` for resolved ``params``; iterate it for its states."""
+        shared = geom.solver(solver)  # one symbolic analysis for the start and the flow
+        start = self.start(geom, params, shared)
+        return Flow(
+            geom,
+            start.u0,
+            flow_times(params),
+            lambda u: self.weights(geom, u, params),
+            mass=lambda u: self.mass(geom, u, params),
+            min_area_ratio=self.min_area_ratio(params),
+            per_channel=self.per_channel,
+            solver=shared,
+            base=start.base,
+            direction=start.direction,
+            method=self.name,
+            params=params,
+        )
+
+    def decompose(self, geom, params, progress=None, solver=None) -> SpectralBands:
+        flow = self.flow(geom, params, solver)
+        result = spectral_bands(flow, geom.mass, params["steps"], params["bands"], progress)
+        result.base, result.direction, result.stop_reason = flow.base, flow.direction, flow.stop_reason
+        return result
+
+
+METHODS: Registry[Method] = Registry("method")
+"""Every method by name, in listing order."""
+
+
+def register(cls: type[Method]) -> type[Method]:
+    """Class decorator: check a method's declaration and add an instance to :data:`METHODS`."""
+    missing = [
+        attr
+        for attr in ("name", "summary", "reference", "Params", "bytes_per_vertex")
+        if not hasattr(cls, attr)
+    ]
+    if missing:
+        raise TypeError(f"method {cls.__name__} does not declare {', '.join(missing)}")
+    if cls.channels not in (1, 3) or cls.has_base != (cls.channels == 1):
+        raise TypeError(
+            f"method {cls.name}: bands are x, y, z (channels 3) or offsets from a base (channels 1)"
+        )
+    if cls.Params.model_config.get("extra") != "forbid":
+        raise TypeError(f"method {cls.name}: its Params must forbid unknown fields (extra='forbid')")
+    unknown = [name for name in cls.form if name not in cls.Params.model_fields]
+    if unknown:
+        raise TypeError(f"method {cls.name}: form names parameters it does not have: {unknown}")
+    METHODS.register(cls())
+    return cls
+
+
+def resolve_params(method: str, **params) -> dict:
+    """Validate ``params`` for ``method`` and fill every default.
+
+    Raises
+    ------
+    ParameterError
+        naming the first offending parameter and its allowed range (or the method).
+    """
+    return METHODS.lookup(method).resolve(params)
+
+
+def flow(vertices, faces=None, method: str = "m1", solver: str | None = None, **params) -> Flow:
+    """The flow of ``method`` on a mesh, step by step.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array, or a :class:`~shapespectra.mesh.Mesh` (then ``faces`` is ``None``)
+    faces : (m, 3) int array
+    method : a :class:`FlowMethod`'s name (every method but the linear ``lb``)
+    **params : the method's parameters (see its module)
+
+    Returns
+    -------
+    Flow
+        iterate it for :class:`~shapespectra.flows.FlowState` ``(step, t, u)``; ``u`` is
+        ``(n, 3)``, or ``(n, 1)`` for ``m3``, in normalised units. ``flow.params`` holds every
+        parameter used.
+    """
+    chosen = METHODS.lookup(method)
+    if not isinstance(chosen, FlowMethod):
+        raise ParameterError(
+            "method", f"{method!r} is linear and has no flow; use decompose(method={method!r})"
+        )
+    V, F = mesh_arrays(vertices, faces)
+    return chosen.flow(Geometry.from_mesh(V, F), chosen.resolve(params), solver)
+
+
+METHODS.discover(__name__)

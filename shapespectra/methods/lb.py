@@ -1,0 +1,66 @@
+"""``lb``: the linear baseline, manifold harmonics (the Laplace-Beltrami filtering of the paper's Fig. 6).
+
+The ``k`` smallest generalised eigenpairs of ``K(1) phi = lambda M phi``
+(:func:`~shapespectra.harmonics.manifold_harmonics`), ordered by time ``t = 1 / lambda`` (fine
+detail first, as the flows' bands) and grouped into contiguous bands; see
+:func:`~shapespectra.harmonics.lb_bands`.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..errors import ParameterError
+from ..harmonics import lb_bands
+from ..params import MAX_BANDS
+from . import Method, register
+
+MAX_EIGENVECTORS = 5000
+"""The library's largest ``k``."""
+
+DEFAULT_BANDS = 16
+
+
+class LBParams(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    k: int = Field(
+        200, ge=2, le=MAX_EIGENVECTORS, description="how many Laplace-Beltrami eigenvectors are computed (k)"
+    )
+    bands: int | None = Field(
+        None,
+        ge=1,
+        le=MAX_BANDS,
+        description=f"how many contiguous bands the eigenvectors are grouped into (default: {DEFAULT_BANDS})",
+    )
+
+
+@register
+class LB(Method):
+    name = "lb"
+    summary = "linear baseline: Laplace-Beltrami eigenvectors (manifold harmonics), grouped by eigenvalue"
+    reference = "Fig. 6 (the linear comparison)"
+    Params = LBParams
+    bytes_per_vertex = 9000
+    form = ("k", "bands")
+    rank = 4
+
+    def finish_params(self, values, given):
+        values["bands"] = values["bands"] or min(DEFAULT_BANDS, values["k"])
+        if values["bands"] > values["k"]:
+            raise ParameterError("bands", f"must be at most k = {values['k']}, got {values['bands']}")
+        return values
+
+    def check_vertices(self, params, vertices):
+        if params["k"] >= vertices - 1:
+            raise ParameterError(
+                "k", f"must be below the mesh's vertex count minus one ({vertices - 1}), got {params['k']}"
+            )
+
+    def working_bytes_per_vertex(self, params):
+        # the eigenvectors and the Lanczos basis: 16 bytes per vertex and eigenvector. The
+        # shift-invert LU factor grows faster than n; bytes_per_vertex covers it to about 2M vertices
+        return self.bytes_per_vertex + 16 * params["k"]
+
+    def decompose(self, geom, params, progress=None, solver=None):
+        return lb_bands(geom, params["k"], params["bands"], progress)

@@ -1,0 +1,34 @@
+"""``m1``: shape spectral TV, Eq. (9) of Brokman & Gilboa (SSVM 2021).
+
+One total-variation weight per face shared by x, y and z,
+``w = 1 / sqrt(sum_c |grad u_c|^2 + eps^2)``, on the fixed metric of the input: the coordinates
+move together, so the flow smooths the shape as a whole and commutes with rotations. A sphere of
+radius r is an eigenfunction with ``lambda = sqrt(2) / r^2``: a unit-area sphere vanishes at
+``t = 0.0563`` (method.md section 6).
+"""
+
+from __future__ import annotations
+
+from ..flows import tv_weights
+from ..operators import face_gradient_norms2
+from ..params import FlowParams
+from . import FlowMethod, register
+
+
+class M1Params(FlowParams):
+    pass
+
+
+@register
+class M1(FlowMethod):
+    name = "m1"
+    summary = "shape spectral TV: x, y, z share one TV weight; robust smoothing and enhancement"
+    reference = "Eq. (9)"
+    Params = M1Params
+    bytes_per_vertex = 2000
+    form = ("steps", "bands", "t_end", "eps")
+    rank = 1
+
+    def weights(self, geom, u, params):
+        """``(m,)``: ``1 / sqrt(sum_c |grad u_c|^2 + eps^2)``."""
+        return tv_weights(face_gradient_norms2(geom.G, u).sum(axis=1), params["eps"])

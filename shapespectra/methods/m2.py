@@ -1,0 +1,66 @@
+"""``m2``: the conformalised P-Laplacian, Eqs. (10)-(11) of Brokman & Gilboa (SSVM 2021).
+
+Weight ``(sum_c |grad u_c|^2 + eps^2)^((P - 2) / 2)`` on the fixed metric, and the mass matrix
+of the current shape (the ``sqrt(|g0| / |g_t|)`` factor of Eq. 10). P = 3 is zero-homogeneous;
+P = 1 and 2 are the paper's Fig. 3 comparisons. A sphere of radius r is an eigenfunction with
+``lambda = 2 sqrt(2) / r^2``: a unit-area sphere vanishes at ``t = 0.0281``.
+
+The mass of the evolving shape vanishes as it collapses to a point, and ``M_k + dt K(w_k)`` turns
+singular. The flow takes no step whose system would be built on a shape of area below
+``min_area_ratio`` of the initial area (the last state, reached from a definite system, is kept:
+it holds the collapse), nor a step whose factorisation fails or whose solution is not finite.
+Thin parts that pinch earlier keep the system definite: their rows become harmonic averages of
+their neighbours.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from ..operators import face_gradient_norms2, lumped_mass
+from ..params import FlowParams
+from . import FlowMethod, register
+
+
+class M2Params(FlowParams):
+    t_end: float | None = Field(
+        0.05,
+        gt=0,
+        le=100,
+        description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
+    )
+    p: Literal[1, 2, 3] = Field(
+        3,
+        description="the exponent of the P-Laplacian: 3 is zero-homogeneous, 1 and 2 as in the paper's Fig. 3 (P)",
+    )
+    min_area_ratio: float = Field(
+        1e-3,
+        gt=0,
+        lt=1,
+        description="stop when the shrinking shape's area falls below this fraction of the initial area",
+    )
+
+
+@register
+class M2(FlowMethod):
+    name = "m2"
+    summary = "conformalised 3-Laplace: edits extremities (limbs, heads) as a whole"
+    reference = "Eqs. (10)-(11)"
+    Params = M2Params
+    bytes_per_vertex = 2000
+    form = ("steps", "bands", "t_end", "p")
+    rank = 2
+
+    def weights(self, geom, u, params):
+        """``(m,)``: ``(sum_c |grad u_c|^2 + eps^2)^((P - 2) / 2)``."""
+        grad2 = face_gradient_norms2(geom.G, u).sum(axis=1)
+        return (grad2 + params["eps"] ** 2) ** ((params["p"] - 2) / 2.0)
+
+    def mass(self, geom, u, params):
+        """The lumped mass ``(n,)`` of the current shape ``u``: the conformal factor of Eq. (10)."""
+        return lumped_mass(u, geom.F)
+
+    def min_area_ratio(self, params):
+        return params["min_area_ratio"]

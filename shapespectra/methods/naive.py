@@ -1,0 +1,35 @@
+"""``naive``: unpaired coordinates, Sec. 3.1 of Brokman & Gilboa (SSVM 2021).
+
+The 1-Laplacian of each coordinate alone: x, y and z each have the weight
+``1 / sqrt(|grad u_c|^2 + eps^2)`` and a factorisation of their own. It does not commute with
+rotations: it squares shapes towards the coordinate axes (the paper's Fig. 2 remark), the reason
+the paper pairs the coordinates in M1.
+"""
+
+from __future__ import annotations
+
+from ..flows import tv_weights
+from ..operators import face_gradient_norms2
+from ..params import FlowParams
+from . import FlowMethod, register
+
+
+class NaiveParams(FlowParams):
+    pass
+
+
+@register
+class Naive(FlowMethod):
+    name = "naive"
+    summary = "per-coordinate TV: each coordinate alone; squares shapes toward the axes"
+    reference = "Sec. 3.1"
+    Params = NaiveParams
+    bytes_per_vertex = 2000
+    form = ("steps", "bands", "t_end", "eps")
+    rank = 3
+    per_channel = True
+    rotation_invariant = False
+
+    def weights(self, geom, u, params):
+        """``(m, 3)``: ``1 / sqrt(|grad u_c|^2 + eps^2)`` per channel."""
+        return tv_weights(face_gradient_norms2(geom.G, u), params["eps"])

@@ -1,0 +1,262 @@
+"""Typed access to the stored meshes, decompositions and batches (layout: :mod:`store.keys`).
+
+No pickle anywhere: arrays are raw little-endian bytes with their shapes in JSON, so a poisoned
+entry can at worst be wrong numbers, never code. A mesh's id is its geometry hash; a
+decomposition's id is a content hash of (mesh id, method, resolved params, algorithm version,
+storage). Every key has a TTL.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+
+import numpy as np
+import redis
+
+import shapespectra as ss
+
+from .config import Settings
+from .errors import MeshEvicted, NotFound, ResultExpired
+from .keys import Keys
+
+STORE_VERSION = 3
+"""Changes whenever this layout changes; part of every decomposition id, so old entries are never misread."""
+
+REQUEST_TTL_FACTOR = 4
+"""Requests and markers outlive their results, so an evicted result reports ``expired``, not unknown."""
+
+BAND_DTYPES = {"float32": "<f4", "float16": "<f2"}
+"""How bands may be stored; f0, the residual and the base stay float32 whatever is chosen."""
+
+
+def decomposition_id(mesh_id: str, method: str, params: dict, band_dtype: str = "float32") -> str:
+    """Content hash of a decomposition request (32 hex digits)."""
+    key = json.dumps(
+        {
+            "mesh": mesh_id,
+            "method": method,
+            "params": params,
+            "version": ss.ALGORITHM_VERSION,
+            "store": STORE_VERSION,
+            "band_dtype": band_dtype,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(key.encode()).hexdigest()[:32]
+
+
+class Store:
+    """Meshes, decompositions and batches in Redis.
+
+    Parameters
+    ----------
+    connection : the Redis connection
+    key_prefix : prefix of every key; queue : the rq queue's name (its job ids)
+    ttl_seconds : lifetime of meshes and results (requests and markers live
+        :data:`REQUEST_TTL_FACTOR` times longer)
+    """
+
+    def __init__(self, connection: redis.Redis, key_prefix: str, queue: str, ttl_seconds: int):
+        self.redis = connection
+        self.keys = Keys(key_prefix, queue)
+        self.ttl = ttl_seconds
+
+    @classmethod
+    def from_settings(cls, connection: redis.Redis, settings: Settings) -> Store:
+        return cls(connection, settings.key_prefix, settings.queue_name, settings.result_ttl_seconds)
+
+    @property
+    def layout(self) -> dict:
+        """What a worker needs to find this store's data: ``Store(connection, **layout)``."""
+        return {"key_prefix": self.keys.prefix, "queue": self.keys.queue, "ttl_seconds": self.ttl}
+
+    # -- meshes --------------------------------------------------------------------------------
+
+    def put_mesh(self, mesh: ss.Mesh, filename: str | None = None) -> tuple[dict, bool]:
+        """Store a cleaned mesh; returns its public record and whether it was new."""
+        k = self.keys
+        existing = self.mesh_meta(mesh.hash)
+        if existing is not None and self.redis.exists(k.mesh(mesh.hash, "vertices")):
+            self.touch_mesh(mesh.hash)
+            return existing, False
+        meta = {
+            "id": mesh.hash,
+            "vertices": len(mesh.vertices),
+            "faces": len(mesh.faces),
+            "components": mesh.components,
+            "area": mesh.area,
+            "bbox": mesh.bbox,
+            "report": mesh.report,
+            "filename": filename,
+            "created": time.time(),
+        }
+        with self.redis.pipeline() as pipe:
+            pipe.set(k.mesh(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
+            pipe.set(k.mesh(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
+            pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(meta), ex=self.ttl)
+            # outlives the mesh: an evicted mesh is told apart from one never uploaded
+            pipe.set(k.mesh(mesh.hash, "seen"), b"1", ex=self.ttl * REQUEST_TTL_FACTOR)
+            pipe.execute()
+        return meta, True
+
+    def touch_mesh(self, mesh_id: str) -> None:
+        with self.redis.pipeline() as pipe:
+            for part in ("meta", "vertices", "faces"):
+                pipe.expire(self.keys.mesh(mesh_id, part), self.ttl)
+            pipe.execute()
+
+    def mesh_meta(self, mesh_id: str) -> dict | None:
+        """The mesh's public record, or ``None``."""
+        raw = self.redis.get(self.keys.mesh(mesh_id, "meta"))
+        return None if raw is None else json.loads(raw)
+
+    def require_mesh_meta(self, mesh_id: str) -> dict:
+        """The mesh's public record; raises :class:`NotFound` or :class:`MeshEvicted`."""
+        meta = self.mesh_meta(mesh_id)
+        if meta is None:
+            raise self.mesh_missing(mesh_id)
+        return meta
+
+    def mesh(self, mesh_id: str) -> ss.Mesh | None:
+        """The stored mesh, or ``None`` if any part of it is gone."""
+        meta = self.mesh_meta(mesh_id)
+        V, F = self.redis.mget(self.keys.mesh(mesh_id, "vertices"), self.keys.mesh(mesh_id, "faces"))
+        if meta is None or V is None or F is None:
+            return None
+        vertices = np.frombuffer(V, dtype="<f8").reshape(-1, 3).copy()
+        faces = np.frombuffer(F, dtype="<i4").reshape(-1, 3).astype(np.int64)
+        return ss.Mesh(vertices=vertices, faces=faces, report=meta["report"], hash=mesh_id)
+
+    def require_mesh(self, mesh_id: str) -> ss.Mesh:
+        """The stored mesh; raises :class:`NotFound` or :class:`MeshEvicted`."""
+        mesh = self.mesh(mesh_id)
+        if mesh is None:
+            raise self.mesh_missing(mesh_id)
+        return mesh
+
+    def mesh_missing(self, mesh_id: str) -> NotFound | MeshEvicted:
+        """The error for a mesh that is not here: evicted (it was stored once) or unknown."""
+        if self.redis.exists(self.keys.mesh(mesh_id, "seen")):
+            return MeshEvicted(mesh_id)
+        return NotFound("mesh", mesh_id)
+
+    def delete_mesh(self, mesh_id: str) -> None:
+        """Delete a mesh and its marker (an evicted one too); raises :class:`NotFound` if neither is here."""
+        parts = ("meta", "vertices", "faces", "seen")
+        if not self.redis.delete(*(self.keys.mesh(mesh_id, p) for p in parts)):
+            raise NotFound("mesh", mesh_id)
+
+    # -- decompositions ------------------------------------------------------------------------
+
+    def put_request(self, dec_id: str, request: dict) -> None:
+        self.redis.set(
+            self.keys.dec(dec_id, "request"), json.dumps(request), ex=self.ttl * REQUEST_TTL_FACTOR
+        )
+
+    def request(self, dec_id: str) -> dict | None:
+        raw = self.redis.get(self.keys.dec(dec_id, "request"))
+        return None if raw is None else json.loads(raw)
+
+    def require_request(self, dec_id: str) -> dict:
+        """A decomposition's request; raises :class:`NotFound`."""
+        request = self.request(dec_id)
+        if request is None:
+            raise NotFound("decomposition", dec_id)
+        return request
+
+    def put_result(self, dec_id: str, dec: ss.Decomposition, band_dtype: str = "float32") -> dict:
+        """Store the arrays of a decomposition, then its meta record (the completion marker).
+
+        ``band_dtype="float16"`` halves the bands' size; ``f0`` stays float32, so the all-pass
+        result is unchanged; a re-filter errs by about 7e-5 of the mesh size (bench/README.md).
+        """
+        arrays = {"f0": (dec.f0, "<f4"), "residual": (dec.residual, "<f4")}
+        arrays.update({f"band:{b}": (band, BAND_DTYPES[band_dtype]) for b, band in enumerate(dec.bands)})
+        if dec.base is not None:
+            arrays.update(base=(dec.base, "<f4"), direction=(dec.direction, "<f4"))
+        encoded = {part: np.ascontiguousarray(a, dtype=dt).tobytes() for part, (a, dt) in arrays.items()}
+        meta = {
+            "id": dec_id,
+            "table": dec.table.to_json(),
+            "vertices": int(dec.residual.shape[0]),
+            "faces": int(len(dec.faces)),
+            "band_dtype": band_dtype,
+            "bytes": int(sum(len(blob) for blob in encoded.values())),
+            "finished": time.time(),
+        }
+        with self.redis.pipeline(transaction=False) as pipe:
+            for part, blob in encoded.items():
+                pipe.set(self.keys.dec(dec_id, part), blob, ex=self.ttl)
+            pipe.set(self.keys.dec(dec_id, "faces"), dec.faces.astype("<i4").tobytes(), ex=self.ttl)
+            pipe.execute()
+        self.redis.set(self.keys.dec(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
+        return meta
+
+    @staticmethod
+    def _parts(meta: dict) -> list[str]:
+        """Every stored part of a result."""
+        table = meta["table"]
+        parts = ["f0", "residual", "faces"] + [f"band:{b}" for b in range(len(table["band_steps"]))]
+        return parts + (["base", "direction"] if table["has_base"] else [])
+
+    def result_meta(self, dec_id: str) -> dict | None:
+        """The meta record if every array of the result is still stored, else ``None``."""
+        raw = self.redis.get(self.keys.dec(dec_id, "meta"))
+        if raw is None:
+            return None
+        meta = json.loads(raw)
+        parts = self._parts(meta)
+        if self.redis.exists(*(self.keys.dec(dec_id, p) for p in parts)) != len(parts):
+            return None
+        return meta
+
+    @staticmethod
+    def table(meta: dict) -> ss.BandTable:
+        """The band table of a result's meta record."""
+        return ss.BandTable.from_json(meta["table"])
+
+    def _array(self, dec_id: str, part: str, meta: dict) -> np.ndarray:
+        """One stored field ``(n, C)`` (``(n, 3)`` for base and direction) as float32."""
+        raw = self.redis.get(self.keys.dec(dec_id, part))
+        if raw is None:
+            raise ResultExpired(dec_id)
+        columns = 3 if part in ("base", "direction") else meta["table"]["channels"]
+        dtype = BAND_DTYPES[meta["band_dtype"]] if part.startswith("band:") else "<f4"
+        return np.frombuffer(raw, dtype=dtype).reshape(meta["vertices"], columns).astype(np.float32)
+
+    def synthesizer(self, dec_id: str, meta: dict) -> ss.Synthesizer:
+        """A re-filter of a finished result that reads its bands on demand; raises :class:`ResultExpired`."""
+        table = self.table(meta)
+        base = direction = None
+        if table.has_base:
+            base, direction = (
+                self._array(dec_id, part, meta).astype(np.float64) for part in ("base", "direction")
+            )
+        return ss.Synthesizer(
+            table,
+            self._array(dec_id, "f0", meta),
+            lambda b: self._array(dec_id, f"band:{b}", meta),
+            base,
+            direction,
+        )
+
+    def result_faces(self, dec_id: str) -> np.ndarray:
+        """``(m, 3)`` faces of a result; raises :class:`ResultExpired`."""
+        raw = self.redis.get(self.keys.dec(dec_id, "faces"))
+        if raw is None:
+            raise ResultExpired(dec_id)
+        return np.frombuffer(raw, dtype="<i4").reshape(-1, 3).astype(np.int64)
+
+    # -- batches -------------------------------------------------------------------------------
+
+    def put_batch(self, batch_id: str, record: dict) -> None:
+        self.redis.set(self.keys.batch(batch_id), json.dumps(record), ex=self.ttl)
+
+    def batch(self, batch_id: str) -> dict:
+        """A batch record; raises :class:`NotFound`."""
+        raw = self.redis.get(self.keys.batch(batch_id))
+        if raw is None:
+            raise NotFound("batch", batch_id)
+        return json.loads(raw)

@@ -1,0 +1,216 @@
+"""/v1/decompositions in this process (jobs run by rq's SimpleWorker): submit, poll, re-filter,
+the gains of a filter, the bands for a client, the spectrum plot, and their errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import shapespectra as ss
+from tests.gltf_validator import assert_clean, validate_glb
+from tests.samples import TETRA_OBJ
+from tests.service.conftest import decomposed
+
+
+def vertices_of(response) -> np.ndarray:
+    return np.asarray(response.json()["vertices"])
+
+
+def test_submit_poll_and_filter_match_the_library(client, run_jobs, cow_id, cow, tmp_path):
+    params = {"steps": 8, "bands": 7}
+    response = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "m3", "params": params})
+    assert response.status_code == 202, response.text
+    dec_id = response.json()["id"]
+    assert response.json()["status"] == "queued"
+    assert response.headers["location"] == f"/v1/decompositions/{dec_id}"
+    run_jobs()
+    body = client.get(f"/v1/decompositions/{dec_id}").json()
+    assert body["status"] == "finished" and body["progress"] == 1.0
+    local = ss.decompose(cow, method="m3", **params)
+    assert [b["index"] for b in body["bands"]] == list(range(7))
+    np.testing.assert_allclose([b["energy"] for b in body["bands"]], local.band_energies, rtol=1e-9)
+    assert body["spectrum"]["time_axis"] == "log" and len(body["spectrum"]["t"]) == 7
+    assert body["presets"] == {name: g.tolist() for name, g in local.table.presets().items()}
+    assert body["params"]["base_steps"] == 3  # defaults filled in
+    assert body["layout"] == {"vertices": 2903, "faces": 5804, "bands": 7}
+
+    gains = [0.0, 0.5, 1.0, 1.0, 2.0, 1.0, 3.0]
+    size = np.ptp(cow.vertices)
+    glb = client.post(f"/v1/decompositions/{dec_id}/filter", json={"gains": gains})
+    assert glb.status_code == 200 and glb.headers["content-type"] == "model/gltf-binary"
+    assert glb.headers["x-gains"] == "0,0.5,1,1,2,1,3"
+    filtered = ss.load_mesh(glb.content, format="glb")
+    np.testing.assert_array_equal(filtered.faces, local.faces)
+    assert np.abs(filtered.vertices - local.synthesize(gains)).max() < 1e-5 * size
+    (tmp_path / "f.glb").write_bytes(glb.content)
+    assert_clean(validate_glb([tmp_path / "f.glb"]))
+
+    allpass = client.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={})
+    assert np.abs(vertices_of(allpass) - cow.vertices).max() < 1e-5 * size  # float32 storage
+    transfer = {"kind": "lowpass", "cutoff": body["bands"][3]["t_start"]}
+    low = client.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"transfer": transfer})
+    assert low.headers["x-gains"] == "0,0,0,1,1,1,1"
+    assert np.abs(vertices_of(low) - local.synthesize(transfer=transfer)).max() < 1e-5 * size
+    for fmt in ("obj", "ply", "stl"):
+        response = client.post(
+            f"/v1/decompositions/{dec_id}/filter", params={"format": fmt}, json={"gains": gains}
+        )
+        assert (
+            response.status_code == 200
+            and response.headers["content-type"] == ss.EXPORT_FORMATS[fmt].media_type
+        )
+        assert len(ss.load_mesh(response.content, format=fmt).faces) == 5804
+
+    png = client.get(f"/v1/decompositions/{dec_id}/spectrum.png")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    again = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "m3", "params": params})
+    assert again.status_code == 200 and again.json()["status"] == "finished"
+
+
+def test_the_gains_of_a_filter_are_the_librarys(client, run_jobs, cow_id, cow):
+    body = decomposed(client, run_jobs, cow_id, "m1", steps=9, bands=4)
+    local = ss.decompose(cow, method="m1", steps=9, bands=4)
+    curve = {"kind": "piecewise", "points": [[1e-5, 0.0], [1e-2, 2.0]]}
+    response = client.post(f"/v1/decompositions/{body['id']}/gains", json={"transfer": curve})
+    assert response.status_code == 200
+    np.testing.assert_allclose(response.json()["gains"], local.gains(transfer=curve), rtol=1e-12)
+    assert client.post(f"/v1/decompositions/{body['id']}/gains", json={}).json() == {"gains": [1, 1, 1, 1]}
+
+
+@pytest.mark.parametrize("method", ["m1", "m3"])
+def test_bands_recombine_on_a_client_with_no_knowledge_of_the_method(client, run_jobs, cow_id, cow, method):
+    """GET .../bands: V = allpass + sum_b (g_b - 1) D_b gives the server's (and the library's) result."""
+    body = decomposed(client, run_jobs, cow_id, method, steps=6)
+    layout = body["layout"]
+    n, B = layout["vertices"], layout["bands"]
+    raw = client.get(f"/v1/decompositions/{body['id']}/bands").content
+    assert len(raw) == 4 * (n * 3 * (1 + B) + layout["faces"] * 3)
+    floats = np.frombuffer(raw, "<f4", n * 3 * (1 + B)).reshape(1 + B, n, 3)
+    faces = np.frombuffer(raw, "<u4", offset=floats.nbytes).reshape(-1, 3)
+    gains = np.linspace(0, 2.5, B)
+    V = floats[0] + np.tensordot(gains - 1, floats[1:], axes=1)
+    local = ss.decompose(cow, method=method, steps=6)
+    np.testing.assert_array_equal(faces, local.faces)
+    assert np.abs(V - local.synthesize(gains)).max() < 1e-5 * np.ptp(cow.vertices)
+
+
+def test_float16_bands_halve_the_cache_and_stay_close(client, run_jobs, cow_id, cow):
+    params = {"steps": 9, "bands": 8}
+    bodies = {}
+    for dtype in ("float32", "float16"):
+        response = client.post(
+            "/v1/decompositions",
+            json={"mesh_id": cow_id, "method": "m1", "params": params, "band_dtype": dtype},
+        )
+        run_jobs()
+        bodies[dtype] = client.get(f"/v1/decompositions/{response.json()['id']}").json()
+        assert bodies[dtype]["status"] == "finished" and bodies[dtype]["band_dtype"] == dtype
+    assert bodies["float16"]["id"] != bodies["float32"]["id"]
+    assert (
+        bodies["float32"]["bytes"] - bodies["float16"]["bytes"] == 8 * 2903 * 3 * 2
+    )  # 2 bytes saved per value
+    gains = [0, 2, 1, 3, 1, 0.5, 1, 2]
+    out = {
+        d: vertices_of(client.post(f"/v1/decompositions/{b['id']}/filter?format=json", json={"gains": gains}))
+        for d, b in bodies.items()
+    }
+    error = np.abs(out["float16"] - out["float32"]).max() / np.ptp(cow.vertices)
+    assert 0 < error < 2e-3
+    allpass = client.post(f"/v1/decompositions/{bodies['float16']['id']}/filter?format=json", json={})
+    assert np.abs(vertices_of(allpass) - cow.vertices).max() < 1e-5 * np.ptp(cow.vertices)  # f0 stays float32
+
+
+def test_evicted_bands_report_expired_and_are_recomputed(client, run_jobs, cow_id, store):
+    body = decomposed(client, run_jobs, cow_id, "m1", steps=5)
+    dec_id = body["id"]
+    store.redis.delete(store.keys.band(dec_id, 2))  # as an LRU eviction would
+    assert client.get(f"/v1/decompositions/{dec_id}").json()["status"] == "expired"
+    response = client.post(f"/v1/decompositions/{dec_id}/filter", json={})
+    assert response.status_code == 409 and "expired" in response.json()["detail"]
+    again = client.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "m1", "params": {"steps": 5}}
+    )
+    assert again.status_code == 202 and again.json()["id"] == dec_id
+    run_jobs()
+    assert client.post(f"/v1/decompositions/{dec_id}/filter", json={}).status_code == 200
+
+
+def test_a_failed_job_keeps_a_readable_message_and_is_not_rerun(client, run_jobs, jobs):
+    mesh_id = client.post("/v1/meshes", files={"file": ("tetra.obj", TETRA_OBJ)}).json()["id"]
+    request = {"mesh_id": mesh_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5, "steps": 3}}
+    dec_id = client.post("/v1/decompositions", json=request).json()["id"]
+    run_jobs()
+    body = client.get(f"/v1/decompositions/{dec_id}").json()
+    assert body["status"] == "failed" and "the flow stopped after" in body["error"]
+    again = client.post("/v1/decompositions", json=request)  # it would fail the same way
+    assert again.status_code == 200 and again.json()["status"] == "failed" and jobs.queue.count == 0
+
+
+def test_filter_before_finished_is_409(client, cow_id):
+    body = client.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "naive", "params": {"steps": 6}}
+    ).json()
+    for response in (
+        client.post(f"/v1/decompositions/{body['id']}/filter", json={}),
+        client.post(f"/v1/decompositions/{body['id']}/gains", json={}),
+        client.get(f"/v1/decompositions/{body['id']}/bands"),
+        client.get(f"/v1/decompositions/{body['id']}/spectrum.png"),
+    ):
+        assert response.status_code == 409
+        assert response.json()["detail"] == f"decomposition {body['id']} is queued, not finished."
+
+
+def test_submission_errors(client, cow_id):
+    cases = [
+        ({"mesh_id": "nope", "method": "m1"}, 404, "no mesh with id 'nope'"),
+        ({"mesh_id": cow_id, "method": "m4"}, 422, "method: must be one of m3, m1, m2, naive, lb, got 'm4'"),
+        (
+            {"mesh_id": cow_id, "method": "m1", "params": {"dt": -1}},
+            422,
+            "dt: Input should be greater than 0",
+        ),
+        ({"mesh_id": cow_id, "method": "m1", "params": {"k": 3}}, 422, "k: is not a parameter of m1"),
+        (
+            {"mesh_id": cow_id, "method": "m1", "params": {"bands": 99, "steps": 10}},
+            422,
+            "bands: must be at most",
+        ),
+        (
+            {"mesh_id": cow_id, "method": "lb", "params": {"k": 2902}},
+            422,
+            "k: must be below the mesh's vertex count",
+        ),
+        ({"mesh_id": cow_id, "method": "m1", "extra": 1}, 422, "extra: Extra inputs are not permitted"),
+    ]
+    for body, status, message in cases:
+        response = client.post("/v1/decompositions", json=body)
+        assert response.status_code == status, (body, response.text)
+        assert message in response.json()["detail"], response.json()
+    assert client.get("/v1/decompositions/0123").status_code == 404
+
+
+def test_filter_errors(client, run_jobs, cow_id):
+    dec_id = decomposed(client, run_jobs, cow_id, "m1", steps=4)["id"]
+    for body, message in [
+        ({"gains": [1, 2]}, "gains: needs exactly 3 values"),
+        ({"gains": [1, 2, 1e9]}, "within"),
+        ({"gains": [1], "transfer": {"kind": "lowpass", "cutoff": 1}}, "not both"),
+        ({"transfer": {"kind": "lowpass"}}, "needs cutoff"),
+    ]:
+        response = client.post(f"/v1/decompositions/{dec_id}/filter", json=body)
+        assert response.status_code == 422, response.text
+        assert message in response.json()["detail"]
+    for raw in (
+        b'{"gains": [NaN, 1, 1]}',
+        b'{"gains": [Infinity, 1, 1]}',
+        b'{"gains": [1e308, 1, 1]}',
+        b'{"gains": "loud"}',
+        b'{"gains": [1, 1, 1], "volume": 11}',
+        b"not json",
+    ):
+        response = client.post(
+            f"/v1/decompositions/{dec_id}/filter", content=raw, headers={"content-type": "application/json"}
+        )
+        assert response.status_code == 422, (raw, response.text)
+    response = client.post(f"/v1/decompositions/{dec_id}/filter?format=fbx", json={})
+    assert response.status_code == 422 and "format: must be one of glb" in response.json()["detail"]

@@ -1,0 +1,77 @@
+"""/v1/methods: derived from the registry and bounded by this service's limits; a method
+registered from one module is listed, validated, computed and re-filtered with no other change."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import shapespectra as ss
+from store.limits import LIMITED_PARAMS
+from tests.service.conftest import client_for, decomposed
+from tests.toy_method import toy_registered
+
+
+def test_every_method_with_its_form_and_schema(client):
+    listed = client.get("/v1/methods").json()
+    assert list(listed) == list(ss.METHODS)
+    for name, entry in listed.items():
+        method = ss.METHODS[name]
+        assert entry["description"] == method.summary and entry["reference"] == method.reference
+        assert entry["form"] == list(method.form) and entry["channels"] == method.channels
+        assert set(entry["params"]) == set(method.Params.model_fields)
+        assert all(p["description"] for p in entry["params"].values())
+
+
+def maximum(schema: dict) -> int:
+    return max(part["maximum"] for part in [schema, *schema.get("anyOf", [])] if "maximum" in part)
+
+
+@pytest.mark.parametrize("name", sorted(LIMITED_PARAMS))
+def test_advertised_ranges_are_the_ones_accepted(settings, name):
+    """Each bounded parameter's maximum in /v1/methods is this service's limit: at it the request
+    passes the limit check, one above it is refused naming the limit."""
+    with client_for(settings, max_steps=40, max_bands=8, max_k=50) as client:
+        listed = client.get("/v1/methods").json()
+        limit = getattr(client.app.state.settings, LIMITED_PARAMS[name])
+        methods = [m for m, entry in listed.items() if name in entry["params"]]
+        assert methods and all(maximum(listed[m]["params"][name]) == limit for m in methods)
+        sphere = trimesh.creation.icosphere(subdivisions=2)  # 162 vertices
+        mesh = ss.export_mesh(sphere.vertices, sphere.faces, "obj")
+        mesh_id = client.post("/v1/meshes", files={"file": ("s.obj", mesh)}).json()["id"]
+        method = methods[0]
+        base = {"k": 40, "bands": 4} if method == "lb" else {"steps": 10, "bands": 4}
+
+        def submit(value):
+            params = {**base, name: value}
+            return client.post(
+                "/v1/decompositions", json={"mesh_id": mesh_id, "method": method, "params": params}
+            )
+
+        assert submit(limit).status_code == 202
+        above = submit(limit + 1)
+        assert (
+            above.status_code == 422
+            and f"{name}: must be at most {limit} on this service" in above.json()["detail"]
+        )
+
+
+def test_a_registered_method_goes_through_the_whole_service(client, run_jobs, cow_id, cow):
+    with toy_registered():
+        entry = client.get("/v1/methods").json()["toy"]
+        assert entry["form"] == ["steps", "stiffness"] and entry["params"]["steps"]["maximum"] == 2000
+        assert entry["params"]["stiffness"]["description"].startswith("how strongly")
+        body = decomposed(client, run_jobs, cow_id, "toy", steps=5, stiffness=2.0)
+        assert body["params"]["stiffness"] == 2.0 and len(body["bands"]) == 4
+        gains = [0.0, 1.0, 2.0, 1.0]
+        out = client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains})
+        expected = ss.decompose(cow, method="toy", steps=5, stiffness=2.0).synthesize(gains)
+        assert np.abs(np.asarray(out.json()["vertices"]) - expected).max() < 1e-5 * np.ptp(cow.vertices)
+        refused = client.post(
+            "/v1/decompositions", json={"mesh_id": cow_id, "method": "toy", "params": {"stiffness": 11}}
+        )
+        assert refused.status_code == 422 and refused.json()["detail"].startswith("stiffness:")
+    assert "toy" not in client.get("/v1/methods").json()
+    gone = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "toy"})
+    assert gone.status_code == 422 and "method: must be one of m3, m1, m2, naive, lb" in gone.json()["detail"]

@@ -1,0 +1,99 @@
+"""The registries: a method registered from one module reaches the library, its estimates and
+the command line; a declaration that is incomplete is refused when it is registered."""
+
+import io
+from contextlib import redirect_stdout
+
+import numpy as np
+import pytest
+from pydantic import BaseModel
+
+import shapespectra as ss
+from shapespectra.cli import main
+from shapespectra.memory import OVERHEAD_BYTES, peak_bytes
+from shapespectra.registry import Registry
+from tests.conftest import COW
+from tests.toy_method import Toy, toy_registered
+
+
+@pytest.fixture
+def toy():
+    with toy_registered() as method:
+        yield method
+
+
+def test_a_registered_method_is_everywhere_in_the_library(toy, cow):
+    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "toy"]  # by rank: the toy's is 50
+    assert ss.resolve_params("toy", steps=5)["stiffness"] == 1.0
+    dec = ss.decompose(cow, method="toy", steps=6, stiffness=2.0)
+    assert dec.n_bands == 5 and dec.params["stiffness"] == 2.0
+    assert np.abs(dec.synthesize() - cow.vertices).max() < 1e-12 * np.ptp(cow.vertices)
+    states = list(ss.flow(cow, method="toy", steps=3))
+    assert [s.step for s in states] == [0, 1, 2, 3]
+    assert peak_bytes("toy", 100, {"bands": 2}) == OVERHEAD_BYTES + 100 * (1500 + 8 * 3 * 2)
+    with pytest.raises(ss.ParameterError, match="stiffness"):
+        ss.resolve_params("toy", stiffness=-1)
+
+
+def test_a_registered_method_is_on_the_command_line(toy, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["decompose", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "{m3,m1,m2,naive,lb,toy}" in help_text and "toy: a toy flow for tests" in help_text
+    assert "--stiffness STIFFNESS" in help_text and "default 1 (toy)" in help_text
+    out = tmp_path / "toy.npz"
+    with redirect_stdout(io.StringIO()) as printed:
+        assert (
+            main(["decompose", str(COW), "-m", "toy", "--steps", "4", "--stiffness", "3", "-o", str(out)])
+            == 0
+        )
+    assert "3 bands" in printed.getvalue()
+    assert ss.Decomposition.load(out).params["stiffness"] == 3.0
+
+
+def test_the_method_is_gone_once_unregistered(cow):
+    with toy_registered():
+        pass
+    assert "toy" not in ss.METHODS
+    with pytest.raises(ss.ParameterError, match="method: must be one of m3, m1, m2, naive, lb, got 'toy'"):
+        ss.decompose(cow, method="toy")
+
+
+def test_incomplete_declarations_are_refused():
+    class NoMemory(ss.FlowMethod):
+        name, summary, reference, Params = "x", "x", "x", Toy.Params
+
+    with pytest.raises(TypeError, match="does not declare bytes_per_vertex"):
+        ss.register(NoMemory)
+
+    class Open(BaseModel):
+        steps: int = 3
+
+    class OpenParams(Toy):
+        name, Params = "y", Open
+
+    with pytest.raises(TypeError, match="extra='forbid'"):
+        ss.register(OpenParams)
+
+    class BadForm(Toy):
+        name, form = "z", ("steps", "nope")
+
+    with pytest.raises(TypeError, match="nope"):
+        ss.register(BadForm)
+    with pytest.raises(ValueError, match="registered already"):
+        ss.register(type("M1Again", (Toy,), {"name": "m1"}))
+    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb"]
+
+
+def test_registry_order_and_lookup():
+    class Item:
+        def __init__(self, name, rank):
+            self.name, self.rank = name, rank
+
+    items: Registry[Item] = Registry("thing")
+    for name, rank in (("b", 2), ("a", 2), ("c", 1)):
+        items.register(Item(name, rank))
+    assert list(items) == ["c", "a", "b"] and len(items) == 3
+    assert items.lookup("a").rank == 2
+    with pytest.raises(ss.ParameterError, match="thing: must be one of c, a, b, got 'd'"):
+        items.lookup("d")

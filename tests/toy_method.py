@@ -1,0 +1,44 @@
+"""A toy method, registered by tests to prove that a method is one module: it appears in the
+library, the command line, the API and the page without any other change."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from pydantic import Field
+
+import shapespectra as ss
+from shapespectra.params import FlowParams
+
+
+class ToyParams(FlowParams):
+    stiffness: float = Field(
+        1.0, gt=0, le=10, description="how strongly the toy flow smooths (a test parameter)"
+    )
+
+
+class Toy(ss.FlowMethod):
+    """Linear heat flow: the same weight on every face."""
+
+    name = "toy"
+    summary = "a toy flow for tests: uniform Laplacian smoothing"
+    reference = "none (a test)"
+    Params = ToyParams
+    bytes_per_vertex = 1500
+    form = ("steps", "stiffness")
+    rank = 50
+
+    def weights(self, geom, u, params):
+        return np.full(len(geom.F), params["stiffness"])
+
+
+@contextmanager
+def toy_registered() -> Iterator[ss.Method]:
+    """The toy method in :data:`shapespectra.METHODS` for the duration of the block."""
+    ss.register(Toy)
+    try:
+        yield ss.METHODS["toy"]
+    finally:
+        ss.METHODS.unregister("toy")
