@@ -36,6 +36,16 @@ DEFAULT_MAX_BANDS = 32
 """Bands when none are asked for: one per spectral component, at most this many."""
 
 
+def t_end_field(default: float):
+    """The ``t_end`` field of a flow's model, with that flow's default."""
+    return Field(
+        default,
+        gt=0,
+        le=100,
+        description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
+    )
+
+
 class FlowParams(BaseModel):
     """Parameters shared by the four flows."""
 
@@ -48,12 +58,7 @@ class FlowParams(BaseModel):
         le=10,
         description="the time of the first step; with schedule 'uniform', of every step (dt; the authors' mu is 2 dt)",
     )
-    t_end: float | None = Field(
-        0.1,
-        gt=0,
-        le=100,
-        description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
-    )
+    t_end: float | None = t_end_field(0.1)
     schedule: Literal["uniform", "geometric"] = Field(
         "geometric", description="how step times are spaced: log-spaced (geometric) or equal (uniform)"
     )

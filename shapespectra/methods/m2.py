@@ -20,17 +20,12 @@ from typing import Literal
 from pydantic import Field
 
 from ..operators import face_gradient_norms2, lumped_mass
-from ..params import FlowParams
+from ..params import FlowParams, t_end_field
 from . import FlowMethod, register
 
 
 class M2Params(FlowParams):
-    t_end: float | None = Field(
-        0.05,
-        gt=0,
-        le=100,
-        description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
-    )
+    t_end: float | None = t_end_field(0.05)
     p: Literal[1, 2, 3] = Field(
         3,
         description="the exponent of the P-Laplacian: 3 is zero-homogeneous, 1 and 2 as in the paper's Fig. 3 (P)",

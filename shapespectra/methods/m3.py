@@ -20,18 +20,13 @@ from pydantic import Field
 
 from ..flows import tv_weights
 from ..operators import face_gradient_norms2, lumped_mass, vertex_normals
-from ..params import MAX_STEPS, FlowParams
+from ..params import MAX_STEPS, FlowParams, t_end_field
 from . import FlowMethod, FlowStart, register
 
 
 class M3Params(FlowParams):
     steps: int = Field(10, ge=2, le=MAX_STEPS, description="how many TV flow steps follow the base shape")
-    t_end: float | None = Field(
-        1e-2,
-        gt=0,
-        le=100,
-        description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
-    )
+    t_end: float | None = t_end_field(1e-2)
     eps: float = Field(
         5e-2,
         gt=0,

@@ -83,7 +83,9 @@ def test_errors_are_one_line(tmp_path, capsys, monkeypatch, cow, args, message):
 
 def test_filter_allpass_gives_the_input_back(tmp_path, capsys, monkeypatch, cow):
     ss.decompose(cow, method="m1", steps=4).save(tmp_path / "dec.npz")
-    code, out, _ = in_process(capsys, monkeypatch, tmp_path, "filter", "dec.npz", "--allpass", "-o", "out.ply")
+    code, out, _ = in_process(
+        capsys, monkeypatch, tmp_path, "filter", "dec.npz", "--allpass", "-o", "out.ply"
+    )
     assert code == 0 and out == "wrote out.ply (gains 1, 1, 1)\n"
     assert ss.load_mesh(tmp_path / "out.ply").hash == cow.hash  # the input back, to float32
 
@@ -103,7 +105,13 @@ def test_demo_writes_every_file(tmp_path):
     result = run("demo", "-o", "out", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == ["cow-exaggerated.glb", "cow-original.glb", "cow-smooth.glb", "cow-spectrum.png", "cow.m3.npz"]
+    assert names == [
+        "cow-exaggerated.glb",
+        "cow-original.glb",
+        "cow-smooth.glb",
+        "cow-spectrum.png",
+        "cow.m3.npz",
+    ]
     dec = ss.Decomposition.load(tmp_path / "out" / "cow.m3.npz")
     smooth = ss.load_mesh(tmp_path / "out" / "cow-smooth.glb")
     expected = dec.synthesize(dec.table.presets()["smooth"])
