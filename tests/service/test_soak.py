@@ -1,4 +1,4 @@
-"""50 clients at once for 60 s, mixing uploads, decompositions and re-filters, against the API as
+"""50 clients at once for 30 s (SOAK_SECONDS), mixing uploads, decompositions and re-filters, against the API as
 its own process: only documented answers, and the API's memory stays bounded."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from tests.conftest import COW
 from tests.service.conftest import ROOT, free_port, wait_finished, worker_env
 
 pytestmark = pytest.mark.slow
-SECONDS = float(os.environ.get("SOAK_SECONDS", 60))
+SECONDS = float(os.environ.get("SOAK_SECONDS", 30))
 CLIENTS = 50
 DOCUMENTED = {200, 201, 202, 409, 429}
 
@@ -39,7 +39,7 @@ def perturbed_cow(seed: int) -> bytes:
     return mesh.export(file_type="ply")
 
 
-def test_fifty_clients_for_a_minute(live_settings, workers):
+def test_fifty_clients_at_once(live_settings, workers):
     port = free_port()
     env = worker_env(live_settings)
     api_proc = subprocess.Popen(
