@@ -91,9 +91,10 @@ def cleanup(connection, settings) -> None:
         keys = list(connection.scan_iter(match=pattern, count=1000))
         for i in range(0, len(keys), 500):
             connection.delete(*keys[i : i + 500])
-    ours = [q for q in connection.smembers("rq:queues") if settings.queue_name.encode() in q]
-    if ours:
-        connection.srem("rq:queues", *ours)
+    for registry in ("rq:queues", "rq:workers"):
+        ours = [member for member in connection.smembers(registry) if settings.queue_name.encode() in member]
+        if ours:
+            connection.srem(registry, *ours)
 
 
 @pytest.fixture
@@ -130,6 +131,8 @@ def jobs(connection, store, settings):
 @pytest.fixture
 def run_jobs(connection, settings):
     """Run every queued job of this test's queue in this process (rq's SimpleWorker, burst)."""
+    import uuid
+
     from rq import Queue, SimpleWorker
     from rq.serializers import JSONSerializer
 
@@ -145,6 +148,7 @@ def run_jobs(connection, settings):
 
     def run() -> None:
         queue = Queue(settings.queue_name, connection=connection, serializer=JSONSerializer)
-        InProcessWorker([queue], connection=connection, serializer=JSONSerializer).work(burst=True)
+        name = f"{settings.queue_name}-{uuid.uuid4().hex[:8]}"  # under the queue's name: cleaned up with it
+        InProcessWorker([queue], connection=connection, serializer=JSONSerializer, name=name).work(burst=True)
 
     return run

@@ -15,6 +15,7 @@ def operators(V, F):
     return K, sp.diags(geom.mass).tocsc()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mesh", ["cow", "icosphere"])
 def test_sliced_eigenpairs_equal_one_solve(request, mesh):
     """The icosphere's eigenvalues come in near-degenerate clusters (2l + 1 of them): a slice
@@ -39,6 +40,7 @@ def test_sliced_eigenpairs_equal_one_solve(request, mesh):
     assert np.abs(np.diag(inner)[below] - 1).max() < 1e-8
 
 
+@pytest.mark.slow
 def test_slicing_passes_a_null_space_wider_than_a_slice():
     """110 separate icosahedra: 110 zero eigenvalues, more than a slice of 60 holds; checked
     against a dense solve. (Each one jittered: exact icosahedra have 3- and 5-fold eigenvalues,
