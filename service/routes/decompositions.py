@@ -60,11 +60,6 @@ def public(state: dict) -> DecompositionPublic:
     return DecompositionPublic(**body)
 
 
-def gains_for(body: FilterRequest, table: ss.BandTable) -> np.ndarray:
-    """The per-band gains a filter request implies (all 1 for an empty one)."""
-    return table.gains(body.gains, body.transfer)
-
-
 def finished(resources: Resources, dec_id: str):
     """The finished decomposition ``dec_id`` ready to re-filter (raises while it is not finished)."""
     meta = resources.jobs.finished_meta(dec_id)
@@ -113,7 +108,7 @@ def filter_decomposition(
 ):
     chosen = ss.EXPORT_FORMATS.lookup(format)
     cached = finished(resources, dec_id)
-    gains = gains_for(body, cached.table)
+    gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     return mesh_file(cached.encode(gains, chosen.name), chosen.name, headers=headers)
 
@@ -127,7 +122,7 @@ def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep) -> G
     """The per-band gains a filter implies: a transfer function's gain for a band is the mean of H
     over the band's steps (the rule the re-filter applies)."""
     table = Store.table(resources.jobs.finished_meta(dec_id))
-    return Gains(gains=gains_for(body, table).tolist())
+    return Gains(gains=table.gains(body.gains, body.transfer).tolist())
 
 
 @router.get(
