@@ -384,7 +384,7 @@ const fromAxis = (x) => (logScale() ? Math.exp(x) : x);
 function initCurve() {
   const t = state.dec.spectrum.t;
   const lo = axis(t[0]);
-  const hi = axis(t[t.length - 1]);
+  const hi = Math.max(axis(t[t.length - 1]), lo + 1e-6 * Math.max(Math.abs(lo), 1)); // one step: still increasing
   state.curve = Array.from({ length: 6 }, (_, i) => ({ x: lo + ((hi - lo) * i) / 5, h: 1 }));
 }
 
