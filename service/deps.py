@@ -28,18 +28,22 @@ class Resources:
     def create(cls, settings: Settings) -> Resources:
         if not settings.redis_url:
             raise NotConfigured("REDIS_URL is not set (shapespectra serve starts an embedded Redis)")
-        connection = redis.Redis.from_url(
-            settings.redis_url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10
-        )
-        store = Store.from_settings(connection, settings)
+        connection = connect(settings.redis_url)
+        cache = connect(settings.cache_redis_url) if settings.cache_redis_url else None
+        store = Store.from_settings(connection, settings, cache)
         return cls(
             settings=settings,
             redis=connection,
             store=store,
             jobs=Jobs(connection, store, settings),
-            refilter=RefilterCache(store, settings.refilter_cache_items),
+            refilter=RefilterCache(store, settings.refilter_cache_bytes),
             metrics=Metrics(),
         )
+
+
+def connect(url: str) -> redis.Redis:
+    """A connection for the API: requests fail fast (a 503) rather than hang while Redis is away."""
+    return redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10)
 
 
 def get_resources(request: Request) -> Resources:

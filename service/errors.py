@@ -31,6 +31,11 @@ class UploadTooLarge(ServiceError):
         super().__init__(f"the upload is larger than the limit of {limit:,} bytes")
 
 
+class RequestTooLarge(ServiceError):
+    def __init__(self, limit: int):
+        super().__init__(f"the request body is larger than the limit of {limit:,} bytes (MAX_REQUEST_BYTES)")
+
+
 class UnsupportedFormat(ServiceError):
     """The upload's format is unknown, or could not be told."""
 
@@ -59,6 +64,7 @@ STATUS: dict[type[Exception], tuple[int, dict[str, str]]] = {
     ResultExpired: (409, {}),
     QuotaExceeded: (429, {"Retry-After": str(QuotaExceeded.retry_after_seconds)}),
     UploadTooLarge: (413, {}),
+    RequestTooLarge: (413, {}),
     UnsupportedFormat: (415, {}),
     MalformedBody: (400, {}),
     NotAuthenticated: (401, {"WWW-Authenticate": "Bearer"}),
@@ -98,6 +104,14 @@ def install(app: FastAPI) -> None:
         # nobody reads this answer; it is counted as a 400 (the client left), not a server error
         return JSONResponse(
             {"detail": "the request body was interrupted before its end; send it again"}, status_code=400
+        )
+
+    @app.exception_handler(Exception)
+    async def internal_error(request: Request, exc: Exception):
+        log.exception("unhandled error answering %s %s", request.method, request.url.path)
+        return JSONResponse(
+            {"detail": f"internal error ({type(exc).__name__}); it was logged. Try again, or report it"},
+            status_code=500,
         )
 
     @app.exception_handler(redis.RedisError)

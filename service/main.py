@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
-from fastapi import Depends, FastAPI, Request
+from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
@@ -15,10 +14,22 @@ from store import Settings, get_settings
 from . import errors
 from .auth import client_id
 from .deps import Resources
+from .middleware import BodyLimit, latency_recorder
 from .routes import batches, decompositions, health, meshes, methods
 
 WEB_DIR = Path(__file__).parent / "web"
 """The web front end, served at ``/`` (three.js vendored under ``vendor/``)."""
+
+
+def metrics_of(scope):
+    """The metrics of the app serving ``scope`` (none without Redis)."""
+    resources = getattr(scope["app"].state, "resources", None)
+    return None if resources is None else resources.metrics
+
+
+def is_upload(scope) -> bool:
+    """Whether a request is a mesh upload (which streams under MAX_UPLOAD_BYTES instead)."""
+    return scope["method"] == "POST" and scope["path"].rstrip("/") == "/v1/meshes"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -39,17 +50,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"]
         )
 
-    @app.middleware("http")
-    async def record_latency(request: Request, call_next):
-        start = time.perf_counter()
-        response = await call_next(request)
-        route = request.scope.get("route")
-        resources = getattr(request.app.state, "resources", None)
-        if resources is not None:
-            resources.metrics.latency.labels(
-                request.method, getattr(route, "path", "unmatched"), str(response.status_code)
-            ).observe(time.perf_counter() - start)
-        return response
+    # inside the latency recorder (added later, so outside): its 413s are counted, and raised
+    # where FastAPI reads the body, not in the recorder's task group
+    app.add_middleware(BodyLimit, limit=settings.max_request_bytes, exempt=is_upload)
+    app.middleware("http")(latency_recorder(metrics_of))
 
     protected = [Depends(client_id)]  # API keys, when configured
     app.include_router(meshes.router, dependencies=protected)

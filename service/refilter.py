@@ -1,7 +1,9 @@
 """Re-filtering cached decompositions: ``V_1 + sum_b (g_b - 1) D_b`` (:mod:`shapespectra.bands`).
 
-Only the bands whose gain is not 1 are read, each at most once per process: a bounded LRU keeps
-the recently used decompositions' synthesizers and encoders in memory.
+Only the bands whose gain is not 1 are read, each at most once per process: an LRU bounded in
+bytes (``REFILTER_CACHE_BYTES``) keeps the recently used decompositions' synthesizers and
+encoders in memory. A decomposition larger than the whole bound is still re-filtered, from
+memory it holds only while it is the most recent.
 """
 
 from __future__ import annotations
@@ -30,6 +32,12 @@ class CachedDecomposition:
     def table(self) -> ss.BandTable:
         return self.synthesizer.table
 
+    @property
+    def nbytes(self) -> int:
+        """Memory held: the all-pass shape, the displacements read so far, the faces (twice: the
+        encoders keep theirs)."""
+        return self.synthesizer.nbytes + 2 * self.faces.nbytes
+
     def encode(self, gains: np.ndarray, format: str) -> bytes:
         """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``."""
         chosen = ss.EXPORT_FORMATS.lookup(format)
@@ -41,13 +49,25 @@ class CachedDecomposition:
 
 
 class RefilterCache:
-    """Bounded LRU of :class:`CachedDecomposition`, safe across request threads."""
+    """LRU of :class:`CachedDecomposition` bounded in bytes, safe across request threads."""
 
-    def __init__(self, store: Store, capacity: int):
+    def __init__(self, store: Store, capacity_bytes: int):
         self.store = store
-        self.capacity = max(1, capacity)
+        self.capacity_bytes = capacity_bytes
         self._items: OrderedDict[str, CachedDecomposition] = OrderedDict()
         self._lock = threading.Lock()
+
+    @property
+    def nbytes(self) -> int:
+        with self._lock:
+            return sum(item.nbytes for item in self._items.values())
+
+    def _shrink(self) -> None:
+        """Drop the least recently used until the rest fits (the most recent always stays)."""
+        total = sum(item.nbytes for item in self._items.values())
+        while len(self._items) > 1 and total > self.capacity_bytes:
+            _, dropped = self._items.popitem(last=False)
+            total -= dropped.nbytes
 
     def get(self, dec_id: str, meta: dict) -> tuple[CachedDecomposition, bool]:
         """The decomposition ``dec_id`` with result ``meta``, and whether it was cached already."""
@@ -55,11 +75,11 @@ class RefilterCache:
             item = self._items.get(dec_id)
             if item is not None and item.meta.get("finished") == meta.get("finished"):
                 self._items.move_to_end(dec_id)
+                self._shrink()  # its displacements grew since it was last counted
                 return item, True
         item = CachedDecomposition(self.store, dec_id, meta)
         with self._lock:
             self._items[dec_id] = item
             self._items.move_to_end(dec_id)
-            while len(self._items) > self.capacity:
-                self._items.popitem(last=False)
+            self._shrink()
         return item, False

@@ -15,7 +15,7 @@ from pydantic_core import PydanticCustomError
 import shapespectra as ss
 from shapespectra.filters import Transfer
 
-Status = Literal["queued", "running", "finished", "failed", "expired"]
+Status = Literal["queued", "running", "finished", "failed", "canceled", "expired"]
 DEFAULT_METHOD = "m3"
 DEFAULT_FORMAT = "glb"
 

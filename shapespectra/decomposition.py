@@ -17,7 +17,7 @@ import numpy as np
 from .bands import BandTable, Synthesizer
 from .errors import DecompositionFileError
 from .filters import Transfer
-from .mesh import mesh_arrays
+from .mesh import as_mesh
 from .methods import METHODS, Progress
 from .operators import Geometry
 
@@ -201,11 +201,10 @@ def decompose(
     Decomposition
     """
     chosen = METHODS.lookup(method)
-    mesh_hash = getattr(vertices, "hash", None) if faces is None else None
-    V, F = mesh_arrays(vertices, faces)
+    mesh = as_mesh(vertices, faces)
     resolved = chosen.resolve(params)
-    chosen.check_vertices(resolved, len(V))
-    geom = Geometry.from_mesh(V, F)
+    chosen.check_mesh(resolved, len(mesh.vertices), mesh.components)
+    geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
     result = chosen.decompose(geom, resolved, progress, solver)
     table = BandTable(
         method=method,
@@ -227,5 +226,5 @@ def decompose(
         faces=geom.F,
         base=result.base,
         direction=result.direction,
-        mesh_hash=mesh_hash,
+        mesh_hash=mesh.hash if faces is None else None,
     )

@@ -209,24 +209,24 @@ def clean_mesh(
     return Mesh(vertices=V, faces=F, report=report, hash=geometry_hash(V, F))
 
 
-def mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices ``(n, 3)`` and faces ``(m, 3)`` from a :class:`Mesh`, or checked raw arrays.
+def as_mesh(vertices, faces=None) -> Mesh:
+    """A :class:`Mesh` as given, or one of checked raw arrays ``(n, 3)``, ``(m, 3)``.
 
     Raw arrays are checked like a loaded file; arrays that would need vertices merged or dropped
     are refused (the output must keep the caller's vertex order): clean them with
     :func:`clean_mesh` first.
     """
     if faces is None:
-        if not hasattr(vertices, "faces"):
+        if not isinstance(vertices, Mesh):
             raise MeshError("give faces, or pass a Mesh as the first argument")
-        return vertices.vertices, vertices.faces
+        return vertices
     V = np.asarray(vertices, dtype=np.float64)
     mesh = clean_mesh(V, faces)
     if mesh.vertices.shape != V.shape:
         raise MeshError(
             f"the arrays need cleaning ({mesh.report}); pass shapespectra.clean_mesh(V, F) instead"
         )
-    return V, mesh.faces
+    return Mesh(vertices=V, faces=mesh.faces, report=mesh.report, hash=mesh.hash)
 
 
 def _checked_arrays(vertices, faces, limit: int, report: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -263,20 +263,36 @@ def _checked_arrays(vertices, faces, limit: int, report: dict) -> tuple[np.ndarr
     return V, F
 
 
+MERGE_RESOLUTION = 1e-10
+"""Vertices closer than this fraction of the mesh's extent (per coordinate) are one point."""
+
+MAX_EXTENT = 1e150
+"""Largest span of coordinates: areas (its square) stay finite in float64."""
+
+
 def _merge_by_position(V: np.ndarray, F: np.ndarray, report: dict) -> tuple[np.ndarray, np.ndarray]:
-    """Step 1: vertices at one position (to 1e-10 of the mesh's size) become one."""
-    extent = float(np.ptp(V, axis=0).max())
-    if not np.isfinite(extent) or extent > 1e30:
+    """Step 1: vertices at one position (to :data:`MERGE_RESOLUTION` of the mesh's extent) become one.
+
+    Positions are compared on a grid of the normalised mesh (centred on its bounding box, divided
+    by its extent), so the rounding never overflows, whatever the units or the offset; the first
+    vertex of each position is kept, in the original order, with its original coordinates.
+    """
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    extent = float((hi - lo).max())
+    if not np.isfinite(extent) or extent > MAX_EXTENT:
         raise MeshError(
             f"the coordinates span {extent:.3g} units, too large to compute with; rescale the mesh"
         )
-    merged = trimesh.Trimesh(V, F, process=False)
-    digits = int(
-        np.clip(np.ceil(-np.log10(max(extent, 1e-300) * 1e-10)), 0, 300)
-    )  # trimesh rounds to decimals
-    merged.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=digits)
-    report["merged_vertices"] = len(V) - len(merged.vertices)
-    return np.asarray(merged.vertices, dtype=np.float64), np.asarray(merged.faces, dtype=np.int64)
+    if extent == 0:
+        raise MeshError("every vertex is at the same position: nothing is left to process")
+    grid = np.rint((V - (lo + hi) / 2) / (extent * MERGE_RESOLUTION)).astype(np.int64)  # |grid| <= 5e9
+    rows = np.ascontiguousarray(grid).view(np.dtype((np.void, grid.dtype.itemsize * 3))).ravel()
+    _, first, group = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first)  # positions by first appearance
+    new_index = np.empty(len(order), dtype=np.int64)
+    new_index[order] = np.arange(len(order))
+    report["merged_vertices"] = len(V) - len(first)
+    return V[first[order]], new_index[group.ravel()][F]
 
 
 def _drop_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.ndarray:
@@ -285,6 +301,15 @@ def _drop_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.nda
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
     degenerate = repeated | (face_areas(V, F) <= _ZERO_AREA * diag2)
     report["degenerate_faces_removed"] = int(degenerate.sum())
+    if degenerate.all():
+        merged = report.get("merged_vertices", 0)
+        why = (
+            f" once the {merged:,} vertices closer than {MERGE_RESOLUTION:g} of the mesh's size "
+            f"({np.sqrt(diag2):.3g} units) are merged: its detail is too small for its size"
+            if merged
+            else ""
+        )
+        raise MeshError(f"every face has zero area{why}: nothing is left to process")
     return F[~degenerate]
 
 
@@ -292,8 +317,6 @@ def _drop_duplicate_faces(F: np.ndarray, report: dict) -> np.ndarray:
     """Step 3: of faces on the same three vertices, the first stays."""
     _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
     report["duplicate_faces_removed"] = len(F) - len(first)
-    if len(first) == 0:
-        raise MeshError("every face has zero area: nothing is left to process")
     return F[np.sort(first)]
 
 
@@ -518,6 +541,10 @@ def _read(
                 json.loads(data)
             except ValueError as exc:
                 raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
+            except RecursionError:
+                raise MeshError(
+                    "not a usable glTF file: its JSON nests deeper than a reader can follow"
+                ) from None
         declared = _declared_counts(data, fmt)
         stream = io.BytesIO(data)
     try:

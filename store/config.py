@@ -3,9 +3,18 @@
 from __future__ import annotations
 
 import functools
+import os
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def quarter_of_memory() -> int:
+    """A quarter of this machine's physical memory, bytes (1 GiB where it cannot be read)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
+    except (ValueError, OSError, AttributeError):
+        return 1024**3
 
 
 class Settings(BaseSettings):
@@ -14,14 +23,28 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="", case_sensitive=False, extra="ignore")
 
     redis_url: str | None = Field(
-        None, description="Redis to use; unset: `shapespectra serve` starts an embedded one"
+        None,
+        description="the Redis of the queue and the bookkeeping (must not evict: noeviction); "
+        "unset: `shapespectra serve` starts an embedded one",
+    )
+    cache_redis_url: str | None = Field(
+        None,
+        description="the Redis of cached meshes and bands, which may evict (maxmemory with allkeys-lru); "
+        "unset: the same as REDIS_URL",
+    )
+    redis_maxmemory: int = Field(
+        default_factory=quarter_of_memory,
+        description="maxmemory of the embedded cache Redis, bytes (default a quarter of the machine's memory)",
     )
     key_prefix: str = Field("shapespectra:", description="prefix of every Redis key the service writes")
     queue_name: str = Field("shapespectra", description="rq queue of the decomposition jobs")
     max_upload_bytes: int = Field(200 * 1024 * 1024, description="largest accepted upload")
+    max_request_bytes: int = Field(
+        1024 * 1024, description="largest accepted request body other than an upload"
+    )
     max_vertices: int = Field(2_000_000, description="largest accepted mesh")
     result_ttl_seconds: int = Field(7 * 24 * 3600, description="lifetime of cached bands and meshes")
-    job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed")
+    job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed, for good")
     job_retries: int = Field(2, description="re-runs of a job whose worker died")
     job_heartbeat_seconds: int = Field(
         10,
@@ -35,20 +58,33 @@ class Settings(BaseSettings):
         default_factory=list, description="origins allowed by CORS (none: CORS off)"
     )
     data_dir: str = Field(".shapespectra", description="where the embedded Redis keeps its data")
-    refilter_cache_items: int = Field(8, description="decompositions kept in each API process's memory")
+    refilter_cache_bytes: int = Field(
+        512 * 1024**2, description="memory each API process keeps for re-filtering recent decompositions"
+    )
     api_keys: list[str] = Field(
         default_factory=list, description="keys accepted as `Authorization: Bearer <key>` on /v1 (none: open)"
     )
     max_steps: int = Field(2000, description="largest `steps` (and `base_steps`) a request may ask for")
     max_bands: int = Field(64, description="largest `bands`")
     max_k: int = Field(2000, description="largest `k` of the lb baseline")
-    max_result_bytes: int = Field(4 * 1024**3, description="largest cached decomposition (float32 bands)")
+    max_result_bytes: int = Field(1024**3, description="largest cached decomposition (float32 bands)")
     max_job_memory_bytes: int = Field(
         8 * 1024**3, description="largest estimated working memory of one decomposition on a worker"
+    )
+    max_job_seconds: int = Field(
+        1800,
+        description="largest estimated running time of one decomposition on a worker (shapespectra.cost)",
     )
     max_active_jobs_per_client: int = Field(
         20, description="queued or running decompositions one API key (or, without keys, everyone) may have"
     )
+
+    @field_validator("api_keys")
+    @classmethod
+    def _no_empty_keys(cls, keys: list[str]) -> list[str]:
+        if any(not key.strip() for key in keys):
+            raise ValueError("API_KEYS holds an empty key, which would let anyone in; remove it")
+        return keys
 
 
 @functools.cache

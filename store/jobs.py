@@ -1,18 +1,35 @@
-"""Submitting decompositions to rq and reading their state.
+"""Submitting decompositions to rq, reading their state, cancelling them, recovering dead workers.
 
 A decomposition's rq job id is built from its id (:meth:`Keys.job_id`): content-addressed, so
 the same request never computes twice, and rq's unique jobs make concurrent duplicates share one
 job. The job runs :data:`DECOMPOSE_JOB` with the decomposition's id and the store's layout.
+
+A failed job says why in ``job.meta["error_kind"]`` (set by the worker), and that decides what a
+new POST of the same request does:
+
+==============  ==========================================================  =================
+kind            cause                                                       a new POST
+==============  ==========================================================  =================
+``input``       the mesh or the parameters (the same input fails the same)  answers the failure
+``timeout``     it ran past ``JOB_TIMEOUT_SECONDS``                          answers the failure
+``missing``     its mesh was gone (deleted, expired, evicted)               runs it again once
+                                                                            the mesh is back
+``internal``    anything else (a worker died, ...)                          runs it again
+``canceled``    ``DELETE /v1/decompositions/{id}``                          runs it again
+==============  ==========================================================  =================
 """
 
 from __future__ import annotations
 
+import socket
 import time
 
 import redis
-from rq import Queue, Retry
-from rq.exceptions import DuplicateJobError, NoSuchJobError
+from rq import Queue, Retry, Worker
+from rq.command import send_stop_job_command
+from rq.exceptions import DuplicateJobError, InvalidJobOperation, NoSuchJobError
 from rq.job import Job, JobStatus
+from rq.registry import StartedJobRegistry
 from rq.serializers import JSONSerializer
 
 import shapespectra as ss
@@ -25,16 +42,37 @@ from .store import Store, decomposition_id
 DECOMPOSE_JOB = "worker.jobs.decompose_job"
 """The job function, by import path (the queue never imports the worker)."""
 
+FINAL_KINDS = ("input", "timeout")
+"""Failures a new POST answers with as they are (a rerun would fail the same way)."""
+
 _STATE = {
     JobStatus.QUEUED: "queued",
     JobStatus.DEFERRED: "queued",
     JobStatus.SCHEDULED: "queued",
     JobStatus.STARTED: "running",
     JobStatus.FAILED: "failed",
-    JobStatus.STOPPED: "failed",
-    JobStatus.CANCELED: "failed",
+    JobStatus.STOPPED: "canceled",
+    JobStatus.CANCELED: "canceled",
 }
 _ACTIVE = (JobStatus.QUEUED, JobStatus.STARTED, JobStatus.DEFERRED, JobStatus.SCHEDULED)
+
+# Add the members ARGV[4..] not yet in the sorted set KEYS[1] (scored with the time ARGV[3]) if
+# it then holds at most ARGV[1], all or none, and keep the set ARGV[2] seconds; answers the set's
+# size before, or -1 when refused. Atomic: concurrent submissions cannot both pass the check.
+_RESERVE = """
+local new = {}
+for i = 4, #ARGV do
+  if not redis.call('ZSCORE', KEYS[1], ARGV[i]) then table.insert(new, ARGV[i]) end
+end
+local size = redis.call('ZCARD', KEYS[1])
+if #new > 0 and size + #new > tonumber(ARGV[1]) then return -1 end
+for _, member in ipairs(new) do redis.call('ZADD', KEYS[1], ARGV[3], member) end
+redis.call('EXPIRE', KEYS[1], ARGV[2])
+return size
+"""
+
+RESERVATION_SECONDS = 60
+"""A reserved slot whose job is not (yet) in the queue counts this long (it is being enqueued)."""
 
 
 class Jobs:
@@ -45,6 +83,7 @@ class Jobs:
         self.store = store
         self.settings = settings
         self.queue = Queue(settings.queue_name, connection=connection, serializer=JSONSerializer)
+        self._reserve = connection.register_script(_RESERVE)
 
     def fetch(self, dec_id: str) -> Job | None:
         try:
@@ -52,18 +91,33 @@ class Jobs:
         except NoSuchJobError:
             return None
 
-    def check_quota(self, client: str) -> None:
-        """:class:`QuotaExceeded` when ``client`` already has the maximum of queued or running jobs."""
+    # -- quota ---------------------------------------------------------------------------------
+
+    def reserve(self, client: str, dec_ids: list[str]) -> None:
+        """Count ``dec_ids`` as ``client``'s active jobs, all or none; :class:`QuotaExceeded` past the limit.
+
+        Members whose job has ended are dropped first (and those reserved a while ago whose job
+        never came); the check and the additions are one atomic step.
+        """
         key = self.store.keys.active_jobs(client)
-        active = 0
-        for member in self.redis.smembers(key):
+        now = time.time()
+        for member, reserved in self.redis.zrange(key, 0, -1, withscores=True):
             job = self.fetch(member.decode())
-            if job is not None and job.get_status(refresh=False) in _ACTIVE:
-                active += 1
-            else:
-                self.redis.srem(key, member)
-        if active >= self.settings.max_active_jobs_per_client:
-            raise QuotaExceeded(active)
+            ended = job is not None and job.get_status(refresh=False) not in _ACTIVE
+            if ended or (job is None and reserved < now - RESERVATION_SECONDS):
+                self.redis.zrem(key, member)
+        limit = self.settings.max_active_jobs_per_client
+        unique = list(dict.fromkeys(dec_ids))
+        before = self._reserve(keys=[key], args=[limit, self.settings.result_ttl_seconds, now, *unique])
+        if before < 0:
+            raise QuotaExceeded(min(self.redis.zcard(key), limit))
+
+    def release(self, client: str, dec_ids: list[str]) -> None:
+        """Undo :meth:`reserve` for jobs that were not queued after all."""
+        if dec_ids:
+            self.redis.zrem(self.store.keys.active_jobs(client), *dec_ids)
+
+    # -- submission ----------------------------------------------------------------------------
 
     def prepare(self, mesh_id: str, method: str, params: dict, band_dtype: str = "float32") -> dict:
         """The request record of a decomposition, checked against the limits; nothing is stored yet.
@@ -92,42 +146,58 @@ class Jobs:
         state = self.state(dec_id)
         if state["status"] == "finished":
             return state, True
-        if state["status"] in ("queued", "running") or state["error_kind"] == "input":
+        if not self._runs_again(state):
             return state, False  # running already, or failed in a way a rerun would repeat
         with self.redis.lock(self.store.keys.lock(dec_id), timeout=30, blocking_timeout=30):
             state = self.state(dec_id)
-            if state["status"] == "expired" or (
-                state["status"] == "failed" and state["error_kind"] != "input"
-            ):
-                self.check_quota(client)
-                old = self.fetch(dec_id)
-                if old is not None:
-                    old.delete()
-                s = self.settings
+            if self._runs_again(state):
+                self.reserve(client, [dec_id])
                 try:
-                    self.queue.enqueue(
-                        DECOMPOSE_JOB,
-                        dec_id,
-                        self.store.layout,
-                        job_id=self.store.keys.job_id(dec_id),
-                        unique=True,
-                        job_timeout=s.job_timeout_seconds,
-                        result_ttl=s.result_ttl_seconds,
-                        failure_ttl=s.result_ttl_seconds,
-                        ttl=s.result_ttl_seconds,  # a queued job expires with its inputs
-                        retry=Retry(max=s.job_retries) if s.job_retries else None,
-                        meta={"progress": 0.0},
-                    )
-                except DuplicateJobError:
-                    pass
-                active = self.store.keys.active_jobs(client)
-                self.redis.sadd(active, dec_id)
-                self.redis.expire(active, s.result_ttl_seconds)
+                    self._enqueue(dec_id)
+                except BaseException:
+                    self.release(client, [dec_id])
+                    raise
                 state = self.state(dec_id)
         return state, False
 
+    @staticmethod
+    def _runs_again(state: dict) -> bool:
+        """Whether a POST of this decomposition queues it (again)."""
+        return state["status"] in ("expired", "canceled") or (
+            state["status"] == "failed" and state["error_kind"] not in FINAL_KINDS
+        )
+
+    def _enqueue(self, dec_id: str) -> None:
+        old = self.fetch(dec_id)
+        if old is not None:
+            old.delete()
+        s = self.settings
+        try:
+            self.queue.enqueue(
+                DECOMPOSE_JOB,
+                dec_id,
+                self.store.layout,
+                job_id=self.store.keys.job_id(dec_id),
+                unique=True,
+                job_timeout=s.job_timeout_seconds,
+                result_ttl=s.result_ttl_seconds,
+                failure_ttl=s.result_ttl_seconds,
+                ttl=s.result_ttl_seconds,  # a queued job expires with its inputs
+                retry=Retry(max=s.job_retries) if s.job_retries else None,
+                meta={"progress": 0.0},
+            )
+        except DuplicateJobError:
+            pass
+
+    # -- state ---------------------------------------------------------------------------------
+
     def state(self, dec_id: str) -> dict:
-        """``{status, progress, error, error_kind, request, meta}``; raises :class:`NotFound` if unknown."""
+        """``{status, progress, error, error_kind, request, meta}``; raises :class:`NotFound` if unknown.
+
+        ``status`` is one of queued, running, finished, failed, canceled, expired. A job that ends
+        between the two reads below is finished, never expired: the result is written before rq
+        marks the job finished, so a finished job is read again for its result.
+        """
         request = self.store.require_request(dec_id)
         state = {
             "status": "expired",
@@ -138,18 +208,29 @@ class Jobs:
             "meta": None,
         }
         meta = self.store.result_meta(dec_id)
-        if meta is not None:
-            return {**state, "status": "finished", "progress": 1.0, "meta": meta}
-        job = self.fetch(dec_id)
-        if job is None:
-            return state
-        state["status"] = _STATE.get(job.get_status(refresh=True), "expired")
+        if meta is None:
+            job = self.fetch(dec_id)
+            if job is None:
+                return state
+            status = job.get_status(refresh=True)
+            if status != JobStatus.FINISHED:
+                return self._job_state(state, job, status)
+            meta = self.store.result_meta(dec_id)  # it finished since the first read
+            if meta is None:
+                return state  # finished, and its result evicted since
+        return {**state, "status": "finished", "progress": 1.0, "meta": meta}
+
+    @staticmethod
+    def _job_state(state: dict, job: Job, status: JobStatus) -> dict:
+        state["status"] = _STATE.get(status, "expired")
         job_meta = job.get_meta(refresh=True)
         if state["status"] == "failed":
             result = job.latest_result()
             state["error"] = job_meta.get("error") or _last_line(result.exc_string if result else "")
             state["error_kind"] = job_meta.get("error_kind", "internal")
-        if state["status"] == "running":
+        elif state["status"] == "canceled":
+            state["error"], state["error_kind"] = "canceled; POST it again to run it", "canceled"
+        elif state["status"] == "running":
             state["progress"] = float(job_meta.get("progress", 0.0))
         return state
 
@@ -160,6 +241,25 @@ class Jobs:
             raise NotFinished(dec_id, state["status"])
         return state["meta"]
 
+    def cancel(self, dec_id: str) -> dict:
+        """Stop a queued or running decomposition; its state after. A finished one stays finished."""
+        state = self.state(dec_id)
+        job = self.fetch(dec_id)
+        if state["status"] == "queued" and job is not None:
+            try:
+                job.cancel()
+            except InvalidJobOperation:  # it started meanwhile
+                pass
+        if self.state(dec_id)["status"] == "running" and job is not None:
+            try:
+                send_stop_job_command(self.redis, job.id, serializer=JSONSerializer)
+            except InvalidJobOperation:  # it ended meanwhile
+                pass
+            deadline = time.monotonic() + 10
+            while self.state(dec_id)["status"] == "running" and time.monotonic() < deadline:
+                time.sleep(0.05)
+        return self.state(dec_id)
+
     def counts(self) -> dict[str, int]:
         """Jobs by state in this queue, for /metrics."""
         q = self.queue
@@ -169,6 +269,39 @@ class Jobs:
             "finished": q.finished_job_registry.count,
             "failed": q.failed_job_registry.count,
         }
+
+    # -- workers -------------------------------------------------------------------------------
+
+    def workers(self) -> list[Worker]:
+        """The workers listening on this queue."""
+        return [w for w in Worker.all(connection=self.redis) if self.settings.queue_name in w.queue_names()]
+
+    def release_dead_worker(self, pid: int, hostname: str | None = None) -> list[str]:
+        """The jobs of a worker process that is known to be dead, handled as abandoned now.
+
+        rq counts a job abandoned only once its worker's heartbeat has lapsed plus 60 s; a
+        supervisor that saw the process die need not wait. Each job of that worker is retried if it
+        has retries left, else failed, by rq's own rule (:meth:`StartedJobRegistry.cleanup`), and
+        the worker is unregistered. Returns the released job ids.
+        """
+        hostname = hostname or socket.gethostname()
+        registry = StartedJobRegistry(
+            self.settings.queue_name, connection=self.redis, serializer=JSONSerializer
+        )
+        released = []
+        for worker in self.workers():
+            if worker.pid != pid or worker.hostname != hostname:
+                continue
+            job_id = worker.get_current_job_id()
+            worker.register_death()
+            if job_id:
+                for entry in self.redis.zrange(registry.key, 0, -1):
+                    if entry.decode().startswith(f"{job_id}:"):
+                        self.redis.zadd(registry.key, {entry: 0})  # its execution expired: abandoned
+                released.append(job_id)
+        if released:
+            registry.cleanup()
+        return released
 
 
 def _last_line(text: str) -> str | None:

@@ -16,7 +16,7 @@ Keys, under the deployment's ``key_prefix`` (``P``):
                                        presence means the arrays are complete
 ``P lock:{id}``                        a decomposition's submission lock
 ``P batch:{id}``                       JSON: a batch's items, filter and format
-``P client:{client}:active``           set: a client's queued or running decompositions
+``P client:{client}:active``           sorted set: a client's queued or running decompositions
 =====================================  ====================================================
 
 and rq's own keys for the queue ``Q``: the job of decomposition ``id`` is ``Q-{id}``.

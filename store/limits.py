@@ -31,7 +31,8 @@ def check_request(
     params : the resolved parameters
     """
     n = mesh["vertices"]
-    ss.METHODS.lookup(method).check_vertices(params, n)
+    chosen = ss.METHODS.lookup(method)
+    chosen.check_mesh(params, n, mesh["components"])
     for name, limit in parameter_limits(settings).items():
         if name in params and params[name] > limit:
             raise ss.ParameterError(name, f"must be at most {limit} on this service, got {params[name]}")
@@ -41,6 +42,15 @@ def check_request(
             "bands",
             f"{params['bands']} bands of {n:,} vertices would take {size / 1e9:.1f} GB, more than "
             f"this service's {settings.max_result_bytes / 1e9:.1f} GB per decomposition; ask for fewer bands",
+        )
+    seconds = chosen.estimated_seconds(params, n)
+    if seconds > settings.max_job_seconds:
+        knob = "k" if "k" in params else "steps"
+        raise ss.ParameterError(
+            knob,
+            f"{method} on {n:,} vertices with {knob} = {params[knob]} would take about {seconds / 60:.0f} min of "
+            f"worker time, more than this service's {settings.max_job_seconds / 60:.0f} min (MAX_JOB_SECONDS); "
+            f"decimate the mesh or ask for a smaller {knob}",
         )
     working = peak_bytes(method, n, params)
     if working > settings.max_job_memory_bytes:

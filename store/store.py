@@ -1,5 +1,11 @@
 """Typed access to the stored meshes, decompositions and batches (layout: :mod:`store.keys`).
 
+Two classes of keys, on two connections that may be one server: *bookkeeping* (requests,
+"seen" markers, batches, quotas, locks, and rq's queue) on :attr:`Store.redis`, which must never
+evict, and *cached data* (meshes, bands and results, everything large) on :attr:`Store.cache`,
+which may: a cache forgets data, never its own bookkeeping. A mesh or result that is gone from
+the cache answers "evicted" (410) or "expired", and is recomputed when asked again.
+
 No pickle anywhere: arrays are raw little-endian bytes with their shapes in JSON, so a poisoned
 entry can at worst be wrong numbers, never code. A mesh's id is its geometry hash; a
 decomposition's id is a content hash of (mesh id, method, resolved params, algorithm version,
@@ -52,20 +58,31 @@ class Store:
 
     Parameters
     ----------
-    connection : the Redis connection
+    connection : the bookkeeping Redis (never evicts)
     key_prefix : prefix of every key; queue : the rq queue's name (its job ids)
     ttl_seconds : lifetime of meshes and results (requests and markers live
         :data:`REQUEST_TTL_FACTOR` times longer)
+    cache : the Redis of cached data (may evict); default ``connection``
     """
 
-    def __init__(self, connection: redis.Redis, key_prefix: str, queue: str, ttl_seconds: int):
+    def __init__(
+        self,
+        connection: redis.Redis,
+        key_prefix: str,
+        queue: str,
+        ttl_seconds: int,
+        cache: redis.Redis | None = None,
+    ):
         self.redis = connection
+        self.cache = connection if cache is None else cache
         self.keys = Keys(key_prefix, queue)
         self.ttl = ttl_seconds
 
     @classmethod
-    def from_settings(cls, connection: redis.Redis, settings: Settings) -> Store:
-        return cls(connection, settings.key_prefix, settings.queue_name, settings.result_ttl_seconds)
+    def from_settings(
+        cls, connection: redis.Redis, settings: Settings, cache: redis.Redis | None = None
+    ) -> Store:
+        return cls(connection, settings.key_prefix, settings.queue_name, settings.result_ttl_seconds, cache)
 
     @property
     def layout(self) -> dict:
@@ -78,7 +95,7 @@ class Store:
         """Store a cleaned mesh; returns its public record and whether it was new."""
         k = self.keys
         existing = self.mesh_meta(mesh.hash)
-        if existing is not None and self.redis.exists(k.mesh(mesh.hash, "vertices")):
+        if existing is not None and self.cache.exists(k.mesh(mesh.hash, "vertices")):
             self.touch_mesh(mesh.hash)
             return existing, False
         meta = {
@@ -92,24 +109,25 @@ class Store:
             "filename": filename,
             "created": time.time(),
         }
-        with self.redis.pipeline() as pipe:
+        # the marker first, with the bookkeeping: it outlives the mesh, so an evicted mesh is told
+        # apart from one never uploaded
+        self.redis.set(k.mesh(mesh.hash, "seen"), b"1", ex=self.ttl * REQUEST_TTL_FACTOR)
+        with self.cache.pipeline() as pipe:
             pipe.set(k.mesh(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(meta), ex=self.ttl)
-            # outlives the mesh: an evicted mesh is told apart from one never uploaded
-            pipe.set(k.mesh(mesh.hash, "seen"), b"1", ex=self.ttl * REQUEST_TTL_FACTOR)
             pipe.execute()
         return meta, True
 
     def touch_mesh(self, mesh_id: str) -> None:
-        with self.redis.pipeline() as pipe:
+        with self.cache.pipeline() as pipe:
             for part in ("meta", "vertices", "faces"):
                 pipe.expire(self.keys.mesh(mesh_id, part), self.ttl)
             pipe.execute()
 
     def mesh_meta(self, mesh_id: str) -> dict | None:
         """The mesh's public record, or ``None``."""
-        raw = self.redis.get(self.keys.mesh(mesh_id, "meta"))
+        raw = self.cache.get(self.keys.mesh(mesh_id, "meta"))
         return None if raw is None else json.loads(raw)
 
     def require_mesh_meta(self, mesh_id: str) -> dict:
@@ -122,7 +140,7 @@ class Store:
     def mesh(self, mesh_id: str) -> ss.Mesh | None:
         """The stored mesh, or ``None`` if any part of it is gone."""
         meta = self.mesh_meta(mesh_id)
-        V, F = self.redis.mget(self.keys.mesh(mesh_id, "vertices"), self.keys.mesh(mesh_id, "faces"))
+        V, F = self.cache.mget(self.keys.mesh(mesh_id, "vertices"), self.keys.mesh(mesh_id, "faces"))
         if meta is None or V is None or F is None:
             return None
         vertices = np.frombuffer(V, dtype="<f8").reshape(-1, 3).copy()
@@ -144,8 +162,8 @@ class Store:
 
     def delete_mesh(self, mesh_id: str) -> None:
         """Delete a mesh and its marker (an evicted one too); raises :class:`NotFound` if neither is here."""
-        parts = ("meta", "vertices", "faces", "seen")
-        if not self.redis.delete(*(self.keys.mesh(mesh_id, p) for p in parts)):
+        stored = self.cache.delete(*(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces")))
+        if not stored + self.redis.delete(self.keys.mesh(mesh_id, "seen")):
             raise NotFound("mesh", mesh_id)
 
     # -- decompositions ------------------------------------------------------------------------
@@ -186,12 +204,12 @@ class Store:
             "bytes": int(sum(len(blob) for blob in encoded.values())),
             "finished": time.time(),
         }
-        with self.redis.pipeline(transaction=False) as pipe:
+        with self.cache.pipeline(transaction=False) as pipe:
             for part, blob in encoded.items():
                 pipe.set(self.keys.dec(dec_id, part), blob, ex=self.ttl)
             pipe.set(self.keys.dec(dec_id, "faces"), dec.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.execute()
-        self.redis.set(self.keys.dec(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
+        self.cache.set(self.keys.dec(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
         return meta
 
     @staticmethod
@@ -203,12 +221,12 @@ class Store:
 
     def result_meta(self, dec_id: str) -> dict | None:
         """The meta record if every array of the result is still stored, else ``None``."""
-        raw = self.redis.get(self.keys.dec(dec_id, "meta"))
+        raw = self.cache.get(self.keys.dec(dec_id, "meta"))
         if raw is None:
             return None
         meta = json.loads(raw)
         parts = self._parts(meta)
-        if self.redis.exists(*(self.keys.dec(dec_id, p) for p in parts)) != len(parts):
+        if self.cache.exists(*(self.keys.dec(dec_id, p) for p in parts)) != len(parts):
             return None
         return meta
 
@@ -219,7 +237,7 @@ class Store:
 
     def _array(self, dec_id: str, part: str, meta: dict) -> np.ndarray:
         """One stored field ``(n, C)`` (``(n, 3)`` for base and direction) as float32."""
-        raw = self.redis.get(self.keys.dec(dec_id, part))
+        raw = self.cache.get(self.keys.dec(dec_id, part))
         if raw is None:
             raise ResultExpired(dec_id)
         columns = 3 if part in ("base", "direction") else meta["table"]["channels"]
@@ -244,7 +262,7 @@ class Store:
 
     def result_faces(self, dec_id: str) -> np.ndarray:
         """``(m, 3)`` faces of a result; raises :class:`ResultExpired`."""
-        raw = self.redis.get(self.keys.dec(dec_id, "faces"))
+        raw = self.cache.get(self.keys.dec(dec_id, "faces"))
         if raw is None:
             raise ResultExpired(dec_id)
         return np.frombuffer(raw, dtype="<i4").reshape(-1, 3).astype(np.int64)

@@ -34,3 +34,16 @@ def gltf_with_buffer_uri(uri: str) -> bytes:
         "scene": 0,
     }
     return json.dumps(doc).encode()
+
+
+def needle_obj() -> bytes:
+    """A thin closed cylinder (radius 0.02, length 10): under m2 it collapses far sooner than a
+    sphere of its area, so a step the service accepts can leave it no second step."""
+    import trimesh
+
+    needle = trimesh.creation.cylinder(radius=0.02, height=10, sections=16)
+    return needle.export(file_type="obj").encode()
+
+
+NEEDLE_FAILING_M2 = {"method": "m2", "params": {"schedule": "uniform", "dt": 0.5, "steps": 3}}
+"""A request the service accepts for any mesh and the needle fails at its first step."""

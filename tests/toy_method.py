@@ -27,6 +27,7 @@ class Toy(ss.FlowMethod):
     reference = "none (a test)"
     Params = ToyParams
     bytes_per_vertex = 1500
+    seconds_per_vertex_step = 1e-6
     form = ("steps", "stiffness")
     rank = 50
 

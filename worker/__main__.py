@@ -1,14 +1,16 @@
-"""``python -m worker``: one rq worker on the configured queue (JSON serializer, no pickle)."""
+"""``python -m worker``: one rq worker on the configured queue (JSON serializer, no pickle).
+
+It rides out Redis outages and restarts its work loop by itself (:mod:`worker.resilient`).
+"""
 
 from __future__ import annotations
 
 import argparse
-
-import redis
-from rq import Worker
-from rq.serializers import JSONSerializer
+import logging
 
 from store import get_settings
+
+from .resilient import run
 
 
 def main() -> None:
@@ -19,19 +21,8 @@ def main() -> None:
     settings = get_settings()
     if not settings.redis_url:
         raise SystemExit("python -m worker: set REDIS_URL (for example redis://127.0.0.1:6379/0)")
-    connection = redis.Redis.from_url(settings.redis_url)
-    worker = Worker(
-        [settings.queue_name],
-        connection=connection,
-        serializer=JSONSerializer,
-        name=args.name,
-        job_monitoring_interval=settings.job_heartbeat_seconds,
-        maintenance_interval=settings.maintenance_seconds,
-        # an idle worker wakes from its blocking dequeue this often, so maintenance (requeueing
-        # the jobs of dead workers) runs on time
-        worker_ttl=max(30, 2 * settings.maintenance_seconds),
-    )
-    worker.work(burst=args.burst, with_scheduler=True)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    run(settings, args.name, args.burst)
 
 
 if __name__ == "__main__":

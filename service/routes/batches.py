@@ -43,10 +43,16 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
             "filter.gains",
             f"needs exactly {planned} values (one per band of {body.method}), got {len(body.filter.gains)}",
         )
+    ids = [request["id"] for request in requests]
+    resources.jobs.reserve(client, ids)  # the whole batch within the quota, or none of it
     items = []
-    for mesh_id in body.mesh_ids:
-        state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
-        items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
+    try:
+        for mesh_id in body.mesh_ids:
+            state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
+            items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
+    except BaseException:
+        resources.jobs.release(client, ids[len(items) :])
+        raise
     batch_id = uuid.uuid4().hex
     record = {
         "id": batch_id,

@@ -94,6 +94,13 @@ def get_decomposition(dec_id: str, resources: ResourcesDep):
     return public(resources.jobs.state(dec_id))
 
 
+@router.delete("/{dec_id}", response_model=DecompositionPublic, responses={404: {"description": "unknown"}})
+def cancel_decomposition(dec_id: str, resources: ResourcesDep):
+    """Cancel a queued or running decomposition (its state after: canceled; finished stays finished).
+    POST it again to run it."""
+    return public(resources.jobs.cancel(dec_id))
+
+
 @router.post(
     "/{dec_id}/filter",
     response_class=Response,

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import redis
 from fastapi import APIRouter, Response
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST
-from rq import Worker
 
 from ..deps import ResourcesDep
 
@@ -20,15 +20,14 @@ def healthz():
 
 @router.get("/readyz", responses={503: {"description": "not ready; the body says why"}})
 def readyz(resources: ResourcesDep):
-    """Redis answers and at least one worker listens on the queue."""
+    """Both Redis answer and at least one worker listens on the queue; ``warnings`` name what may
+    break later (a queue Redis that may evict its bookkeeping)."""
+    store = resources.store
     try:
-        resources.redis.ping()
-        workers = [
-            w
-            for w in Worker.all(connection=resources.redis)
-            if resources.settings.queue_name in w.queue_names()
-        ]
-    except Exception as exc:
+        store.redis.ping()
+        store.cache.ping()
+        workers = resources.jobs.workers()
+    except redis.RedisError as exc:
         return JSONResponse(
             {"status": "unavailable", "detail": f"Redis is unreachable: {exc}"}, status_code=503
         )
@@ -40,7 +39,27 @@ def readyz(resources: ResourcesDep):
             },
             status_code=503,
         )
-    return {"status": "ready", "workers": len(workers)}
+    body = {"status": "ready", "workers": len(workers)}
+    warnings = eviction_warnings(store)
+    if warnings:
+        body["warnings"] = warnings
+    return body
+
+
+def eviction_warnings(store) -> list[str]:
+    """What the queue's Redis configuration risks (nothing when it cannot be read)."""
+    try:
+        config = store.redis.config_get("maxmemory*")
+    except redis.RedisError:  # CONFIG is often disabled on managed servers
+        return []
+    policy, limit = config.get("maxmemory-policy", "noeviction"), int(config.get("maxmemory", 0) or 0)
+    if limit and policy != "noeviction":
+        where = "it also holds the cache" if store.cache is store.redis else "set it to noeviction"
+        return [
+            f"the queue's Redis may evict its bookkeeping (maxmemory-policy {policy}; {where}): give the cache a "
+            "Redis of its own (CACHE_REDIS_URL) and this one noeviction"
+        ]
+    return []
 
 
 @router.get("/metrics", response_class=Response, responses={200: {"content": {CONTENT_TYPE_LATEST: {}}}})

@@ -27,7 +27,7 @@ from pydantic import BaseModel
 
 from ..errors import ParameterError
 from ..flows import Flow
-from ..mesh import mesh_arrays
+from ..mesh import as_mesh
 from ..operators import Geometry
 from ..params import finish_schedule, flow_times, validated
 from ..registry import Registry
@@ -55,6 +55,9 @@ class Method:
     """Its bands are scalar offsets from a base shape along unit directions (``V = base + direction f``)."""
     bytes_per_vertex: ClassVar[int]
     """Working memory per vertex while it runs, besides the band sums (measured, rounded up)."""
+    seconds_per_vertex_step: ClassVar[float]
+    """Worker time per vertex and step, for :meth:`estimated_seconds` (from the bench on the
+    project's 2-core machine, bench/README.md, rounded up by half)."""
     form: ClassVar[tuple[str, ...]] = ()
     """The parameters a form shows first (the rest keep their defaults)."""
     rank: ClassVar[int] = 100
@@ -70,8 +73,16 @@ class Method:
         """Cross-field rules and derived defaults, after the model's own checks."""
         return values
 
-    def check_vertices(self, params: dict, vertices: int) -> None:
-        """Refuse ``params`` that cannot work on a mesh of ``vertices`` vertices (before any work)."""
+    def check_mesh(self, params: dict, vertices: int, components: int) -> None:
+        """Refuse ``params`` that cannot work on a mesh of this size (before any work is done)."""
+
+    def estimated_seconds(self, params: dict, vertices: int) -> float:
+        """About how long the decomposition takes on one worker (:attr:`seconds_per_vertex_step`)."""
+        return 1.0 + vertices * self.seconds_per_vertex_step * self.cost_steps(params)
+
+    def cost_steps(self, params: dict) -> float:
+        """How many steps' worth of work the decomposition is (flows: their factorised steps)."""
+        raise NotImplementedError
 
     def working_bytes_per_vertex(self, params: dict) -> int:
         """Working memory per vertex for resolved ``params`` (default :attr:`bytes_per_vertex`)."""
@@ -122,6 +133,9 @@ class FlowMethod(Method):
     def finish_params(self, values: dict, given: dict) -> dict:
         return finish_schedule(values, given)
 
+    def cost_steps(self, params: dict) -> float:
+        return params["steps"]
+
     def flow(self, geom: Geometry, params: dict, solver: SPDSolver | str | None = None) -> Flow:
         """The flow on ``geom`` for resolved ``params``; iterate it for its states."""
         shared = geom.solver(solver)  # one symbolic analysis for the start and the flow
@@ -156,7 +170,7 @@ def register(cls: type[Method]) -> type[Method]:
     """Class decorator: check a method's declaration and add an instance to :data:`METHODS`."""
     missing = [
         attr
-        for attr in ("name", "summary", "reference", "Params", "bytes_per_vertex")
+        for attr in ("name", "summary", "reference", "Params", "bytes_per_vertex", "seconds_per_vertex_step")
         if not hasattr(cls, attr)
     ]
     if missing:
@@ -207,8 +221,10 @@ def flow(vertices, faces=None, method: str = "m1", solver: str | None = None, **
         raise ParameterError(
             "method", f"{method!r} is linear and has no flow; use decompose(method={method!r})"
         )
-    V, F = mesh_arrays(vertices, faces)
-    return chosen.flow(Geometry.from_mesh(V, F), chosen.resolve(params), solver)
+    mesh = as_mesh(vertices, faces)
+    resolved = chosen.resolve(params)
+    chosen.check_mesh(resolved, len(mesh.vertices), mesh.components)
+    return chosen.flow(Geometry.from_mesh(mesh.vertices, mesh.faces), resolved, solver)
 
 
 METHODS.discover(__name__)

@@ -42,6 +42,7 @@ class LB(Method):
     reference = "Fig. 6 (the linear comparison)"
     Params = LBParams
     bytes_per_vertex = 9000
+    seconds_per_vertex_step = 2.5e-6  # per vertex and eigenpair
     form = ("k", "bands")
     rank = 4
 
@@ -51,11 +52,21 @@ class LB(Method):
             raise ParameterError("bands", f"must be at most k = {values['k']}, got {values['bands']}")
         return values
 
-    def check_vertices(self, params, vertices):
+    def check_mesh(self, params, vertices, components):
         if params["k"] >= vertices - 1:
             raise ParameterError(
                 "k", f"must be below the mesh's vertex count minus one ({vertices - 1}), got {params['k']}"
             )
+        modes = params["k"] - components  # each component's constant is one of the k smallest
+        if params["bands"] > modes:
+            raise ParameterError(
+                "bands",
+                f"must be at most the {modes} non-constant modes among k = {params['k']} eigenvectors of a mesh "
+                f"of {components} component(s), got {params['bands']}",
+            )
+
+    def cost_steps(self, params):
+        return params["k"]  # Lanczos work grows with the pairs found (spectrum slicing beyond 200)
 
     def working_bytes_per_vertex(self, params):
         # the eigenvectors and the Lanczos basis: 16 bytes per vertex and eigenvector. The

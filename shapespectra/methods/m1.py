@@ -26,6 +26,7 @@ class M1(FlowMethod):
     reference = "Eq. (9)"
     Params = M1Params
     bytes_per_vertex = 2000
+    seconds_per_vertex_step = 2.5e-6
     form = ("steps", "bands", "t_end", "eps")
     rank = 1
 

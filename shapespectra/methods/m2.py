@@ -15,13 +15,18 @@ their neighbours.
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field
 
+from ..errors import ParameterError
 from ..operators import face_gradient_norms2, lumped_mass
-from ..params import FlowParams, t_end_field
+from ..params import FlowParams, finish_schedule, t_end_field
 from . import FlowMethod, register
+
+SPHERE_EIGENVALUE = 2 * math.sqrt(2) * 4 * math.pi
+"""``lambda`` of the unit-area sphere under m2 with P = 3 (method.md section 6): the slowest shape."""
 
 
 class M2Params(FlowParams):
@@ -45,8 +50,23 @@ class M2(FlowMethod):
     reference = "Eqs. (10)-(11)"
     Params = M2Params
     bytes_per_vertex = 2000
+    seconds_per_vertex_step = 3e-6
     form = ("steps", "bands", "t_end", "p")
     rank = 2
+
+    def finish_params(self, values, given):
+        values = finish_schedule(values, given)
+        # The first semi-implicit step shrinks the unit-area sphere by 1 / (1 + dt lambda); a first
+        # step that leaves it below min_area_ratio leaves every shape there: the flow would stop
+        # before its second step, with no spectrum.
+        largest = (1 / math.sqrt(values["min_area_ratio"]) - 1) / SPHERE_EIGENVALUE
+        if values["p"] == 3 and values["dt"] > largest:
+            raise ParameterError(
+                "dt",
+                f"the first step at t = dt = {values['dt']:g} shrinks any unit-area shape below min_area_ratio = "
+                f"{values['min_area_ratio']:g} of its area, so m2 stops before a second step; use a dt below {largest:.3g}",
+            )
+        return values
 
     def weights(self, geom, u, params):
         """``(m,)``: ``(sum_c |grad u_c|^2 + eps^2)^((P - 2) / 2)``."""

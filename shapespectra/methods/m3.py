@@ -50,12 +50,16 @@ class M3(FlowMethod):
     channels = 1
     has_base = True
     bytes_per_vertex = 1900
+    seconds_per_vertex_step = 3e-6
     form = ("steps", "bands", "t_end", "eps", "base_steps", "base_dt")
     rank = 0
 
     def weights(self, geom, u, params):
         """``(m,)``: ``1 / sqrt(|grad f|^2 + eps^2)`` of the scalar ``f`` ``(n, 1)``."""
         return tv_weights(face_gradient_norms2(geom.G, u)[:, 0], params["eps"])
+
+    def cost_steps(self, params):
+        return params["steps"] + params["base_steps"]
 
     def start(self, geom, params, solver):
         base, direction, f0 = m3_base(geom, params["base_steps"], params["base_dt"], solver)

@@ -25,6 +25,7 @@ class Naive(FlowMethod):
     reference = "Sec. 3.1"
     Params = NaiveParams
     bytes_per_vertex = 2000
+    seconds_per_vertex_step = 4e-6
     form = ("steps", "bands", "t_end", "eps")
     rank = 3
     per_channel = True

@@ -5,6 +5,7 @@ loopback, on the test Redis (see tests/conftest.py), under a prefix and queue of
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -167,3 +168,78 @@ def wait_finished(api: httpx.Client, dec_id: str, timeout: float = 120) -> tuple
             return body, seen
         time.sleep(0.05)
     raise TimeoutError(f"decomposition {dec_id} did not finish in {timeout} s")
+
+
+class ServeProcess:
+    """``shapespectra serve`` as a process of its own (embedded Redis unless ``REDIS_URL`` is
+    given), its output in a file; ready once ``/readyz`` answers 200."""
+
+    def __init__(self, data_dir: Path, workers: int = 1, **env: str):
+        self.data_dir = data_dir
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log_path = data_dir.parent / f"{data_dir.name}-serve.log"
+        self.env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "KEY_PREFIX", "QUEUE_NAME")}
+        self.env.update(DATA_DIR=str(data_dir), PYTHONPATH=str(ROOT), **env)
+        self.args = ["--port", str(self.port), "--workers", str(workers)]
+        self.proc: subprocess.Popen | None = None
+
+    def start(self, *extra: str, wait: bool = True) -> ServeProcess:
+        with open(self.log_path, "ab") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "shapespectra", "serve", *self.args, *extra],
+                cwd=self.data_dir.parent,
+                env=self.env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+        if wait:
+            self.wait_ready(60)
+        return self
+
+    @property
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def ready(self) -> bool:
+        try:
+            return httpx.get(f"{self.url}/readyz", timeout=5).status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def wait_ready(self, seconds: float) -> float:
+        """Seconds until ready; raises after ``seconds``."""
+        start = time.monotonic()
+        while not self.ready():
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"serve exited with {self.proc.returncode}:\n{self.log[-3000:]}")
+            if time.monotonic() - start > seconds:
+                raise TimeoutError(f"serve was not ready in {seconds} s:\n{self.log[-3000:]}")
+            time.sleep(0.1)
+        return time.monotonic() - start
+
+    def children(self) -> list[int]:
+        """Pids of every process below serve (workers, their horses, Redis)."""
+        return descendants(self.proc.pid)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def descendants(pid: int) -> list[int]:
+    """Pids of every process below ``pid``, from /proc."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            children = [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+        for child in children:
+            found += [child, *descendants(child)]
+    return found

@@ -86,6 +86,8 @@ REJECTED = [
     ("gltf-invalid-json", b'{"asset": {"version": "2.0"', "gltf"),
     ("gltf-deeply-nested-scene", nested_gltf(5000), "gltf"),
     ("gltf-node-cycle", nested_gltf(3, cycle=True), "gltf"),
+    ("gltf-json-nested-5000-deep", b'{"asset": ' + b"[" * 5000 + b"]" * 5000 + b"}", "gltf"),
+    ("gltf-json-nested-1000-deep", b'{"asset": ' + b"[" * 1000 + b"]" * 1000 + b"}", "gltf"),
     ("glb-bad-magic", b"glTF" + struct.pack("<II", 99, 12), "glb"),
     ("glb-length-lies", b"glTF" + struct.pack("<II", 2, 10**9) + b"\x00" * 20, "glb"),
     ("stl-ascii-empty-solid", b"solid x\nendsolid x\n", "stl"),

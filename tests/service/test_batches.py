@@ -58,3 +58,23 @@ def test_a_batch_is_refused_whole_before_anything_is_queued(client, cow_id, jobs
         assert response.status_code == status, (spec, response.text)
         assert message in response.json()["detail"]
     assert jobs.queue.count == 0
+
+
+def test_a_batch_over_the_quota_queues_nothing(settings, cow_id, jobs):
+    from tests.service.conftest import client_for
+
+    with client_for(settings, max_active_jobs_per_client=2) as client:
+        bob_id = client.post(
+            "/v1/meshes", files={"file": ("bob.off", (DATA / "bob.off").read_bytes())}
+        ).json()["id"]
+
+        def batch(steps: int, mesh_ids: list[str]):
+            return client.post(
+                "/v1/batches", json={"mesh_ids": mesh_ids, "method": "m1", "params": {"steps": steps}}
+            )
+
+        assert batch(5, [cow_id] * 3).status_code == 202  # three times one decomposition: one slot
+        both = batch(6, [cow_id, bob_id])  # two more: one too many
+        assert both.status_code == 429 and "queued or running" in both.json()["detail"]
+        assert jobs.queue.count == 1  # neither of the two was queued
+        assert batch(6, [bob_id]).status_code == 202  # the slot left

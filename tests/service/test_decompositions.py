@@ -8,7 +8,7 @@ import pytest
 
 import shapespectra as ss
 from tests.gltf_validator import assert_clean, validate_glb
-from tests.samples import TETRA_OBJ
+from tests.samples import NEEDLE_FAILING_M2, needle_obj
 from tests.service.conftest import decomposed
 
 
@@ -136,8 +136,8 @@ def test_evicted_bands_report_expired_and_are_recomputed(client, run_jobs, cow_i
 
 
 def test_a_failed_job_keeps_a_readable_message_and_is_not_rerun(client, run_jobs, jobs):
-    mesh_id = client.post("/v1/meshes", files={"file": ("tetra.obj", TETRA_OBJ)}).json()["id"]
-    request = {"mesh_id": mesh_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5, "steps": 3}}
+    mesh_id = client.post("/v1/meshes", files={"file": ("needle.obj", needle_obj())}).json()["id"]
+    request = {"mesh_id": mesh_id, **NEEDLE_FAILING_M2}
     dec_id = client.post("/v1/decompositions", json=request).json()["id"]
     run_jobs()
     body = client.get(f"/v1/decompositions/{dec_id}").json()
@@ -181,9 +181,23 @@ def test_submission_errors(client, cow_id):
             "k: must be below the mesh's vertex count",
         ),
         ({"mesh_id": cow_id, "method": "m1", "extra": 1}, 422, "extra: Extra inputs are not permitted"),
+        (
+            {"mesh_id": cow_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5}},
+            422,
+            "dt: the first step",
+        ),
+        (
+            {"mesh_id": cow_id, "method": "lb", "params": {"k": 20, "bands": 20}},
+            422,
+            "at most the 19 non-constant modes",
+        ),
+        ({"mesh_id": cow_id, "method": "naive", "params": {"steps": 2000}}, 200, None),
     ]
     for body, status, message in cases:
         response = client.post("/v1/decompositions", json=body)
+        if message is None:  # accepted
+            assert response.status_code == 202, response.text
+            continue
         assert response.status_code == status, (body, response.text)
         assert message in response.json()["detail"], response.json()
     assert client.get("/v1/decompositions/0123").status_code == 404
@@ -214,3 +228,20 @@ def test_filter_errors(client, run_jobs, cow_id):
         assert response.status_code == 422, (raw, response.text)
     response = client.post(f"/v1/decompositions/{dec_id}/filter?format=fbx", json={})
     assert response.status_code == 422 and "format: must be one of glb" in response.json()["detail"]
+
+
+def test_delete_cancels_a_queued_decomposition(client, run_jobs, cow_id, jobs):
+    dec_id = client.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "m1", "params": {"steps": 5}}
+    ).json()["id"]
+    canceled = client.delete(f"/v1/decompositions/{dec_id}")
+    assert canceled.status_code == 200 and canceled.json()["status"] == "canceled"
+    run_jobs()
+    assert client.get(f"/v1/decompositions/{dec_id}").json()["status"] == "canceled"
+    again = client.post(
+        "/v1/decompositions", json={"mesh_id": cow_id, "method": "m1", "params": {"steps": 5}}
+    )
+    assert again.status_code == 202 and again.json()["status"] == "queued"
+    run_jobs()
+    assert client.delete(f"/v1/decompositions/{dec_id}").json()["status"] == "finished"
+    assert client.delete("/v1/decompositions/nope").status_code == 404

@@ -192,3 +192,33 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
         for proc in workers.values():
             stop_worker(proc)
         server.stop()
+
+
+def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
+    server = PrivateRedis(tmp_path)
+    server.command += ["--maxmemory", "100mb", "--maxmemory-policy", "allkeys-lru"]
+    server.start()
+    try:
+        settings = Settings(redis_url=server.url, key_prefix="warn:", queue_name="warn")
+        from fastapi.testclient import TestClient
+
+        from store import Jobs, Store
+
+        with TestClient(create_app(settings)) as client:
+            from rq import SimpleWorker
+
+            connection = redis.Redis.from_url(server.url)
+            jobs = Jobs(connection, Store.from_settings(connection, settings), settings)
+            worker = SimpleWorker([jobs.queue], connection=connection)
+            worker.register_birth()  # a worker listening, as far as /readyz can tell
+            try:
+                body = client.get("/readyz").json()
+            finally:
+                worker.register_death()
+        assert body["status"] == "ready"
+        assert (
+            "may evict its bookkeeping (maxmemory-policy allkeys-lru; it also holds the cache)"
+            in body["warnings"][0]
+        )
+    finally:
+        server.stop()

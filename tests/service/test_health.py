@@ -10,6 +10,7 @@ import store
 from service.errors import STATUS, ServiceError, status_of
 from service.main import create_app
 from store import Settings
+from tests.conftest import COW
 
 
 def test_health_ready_and_metrics(client, cow_id):
@@ -52,3 +53,54 @@ def test_without_redis_the_api_says_so():
 def test_every_domain_error_has_one_status(error):
     status, headers = status_of(error.__new__(error))
     assert 400 <= status < 600 and error in STATUS
+
+
+def test_an_unhandled_error_is_a_json_500_and_counted(settings, monkeypatch):
+    from service.main import create_app
+
+    app = create_app(settings)
+
+    def broken(mesh_id):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(app.state.resources.store, "require_mesh_meta", broken)
+    with TestClient(app, raise_server_exceptions=False) as client:
+        response = client.get("/v1/meshes/x")
+        assert response.status_code == 500 and response.headers["content-type"] == "application/json"
+        assert response.json() == {
+            "detail": "internal error (RuntimeError); it was logged. Try again, or report it"
+        }
+        metrics = client.get("/metrics").text
+    assert (
+        'shapespectra_request_seconds_count{method="GET",route="/v1/meshes/{mesh_id}",status="500"} 1.0'
+        in metrics
+    )
+
+
+def test_request_bodies_past_the_limit_are_413(settings, cow_id):
+    from tests.service.conftest import client_for
+
+    with client_for(settings, max_request_bytes=1000) as small:
+        body = {"mesh_id": cow_id, "method": "m1", "params": {}, "band_dtype": "float32", "pad": "x" * 2000}
+        declared = small.post("/v1/decompositions", json=body)
+        assert declared.status_code == 413 and "MAX_REQUEST_BYTES" in declared.json()["detail"]
+
+        def chunks():  # no Content-Length: counted as it streams in
+            yield b'{"gains": ['
+            for _ in range(500):
+                yield b"1.0,"
+            yield b"1.0]}"
+
+        streamed = small.post(
+            "/v1/decompositions/x/filter", content=chunks(), headers={"content-type": "application/json"}
+        )
+        assert streamed.status_code == 413
+        assert small.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).status_code in (
+            200,
+            201,
+        )
+
+
+def test_empty_api_keys_are_refused_at_start_up():
+    with pytest.raises(ValueError, match="API_KEYS holds an empty key"):
+        Settings(api_keys=[""])

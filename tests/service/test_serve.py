@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -15,7 +13,7 @@ import trimesh
 
 import shapespectra as ss
 from tests.conftest import COW, DATA
-from tests.service.conftest import ROOT, free_port
+from tests.service.conftest import ServeProcess, free_port
 
 pytestmark = pytest.mark.slow
 
@@ -23,39 +21,14 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """The whole stack from one command, REDIS_URL unset: embedded Redis, API, one worker."""
-    data_dir = tmp_path_factory.mktemp("serve")
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "KEY_PREFIX", "QUEUE_NAME")}
-    env.update(DATA_DIR=str(data_dir), PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", "1"],
-        cwd=tmp_path_factory.mktemp("cwd"),
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    url = f"http://127.0.0.1:{port}"
-    first_line = proc.stdout.readline()
-    deadline = time.time() + 60
-    while time.time() < deadline:
-        try:
-            if httpx.get(f"{url}/readyz").status_code == 200:
-                break
-        except httpx.TransportError:
-            pass
-        time.sleep(0.2)
-    else:
-        proc.kill()
-        raise RuntimeError(f"serve did not become ready: {first_line}")
-    yield url, first_line, data_dir, proc
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=60)
+    serve = ServeProcess(tmp_path_factory.mktemp("serve") / "data").start()
+    yield serve.url, serve.log, serve.data_dir, serve.proc
+    serve.stop()
 
 
 def test_serve_prints_the_url_and_is_ready(served):
-    url, first_line, data_dir, _ = served
-    assert url in first_line and "embedded Redis" in first_line
+    url, log, data_dir, _ = served
+    assert f"ShapeSpectra API on {url}/ (1 worker(s), embedded Redis in {data_dir}); Ctrl-C stops it" in log
     ready = httpx.get(f"{url}/readyz").json()
     assert ready == {"status": "ready", "workers": 1}
     assert any(data_dir.iterdir())  # the embedded Redis keeps its files there

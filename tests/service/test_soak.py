@@ -118,7 +118,7 @@ def test_fifty_clients_at_once(live_settings, workers):
         assert not unexpected, unexpected[:5]
         assert sum(counts.values()) > 10 * CLIENTS
         assert counts[200] > 0
-        # bounded: the re-filter cache holds at most REFILTER_CACHE_ITEMS decompositions
+        # bounded: the re-filter cache holds at most REFILTER_CACHE_BYTES
         assert max(rss_samples) < start_rss + 400
         half = len(rss_samples) // 2
         assert max(rss_samples[half:]) < max(rss_samples[:half]) + 100  # no steady growth

@@ -221,11 +221,30 @@ def test_truncated_ascii_files_are_refused(cow):
 
 
 def test_huge_coordinates_and_broken_gltf_json_are_refused():
-    huge = TETRA_V.replace("v 1 0 0", "v 1e80 0 0") + TETRA_F
+    huge = TETRA_V.replace("v 1 0 0", "v 1e200 0 0") + TETRA_F
     with pytest.raises(ss.MeshError, match="too large to compute with"):
         ss.load_mesh(obj(huge), format="obj")
+    lopsided = TETRA_V.replace("v 1 0 0", "v 1e80 0 0") + TETRA_F
+    with pytest.raises(ss.MeshError, match="once the 2 vertices closer than 1e-10 of the mesh's size"):
+        ss.load_mesh(obj(lopsided), format="obj")
     with pytest.raises(ss.MeshError, match="JSON does not parse"):
         ss.load_mesh(b'{"asset":', format="gltf")
+    with pytest.raises(ss.MeshError, match="nests deeper than a reader can follow"):
+        ss.load_mesh(b'{"asset": ' + b"[" * 5000 + b"]" * 5000 + b"}", format="gltf")
+
+
+@pytest.mark.parametrize("scale, offset", [(1e20, 0.0), (1e-20, 0.0), (1.0, 1e12), (1e25, 1e27)])
+def test_units_and_offsets_change_nothing_but_the_coordinates(cow, scale, offset):
+    """Merging, dropping and hashing work in the mesh's own size: the cow scaled by 1e20 or moved
+    by 1e12 keeps every vertex and face, and its flows give the same shape, scaled and moved."""
+    V = scale * cow.vertices + offset
+    mesh = ss.clean_mesh(V, cow.faces)
+    assert mesh.vertices.shape == cow.vertices.shape and mesh.report["merged_vertices"] == 0
+    np.testing.assert_array_equal(mesh.faces, cow.faces)
+    gains = [0.0, 2.0, 1.0]
+    expected = scale * ss.decompose(cow, method="m1", steps=4).synthesize(gains) + offset
+    got = ss.decompose(mesh, method="m1", steps=4).synthesize(gains)
+    assert np.abs(got - expected).max() < 1e-6 * scale * np.ptp(cow.vertices) + 1e-12 * abs(offset)
 
 
 def test_non_utf8_comments_and_tiny_meshes_are_read():

@@ -8,6 +8,7 @@ from rq.serializers import JSONSerializer
 
 import shapespectra as ss
 from store import NotFinished, NotFound, QuotaExceeded
+from tests.samples import NEEDLE_FAILING_M2, needle_obj
 
 
 def test_submit_run_and_state(store, jobs, run_jobs, cow):
@@ -36,6 +37,11 @@ def test_refusals_before_queueing(store, jobs, cow):
         jobs.submit(cow.hash, "lb", {"k": 3000})
     with pytest.raises(NotFound, match="no decomposition"):
         jobs.state("unknown")
+    with pytest.raises(
+        ss.ParameterError, match="steps: naive on 2,903 vertices with steps = 2000 would take about"
+    ):
+        jobs.settings = jobs.settings.model_copy(update={"max_job_seconds": 10})
+        jobs.submit(cow.hash, "naive", {"steps": 2000})
     assert jobs.queue.count == 0
 
 
@@ -51,11 +57,9 @@ def test_quota_counts_queued_jobs(store, jobs, run_jobs, cow, settings):
 
 
 def test_an_input_failure_is_final_and_kept(store, jobs, run_jobs, connection):
-    mesh = ss.load_mesh(
-        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n", format="obj"
-    )
+    mesh = ss.load_mesh(needle_obj(), format="obj")
     store.put_mesh(mesh)
-    params = {"schedule": "uniform", "dt": 5, "steps": 3}
+    params = NEEDLE_FAILING_M2["params"]
     dec_id = jobs.submit(mesh.hash, "m2", params)[0]["request"]["id"]
     run_jobs()
     state = jobs.state(dec_id)
@@ -65,3 +69,43 @@ def test_an_input_failure_is_final_and_kept(store, jobs, run_jobs, connection):
     assert again["status"] == "failed" and jobs.queue.count == 0  # not queued again
     job = Job.fetch(store.keys.job_id(dec_id), connection=connection, serializer=JSONSerializer)
     assert job.retries_left in (0, None)
+
+
+def test_a_queued_job_is_canceled_and_runs_again_when_asked(store, jobs, run_jobs, cow):
+    store.put_mesh(cow)
+    dec_id = jobs.submit(cow.hash, "m1", {"steps": 4})[0]["request"]["id"]
+    state = jobs.cancel(dec_id)
+    assert state["status"] == "canceled" and "POST it again" in state["error"]
+    run_jobs()
+    assert jobs.state(dec_id)["status"] == "canceled"  # nothing ran it
+    assert jobs.submit(cow.hash, "m1", {"steps": 4})[0]["status"] == "queued"
+    run_jobs()
+    assert jobs.state(dec_id)["status"] == "finished"
+    assert jobs.cancel(dec_id)["status"] == "finished"  # a finished one stays finished
+
+
+def test_quota_is_atomic_under_concurrent_submissions(store, jobs, cow, settings):
+    """50 different requests at once against a quota of 20: exactly 20 are queued."""
+    import concurrent.futures
+
+    jobs.settings = settings.model_copy(update={"max_active_jobs_per_client": 20})
+    store.put_mesh(cow)
+
+    def submit(steps):
+        try:
+            jobs.submit(cow.hash, "m1", {"steps": steps}, client="c")
+            return True
+        except QuotaExceeded:
+            return False
+
+    with concurrent.futures.ThreadPoolExecutor(25) as pool:
+        accepted = list(pool.map(submit, range(10, 60)))
+    assert sum(accepted) == 20 and jobs.queue.count == 20
+
+
+def test_a_reservation_is_all_or_nothing(store, jobs, settings):
+    jobs.settings = settings.model_copy(update={"max_active_jobs_per_client": 3})
+    jobs.reserve("c", ["a", "b"])
+    with pytest.raises(QuotaExceeded):
+        jobs.reserve("c", ["c", "d"])  # 2 + 2 > 3: neither is taken
+    assert {m.decode() for m in store.redis.zrange(store.keys.active_jobs("c"), 0, -1)} == {"a", "b"}

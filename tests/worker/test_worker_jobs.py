@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import shapespectra as ss
+from store import NotFound
 
 
 def test_the_job_stores_what_the_library_computes(store, jobs, run_jobs, cow):
@@ -21,11 +23,41 @@ def test_the_job_stores_what_the_library_computes(store, jobs, run_jobs, cow):
     assert jobs.fetch(dec_id).get_meta()["progress"] == 1.0
 
 
-def test_a_mesh_gone_before_the_job_runs_is_an_input_failure(store, jobs, run_jobs, cow):
+def test_a_mesh_gone_before_the_job_runs_fails_until_it_is_uploaded_again(store, jobs, run_jobs, cow):
     store.put_mesh(cow)
     dec_id = jobs.submit(cow.hash, "m1", {"steps": 4})[0]["request"]["id"]
     store.delete_mesh(cow.hash)
     run_jobs()
     state = jobs.state(dec_id)
-    assert state["status"] == "failed" and state["error_kind"] == "input"
+    assert state["status"] == "failed" and state["error_kind"] == "missing"
     assert state["error"] == f"mesh {cow.hash} is no longer stored; upload it again"
+    with pytest.raises(NotFound):  # asking again while the mesh is gone: the mesh is the problem
+        jobs.submit(cow.hash, "m1", {"steps": 4})
+    store.put_mesh(cow)  # the same mesh uploaded again clears the failure
+    assert jobs.submit(cow.hash, "m1", {"steps": 4})[0]["status"] == "queued"
+    run_jobs()
+    assert jobs.state(dec_id)["status"] == "finished"
+
+
+def test_a_job_past_its_timeout_fails_for_good_and_says_what_to_change(store, jobs, run_jobs, cow, settings):
+    jobs.settings = settings.model_copy(update={"job_timeout_seconds": 1})
+    store.put_mesh(cow)
+    params = {"steps": 2000, "bands": 4}
+    dec_id = jobs.submit(cow.hash, "naive", params)[0]["request"]["id"]
+    run_jobs()
+    state = jobs.state(dec_id)
+    assert state["status"] == "failed" and state["error_kind"] == "timeout", state
+    assert "longer than this service's limit of 1 s (JOB_TIMEOUT_SECONDS)" in state["error"]
+    again, _ = jobs.submit(cow.hash, "naive", params)
+    assert again["status"] == "failed" and jobs.queue.count == 0  # final: not queued again
+
+
+def test_failure_kinds():
+    from rq.timeouts import JobTimeoutException
+
+    from worker.jobs import JobInputError, failure
+
+    assert failure(ss.MeshError("bad"), 60) == ("input", "bad")
+    assert failure(JobInputError("gone"), 60) == ("missing", "gone")
+    assert failure(JobTimeoutException("late"), 60)[0] == "timeout"
+    assert failure(KeyError("x"), 60) == ("internal", "internal error in the worker (KeyError: 'x')")

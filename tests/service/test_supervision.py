@@ -1,0 +1,288 @@
+"""The fault suite: ``shapespectra serve`` under real faults, with real processes and its
+embedded Redis. Nothing may stay broken once its cause is gone, and nothing may outlive serve.
+
+Each test prints what it measured (recovery times); run with ``-s`` to see them.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.conftest import COW
+from tests.service.conftest import ServeProcess, descendants
+
+pytestmark = [pytest.mark.slow, pytest.mark.faults]
+
+LONG_JOB = {"method": "naive", "params": {"steps": 700, "bands": 8}}
+"""About 5 s of one worker on the cow."""
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def alive(pids: list[int]) -> list[int]:
+    living = []
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            living.append(pid)
+    return living
+
+
+def processes(serve: ServeProcess) -> dict[str, list[int]]:
+    """serve's workers, their work horses and its Redis servers, by kind."""
+    found: dict[str, list[int]] = {"worker": [], "horse": [], "queue": [], "cache": []}
+    for pid in descendants(serve.proc.pid):
+        line = cmdline(pid)
+        if "queue.sock" in line:
+            found["queue"].append(pid)
+        elif "cache.sock" in line:
+            found["cache"].append(pid)
+        elif "-m worker" in line:
+            parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            found["worker" if parent == serve.proc.pid else "horse"].append(pid)
+    return found
+
+
+@pytest.fixture
+def serve(tmp_path):
+    running = ServeProcess(
+        tmp_path / "data", workers=2, JOB_HEARTBEAT_SECONDS="2", MAINTENANCE_SECONDS="5"
+    ).start()
+    yield running
+    running.stop()
+    assert alive(descendants(running.proc.pid)) == []
+
+
+def upload_cow(api: httpx.Client) -> str:
+    return api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+
+
+def submit(api: httpx.Client, mesh_id: str, job: dict = LONG_JOB, steps: int | None = None) -> str:
+    params = dict(job["params"], **({"steps": steps} if steps else {}))
+    response = api.post(
+        "/v1/decompositions", json={"mesh_id": mesh_id, "method": job["method"], "params": params}
+    )
+    assert response.status_code == 202, response.text
+    return response.json()["id"]
+
+
+def wait_status(api: httpx.Client, dec_id: str, wanted: set[str], seconds: float) -> tuple[str, list[str]]:
+    """Poll until the status is one of ``wanted``; returns it and every status seen, in order."""
+    seen: list[str] = []
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            status = api.get(f"/v1/decompositions/{dec_id}").json()["status"]
+        except (httpx.TransportError, KeyError):
+            status = "unreachable"
+        if not seen or seen[-1] != status:
+            seen.append(status)
+        if status in wanted:
+            return status, seen
+        time.sleep(0.1)
+    raise TimeoutError(f"{dec_id} stayed {seen} for {seconds} s")
+
+
+def wait_running(api: httpx.Client, dec_id: str, progress: float = 0.05) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        body = api.get(f"/v1/decompositions/{dec_id}").json()
+        if body["status"] == "running" and body["progress"] >= progress:
+            return
+        time.sleep(0.1)
+    raise TimeoutError(f"{dec_id} did not start")
+
+
+def test_a_worker_killed_mid_job_is_replaced_and_its_job_finishes(serve):
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        dec_id = submit(api, upload_cow(api))
+        wait_running(api, dec_id)
+        victims = processes(serve)["worker"]
+        assert len(victims) == 2
+        for pid in victims:  # both workers: the busy one and the idle one
+            os.kill(pid, signal.SIGKILL)
+        killed = time.monotonic()
+        status, seen = wait_status(api, dec_id, {"finished", "failed"}, 120)
+        assert status == "finished" and "expired" not in seen and "failed" not in seen, seen
+        finished = time.monotonic() - killed
+        ready = serve.wait_ready(30)
+        assert alive(victims) == [] and len(processes(serve)["worker"]) == 2
+        assert "exited with signal 9; starting it again" in serve.log and "released the job(s)" in serve.log
+    print(
+        f"\nworkers SIGKILLed: job finished {finished:.1f} s later, ready again {ready:.1f} s after that; {seen}"
+    )
+
+
+def test_a_work_horse_killed_mid_job_is_retried(serve):
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        dec_id = submit(api, upload_cow(api))
+        wait_running(api, dec_id)
+        horses = processes(serve)["horse"]
+        assert len(horses) == 1
+        os.kill(horses[0], signal.SIGKILL)
+        killed = time.monotonic()
+        status, seen = wait_status(api, dec_id, {"finished", "failed"}, 120)
+        assert status == "finished", seen
+    print(f"\nwork horse SIGKILLed: job finished {time.monotonic() - killed:.1f} s later; {seen}")
+
+
+def test_embedded_redis_killed_with_every_worker_busy(serve):
+    """SIGKILL of the queue's Redis, then of the cache's, while both workers run a job."""
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        mesh_id = upload_cow(api)
+        jobs = [submit(api, mesh_id, steps=steps) for steps in (900, 901)]
+        for dec_id in jobs:
+            wait_running(api, dec_id)
+        time.sleep(1.5)  # past the append-only files' one-second fsync
+        ready = {}
+        for which in ("queue", "cache"):
+            (pid,) = processes(serve)[which]
+            os.kill(pid, signal.SIGKILL)
+            ready[which] = serve.wait_ready(30)
+            assert f"redis ({which}) (pid {pid}) exited with signal 9" in serve.log
+        outcomes = [wait_status(api, dec_id, {"finished", "failed", "expired"}, 120) for dec_id in jobs]
+        assert [status for status, _ in outcomes] == ["finished", "finished"], outcomes
+        assert api.get(f"/v1/meshes/{mesh_id}").status_code == 200  # the mesh outlived its server
+    print(
+        f"\nRedis SIGKILLed with 2 busy workers: ready again {ready['queue']:.1f} s (queue), "
+        f"{ready['cache']:.1f} s (cache) later; both jobs finished"
+    )
+
+
+def test_status_reads_never_see_a_finishing_job_expired(serve):
+    """Tight polling of many tiny jobs: running, then finished, never expired in between."""
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        mesh_id = upload_cow(api)
+        for steps in range(4, 24):
+            dec_id = submit(api, mesh_id, {"method": "m1", "params": {"steps": steps}})
+            status, seen = wait_status(api, dec_id, {"finished", "failed"}, 60)
+            assert status == "finished" and "expired" not in seen, seen
+
+
+def test_a_running_job_is_canceled(serve):
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        dec_id = submit(api, upload_cow(api))
+        wait_running(api, dec_id)
+        response = api.delete(f"/v1/decompositions/{dec_id}")
+        assert response.status_code == 200 and response.json()["status"] == "canceled", response.text
+        time.sleep(1)
+        assert processes(serve)["horse"] == [] and serve.ready()  # the horse is gone, the worker listens
+        assert api.post("/v1/decompositions", json={"mesh_id": upload_cow(api), **LONG_JOB}).json()[
+            "status"
+        ] in (
+            "queued",
+            "running",
+        )
+
+
+def test_serve_killed_leaves_nothing_running(tmp_path):
+    serve = ServeProcess(tmp_path / "data", workers=2).start()
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        dec_id = submit(api, upload_cow(api))
+        wait_running(api, dec_id)
+    children = serve.children()
+    kinds = processes(serve)
+    assert len(kinds["worker"]) == 2 and len(kinds["horse"]) == 1 and kinds["queue"] and kinds["cache"]
+    serve.proc.kill()
+    serve.proc.wait()
+    deadline = time.monotonic() + 10
+    while alive(children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert alive(children) == [], [cmdline(pid) for pid in alive(children)]
+    # the next serve on the same folder starts, and finds the job the dead one left
+    again = ServeProcess(tmp_path / "data", workers=1).start()
+    try:
+        assert "is dead; released its job(s)" in again.log
+        with httpx.Client(base_url=again.url, timeout=30) as api:
+            assert wait_status(api, dec_id, {"finished", "failed"}, 120)[0] == "finished"
+    finally:
+        again.stop()
+
+
+def test_serve_stopped_by_sigterm_stops_its_children(tmp_path):
+    serve = ServeProcess(tmp_path / "data", workers=2).start()
+    children = serve.children()
+    serve.proc.terminate()
+    started = time.monotonic()
+    assert serve.proc.wait(timeout=60) == 0
+    assert alive(children) == [] and time.monotonic() - started < 15
+
+
+def test_a_second_serve_on_the_same_folder_is_refused_unless_told(tmp_path):
+    first = ServeProcess(tmp_path / "data", workers=1).start()
+    try:
+        second = ServeProcess(tmp_path / "data", workers=1).start(wait=False)
+        assert second.proc.wait(timeout=60) == 2
+        assert "a Redis already serves" in second.log and "--adopt-redis" in second.log
+        adopting = ServeProcess(tmp_path / "data", workers=1).start("--adopt-redis")
+        try:
+            deadline = time.monotonic() + 20
+            while httpx.get(f"{adopting.url}/readyz").json()["workers"] < 2 and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert httpx.get(f"{adopting.url}/readyz").json()["workers"] == 2  # its worker and the first's
+        finally:
+            adopting.stop()
+        assert first.ready()  # the adopter left the first's Redis running
+    finally:
+        first.stop()
+
+
+def perturbed_cow(seed: int) -> bytes:
+    import numpy as np
+    import trimesh
+
+    mesh = trimesh.load(COW, process=False)
+    mesh.vertices = mesh.vertices + np.random.default_rng(seed).normal(scale=1e-3, size=mesh.vertices.shape)
+    return mesh.export(file_type="ply")
+
+
+def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_path):
+    """The cache Redis at a real, small maxmemory (allkeys-lru): decompositions past it evict the
+    oldest meshes and bands. An evicted mesh is 410 (not 404), an evicted decomposition
+    ``expired`` (not unknown) and computed again once its mesh is back; the queue, the workers
+    and the requests live in the other Redis, so /readyz stays 200 and every job runs."""
+    import redis
+
+    serve = ServeProcess(tmp_path / "data", workers=2, REDIS_MAXMEMORY=str(5 * 1024**2)).start()
+    try:
+        cache = redis.Redis(unix_socket_path=str(tmp_path / "data" / "cache.sock"))
+        assert cache.config_get("maxmemory-policy")["maxmemory-policy"] == "allkeys-lru"
+        with httpx.Client(base_url=serve.url, timeout=30) as api:
+            request = {"method": "m1", "params": {"steps": 33}}  # 32 bands of 2,903 vertices: 1.1 MB
+            first_mesh = api.post("/v1/meshes", files={"file": ("c.ply", perturbed_cow(0))}).json()["id"]
+            first = submit(api, first_mesh, request)
+            assert wait_status(api, first, {"finished"}, 60)[0] == "finished"
+            ready = []
+            for seed in range(1, 11):
+                mesh_id = api.post("/v1/meshes", files={"file": ("c.ply", perturbed_cow(seed))}).json()["id"]
+                dec_id = submit(api, mesh_id, request)
+                assert wait_status(api, dec_id, {"finished", "failed"}, 60)[0] == "finished"
+                ready.append(api.get("/readyz").status_code)
+            evicted = cache.info("stats")["evicted_keys"]
+            assert evicted > 0 and set(ready) == {200}
+            assert api.get(f"/v1/meshes/{first_mesh}").status_code == 410
+            assert api.get(f"/v1/decompositions/{first}").json()["status"] == "expired"
+            assert api.post("/v1/decompositions", json={"mesh_id": first_mesh, **request}).status_code == 410
+            assert api.post("/v1/meshes", files={"file": ("c.ply", perturbed_cow(0))}).status_code == 201
+            again = api.post("/v1/decompositions", json={"mesh_id": first_mesh, **request})
+            assert again.status_code == 202 and again.json()["id"] == first
+            assert wait_status(api, first, {"finished"}, 60)[0] == "finished"
+            assert api.post(f"/v1/decompositions/{first}/filter", json={}).status_code == 200
+            assert "warnings" not in api.get("/readyz").json()
+        print(f"\n{evicted} keys evicted from a 5 MB cache; bookkeeping whole, /readyz 200 throughout")
+    finally:
+        serve.stop()

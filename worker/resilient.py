@@ -1,0 +1,108 @@
+"""A worker that rides out Redis outages and whose work horse dies with it.
+
+rq's worker quits its work loop on the first Redis error it meets while a job runs (its heartbeat
+to Redis fails), and its work horse, forked into a process group of its own, outlives it. Here:
+
+* a heartbeat that cannot reach Redis is logged and skipped: the job goes on, and the result is
+  stored if Redis is back when it ends (else the job counts as abandoned, and is retried);
+* the work horse dies with its worker (``PR_SET_PDEATHSIG``), so no computation outlives the
+  process that answers for it;
+* :func:`run` starts the work loop again, with a new worker, whenever it ends for any reason but
+  a stop asked for (SIGTERM, SIGINT) or the end of a burst: 1 s, then doubling to 30 s between
+  attempts while Redis stays away.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import time
+
+import redis
+from rq import Worker
+from rq.serializers import JSONSerializer
+
+from store import Settings
+from store.processes import alive, die_with_parent
+
+log = logging.getLogger("shapespectra.worker")
+
+REDIS_ERRORS = (redis.ConnectionError, redis.TimeoutError)
+
+
+class ResilientWorker(Worker):
+    """rq's forking worker, tolerant of Redis outages during a job (see the module docstring)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._worker_pid = os.getpid()
+
+    def setup_work_horse_signals(self):
+        super().setup_work_horse_signals()
+        die_with_parent(self._worker_pid)
+
+    def unsubscribe(self):
+        """rq's, without waiting for the remote-command listener's 60 s poll to end (redis-py 8.2
+        joins that thread with no bound)."""
+        if self.pubsub_thread:
+            try:
+                self.pubsub.unsubscribe()
+            except REDIS_ERRORS:
+                pass
+            self.pubsub_thread.stop(timeout=1)
+            self.pubsub.close()
+
+    def maintain_heartbeats(self, job, execution):
+        try:
+            super().maintain_heartbeats(job, execution)
+        except REDIS_ERRORS as exc:
+            self.log.warning(
+                "Worker %s: Redis unreachable while job %s runs (%s); it goes on", self.name, job.id, exc
+            )
+
+
+def connect(url: str) -> redis.Redis:
+    """A connection for a worker: no read timeout (rq blocks on the queue), a short connect timeout."""
+    return redis.Redis.from_url(url, socket_connect_timeout=5, health_check_interval=30)
+
+
+def run(settings: Settings, name: str | None = None, burst: bool = False) -> None:
+    """The work loop of one worker process, started again after anything but a requested stop."""
+    stopping = []
+
+    def stop(signum, frame):
+        stopping.append(signum)
+
+    delay, generation = 1.0, 0
+    while not stopping:
+        worker = None
+        started = time.monotonic()
+        try:
+            worker = ResilientWorker(
+                [settings.queue_name],
+                connection=connect(settings.redis_url),
+                serializer=JSONSerializer,
+                name=name if name is None or generation == 0 else f"{name}-{generation}",
+                job_monitoring_interval=settings.job_heartbeat_seconds,
+                maintenance_interval=settings.maintenance_seconds,
+                # an idle worker wakes from its blocking dequeue this often, so maintenance
+                # (requeueing the jobs of dead workers) runs on time
+                worker_ttl=max(30, 2 * settings.maintenance_seconds),
+            )
+            worker.work(burst=burst)
+        except REDIS_ERRORS as exc:  # in its start-up or tear-down, outside rq's own handling
+            log.warning("worker: Redis unreachable (%s)", exc)
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, stop)
+        if worker is not None and (worker._shutdown_requested_date is not None or burst):
+            return  # a stop was asked for (SIGTERM, SIGINT), or the burst is done
+        if worker is not None and worker.horse_pid and alive(worker.horse_pid):
+            os.waitpid(worker.horse_pid, 0)  # its job ends, stored or abandoned, before the loop starts again
+        if time.monotonic() - started > 60:
+            delay = 1.0
+        log.warning("worker: the work loop ended; starting it again in %.0f s", delay)
+        deadline = time.monotonic() + delay
+        while not stopping and time.monotonic() < deadline:
+            time.sleep(0.1)
+        delay, generation = min(2 * delay, 30.0), generation + 1
