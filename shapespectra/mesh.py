@@ -43,6 +43,10 @@ SOUP_CORNERS = 6
 """A triangle soup (STL) stores each corner: about 6 per vertex of a closed mesh. The vertex limit
 applies after merging; before it, files with more than this many times the limit are refused."""
 
+FACES_PER_VERTEX = 4
+"""A closed mesh has about 2 faces per vertex; files with more faces than this many times the
+vertex limit are refused before they are parsed."""
+
 HEAD_BYTES = 1 << 20
 """How much of a file is read to tell its format and check its header."""
 
@@ -352,13 +356,31 @@ def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
     return F, int(count)
 
 
-def _check_unmerged_count(subject: str, count: int, limit: int) -> None:
-    """Refuse more than :data:`SOUP_CORNERS` x the limit before merging (the limit applies after)."""
+def _check_unmerged_count(subject: str, count: int, limit: int, faces: int = 0) -> None:
+    """Refuse more than :data:`SOUP_CORNERS` x the vertex limit before merging (the limit applies
+    after), or more than :data:`FACES_PER_VERTEX` x the limit of faces."""
     if count > SOUP_CORNERS * limit:
         raise MeshError(
             f"{subject} {count:,} vertices, more than {SOUP_CORNERS} x the limit of {limit:,} even "
             "before merging; decimate it first"
         )
+    if faces > FACES_PER_VERTEX * limit:
+        raise MeshError(
+            f"{subject} {faces:,} faces, more than {FACES_PER_VERTEX} x the vertex limit of {limit:,}; "
+            "decimate it first"
+        )
+
+
+def _check_text_counts(data: bytes, fmt: str, limit: int) -> None:
+    """Count a text file's vertices and faces before it is parsed, and refuse past the limits."""
+    if fmt == "obj":
+        lines = lambda tag: data.count(b"\n" + tag) + data.startswith(tag)  # noqa: E731
+        _check_unmerged_count("the file has", lines(b"v "), limit, faces=lines(b"f "))
+    elif fmt == "stl":
+        faces = data.count(b"facet normal")
+        _check_unmerged_count("the file has", 3 * faces, limit, faces=faces)
+    elif (declared := _declared_counts(data, fmt)) is not None:
+        _check_unmerged_count("the header declares", declared[0], limit, faces=declared[1])
 
 
 def _drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -485,7 +507,9 @@ def _check_ply_header(data: bytes, limit: int) -> None:
     if header is None:
         raise MeshError("not a PLY file: no end_header line")
     elements = _ply_elements(header)
-    _check_unmerged_count("the PLY header declares", elements.get("vertex", 0), limit)
+    _check_unmerged_count(
+        "the PLY header declares", elements.get("vertex", 0), limit, faces=elements.get("face", 0)
+    )
     if elements.get("tristrips", 0) and not elements.get("face", 0):
         raise MeshError(
             "the PLY stores its surface as triangle strips (element tristrips), which are not "
@@ -530,6 +554,9 @@ def _read(
         raise MeshError("the file is empty")
     if fmt == "ply":
         _check_ply_header(head, limit)
+    if fmt == "stl" and _is_binary_stl(head, size):
+        faces = int.from_bytes(head[80:84], "little")
+        _check_unmerged_count("the file has", 3 * faces, limit, faces=faces)
     declared = None
     if not _is_binary(fmt, head, size):
         data = stream.read()
@@ -545,6 +572,7 @@ def _read(
                 raise MeshError(
                     "not a usable glTF file: its JSON nests deeper than a reader can follow"
                 ) from None
+        _check_text_counts(data, fmt, limit)
         declared = _declared_counts(data, fmt)
         stream = io.BytesIO(data)
     try:

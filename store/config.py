@@ -42,6 +42,10 @@ class Settings(BaseSettings):
     max_request_bytes: int = Field(
         1024 * 1024, description="largest accepted request body other than an upload"
     )
+    intake_processes: int = Field(
+        1, description="processes that read uploads, beside the API (0: read in the API's threads)"
+    )
+    intake_memory_bytes: int = Field(8 * 1024**3, description="address space each upload reader may use")
     max_vertices: int = Field(2_000_000, description="largest accepted mesh")
     result_ttl_seconds: int = Field(7 * 24 * 3600, description="lifetime of cached bands and meshes")
     job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed, for good")

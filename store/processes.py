@@ -40,3 +40,20 @@ def alive(pid: int) -> bool:
         except PermissionError:
             return True
         return True
+
+
+def exit_with_parent(parent_pid: int, interval: float = 1.0) -> None:
+    """Exit this process (within ``interval`` seconds) once its parent ``parent_pid`` is gone.
+
+    For children that a short-lived thread of the parent may start (a process pool's workers),
+    where :func:`die_with_parent`, which watches the starting thread, would end them too early.
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(interval)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()

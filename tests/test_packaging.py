@@ -73,6 +73,7 @@ def run_without_server_stack(args: list[str], tmp_path: Path) -> subprocess.Comp
     )
 
 
+@pytest.mark.slow
 def test_the_library_works_without_the_service_extra(tmp_path):
     modules = sorted(
         "shapespectra." + ".".join(p.relative_to(ROOT / "shapespectra").with_suffix("").parts)

@@ -13,6 +13,7 @@ from shapespectra.mesh import FORMATS, HEAD_BYTES, sniff_format
 
 from ..deps import ResourcesDep
 from ..errors import UnsupportedFormat
+from ..intake import read_mesh
 from ..schemas import DEFAULT_FORMAT, MeshPublic
 from ..upload import Upload, read_upload
 
@@ -96,7 +97,8 @@ async def upload_mesh(
         if not upload.size:
             raise ss.MeshError("the upload is empty")
         fmt = _format_of(format, upload)
-        mesh = await run_in_threadpool(ss.load_mesh, upload.file, fmt, resources.settings.max_vertices)
+        s = resources.settings
+        mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
     meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name)
     return JSONResponse(
         public(meta).model_dump(),

@@ -117,7 +117,9 @@ ACCEPTED = [
 
 @pytest.fixture
 def stored_cow(client):
-    return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
+    response = client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())})
+    assert response.status_code in (200, 201), response.text
+    return response.json()
 
 
 def test_corpus_is_large_enough():

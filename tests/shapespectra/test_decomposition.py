@@ -74,6 +74,7 @@ def test_progress_is_reported_every_step(cow):
     assert calls == [(k, 7) for k in range(1, 8)]
 
 
+@pytest.mark.slow
 def test_lb_progress_counts_eigenpairs_slice_by_slice(cow):
     calls = []
     ss.decompose(cow, method="lb", k=250, progress=lambda done, total: calls.append((done, total)))

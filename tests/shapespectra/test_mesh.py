@@ -173,8 +173,10 @@ def test_negative_indices_and_non_finite_arrays_are_refused():
 
 def test_vertex_limit(cow):
     data = COW.read_bytes()
-    with pytest.raises(ss.MeshError, match="more than the limit of 1,000"):
-        ss.load_mesh(data, format="obj", max_vertices=1000)
+    with pytest.raises(ss.MeshError, match="more than the limit of 2,000"):
+        ss.load_mesh(data, format="obj", max_vertices=2000)
+    with pytest.raises(ss.MeshError, match="5,804 faces, more than 4 x the vertex limit of 1,000"):
+        ss.load_mesh(data, format="obj", max_vertices=1000)  # counted before the file is parsed
     assert len(ss.load_mesh(data, format="obj", max_vertices=2903).vertices) == 2903
 
 
