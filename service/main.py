@@ -14,7 +14,7 @@ from store import Settings, get_settings
 from . import errors
 from .auth import client_id
 from .deps import Resources
-from .middleware import BodyLimit, latency_recorder
+from .middleware import BodyGuard, latency_recorder
 from .routes import batches, decompositions, health, meshes, methods
 
 WEB_DIR = Path(__file__).parent / "web"
@@ -52,7 +52,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     # inside the latency recorder (added later, so outside): its 413s are counted, and raised
     # where FastAPI reads the body, not in the recorder's task group
-    app.add_middleware(BodyLimit, limit=settings.max_request_bytes, exempt=is_upload)
+    app.add_middleware(
+        BodyGuard,
+        limit=settings.max_request_bytes,
+        stall_seconds=settings.request_body_timeout_seconds,
+        exempt=is_upload,
+    )
     app.middleware("http")(latency_recorder(metrics_of))
 
     protected = [Depends(client_id)]  # API keys, when configured

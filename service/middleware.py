@@ -1,7 +1,8 @@
-"""ASGI middleware of the API: a size limit on request bodies, and latency metrics for every answer."""
+"""ASGI middleware of the API: guards on request bodies, and latency metrics for every answer."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from collections.abc import Callable
 
@@ -12,41 +13,50 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from .errors import RequestTooLarge
 
 
-class BodyLimit:
-    """Refuse request bodies over ``limit`` bytes with a 413 (uploads have their own limit).
+class BodyGuard:
+    """Request bodies over ``limit`` bytes get a 413 (uploads, ``exempt``, have their own limit),
+    and a body that stalls for ``stall_seconds`` between two chunks gets a 408.
 
-    A declared ``Content-Length`` over the limit is answered before anything is read; a body
-    that streams past it raises a 413 ``HTTPException`` inside the app (FastAPI turns any other
-    error while it reads a body into a 400). FastAPI's own ``max_body_size`` would do the same
-    but answers some of its 413s as ``text/plain``; every answer of this API is JSON.
+    A declared ``Content-Length`` over the limit is answered before anything is read; a body that
+    streams past it, or stalls, raises an ``HTTPException`` where the app reads it (FastAPI turns
+    any other error while it reads a body into a 400). FastAPI's own ``max_body_size`` would
+    limit sizes too, but answers some of its 413s as ``text/plain``; every answer here is JSON.
     """
 
-    def __init__(self, app: ASGIApp, limit: int, exempt: Callable[[Scope], bool]):
+    def __init__(self, app: ASGIApp, limit: int, stall_seconds: float, exempt: Callable[[Scope], bool]):
         self.app = app
         self.limit = limit
+        self.stall_seconds = stall_seconds
         self.exempt = exempt
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or self.exempt(scope):
+        if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = None if self.exempt(scope) else self.limit
         declared = dict(scope["headers"]).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            response = JSONResponse({"detail": str(RequestTooLarge(self.limit))}, status_code=413)
+        if limit is not None and declared is not None and declared.isdigit() and int(declared) > limit:
+            response = JSONResponse({"detail": str(RequestTooLarge(limit))}, status_code=413)
             await response(scope, receive, send)
             return
         received = 0
 
-        async def limited() -> Message:
+        async def guarded() -> Message:
             nonlocal received
-            message = await receive()
+            try:
+                message = await asyncio.wait_for(receive(), self.stall_seconds)
+            except TimeoutError:
+                raise HTTPException(
+                    408,
+                    f"the request body stalled for {self.stall_seconds:g} s (REQUEST_BODY_TIMEOUT_SECONDS); send it again",
+                ) from None
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.limit:
-                    raise HTTPException(413, str(RequestTooLarge(self.limit)))
+                if limit is not None and received > limit:
+                    raise HTTPException(413, str(RequestTooLarge(limit)))
             return message
 
-        await self.app(scope, limited, send)
+        await self.app(scope, guarded, send)
 
 
 def latency_recorder(metrics_of: Callable[[Scope], object]):

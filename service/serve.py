@@ -36,6 +36,7 @@ from store import Jobs, Store, get_settings
 from store.processes import alive, die_with_parent
 
 from .main import create_app
+from .protocol import protocol_with
 
 log = logging.getLogger("shapespectra.serve")
 
@@ -256,7 +257,17 @@ def serve(
         for i in range(count)
     ]
 
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), host=host, port=port, log_level="info"))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            create_app(settings),
+            host=host,
+            port=port,
+            log_level="info",
+            http=protocol_with(settings.request_header_timeout_seconds),
+            timeout_keep_alive=5,
+            limit_concurrency=settings.limit_concurrency,
+        )
+    )
     api = threading.Thread(target=server.run, name="api", daemon=True)
     stopping: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):

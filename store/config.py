@@ -42,6 +42,16 @@ class Settings(BaseSettings):
     max_request_bytes: int = Field(
         1024 * 1024, description="largest accepted request body other than an upload"
     )
+    request_header_timeout_seconds: float = Field(
+        10,
+        description="a request's headers must be complete this long after its first byte, or the connection closes",
+    )
+    request_body_timeout_seconds: float = Field(
+        30, description="a request body that sends nothing for this long is answered 408"
+    )
+    limit_concurrency: int = Field(
+        1000, description="connections and requests an API process serves at once; more get a 503"
+    )
     intake_processes: int = Field(
         1, description="processes that read uploads, beside the API (0: read in the API's threads)"
     )
