@@ -17,6 +17,8 @@ Keys, under the deployment's ``key_prefix`` (``P``):
 ``P lock:{id}``                        a decomposition's submission lock
 ``P batch:{id}``                       JSON: a batch's items, filter and format
 ``P client:{client}:active``           sorted set: a client's queued or running decompositions
+``P owners:{kind}:{id}``               set: the clients (API keys) that may see a mesh, a
+                                       decomposition or a batch
 =====================================  ====================================================
 
 and rq's own keys for the queue ``Q``: the job of decomposition ``id`` is ``Q-{id}``.
@@ -51,6 +53,9 @@ class Keys:
 
     def active_jobs(self, client: str) -> str:
         return f"{self.prefix}client:{client}:active"
+
+    def owners(self, kind: str, ident: str) -> str:
+        return f"{self.prefix}owners:{kind}:{ident}"
 
     def job_id(self, dec_id: str) -> str:
         """The rq job id of a decomposition (rq allows letters, digits, ``_`` and ``-``)."""

@@ -267,6 +267,27 @@ class Store:
             raise ResultExpired(dec_id)
         return np.frombuffer(raw, dtype="<i4").reshape(-1, 3).astype(np.int64)
 
+    # -- owners --------------------------------------------------------------------------------
+
+    def add_owner(self, kind: str, ident: str, client: str) -> None:
+        """Let ``client`` see the ``kind`` (mesh, decomposition, batch) ``ident``."""
+        key = self.keys.owners(kind, ident)
+        with self.redis.pipeline() as pipe:
+            pipe.sadd(key, client)
+            pipe.expire(key, self.ttl * REQUEST_TTL_FACTOR)
+            pipe.execute()
+
+    def require_owner(self, kind: str, ident: str, client: str) -> None:
+        """:class:`NotFound` unless ``client`` may see it (another client's data is not there, for it)."""
+        if not self.redis.sismember(self.keys.owners(kind, ident), client):
+            raise NotFound(kind, ident)
+
+    def remove_owner(self, kind: str, ident: str, client: str) -> int:
+        """``client`` may no longer see it; returns how many clients still may."""
+        key = self.keys.owners(kind, ident)
+        self.redis.srem(key, client)
+        return self.redis.scard(key)
+
     # -- batches -------------------------------------------------------------------------------
 
     def put_batch(self, batch_id: str, record: dict) -> None:

@@ -13,14 +13,46 @@ from store import get_settings
 from .resilient import run
 
 
+def check(settings) -> int:
+    """0 if Redis answers and a worker of this host listens on the queue, else 1 (with why)."""
+    import socket
+
+    import redis
+    from rq import Worker
+
+    try:
+        connection = redis.Redis.from_url(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
+        ours = [
+            w
+            for w in Worker.all(connection=connection)
+            if w.hostname == socket.gethostname() and settings.queue_name in w.queue_names()
+        ]
+    except redis.RedisError as exc:
+        print(f"python -m worker --check: Redis is unreachable: {exc}")
+        return 1
+    if not ours:
+        print(
+            f"python -m worker --check: no worker of {socket.gethostname()} listens on {settings.queue_name!r}"
+        )
+        return 1
+    return 0
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m worker", description=__doc__)
     parser.add_argument("--burst", action="store_true", help="exit when the queue is empty")
     parser.add_argument("--name", help="worker name (default: rq's)")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 0 if Redis answers and a worker of this host listens (a healthcheck)",
+    )
     args = parser.parse_args()
     settings = get_settings()
     if not settings.redis_url:
         raise SystemExit("python -m worker: set REDIS_URL (for example redis://127.0.0.1:6379/0)")
+    if args.check:
+        raise SystemExit(check(settings))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     run(settings, args.name, args.burst)
 

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 import shapespectra as ss
 from store import NotFound
 
+from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
@@ -36,6 +37,8 @@ def batch_gains(spec: FilterRequest, table: ss.BandTable) -> list[float] | None:
 )
 def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     # every item is checked (mesh, parameters, limits, gains) before any of it is queued
+    for mesh_id in body.mesh_ids:
+        access.check(resources, "mesh", mesh_id, client)
     requests = [resources.jobs.prepare(mesh_id, body.method, body.params) for mesh_id in body.mesh_ids]
     planned = requests[0]["params"]["bands"]
     if body.filter.gains is not None and len(body.filter.gains) != planned:
@@ -49,6 +52,7 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     try:
         for mesh_id in body.mesh_ids:
             state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
+            access.claim(resources, "decomposition", state["request"]["id"], client)
             items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
     except BaseException:
         resources.jobs.release(client, ids[len(items) :])
@@ -61,6 +65,7 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
         "format": body.format,
     }
     resources.store.put_batch(batch_id, record)
+    access.claim(resources, "batch", batch_id, client)
     return JSONResponse(
         _public(resources, record).model_dump(mode="json"),
         status_code=202,
@@ -94,7 +99,8 @@ def _public(resources: Resources, record: dict) -> BatchPublic:
 
 
 @router.get("/{batch_id}", response_model=BatchPublic)
-def get_batch(batch_id: str, resources: ResourcesDep):
+def get_batch(batch_id: str, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "batch", batch_id, client)
     return _public(resources, resources.store.batch(batch_id))
 
 
@@ -103,11 +109,12 @@ def get_batch(batch_id: str, resources: ResourcesDep):
     response_class=Response,
     responses={200: MESH_FILE_RESPONSE, 409: {"description": "the item is not finished"}},
 )
-def batch_result(batch_id: str, index: int, resources: ResourcesDep):
+def batch_result(batch_id: str, index: int, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "batch", batch_id, client)
     record = resources.store.batch(batch_id)
     if not 0 <= index < len(record["items"]):
         raise NotFound("batch item", f"{batch_id}/{index}")
-    cached = finished(resources, record["items"][index]["decomposition_id"])
+    cached = finished(resources, record["items"][index]["decomposition_id"], client)
     spec = FilterRequest(**record["filter"])
     gains = cached.table.gains(batch_gains(spec, cached.table), spec.transfer)
     return mesh_file(cached.encode(gains, record["format"]), record["format"])

@@ -10,6 +10,7 @@ import shapespectra as ss
 from shapespectra.plot import figure_png, spectrum_figure
 from store import Store
 
+from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
@@ -60,8 +61,9 @@ def public(state: dict) -> DecompositionPublic:
     return DecompositionPublic(**body)
 
 
-def finished(resources: Resources, dec_id: str):
+def finished(resources: Resources, dec_id: str, client: str):
     """The finished decomposition ``dec_id`` ready to re-filter (raises while it is not finished)."""
+    access.check(resources, "decomposition", dec_id, client)
     meta = resources.jobs.finished_meta(dec_id)
     cached, hit = resources.refilter.get(dec_id, meta)
     resources.metrics.cache.labels("refilter", "hit" if hit else "miss").inc()
@@ -79,7 +81,9 @@ def finished(resources: Resources, dec_id: str):
     },
 )
 def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "mesh", body.mesh_id, client)
     state, done = resources.jobs.submit(body.mesh_id, body.method, body.params, client, body.band_dtype)
+    access.claim(resources, "decomposition", state["request"]["id"], client)
     resources.metrics.cache.labels("decomposition", "hit" if done else "miss").inc()
     dec = public(state)
     return JSONResponse(
@@ -90,14 +94,24 @@ def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, cli
 
 
 @router.get("/{dec_id}", response_model=DecompositionPublic)
-def get_decomposition(dec_id: str, resources: ResourcesDep):
+def get_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "decomposition", dec_id, client)
     return public(resources.jobs.state(dec_id))
 
 
 @router.delete("/{dec_id}", response_model=DecompositionPublic, responses={404: {"description": "unknown"}})
-def cancel_decomposition(dec_id: str, resources: ResourcesDep):
+def cancel_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep):
     """Cancel a queued or running decomposition (its state after: canceled; finished stays finished).
-    POST it again to run it."""
+    POST it again to run it. With API keys, a decomposition other keys asked for too goes on for
+    them; for this key it is withdrawn."""
+    access.check(resources, "decomposition", dec_id, client)
+    if access.release(resources, "decomposition", dec_id, client):
+        state = resources.jobs.state(dec_id)
+        if state["status"] in ("queued", "running"):
+            return public(
+                {**state, "status": "canceled", "error": "withdrawn; other clients still wait for it"}
+            )
+        return public(state)
     return public(resources.jobs.cancel(dec_id))
 
 
@@ -111,10 +125,10 @@ def cancel_decomposition(dec_id: str, resources: ResourcesDep):
     },
 )
 def filter_decomposition(
-    dec_id: str, body: FilterRequest, resources: ResourcesDep, format: str = FORMAT_QUERY
+    dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep, format: str = FORMAT_QUERY
 ):
     chosen = ss.EXPORT_FORMATS.lookup(format)
-    cached = finished(resources, dec_id)
+    cached = finished(resources, dec_id, client)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     return mesh_file(cached.encode(gains, chosen.name), chosen.name, headers=headers)
@@ -125,9 +139,10 @@ def filter_decomposition(
     response_model=Gains,
     responses={409: {"description": "not finished"}, 422: {"description": "a bad transfer function"}},
 )
-def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep) -> Gains:
+def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep) -> Gains:
     """The per-band gains a filter implies: a transfer function's gain for a band is the mean of H
     over the band's steps (the rule the re-filter applies)."""
+    access.check(resources, "decomposition", dec_id, client)
     table = Store.table(resources.jobs.finished_meta(dec_id))
     return Gains(gains=table.gains(body.gains, body.transfer).tolist())
 
@@ -143,8 +158,8 @@ def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep) -> G
         409: {"description": "not finished"},
     },
 )
-def get_bands(dec_id: str, resources: ResourcesDep):
-    cached = finished(resources, dec_id)
+def get_bands(dec_id: str, resources: ResourcesDep, client: ClientDep):
+    cached = finished(resources, dec_id, client)
     synth = cached.synthesizer
     parts = [synth.allpass.astype("<f4")]
     parts += [synth.displacement(b).astype("<f4", copy=False) for b in range(cached.table.n_bands)]
@@ -161,6 +176,7 @@ def get_bands(dec_id: str, resources: ResourcesDep):
     response_class=Response,
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-def spectrum_plot(dec_id: str, resources: ResourcesDep):
+def spectrum_plot(dec_id: str, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "decomposition", dec_id, client)
     table = Store.table(resources.jobs.finished_meta(dec_id))
     return Response(figure_png(spectrum_figure(table)), media_type="image/png")

@@ -11,6 +11,8 @@ from fastapi.responses import JSONResponse
 import shapespectra as ss
 from shapespectra.mesh import FORMATS, HEAD_BYTES, sniff_format
 
+from .. import access
+from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import UnsupportedFormat
 from ..intake import read_mesh
@@ -88,6 +90,7 @@ def public(meta: dict) -> MeshPublic:
 async def upload_mesh(
     request: Request,
     resources: ResourcesDep,
+    client: ClientDep,
     format: str | None = Query(
         None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"
     ),
@@ -100,6 +103,7 @@ async def upload_mesh(
         s = resources.settings
         mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
     meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name)
+    access.claim(resources, "mesh", mesh.hash, client)
     return JSONResponse(
         public(meta).model_dump(),
         status_code=201 if created else 200,
@@ -108,19 +112,24 @@ async def upload_mesh(
 
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
-def get_mesh(mesh_id: str, resources: ResourcesDep):
+def get_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
+    access.check(resources, "mesh", mesh_id, client)
     return public(resources.store.require_mesh_meta(mesh_id))
 
 
 @router.get("/{mesh_id}/file", response_class=Response, responses={200: MESH_FILE_RESPONSE})
-def get_mesh_file(mesh_id: str, resources: ResourcesDep, format: str = FORMAT_QUERY):
+def get_mesh_file(mesh_id: str, resources: ResourcesDep, client: ClientDep, format: str = FORMAT_QUERY):
     chosen = ss.EXPORT_FORMATS.lookup(format)
+    access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
     content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name)
     return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)
-def delete_mesh(mesh_id: str, resources: ResourcesDep):
-    resources.store.delete_mesh(mesh_id)
+def delete_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
+    """Delete a mesh; with API keys, this key's claim on it (the data goes with the last claim)."""
+    access.check(resources, "mesh", mesh_id, client)
+    if not access.release(resources, "mesh", mesh_id, client):
+        resources.store.delete_mesh(mesh_id)
     return Response(status_code=204)

@@ -68,7 +68,9 @@ def test_limits_and_quota(guarded, run_jobs):
     assert second.status_code == 429 and second.headers["retry-after"] == "10"
     assert "queued or running" in second.json()["detail"]
     # another key has its own quota, and asking again for the same job is no new job
-    other = submit({"steps": 6, "bands": 4}, key={"Authorization": "Bearer other-key"})
+    other_key = {"Authorization": "Bearer other-key"}
+    guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=other_key)
+    other = submit({"steps": 6, "bands": 4}, key=other_key)
     assert other.status_code == 202 and other.json()["id"] == first.json()["id"]
     run_jobs()
     assert submit({"steps": 7, "bands": 4}).status_code == 202  # the first one finished
@@ -82,3 +84,41 @@ def test_cors_is_off_by_default_and_configurable(client, settings):
         assert on.status_code == 200 and on.headers["access-control-allow-origin"] == "http://viewer.test"
         other = open_client.options("/v1/meshes", headers={**preflight, "Origin": "http://elsewhere.test"})
         assert "access-control-allow-origin" not in other.headers
+
+
+def test_each_key_sees_its_own_data_only(guarded, run_jobs):
+    a, b = KEY, {"Authorization": "Bearer other-key"}
+    mesh_id = guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=a).json()[
+        "id"
+    ]
+    dec_id = guarded.post(
+        "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m1", "params": {"steps": 4}}, headers=a
+    ).json()["id"]
+    run_jobs()
+    for method, path, body in (
+        ("GET", f"/v1/meshes/{mesh_id}", None),
+        ("GET", f"/v1/meshes/{mesh_id}/file", None),
+        ("DELETE", f"/v1/meshes/{mesh_id}", None),
+        ("POST", "/v1/decompositions", {"mesh_id": mesh_id, "method": "m1"}),
+        ("GET", f"/v1/decompositions/{dec_id}", None),
+        ("POST", f"/v1/decompositions/{dec_id}/filter", {}),
+        ("GET", f"/v1/decompositions/{dec_id}/bands", None),
+        ("DELETE", f"/v1/decompositions/{dec_id}", None),
+        ("POST", "/v1/batches", {"mesh_ids": [mesh_id]}),
+    ):
+        response = guarded.request(method, path, json=body, headers=b)
+        assert response.status_code == 404, (method, path, response.text)
+    assert guarded.get(f"/v1/decompositions/{dec_id}", headers=a).json()["status"] == "finished"
+    # the same mesh uploaded by b is b's too; a's DELETE then removes only a's claim
+    assert (
+        guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=b).status_code
+        == 200
+    )
+    assert guarded.delete(f"/v1/meshes/{mesh_id}", headers=a).status_code == 204
+    assert guarded.get(f"/v1/meshes/{mesh_id}", headers=a).status_code == 404
+    assert guarded.get(f"/v1/meshes/{mesh_id}", headers=b).status_code == 200
+    assert guarded.delete(f"/v1/meshes/{mesh_id}", headers=b).status_code == 204  # the last claim: gone
+    assert (
+        guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=b).status_code
+        == 201
+    )
