@@ -62,6 +62,9 @@ class RefilterCache:
         with self._lock:
             return sum(item.nbytes for item in self._items.values())
 
+    def __len__(self) -> int:
+        return len(self._items)
+
     def _shrink(self) -> None:
         """Drop the least recently used until the rest fits (the most recent always stays)."""
         total = sum(item.nbytes for item in self._items.values())

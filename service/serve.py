@@ -203,7 +203,11 @@ def serve(
             cache_child, cache_url = embedded_redis(
                 data_dir,
                 "cache",
-                {"maxmemory": str(settings.redis_maxmemory), "maxmemory-policy": "allkeys-lru"},
+                {
+                    "maxmemory": str(settings.redis_maxmemory),
+                    "maxmemory-policy": "allkeys-lru",
+                    "maxmemory-samples": "10",  # closer to true LRU than the default 5
+                },
                 adopt_redis,
             )
             for child, url in ((queue_child, queue_url), (cache_child, cache_url)):
@@ -211,10 +215,10 @@ def serve(
                     redis_children.append(supervisor.start(child))
                 wait_for_redis(url, child)
             settings = settings.model_copy(update={"redis_url": queue_url, "cache_redis_url": cache_url})
-            largest = settings.redis_maxmemory // 4  # a result must fit the cache beside others
+            largest = settings.redis_maxmemory // 8  # a result must fit the cache beside many others
             if settings.max_result_bytes > largest:
                 log.warning(
-                    "serve: MAX_RESULT_BYTES lowered to %d, a quarter of the cache's REDIS_MAXMEMORY", largest
+                    "serve: MAX_RESULT_BYTES lowered to %d, an eighth of the cache's REDIS_MAXMEMORY", largest
                 )
                 settings = settings.model_copy(update={"max_result_bytes": largest})
     except (AdoptionRefused, RuntimeError) as exc:

@@ -187,6 +187,9 @@ class Store:
     def put_result(self, dec_id: str, dec: ss.Decomposition, band_dtype: str = "float32") -> dict:
         """Store the arrays of a decomposition, then its meta record (the completion marker).
 
+        Raises :class:`ResultExpired` when the cache already evicted a part of it (it is full):
+        the job fails as internal, and is retried.
+
         ``band_dtype="float16"`` halves the bands' size; ``f0`` stays float32, so the all-pass
         result is unchanged; a re-filter errs by about 7e-5 of the mesh size (bench/README.md).
         """
@@ -210,6 +213,8 @@ class Store:
             pipe.set(self.keys.dec(dec_id, "faces"), dec.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.execute()
         self.cache.set(self.keys.dec(dec_id, "meta"), json.dumps(meta), ex=self.ttl)
+        if self.result_meta(dec_id) is None:  # a full cache evicted part of it while it was written
+            raise ResultExpired(dec_id)
         return meta
 
     @staticmethod

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import shapespectra as ss
+from tests.conftest import COW
 from tests.gltf_validator import assert_clean, validate_glb
 from tests.samples import NEEDLE_FAILING_M2, needle_obj
 from tests.service.conftest import decomposed
@@ -245,3 +246,19 @@ def test_delete_cancels_a_queued_decomposition(client, run_jobs, cow_id, jobs):
     run_jobs()
     assert client.delete(f"/v1/decompositions/{dec_id}").json()["status"] == "finished"
     assert client.delete("/v1/decompositions/nope").status_code == 404
+
+
+def test_the_refilter_cache_is_bounded_in_bytes(settings, run_jobs, cow):
+    from tests.service.conftest import client_for
+
+    with client_for(
+        settings, refilter_cache_bytes=200_000
+    ) as client:  # less than one cow's all-pass shape and faces
+        mesh_id = client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+        ids = [decomposed(client, run_jobs, mesh_id, "m1", steps=steps)["id"] for steps in (4, 5, 6)]
+        for dec_id in ids:
+            assert client.post(
+                f"/v1/decompositions/{dec_id}/filter", json={"gains": [0, 2, 1]}
+            ).status_code in (200, 422)
+        cache = client.app.state.resources.refilter
+        assert len(cache._items) == 1 and cache.nbytes > 200_000  # the most recent stays, alone

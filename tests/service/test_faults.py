@@ -222,3 +222,23 @@ def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
         )
     finally:
         server.stop()
+
+
+def test_a_busy_standalone_worker_rides_out_a_redis_restart(stack):
+    """`python -m worker` alone (no serve to restart it): Redis goes away for 3 s while the worker
+    runs a job; the worker keeps its job, and the job finishes once Redis is back."""
+    api, server = stack
+    mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+    dec_id = api.post(
+        "/v1/decompositions",
+        json={"mesh_id": mesh_id, "method": "naive", "params": {"steps": 900, "bands": 8}},
+    ).json()["id"]
+    deadline = time.time() + 30
+    while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05 and time.time() < deadline:
+        time.sleep(0.1)
+    server.stop()
+    time.sleep(3)
+    server.start()
+    body, _ = wait_finished(api, dec_id, timeout=120)
+    assert body["status"] == "finished", body
+    assert api.get("/readyz").status_code == 200

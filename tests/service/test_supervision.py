@@ -257,17 +257,17 @@ def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_pa
     and the requests live in the other Redis, so /readyz stays 200 and every job runs."""
     import redis
 
-    serve = ServeProcess(tmp_path / "data", workers=2, REDIS_MAXMEMORY=str(5 * 1024**2)).start()
+    serve = ServeProcess(tmp_path / "data", workers=2, REDIS_MAXMEMORY=str(6 * 1024**2)).start()
     try:
         cache = redis.Redis(unix_socket_path=str(tmp_path / "data" / "cache.sock"))
         assert cache.config_get("maxmemory-policy")["maxmemory-policy"] == "allkeys-lru"
         with httpx.Client(base_url=serve.url, timeout=30) as api:
-            request = {"method": "m1", "params": {"steps": 33}}  # 32 bands of 2,903 vertices: 1.1 MB
+            request = {"method": "m1", "params": {"steps": 9}}  # 8 bands of 2,903 vertices: 0.35 MB
             first_mesh = api.post("/v1/meshes", files={"file": ("c.ply", perturbed_cow(0))}).json()["id"]
             first = submit(api, first_mesh, request)
             assert wait_status(api, first, {"finished"}, 60)[0] == "finished"
             ready = []
-            for seed in range(1, 11):
+            for seed in range(1, 21):
                 mesh_id = api.post("/v1/meshes", files={"file": ("c.ply", perturbed_cow(seed))}).json()["id"]
                 dec_id = submit(api, mesh_id, request)
                 assert wait_status(api, dec_id, {"finished", "failed"}, 60)[0] == "finished"
@@ -283,6 +283,6 @@ def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_pa
             assert wait_status(api, first, {"finished"}, 60)[0] == "finished"
             assert api.post(f"/v1/decompositions/{first}/filter", json={}).status_code == 200
             assert "warnings" not in api.get("/readyz").json()
-        print(f"\n{evicted} keys evicted from a 5 MB cache; bookkeeping whole, /readyz 200 throughout")
+        print(f"\n{evicted} keys evicted from a 6 MB cache; bookkeeping whole, /readyz 200 throughout")
     finally:
         serve.stop()
