@@ -53,6 +53,9 @@ class MeshPublic(BaseModel):
     area: float
     bbox: list[list[float]] = Field(description="[[xmin, ymin, zmin], [xmax, ymax, zmax]]")
     report: dict[str, Any] = Field(description="what the intake found and cleaned")
+    cleaned: dict[str, int] = Field(
+        default_factory=dict, description="the cleaning steps that changed the mesh, with their counts"
+    )
 
 
 class DecompositionCreate(BaseModel):
@@ -112,7 +115,13 @@ class DecompositionPublic(BaseModel):
         None, description="named gains: smooth, enhance, exaggerate"
     )
     bytes: int | None = Field(None, description="size of the cached bands")
-    stop_reason: str | None = None
+    stop_reason: str | None = Field(None, description="why the flow ended before its last step, or null")
+    steps_run: int | None = Field(None, description="flow steps taken (lb: eigenpairs computed)")
+    solver: str | None = Field(
+        None,
+        description="the sparse solver backend the flow used, and any hand-over to a more robust one "
+        "after a factorisation failed",
+    )
     layout: BandsLayout | None = Field(None, description="shape of GET .../bands, when finished")
     links: dict[str, str] = Field(default_factory=dict)
 

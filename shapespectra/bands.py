@@ -42,6 +42,7 @@ class BandTable:
     channels : values per vertex of the bands, 3 (x, y, z) or 1 (offsets from a base)
     has_base : the bands are offsets along unit directions from a base shape (m3)
     stop_reason : why the flow stopped early, or ``None``; steps_run : flow steps taken
+    solver : the sparse solver backend(s) used, a change of backend included
     """
 
     method: str
@@ -55,6 +56,7 @@ class BandTable:
     has_base: bool
     stop_reason: str | None = None
     steps_run: int = 0
+    solver: str = ""
 
     def __post_init__(self):
         self.band_steps = np.asarray(self.band_steps, dtype=np.int64).reshape(-1, 2)
@@ -137,6 +139,7 @@ class BandTable:
             "has_base": self.has_base,
             "stop_reason": self.stop_reason,
             "steps_run": int(self.steps_run),
+            "solver": self.solver,
         }
 
     @classmethod

@@ -21,7 +21,7 @@ from .mesh import as_mesh
 from .methods import METHODS, Progress
 from .operators import Geometry
 
-ALGORITHM_VERSION = "1"
+ALGORITHM_VERSION = "2"
 """Changes whenever a decomposition's numbers would change; part of every cache key."""
 
 FILE_FORMAT = "shapespectra.decomposition"
@@ -62,6 +62,7 @@ class Decomposition:
     spectrum = property(lambda self: self.table.spectrum)
     band_energies = property(lambda self: self.table.energies)
     stop_reason = property(lambda self: self.table.stop_reason)
+    solver = property(lambda self: self.table.solver)
     steps_run = property(lambda self: self.table.steps_run)
     n_bands = property(lambda self: self.table.n_bands)
 
@@ -112,6 +113,7 @@ class Decomposition:
             "params": t.params,
             "stop_reason": t.stop_reason,
             "steps_run": t.steps_run,
+            "solver": t.solver,
             "normalization": self.normalization,
             "mesh_hash": self.mesh_hash,
             "info": self.info,
@@ -163,6 +165,7 @@ class Decomposition:
             has_base="base" in extra,
             stop_reason=meta.get("stop_reason"),
             steps_run=meta.get("steps_run", 0),
+            solver=meta.get("solver", ""),
         )
         return cls(
             table=table,
@@ -218,6 +221,7 @@ def decompose(
         has_base=chosen.has_base,
         stop_reason=result.stop_reason,
         steps_run=result.steps_run,
+        solver=result.solver,
     )
     return Decomposition(
         table=table,

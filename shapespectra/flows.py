@@ -69,6 +69,8 @@ class Flow:
     """``(n, 3)`` unit directions of that offset, else ``None``."""
     stop_reason: str | None
     """Why the flow stopped early, once iterated; ``None`` when it ran every step."""
+    solver: str
+    """The solver backend(s) it used, once iterated (a backend that failed hands over to the next)."""
 
     def __init__(
         self,
@@ -94,6 +96,7 @@ class Flow:
         self.method = method
         self.params = params or {}
         self.stop_reason = None
+        self.solver = ""
         self._weights = weights
         self._mass = mass
         self._min_area_ratio = min_area_ratio
@@ -116,15 +119,18 @@ class Flow:
                     area = mass.sum()  # the normalised initial area is 1
                     if not area >= self._min_area_ratio:
                         self.stop_reason = (
-                            f"stopped before step {k}: the shape's area fell to {area:.3g} of the "
-                            f"initial area, below min_area_ratio = {self._min_area_ratio:g} "
-                            "(the shape is collapsing)"
+                            f"the shape had collapsed by t = {self.times[k - 1]:.3g}, after {k - 1} of "
+                            f"{len(self.times) - 1} steps (its area fell to {area:.2g} of the start, below "
+                            f"min_area_ratio = {self._min_area_ratio:g}): the flow ended there, its coarsest "
+                            "scale in the last band"
                         )
                         return
                 try:
                     u_next = self._step(solver, mass, dt, self._weights(u), u)
                 except NotPositiveDefinite as exc:
-                    self.stop_reason = f"stopped before step {k}: the system became singular ({exc})"
+                    self.stop_reason = (
+                        f"stopped before step {k}: the system became singular for every solver ({exc})"
+                    )
                     return
                 if not np.all(np.isfinite(u_next)):
                     self.stop_reason = f"stopped before step {k}: the solution was not finite"
@@ -132,6 +138,7 @@ class Flow:
                 u = u_next
                 yield FlowState(k, float(self.times[k]), u.copy())
         finally:
+            self.solver = solver.description
             solver.close()
             threads.restore_original_limits()
 
@@ -140,14 +147,22 @@ class Flow:
         rhs = mass[:, None] * u
         if not self._per_channel:
             solver.factor(asm.system_data(mass, dt, w))
-            return solver.solve(rhs)
-        out = np.empty_like(u)
-        for c in range(u.shape[1]):
-            solver.factor(asm.system_data(mass, dt, w[:, c]))
-            out[:, c] = solver.solve(rhs[:, c : c + 1])[:, 0]
-        return out
+            out = solver.solve(rhs)
+        else:
+            out = np.empty_like(u)
+            for c in range(u.shape[1]):
+                solver.factor(asm.system_data(mass, dt, w[:, c]))
+                out[:, c] = solver.solve(rhs[:, c : c + 1])[:, 0]
+        return self.geometry.keep_component_means(mass, u, out)
 
 
-def tv_weights(grad2: np.ndarray, eps: float) -> np.ndarray:
-    """``1 / sqrt(grad2 + eps^2)``: the regularised total-variation weight, elementwise."""
+def tv_weights(grad2: np.ndarray, eps: float, regularization: str = "smooth") -> np.ndarray:
+    """The regularised total-variation weight of squared gradient norms ``grad2``, elementwise.
+
+    ``"smooth"``: ``1 / sqrt(grad2 + eps^2)``, smooth in the gradient (ours). ``"authors"``:
+    ``1 / (sqrt(grad2) + eps)``, the authors' code; the two agree where ``|grad u| >> eps`` and
+    differ by up to a factor ``sqrt(2)`` near ``|grad u| = eps``.
+    """
+    if regularization == "authors":
+        return 1.0 / (np.sqrt(grad2) + eps)
     return 1.0 / np.sqrt(grad2 + eps * eps)

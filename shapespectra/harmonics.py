@@ -9,7 +9,8 @@ So ``sum_b band_b + R = u0`` exactly, and gains and synthesis work as for the fl
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import scipy.sparse as sp
@@ -17,6 +18,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import FlowError, ParameterError
 from .operators import Geometry
+from .solver import SPDSolver, available
 from .spectral import SpectralBands, band_assignment
 
 ONE_SOLVE = 200
@@ -45,24 +47,31 @@ def manifold_harmonics(
     """
     if k >= geom.n - 1:
         raise ParameterError("k", f"must be below the number of vertices minus one ({geom.n - 1}), got {k}")
-    asm = geom.assembler
-    K = asm.full_matrix(asm.stiffness_data(np.ones(len(geom.F)))).tocsc()
+    K = geom.cotangent_stiffness()
     M = sp.diags(geom.mass).tocsc()
     if k <= ONE_SOLVE:
         return _nearest(K, M, k, BELOW_ZERO * spectral_scale(K, M))
     return sliced_eigenpairs(K, M, k, progress=progress)
 
 
-BELOW_ZERO = -1e-3
+BELOW_ZERO = -1e-5
 """Shift for the smallest pairs, times :func:`spectral_scale`: below 0, as K is only semi-definite
-(constants are in its null space, one per component). Much closer to 0, as -1e-8, the null space
-swamps shift-invert: with 110 components the first non-zero eigenvalues came out 2.4e-5 off, at
--1e-3 of the scale 7e-13."""
+(constants are in its null space, one per component), and close to it, where shift-invert
+converges fastest: on 44 components, -1e-3 of the scale took 1.3 times as long as -1e-5 or as
+scipy's ``eigsh(..., sigma=-1e-6)``, the same eigenvalues to 1e-8 relative (bench/README.md,
+"Real meshes"). Much closer still, as -1e-8 of the (then mean) scale, the null space swamped
+shift-invert: with 110 components the first non-zero eigenvalues came out 2.4e-5 off."""
 
 
 def spectral_scale(K: sp.spmatrix, M: sp.spmatrix) -> float:
-    """The mean generalised eigenvalue, ``trace(M^-1 K) / n`` (M diagonal)."""
-    return float(np.mean(K.diagonal() / M.diagonal()))
+    """The median of ``K_ii / M_ii`` (M diagonal): a typical generalised eigenvalue of the mesh.
+
+    The median, not the mean ``trace(M^-1 K) / n``: a sliver (a vertex of tiny mass, a
+    near-collinear face with a huge cotangent) has a ratio up to 1e12 times the others', and one
+    in a thousand vertices pushed the mean, and with it the shift, 3e9 times further from the
+    smallest eigenvalues, where shift-invert converges slowly (bench/README.md, "Real meshes").
+    """
+    return float(np.median(K.diagonal() / M.diagonal()))
 
 
 def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[np.ndarray, np.ndarray]:
@@ -72,9 +81,36 @@ def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[
     same bands every time.
     """
     start = np.random.default_rng(0).standard_normal(K.shape[0])
-    values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM", v0=start)
+    if shift >= 0 or not available("qdldl"):
+        values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM", v0=start)
+    else:
+        with _shift_inverse(K, M, shift) as inverse:
+            values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM", v0=start, OPinv=inverse)
     order = np.argsort(values)
     return values[order], vectors[:, order]
+
+
+def shift_invert_backend(k: int) -> str:
+    """Which factorisations apply ``(K - s M)^-1`` when ``k`` pairs are asked for, in words."""
+    if not available("qdldl"):
+        return "SuperLU"
+    return "qdldl" if k <= ONE_SOLVE else "qdldl below 0, SuperLU for the slices above"
+
+
+@contextlib.contextmanager
+def _shift_inverse(K: sp.spmatrix, M: sp.spmatrix, shift: float) -> Iterator[spla.LinearOperator]:
+    """``(K - shift M)^-1`` for ``shift < 0`` (the matrix is then positive definite) as a linear
+    operator, by qdldl's LDL^T: ARPACK applies it some 500 times for 200 pairs, and qdldl's
+    solves took nefertiti's 200 pairs from 17-19 s (eigsh's own SuperLU) to 14 s (PARDISO's,
+    3 ms of overhead per call, took twice as long)."""
+    upper = sp.triu(K - shift * M, format="csr")
+    upper.sort_indices()
+    n = K.shape[0]
+    with SPDSolver(upper.indptr, upper.indices, n, "qdldl") as solver:
+        solver.factor(upper.data)
+        yield spla.LinearOperator(
+            (n, n), matvec=lambda x: solver.solve(x.reshape(n, 1))[:, 0], dtype=np.float64
+        )
 
 
 TRUSTED = 0.7

@@ -4,7 +4,8 @@ Cleaning (method.md section 8), in this order, each step counted in :attr:`Mesh.
 
 1. vertices merged by position (texture and normal seams split one surface point into several;
    unmerged, a flow tears the seam open);
-2. faces that repeat a vertex, or have zero area, dropped;
+2. faces that repeat a vertex dropped; faces of zero area flipped into their neighbour (a
+   closed surface stays closed), or dropped where they cannot be;
 3. duplicate faces (the same three vertices) dropped;
 4. unreferenced vertices dropped;
 5. faces re-oriented consistently per orientable patch (libigl ``bfs_orient``, when any face
@@ -51,7 +52,11 @@ HEAD_BYTES = 1 << 20
 """How much of a file is read to tell its format and check its header."""
 
 _ZERO_AREA = 1e-14
-"""A face is degenerate below this fraction of the squared bounding-box diagonal."""
+"""A face has zero area below this fraction of the squared bounding-box diagonal."""
+
+FLAT = 1e-6
+"""A face is flat when its height over its longest edge is below this fraction of that edge:
+its third vertex lies on the edge to the 6 to 8 significant digits a mesh file keeps."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,27 @@ class Mesh:
     def components(self) -> int:
         """Number of face-connected components."""
         return int(self.report.get("components", 0))
+
+    @property
+    def cleaned(self) -> dict[str, int]:
+        """What cleaning changed: the non-zero counts of :data:`CLEANING_STEPS`."""
+        return cleaned_counts(self.report)
+
+
+CLEANING_STEPS = (
+    "merged_vertices",
+    "degenerate_faces_flipped",
+    "degenerate_faces_removed",
+    "duplicate_faces_removed",
+    "unreferenced_vertices_removed",
+    "faces_reoriented",
+)
+"""The counts of a cleaning report that say something was changed, in the order of the steps."""
+
+
+def cleaned_counts(report: dict) -> dict[str, int]:
+    """The non-zero counts of :data:`CLEANING_STEPS` in a cleaning ``report``."""
+    return {step: int(report[step]) for step in CLEANING_STEPS if report.get(step)}
 
 
 def geometry_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -198,7 +224,7 @@ def clean_mesh(
         raise MeshError(
             f"the mesh has {len(V):,} vertices, more than the limit of {limit:,}; decimate it first"
         )
-    F = _drop_degenerate_faces(V, F, report)  # 2
+    F = _repair_degenerate_faces(V, F, report)  # 2
     F = _drop_duplicate_faces(F, report)  # 3
     V, F, dropped = _drop_unreferenced(V, F)  # 4
     report["unreferenced_vertices_removed"] = unreferenced + dropped
@@ -299,13 +325,25 @@ def _merge_by_position(V: np.ndarray, F: np.ndarray, report: dict) -> tuple[np.n
     return V[first[order]], new_index[group.ravel()][F]
 
 
-def _drop_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.ndarray:
-    """Step 2: faces that repeat a vertex or have zero area (to :data:`_ZERO_AREA`) go."""
+def _repair_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.ndarray:
+    """Step 2: faces that repeat a vertex go; flat faces are flipped into their neighbours.
+
+    A flat face (zero area to :data:`_ZERO_AREA`, or a height over its longest edge ``(p, q)``
+    below :data:`FLAT` of that edge: collinear to the digits a file keeps) has its third vertex
+    ``r`` on that edge, a T-junction closed by a sliver, common in scans and CAD exports.
+    Dropping it would leave three boundary edges on a closed surface; instead the neighbour
+    across ``(p, q)`` is split at ``r`` (the edge flip ``pq -> rs``), which keeps the surface (to
+    the face's height), its boundary and its area, and leaves no flat face. A flat face that cannot
+    be flipped (its long edge is on the boundary or shared by more than two faces, or ``rs`` is
+    already an edge) stays, unless its area is zero: then it goes, counted in
+    ``degenerate_faces_removed`` with the faces that repeat a vertex.
+    """
     diag2 = float(np.sum((V.max(axis=0) - V.min(axis=0)) ** 2))
+    zero = _ZERO_AREA * diag2
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
-    degenerate = repeated | (face_areas(V, F) <= _ZERO_AREA * diag2)
-    report["degenerate_faces_removed"] = int(degenerate.sum())
-    if degenerate.all():
+    F = F[~repeated]
+    areas = face_areas(V, F)
+    if np.all(areas <= zero):
         merged = report.get("merged_vertices", 0)
         why = (
             f" once the {merged:,} vertices closer than {MERGE_RESOLUTION:g} of the mesh's size "
@@ -314,7 +352,125 @@ def _drop_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.nda
             else ""
         )
         raise MeshError(f"every face has zero area{why}: nothing is left to process")
-    return F[~degenerate]
+    flat = np.nonzero((areas <= zero) | _caps(V, F, areas))[0]
+    F, flipped, dropped = _flip_flat_faces(V, F, flat, zero) if len(flat) else (F, 0, 0)
+    report["degenerate_faces_flipped"] = flipped
+    report["degenerate_faces_removed"] = int(repeated.sum()) + dropped
+    return F
+
+
+def _caps(V: np.ndarray, F: np.ndarray, areas: np.ndarray, chunk: int = 1 << 18) -> np.ndarray:
+    """``(m,)`` bool: which faces are caps (:func:`_is_cap`), a chunk of faces at a time (the
+    corners of all faces at once would be 72 bytes a face)."""
+    out = np.zeros(len(F), dtype=bool)
+    for start in range(0, len(F), chunk):
+        corners = V[F[start : start + chunk]]  # (c, 3, 3)
+        lengths = np.sum((np.roll(corners, -1, axis=1) - corners) ** 2, axis=2)  # edge i: i -> i + 1
+        i = np.argmax(lengths, axis=1)
+        rows = np.arange(len(corners))
+        p, q, r = corners[rows, i], corners[rows, (i + 1) % 3], corners[rows, (i + 2) % 3]
+        out[start : start + chunk] = _is_cap(p, q, r, areas[start : start + chunk])
+    return out
+
+
+def _is_cap(p: np.ndarray, q: np.ndarray, r: np.ndarray, area):
+    """Whether triangles with longest edges ``p -> q`` ``(..., 3)`` and third corners ``r`` are
+    caps: ``r`` on the edge (height below :data:`FLAT` of it) and not at its ends (farther than
+    ``sqrt(FLAT)`` of it from both, or the face is a needle, which a flip only moves round)."""
+    edge2 = np.sum((q - p) ** 2, axis=-1)
+    along = np.sum((r - p) * (q - p), axis=-1)  # |pq| times the distance from p to r's foot
+    margin = np.sqrt(FLAT) * edge2
+    return (2 * area <= FLAT * edge2) & (along >= margin) & (along <= edge2 - margin)
+
+
+class _EdgeFaces:
+    """Faces around each undirected edge of a mesh under edits: a sorted table plus the edited edges."""
+
+    def __init__(self, F: np.ndarray, n: int):
+        self.n = n
+        keys = self._keys(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
+        self._order = np.argsort(keys, kind="stable")
+        self._sorted = keys[self._order]
+        self._edited: dict[int, set[int]] = {}
+
+    def _keys(self, pairs: np.ndarray) -> np.ndarray:
+        return np.minimum(pairs[:, 0], pairs[:, 1]) * self.n + np.maximum(pairs[:, 0], pairs[:, 1])
+
+    def key(self, a: int, b: int) -> int:
+        return min(a, b) * self.n + max(a, b)
+
+    def faces(self, a: int, b: int) -> set[int]:
+        k = self.key(a, b)
+        if k in self._edited:
+            return self._edited[k]
+        lo, hi = np.searchsorted(self._sorted, [k, k + 1])
+        return set((self._order[lo:hi] // 3).tolist())
+
+    def replace(self, face: int, old: np.ndarray, new: np.ndarray | None) -> None:
+        """Face ``face`` changes from the triangle ``old`` to ``new`` (``None``: it goes)."""
+        for a, b in ((old[0], old[1]), (old[1], old[2]), (old[2], old[0])):
+            self._edited[self.key(a, b)] = self.faces(a, b) - {face}
+        for a, b in () if new is None else ((new[0], new[1]), (new[1], new[2]), (new[2], new[0])):
+            self._edited[self.key(a, b)] = self.faces(a, b) | {face}
+
+
+def _flip_flat_faces(
+    V: np.ndarray, F: np.ndarray, flat: np.ndarray, zero: float
+) -> tuple[np.ndarray, int, int]:
+    """Flip away the flat faces ``flat`` of ``F`` (see :func:`_repair_degenerate_faces`).
+
+    Returns the new faces and how many were flipped and dropped.
+    """
+    F = F.copy()
+    edges = _EdgeFaces(F, len(V))
+    alive = np.ones(len(F), dtype=bool)
+
+    def area_and_longest(k: int) -> tuple[float, int]:
+        corners = V[F[k]]
+        lengths = np.sum((np.roll(corners, -1, axis=0) - corners) ** 2, axis=1)  # edge i: i -> i + 1
+        return float(face_areas(corners, np.array([[0, 1, 2]]))[0]), int(np.argmax(lengths))
+
+    def is_flat(k: int) -> bool:
+        area, i = area_and_longest(k)
+        return area <= zero or _is_cap(V[F[k, i]], V[F[k, (i + 1) % 3]], V[F[k, (i + 2) % 3]], area)
+
+    def give_up(f: int) -> None:  # a face of zero area goes, another stays
+        if area_and_longest(f)[0] <= zero:
+            alive[f] = False
+            edges.replace(f, F[f], None)
+
+    queue = [int(f) for f in flat]
+    flipped = 0
+    budget = 10 * len(queue) + 10  # flips can cascade along a run of collinear points; never forever
+    while queue and budget:
+        budget -= 1
+        f = queue.pop()
+        if not alive[f] or not is_flat(f):
+            continue
+        tri = F[f].copy()
+        i = area_and_longest(f)[1]
+        p, q, r = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]  # r lies on the longest edge p -> q
+        around = edges.faces(p, q) - {f}
+        if len(around) != 1:  # a boundary edge, or a non-manifold one
+            give_up(f)
+            continue
+        g = around.pop()
+        nb = F[g].copy()
+        j = int(np.nonzero((nb != p) & (nb != q))[0][0])
+        s, g0, g1 = nb[j], nb[(j + 1) % 3], nb[(j + 2) % 3]  # the neighbour runs g0 -> g1 -> s
+        if s == r or edges.faces(r, s):
+            give_up(f)
+            continue
+        first, second = np.array([g0, r, s]), np.array([r, g1, s])  # the neighbour, split at r
+        edges.replace(f, tri, first)
+        edges.replace(g, nb, second)
+        F[f], F[g] = first, second
+        flipped += 1
+        queue.extend(k for k in (f, g) if is_flat(k))
+    for f in queue:  # left when the budget ran out
+        if alive[f] and is_flat(f):
+            give_up(f)
+    return F[alive], flipped, int((~alive).sum())
 
 
 def _drop_duplicate_faces(F: np.ndarray, report: dict) -> np.ndarray:

@@ -13,6 +13,7 @@ Conventions
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import igl
 import numpy as np
@@ -170,18 +171,17 @@ class Geometry:
     V : (n, 3) normalised vertices (area-weighted centroid 0, total area 1)
     F : (m, 3) faces
     center : (3,), scale : float -- ``V_input = center + scale * V``
-    G : (3m, n) gradient; areas : (m,) face areas; mass : (n,) lumped mass
-    assembler : the fixed pattern of ``M + dt K(w)``
+    areas : (m,) face areas; mass : (n,) lumped mass
+    G : (3m, n) gradient; assembler : the fixed pattern of ``M + dt K(w)`` (both built when first
+    used: the linear baseline needs neither)
     """
 
     V: np.ndarray
     F: np.ndarray
     center: np.ndarray
     scale: float
-    G: sp.csr_matrix
     areas: np.ndarray
     mass: np.ndarray
-    assembler: StiffnessAssembler
 
     @classmethod
     def from_mesh(cls, vertices: np.ndarray, faces: np.ndarray) -> Geometry:
@@ -190,9 +190,22 @@ class Geometry:
         F = np.ascontiguousarray(faces, dtype=np.int64)
         center, scale = normalization(V0, F)
         V = (V0 - center) / scale
-        G = gradient(V, F)
-        areas = face_areas(V, F)
-        return cls(V, F, center, scale, G, areas, lumped_mass(V, F), StiffnessAssembler(G, F, areas))
+        return cls(V, F, center, scale, face_areas(V, F), lumped_mass(V, F))
+
+    @cached_property
+    def G(self) -> sp.csr_matrix:
+        """The gradient ``(3m, n)`` of the fixed metric."""
+        return gradient(self.V, self.F)
+
+    @cached_property
+    def assembler(self) -> StiffnessAssembler:
+        """The fixed pattern of ``M + dt K(w)``."""
+        return StiffnessAssembler(self.G, self.F, self.areas)
+
+    def cotangent_stiffness(self) -> sp.csc_matrix:
+        """``K(1)`` ``(n, n)``, the cotangent Laplacian (libigl's, negated: positive semi-definite),
+        equal to the assembler's ``K(1)`` to rounding but without building the pattern."""
+        return (-igl.cotmatrix(self.V, self.F)).tocsc()
 
     @property
     def n(self) -> int:
@@ -207,3 +220,31 @@ class Geometry:
     def stiffness(self, w: np.ndarray) -> sp.csr_matrix:
         """The whole weighted stiffness ``K(w)`` ``(n, n)`` for per-face weights ``w`` ``(m,)``."""
         return self.assembler.full_matrix(self.assembler.stiffness_data(w))
+
+    @cached_property
+    def components(self) -> tuple[int, np.ndarray]:
+        """The connected components: their number and each vertex's component ``(n,)``."""
+        from scipy.sparse.csgraph import connected_components
+
+        F = self.F
+        edges = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(self.n, self.n))
+        count, label = connected_components(edges, directed=False)
+        return int(count), label
+
+    def keep_component_means(self, mass: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """``after`` ``(n, C)`` moved per component so its ``mass``-weighted mean is that of ``before``.
+
+        Every step ``(M + dt K(w)) u' = M u`` keeps each component's ``M``-weighted mean, since
+        ``K(w)`` has every component's constant in its null space. Where a component has all but
+        collapsed (``M`` a millionth of a millionth of ``dt K``) the factorisation leaves that
+        mean to rounding, and the component drifts off by the size of the whole shape: this puts
+        it back, exactly, and changes nothing else. ``after`` is changed in place and returned.
+        """
+        count, label = self.components
+        weight = np.bincount(label, weights=mass, minlength=count)
+        if not np.all(weight > 0):
+            return after
+        for c in range(after.shape[1]):
+            drift = np.bincount(label, weights=mass * (before[:, c] - after[:, c]), minlength=count)
+            after[:, c] += (drift / weight)[label]
+        return after

@@ -13,8 +13,8 @@ Schedules
     orders of magnitude below the coarse shape's, and each gets its share of steps.
 
 The last spectral component sits at ``t_{steps-1}``, one step before ``t_end``: the default
-``t_end`` of each flow lies past the time a unit-area sphere vanishes under it, so a shape's
-coarsest scale is in a band, not only in the residual.
+``t_end`` of each flow lies past the time a unit-area sphere vanishes under it (m1: 0.056, m2:
+0.028), so a shape's coarsest scale is in a band, not only in the residual.
 """
 
 from __future__ import annotations
@@ -73,6 +73,16 @@ class FlowParams(BaseModel):
         ge=1,
         le=MAX_BANDS,
         description=f"how many contiguous bands the steps are grouped into (default: one per step, at most {DEFAULT_MAX_BANDS})",
+    )
+
+
+class TVParams(FlowParams):
+    """Parameters of the three total-variation flows (naive, m1, m3)."""
+
+    regularization: Literal["smooth", "authors"] = Field(
+        "smooth",
+        description="how the TV weight is kept finite where the gradient vanishes: smooth "
+        "1 / sqrt(|grad u|^2 + eps^2), or the authors' code's 1 / (|grad u| + eps)",
     )
 
 

@@ -13,6 +13,12 @@ then refactorised numerically for each step. Backends, chosen by measurement (``
     SciPy's SuperLU, refactorised from scratch each time: the always-available fallback.
 
 The default is the first that imports; ``SHAPESPECTRA_SOLVER`` overrides it.
+
+A factorisation that fails is tried again with the next backend of :data:`BACKENDS` not yet
+tried that imports (PARDISO's Cholesky gives up on nearly singular rows that an LDL^T or an LU still
+factors: a tiny component that a flow has all but collapsed); the solver goes on with the
+backend that succeeded and says so in :attr:`SPDSolver.history`. Only when every one fails is
+the matrix :class:`NotPositiveDefinite`.
 """
 
 from __future__ import annotations
@@ -24,13 +30,13 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import ParameterError
+from .errors import FlowError, ParameterError
 
 BACKENDS = ("pardiso", "qdldl", "superlu")
 
 
-class NotPositiveDefinite(ArithmeticError):
-    """The factorisation found the matrix singular or indefinite."""
+class NotPositiveDefinite(FlowError, ArithmeticError):
+    """Every backend found the matrix singular or indefinite."""
 
 
 @functools.cache
@@ -62,6 +68,11 @@ def _fastest_available() -> str:
     if _qdldl_available():
         return "qdldl"
     return "superlu"
+
+
+def available(backend: str) -> bool:
+    """Whether a backend of :data:`BACKENDS` imports here (SuperLU always does)."""
+    return {"pardiso": _pardiso_available, "qdldl": _qdldl_available}.get(backend, lambda: True)()
 
 
 def default_backend() -> str:
@@ -110,12 +121,39 @@ class SPDSolver:
         self._indices = indices
         self._impl = None
         self._upper = None
+        self.factorizations = 0
+        self.history: list[str] = [self.backend]
+        """The backends used, in order, each change with the factorisation it happened at and why."""
+
+    @property
+    def description(self) -> str:
+        """The backend, and every change of it, in words (``"pardiso"``, ``"pardiso, then qdldl ..."``)."""
+        return ", then ".join(self.history)
 
     def factor(self, data: np.ndarray) -> None:
-        """Numeric factorisation of the matrix with upper-triangle values ``data`` ``(nnz,)``."""
-        upper = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+        """Numeric factorisation of the matrix with upper-triangle values ``data`` ``(nnz,)``.
+
+        A backend that fails hands over to the next one of :data:`BACKENDS` (see the module
+        docstring); raises :class:`NotPositiveDefinite` when none can factor it.
+        """
         if not np.all(np.isfinite(data)):
             raise NotPositiveDefinite("matrix has non-finite entries")
+        self.factorizations += 1
+        while True:
+            try:
+                self._factor_with_backend(data)
+                return
+            except NotPositiveDefinite as exc:
+                tried = {entry.split(" ")[0] for entry in self.history}
+                untried = [b for b in BACKENDS if b not in tried and available(b)]
+                if not untried:
+                    raise NotPositiveDefinite(f"{self.description}: {exc}") from None
+                self.close()
+                self.backend = untried[0]
+                self.history.append(f"{self.backend} from factorisation {self.factorizations} ({exc})")
+
+    def _factor_with_backend(self, data: np.ndarray) -> None:
+        upper = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
         if self.backend == "pardiso":
             self._factor_pardiso(upper)
         elif self.backend == "qdldl":
@@ -185,5 +223,6 @@ class SPDSolver:
                 self._impl = qdldl.Solver(upper_csc, upper=True)
             else:
                 self._impl.update(upper_csc, upper=True)
-        except ValueError as exc:
+        except (ValueError, RuntimeError) as exc:  # a zero pivot is a RuntimeError
+            self._impl = None  # its factor is no use; the next factorisation starts afresh
             raise NotPositiveDefinite(str(exc)) from exc

@@ -33,6 +33,7 @@ class SpectralBands:
     steps_run : flow steps actually taken
     base, direction : (n, 3) for a method whose state is an offset from a base shape (m3)
     stop_reason : why the flow stopped early, or ``None``
+    solver : the sparse solver backend(s) used (:attr:`SPDSolver.description`)
     """
 
     bands: np.ndarray
@@ -44,6 +45,7 @@ class SpectralBands:
     base: np.ndarray | None = None
     direction: np.ndarray | None = None
     stop_reason: str | None = None
+    solver: str = ""
 
 
 def band_assignment(components: int, bands: int) -> np.ndarray:

@@ -13,6 +13,8 @@ import shapespectra as ss
 DATA = Path(__file__).parent / "data"
 COW = Path(ss.__file__).parent / "data" / "cow.obj"
 REAL_MESHES = [COW, DATA / "bob.off", DATA / "fandisk.obj"]
+THIN_MESHES = [DATA / "cheburashka.obj", DATA / "homer.obj"]
+"""Closed meshes with thin limbs and ears, where m3's paper direction grew needles."""
 
 
 @pytest.fixture(scope="session")

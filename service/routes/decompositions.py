@@ -50,6 +50,8 @@ def public(state: dict) -> DecompositionPublic:
             presets={name: gains.tolist() for name, gains in table.presets().items()},
             bytes=meta["bytes"],
             stop_reason=table.stop_reason,
+            steps_run=table.steps_run,
+            solver=table.solver or None,
             layout={"vertices": meta["vertices"], "faces": meta["faces"], "bands": table.n_bands},
         )
         body["links"].update(

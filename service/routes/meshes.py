@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
-from shapespectra.mesh import FORMATS, HEAD_BYTES, sniff_format
+from shapespectra.mesh import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
 
 from .. import access
 from ..auth import ClientDep
@@ -58,7 +58,8 @@ def mesh_file(
 
 
 def public(meta: dict) -> MeshPublic:
-    return MeshPublic(**{k: meta[k] for k in MeshPublic.model_fields})
+    fields = {k: meta[k] for k in MeshPublic.model_fields if k in meta}
+    return MeshPublic(**fields, cleaned=cleaned_counts(meta["report"]))
 
 
 @router.post(

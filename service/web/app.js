@@ -162,9 +162,7 @@ async function upload(file) {
   try {
     const mesh = await (await api("/v1/meshes", { method: "POST", body: form })).json();
     state.mesh = mesh;
-    const r = mesh.report;
-    const cleaned = ["merged_vertices", "degenerate_faces_removed", "duplicate_faces_removed", "unreferenced_vertices_removed", "faces_reoriented"]
-      .filter((k) => r[k]).map((k) => `${k.replaceAll("_", " ")}: ${r[k]}`);
+    const cleaned = Object.entries(mesh.cleaned).map(([step, count]) => `${step.replaceAll("_", " ")}: ${count}`);
     $("mesh-info").textContent = `${file.name}: ${mesh.vertices.toLocaleString()} vertices, ${mesh.faces.toLocaleString()} faces, `
       + `${mesh.components} component(s)${cleaned.length ? "; cleaned: " + cleaned.join(", ") : ""}`;
     $("decompose").disabled = false;

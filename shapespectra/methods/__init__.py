@@ -31,7 +31,7 @@ from ..mesh import as_mesh
 from ..operators import Geometry
 from ..params import finish_schedule, flow_times, validated
 from ..registry import Registry
-from ..solver import SPDSolver
+from ..solver import NotPositiveDefinite, SPDSolver
 from ..spectral import SpectralBands, spectral_bands
 
 Progress = Callable[[int, int], None]
@@ -139,7 +139,13 @@ class FlowMethod(Method):
     def flow(self, geom: Geometry, params: dict, solver: SPDSolver | str | None = None) -> Flow:
         """The flow on ``geom`` for resolved ``params``; iterate it for its states."""
         shared = geom.solver(solver)  # one symbolic analysis for the start and the flow
-        start = self.start(geom, params, shared)
+        try:
+            start = self.start(geom, params, shared)
+        except NotPositiveDefinite as exc:
+            shared.close()
+            raise NotPositiveDefinite(
+                f"the flow's start became singular for every solver ({exc}); {singular_hint(geom)}"
+            ) from None
         return Flow(
             geom,
             start.u0,
@@ -159,7 +165,20 @@ class FlowMethod(Method):
         flow = self.flow(geom, params, solver)
         result = spectral_bands(flow, geom.mass, params["steps"], params["bands"], progress)
         result.base, result.direction, result.stop_reason = flow.base, flow.direction, flow.stop_reason
+        result.solver = flow.solver
         return result
+
+
+def singular_hint(geom: Geometry) -> str:
+    """What about a mesh makes its systems singular, in words a user can act on."""
+    count, label = geom.components
+    if count > 1:
+        smallest = np.bincount(label, weights=geom.mass, minlength=count).min()
+        return (
+            f"the mesh has {count} components, the smallest {smallest:.2g} of the total area, which collapse "
+            "long before the rest: remove tiny components, or use a smaller dt (m3: base_dt)"
+        )
+    return "the shape collapses (use a smaller dt or t_end)"
 
 
 METHODS: Registry[Method] = Registry("method")

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import ParameterError
-from ..harmonics import lb_bands
+from ..harmonics import lb_bands, shift_invert_backend
 from ..params import MAX_BANDS
 from . import Method, register
 
@@ -74,4 +74,6 @@ class LB(Method):
         return self.bytes_per_vertex + 16 * params["k"]
 
     def decompose(self, geom, params, progress=None, solver=None):
-        return lb_bands(geom, params["k"], params["bands"], progress)
+        result = lb_bands(geom, params["k"], params["bands"], progress)
+        result.solver = f"ARPACK shift-invert ({shift_invert_backend(params['k'])})"
+        return result

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from ..flows import tv_weights
 from ..operators import face_gradient_norms2
-from ..params import FlowParams
+from ..params import TVParams
 from . import FlowMethod, register
 
 
-class M1Params(FlowParams):
+class M1Params(TVParams):
     pass
 
 
@@ -31,5 +31,7 @@ class M1(FlowMethod):
     rank = 1
 
     def weights(self, geom, u, params):
-        """``(m,)``: ``1 / sqrt(sum_c |grad u_c|^2 + eps^2)``."""
-        return tv_weights(face_gradient_norms2(geom.G, u).sum(axis=1), params["eps"])
+        """``(m,)``: the TV weight of ``sum_c |grad u_c|^2`` (:func:`~shapespectra.flows.tv_weights`)."""
+        return tv_weights(
+            face_gradient_norms2(geom.G, u).sum(axis=1), params["eps"], params["regularization"]
+        )

@@ -3,7 +3,10 @@
 Weight ``(sum_c |grad u_c|^2 + eps^2)^((P - 2) / 2)`` on the fixed metric, and the mass matrix
 of the current shape (the ``sqrt(|g0| / |g_t|)`` factor of Eq. 10). P = 3 is zero-homogeneous;
 P = 1 and 2 are the paper's Fig. 3 comparisons. A sphere of radius r is an eigenfunction with
-``lambda = 2 sqrt(2) / r^2``: a unit-area sphere vanishes at ``t = 0.0281``.
+``lambda = 2 sqrt(2) / r^2``: a unit-area sphere vanishes at ``t = 0.0281`` (about 0.031 with
+semi-implicit steps). Of all unit-area shapes the sphere lasts longest, so the default ``t_end``,
+0.035, puts its collapse in the last band; a shape that collapses sooner ends the flow a step or
+two early on the area guard below, which is information, not a failure.
 
 The mass of the evolving shape vanishes as it collapses to a point, and ``M_k + dt K(w_k)`` turns
 singular. The flow takes no step whose system would be built on a shape of area below
@@ -30,7 +33,7 @@ SPHERE_EIGENVALUE = 2 * math.sqrt(2) * 4 * math.pi
 
 
 class M2Params(FlowParams):
-    t_end: float | None = t_end_field(0.05)
+    t_end: float | None = t_end_field(0.035)
     p: Literal[1, 2, 3] = Field(
         3,
         description="the exponent of the P-Laplacian: 3 is zero-homogeneous, 1 and 2 as in the paper's Fig. 3 (P)",

@@ -2,9 +2,16 @@
 
 1. A base shape ``S_hat``: ``base_steps`` steps of unscaled conformalised mean curvature flow,
    ``(M(V_k) + tau L0) V_{k+1} = M(V_k) V_k`` with ``L0 = K(1)`` fixed and ``tau = base_dt``.
-2. The offset ``d = V0 - S_hat``, its sign ``alpha = sign(d . n)`` against the area-weighted
-   vertex normal ``n`` (``+1`` at 0), the scalar ``f0 = alpha |d|`` and the unit direction
-   ``d_hat = alpha d / |d|`` (``n`` where ``|d|`` is negligible: never NaN).
+2. The offset ``d = V0 - S_hat`` as a scalar ``f0`` along unit directions ``d_hat``, with
+   ``V0 = S_hat + d_hat f0`` exactly. ``direction="normal"`` (the default): ``d_hat`` is the
+   unit normal ``n_hat`` of the base surface and ``f0 = d . n_hat``, the signed height of the shape
+   over its base; the part of ``d`` along the base (cMCF slides vertices along the surface, it is
+   conformal) moves into ``S_hat``. ``direction="offset"``, the paper's: ``d_hat = alpha d / |d|``
+   and ``f0 = alpha |d|`` with ``alpha = sign(d . n)`` against the shape's own vertex normal
+   (``n`` where ``|d|`` is negligible: never NaN). Where ``d`` runs along the surface (the sides
+   of ears and crests, which cMCF pulls sideways) ``alpha`` flips from vertex to vertex, ``f0``
+   jumps by ``2 |d|`` and ``d_hat`` turns round: an exaggeration there grows needles. The normal
+   direction is continuous wherever the base is smooth, which it is by construction.
 3. The scalar TV flow of ``f0`` on the fixed metric, ``w = 1 / sqrt(|grad f|^2 + eps^2)``.
 4. Synthesis ``V = S_hat + d_hat f``: a filter moves each vertex along its own direction, which
    keeps edges sharp.
@@ -15,16 +22,19 @@ everything stays in the residual.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
+import scipy.sparse as sp
 from pydantic import Field
 
 from ..flows import tv_weights
 from ..operators import face_gradient_norms2, lumped_mass, vertex_normals
-from ..params import MAX_STEPS, FlowParams, t_end_field
+from ..params import MAX_STEPS, TVParams, t_end_field
 from . import FlowMethod, FlowStart, register
 
 
-class M3Params(FlowParams):
+class M3Params(TVParams):
     steps: int = Field(10, ge=2, le=MAX_STEPS, description="how many TV flow steps follow the base shape")
     t_end: float | None = t_end_field(1e-2)
     eps: float = Field(
@@ -38,6 +48,11 @@ class M3Params(FlowParams):
     )
     base_dt: float = Field(
         1e-3, gt=0, le=100, description="how far each base smoothing step goes (cMCF step tau)"
+    )
+    direction: Literal["normal", "offset"] = Field(
+        "normal",
+        description="how the shape stands on its base: its height along the base's normal, or the paper's "
+        "signed offset from the base (which flips on the sides of thin parts) (d_hat)",
     )
 
 
@@ -55,18 +70,22 @@ class M3(FlowMethod):
     rank = 0
 
     def weights(self, geom, u, params):
-        """``(m,)``: ``1 / sqrt(|grad f|^2 + eps^2)`` of the scalar ``f`` ``(n, 1)``."""
-        return tv_weights(face_gradient_norms2(geom.G, u)[:, 0], params["eps"])
+        """``(m,)``: the TV weight of the scalar ``f`` ``(n, 1)`` (:func:`~shapespectra.flows.tv_weights`)."""
+        return tv_weights(face_gradient_norms2(geom.G, u)[:, 0], params["eps"], params["regularization"])
 
     def cost_steps(self, params):
         return params["steps"] + params["base_steps"]
 
     def start(self, geom, params, solver):
-        base, direction, f0 = m3_base(geom, params["base_steps"], params["base_dt"], solver)
+        base, direction, f0 = m3_base(
+            geom, params["base_steps"], params["base_dt"], solver, params["direction"]
+        )
         return FlowStart(f0, base, direction)
 
 
-def m3_base(geom, base_steps: int, base_dt: float, solver) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def m3_base(
+    geom, base_steps: int, base_dt: float, solver, direction: str = "normal"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Base shape, directions and signed offsets of directional shape TV (steps 1 and 2 above).
 
     Parameters
@@ -74,6 +93,7 @@ def m3_base(geom, base_steps: int, base_dt: float, solver) -> tuple[np.ndarray, 
     geom : :class:`~shapespectra.operators.Geometry`
     base_steps, base_dt : cMCF iterations and step
     solver : a :class:`~shapespectra.solver.SPDSolver` of ``geom``'s pattern (not closed here)
+    direction : ``"normal"`` or ``"offset"`` (see the module docstring)
 
     Returns
     -------
@@ -85,9 +105,22 @@ def m3_base(geom, base_steps: int, base_dt: float, solver) -> tuple[np.ndarray, 
     for _ in range(base_steps):
         mass = lumped_mass(S, geom.F)
         solver.factor(asm.system_data(mass, base_dt, ones))
-        S = solver.solve(mass[:, None] * S)
+        S = geom.keep_component_means(mass, S, solver.solve(mass[:, None] * S))
     d = geom.V - S
     normals = vertex_normals(geom.V, geom.F)
+    if direction == "normal":
+        base_normals = vertex_normals(S, geom.F)
+        flat = np.einsum("ij,ij->i", base_normals, base_normals) < 0.5  # a degenerate base: the shape's
+        base_normals[flat] = normals[flat]
+        # where cMCF folded a thin part over, a vertex's base normal points against its
+        # neighbours': turn it with them
+        F = geom.F
+        rows, cols = F[:, [0, 1, 2, 1, 2, 0]].ravel(), F[:, [1, 2, 0, 0, 1, 2]].ravel()
+        around = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(geom.n, geom.n)) @ base_normals
+        folded = np.einsum("ij,ij->i", base_normals, around) < 0
+        base_normals[folded] *= -1.0
+        f0 = np.einsum("ij,ij->i", d, base_normals)
+        return geom.V - base_normals * f0[:, None], base_normals, f0[:, None]
     alpha = np.where(np.einsum("ij,ij->i", d, normals) < 0, -1.0, 1.0)
     length = np.linalg.norm(d, axis=1)
     tiny = length <= 1e-12

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from ..flows import tv_weights
 from ..operators import face_gradient_norms2
-from ..params import FlowParams
+from ..params import TVParams
 from . import FlowMethod, register
 
 
-class NaiveParams(FlowParams):
+class NaiveParams(TVParams):
     pass
 
 
@@ -32,5 +32,5 @@ class Naive(FlowMethod):
     rotation_invariant = False
 
     def weights(self, geom, u, params):
-        """``(m, 3)``: ``1 / sqrt(|grad u_c|^2 + eps^2)`` per channel."""
-        return tv_weights(face_gradient_norms2(geom.G, u), params["eps"])
+        """``(m, 3)``: the TV weight of ``|grad u_c|^2`` per channel (:func:`~shapespectra.flows.tv_weights`)."""
+        return tv_weights(face_gradient_norms2(geom.G, u), params["eps"], params["regularization"])

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
+from shapespectra.testing import with_t_junctions
 from tests.conftest import COW
 from tests.gltf_validator import assert_clean, validate_glb
 from tests.service.conftest import client_for
@@ -23,6 +24,19 @@ def test_upload_answers_201_then_200_with_the_same_id(client, cow):
     again = client.post("/v1/meshes?format=obj", content=COW.read_bytes())
     assert again.status_code == 200 and again.json()["id"] == cow.hash
     assert client.get(f"/v1/meshes/{cow.hash}").json() == body
+
+
+def test_a_closed_scan_with_zero_area_faces_stays_closed(client, icosphere):
+    """A T-junction closed by a zero-area face (as a scan or CAD export leaves it) is flipped into
+    its neighbour, not dropped: the upload says so and the stored mesh has no boundary."""
+    V, F = with_t_junctions(*icosphere, count=20)
+    data = trimesh.Trimesh(V, F, process=False).export(file_type="obj").encode()
+    body = client.post("/v1/meshes", files={"file": ("scan.obj", data)}).json()
+    assert body["cleaned"] == {"degenerate_faces_flipped": 20}
+    assert body["faces"] == len(F) and body["area"] == pytest.approx(trimesh.Trimesh(*icosphere).area)
+    stored = client.get(f"/v1/meshes/{body['id']}/file", params={"format": "ply"})
+    back = ss.load_mesh(stored.content, format="ply")
+    assert trimesh.Trimesh(back.vertices, back.faces, process=False).is_watertight
 
 
 def test_one_geometry_one_id_whatever_the_file(client, cow):

@@ -17,6 +17,8 @@ def test_every_default_is_filled():
         "bands": 5,
         "base_steps": 3,
         "base_dt": 1e-3,
+        "direction": "normal",
+        "regularization": "smooth",
     }
     assert ss.resolve_params("m1")["bands"] == 31  # one per component, at most 32
     assert ss.resolve_params("m1", steps=40)["bands"] == 32

@@ -1,0 +1,162 @@
+"""Real, imperfect meshes: spikes, solver hand-overs, m2's steps, lb against a plain ``eigsh``.
+
+    .venv/bin/python -m bench.real_meshes [--meshes ../shared/meshes] [--only cow.obj ...] [--lb-k 200] [--repeats 3]
+
+Every bundled mesh as published, the larger ones also as a scan makes them
+(:func:`shapespectra.testing.scanned`: one edge in 20 split a millionth of its length from an
+end, one in 50 closed by a near-collinear cap), and 44 spheres whose areas span 4 orders of
+magnitude (:func:`shapespectra.testing.dust`). For each:
+
+* spikes (:func:`shapespectra.diagnostics.count_spikes`: vertices moving more than 5 mean edge
+  lengths beyond their 1-ring's median) under gains 2 on the finest third of the bands / the
+  exaggerate preset, for m3 (its ``direction="normal"`` default, the paper's ``"offset"``, and the
+  authors' regularisation) and m1;
+* the solver backends m3 and m2 used (a hand-over after a failed factorisation is shown);
+* m2's steps used of its default 32, and why it ended;
+* lb's ``--lb-k`` eigenpairs (operators included) against libigl's ``cotmatrix`` and ``massmatrix``
+  and ``scipy.sparse.linalg.eigsh(K, k, M=M, sigma=-1e-6)``, alternating, medians of
+  ``--repeats`` each in this process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import igl
+import numpy as np
+import scipy.sparse.linalg as spla
+
+import shapespectra as ss
+from bench import MESH_DIR, ROOT
+from bench.machine import machine, machine_line
+from shapespectra.diagnostics import count_spikes
+from shapespectra.harmonics import manifold_harmonics
+from shapespectra.operators import Geometry, normalization
+from shapespectra.testing import dust, scanned
+
+MESHES = [
+    "cow.obj",
+    "bob.off",
+    "fandisk.obj",
+    "homer.obj",
+    "cheburashka.obj",
+    "stanford-bunny.obj",
+    "nefertiti.obj",
+]
+SCANNED = ["cheburashka.obj", "stanford-bunny.obj", "nefertiti.obj"]
+M3_VARIANTS = {"m3": {}, "m3 offset": {"direction": "offset"}, "m3 authors": {"regularization": "authors"}}
+
+
+def meshes(mesh_dir: Path, names: list[str]) -> dict[str, ss.Mesh]:
+    """The meshes of the table by label, in order."""
+    out = {}
+    for name in names:
+        out[name] = ss.load_mesh(mesh_dir / name)
+        if name in SCANNED:
+            out[f"{name} as scanned"] = scanned(out[name])
+    out["dust: 44 spheres, areas 1e-4..1"] = ss.clean_mesh(*dust())
+    return out
+
+
+def spikes(mesh: ss.Mesh, dec: ss.Decomposition) -> tuple[int, int]:
+    """Spikes under gains 2 on the finest third of the bands, and under the exaggerate preset."""
+    position = np.arange(dec.n_bands) / max(dec.n_bands - 1, 1)
+    fine = dec.synthesize(np.where(position < 1 / 3, 2.0, 1.0))
+    exaggerated = dec.synthesize(dec.table.presets()["exaggerate"])
+    return (
+        count_spikes(mesh.vertices, fine, mesh.faces),
+        count_spikes(mesh.vertices, exaggerated, mesh.faces),
+    )
+
+
+def lb_against_eigsh(mesh: ss.Mesh, k: int, repeats: int) -> tuple[float, float]:
+    """Median seconds of lb's eigenpairs, and of libigl's cotangent and mass matrices and a plain
+    ``eigsh`` call, on the same normalised mesh (unit area, as the library works)."""
+    center, scale = normalization(mesh.vertices, mesh.faces)
+    V, F = (mesh.vertices - center) / scale, mesh.faces
+    start = np.random.default_rng(0).standard_normal(len(V))
+
+    def plain():
+        K = -igl.cotmatrix(V, F)
+        M = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC)
+        spla.eigsh(K, k=k, M=M, sigma=-1e-6, v0=start)
+
+    ours, theirs = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        manifold_harmonics(Geometry.from_mesh(V, F), k)
+        ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        plain()
+        theirs.append(time.perf_counter() - t)
+    return statistics.median(ours), statistics.median(theirs)
+
+
+def measure(mesh_dir: Path, names: list[str], k: int, repeats: int) -> list[dict]:
+    rows = []
+    for label, mesh in meshes(mesh_dir, names).items():
+        row: dict = {"mesh": label, "n": len(mesh.vertices), "components": mesh.components}
+        for variant, params in M3_VARIANTS.items():
+            dec = ss.decompose(mesh, method="m3", **params)
+            row[variant] = spikes(mesh, dec)
+            if variant == "m3":
+                row["m3 solver"] = dec.solver
+        row["m1"] = spikes(mesh, ss.decompose(mesh, method="m1"))
+        m2 = ss.decompose(mesh, method="m2")
+        row.update(m2_steps=m2.steps_run, m2_stop=m2.stop_reason, m2_solver=m2.solver)
+        row["lb_s"], row["eigsh_s"] = lb_against_eigsh(mesh, k, repeats)
+        rows.append(row)
+        print(f"  {label}: lb {row['lb_s']:.2f} s, eigsh {row['eigsh_s']:.2f} s", file=sys.stderr, flush=True)
+    return rows
+
+
+def _solver(description: str) -> str:
+    """A solver description shortened for the table: the backends, and the step of a hand-over."""
+    parts = description.split(", then ")
+    return " -> ".join(
+        [parts[0]] + [p.split(" (")[0].replace(" from factorisation ", " @") for p in parts[1:]]
+    )
+
+
+def print_table(rows: list[dict], k: int, steps: int) -> None:
+    print(
+        "| mesh | vertices | parts | m3 | m3 offset (paper) | m3 authors' reg. | m1 | m3 solver "
+        f"| m2 steps of {steps} | m2 solver | lb k={k} s | eigsh s | lb / eigsh |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---|---:|---|---:|---:|---:|")
+    for r in rows:
+        spikes = " | ".join(f"{r[v][0]} / {r[v][1]}" for v in (*M3_VARIANTS, "m1"))
+        print(
+            f"| {r['mesh']} | {r['n']:,} | {r['components']} | {spikes} | {_solver(r['m3 solver'])} "
+            f"| {r['m2_steps']} | {_solver(r['m2_solver'])} | {r['lb_s']:.2f} | {r['eigsh_s']:.2f} "
+            f"| {r['lb_s'] / r['eigsh_s']:.2f} |"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
+    parser.add_argument("--only", nargs="+", default=MESHES, metavar="MESH")
+    parser.add_argument("--lb-k", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "real_meshes.json")
+    args = parser.parse_args()
+    rows = measure(args.meshes, args.only, args.lb_k, args.repeats)
+    print(f"machine: {machine_line()}; lb and eigsh medians of {args.repeats} alternating runs\n")
+    print("Spikes: gains 2 on the finest third / exaggerate preset.\n")
+    print_table(rows, args.lb_k, ss.resolve_params("m2")["steps"])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    report = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "lb_k": args.lb_k, "rows": rows}
+    args.out.write_text(json.dumps(report, indent=2))
+    print(f"\n(JSON in {args.out})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""Meshes as scans and CAD exports make them, for tests and benchmarks: slivers, T-junctions,
+near-collinear caps, dust.
+
+Each generator edits a clean triangulation without changing the surface it describes (up to the
+``lift`` it is asked for), so a test can tell what the operators do with bad triangles from
+what the shape is. The project's tests (``tests/shapespectra/test_imperfect.py``) and the
+bench's "real meshes" table (``bench/real_meshes.py``) use them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+
+def _edge_faces(F: np.ndarray) -> dict[tuple[int, int], list[int]]:
+    around: dict[tuple[int, int], list[int]] = {}
+    for f, tri in enumerate(F.tolist()):
+        for i in range(3):
+            a, b = tri[i], tri[(i + 1) % 3]
+            around.setdefault((min(a, b), max(a, b)), []).append(f)
+    return around
+
+
+def _disjoint_edges(F: np.ndarray, count: int, rng: np.random.Generator):
+    """Up to ``count`` interior edges ``(f, a, b, c, g, d)`` whose faces ``f = (a, b, c)`` and
+    ``g = (b, a, d)`` are touched by no other chosen edge."""
+    around = _edge_faces(F)
+    used = np.zeros(len(F), dtype=bool)
+    chosen = []
+    for f in rng.permutation(len(F)):
+        if len(chosen) == count:
+            break
+        tri = F[f].tolist()
+        i = int(rng.integers(3))
+        a, b, c = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
+        faces = around[(min(a, b), max(a, b))]
+        if len(faces) != 2 or used[faces].any():
+            continue
+        g = faces[0] if faces[1] == f else faces[1]
+        d = next(v for v in F[g].tolist() if v not in (a, b))
+        used[[f, g]] = True
+        chosen.append((int(f), a, b, c, int(g), d))
+    return chosen
+
+
+def with_slivers(V, F, count: int, seed: int = 0, at: float = 1e-4):
+    """Split ``count`` edges at ``at`` of their length from one end: each split makes two needle
+    triangles on each side and a vertex of tiny lumped mass (a scan's over-tessellated spots).
+    The surface is unchanged."""
+    V, F = np.array(V, dtype=np.float64), np.array(F, dtype=np.int64)
+    new_V, keep, new_F = [], np.ones(len(F), dtype=bool), []
+    for f, a, b, c, g, d in _disjoint_edges(F, count, np.random.default_rng(seed)):
+        p = len(V) + len(new_V)
+        new_V.append(V[a] + at * (V[b] - V[a]))
+        keep[[f, g]] = False
+        new_F += [[a, p, c], [p, b, c], [b, p, d], [p, a, d]]
+    return np.vstack([V, new_V]), np.vstack([F[keep], new_F])
+
+
+def with_t_junctions(V, F, count: int, seed: int = 0, lift: float = 0.0):
+    """Split ``count`` edges at their midpoint on one side only and close each T-junction with a
+    cap triangle ``(a, m, b)``: of zero area for ``lift = 0`` (the face intake must not drop, or
+    the surface opens), else ``m`` is lifted ``lift`` of the edge's length off the edge towards ``d``, a near-collinear face with an angle close to 180 degrees. Closed in, closed out."""
+    V, F = np.array(V, dtype=np.float64), np.array(F, dtype=np.int64)
+    normals = trimesh.Trimesh(V, F, process=False).face_normals
+    new_V, keep, new_F = [], np.ones(len(F), dtype=bool), []
+    for f, a, b, _c, g, d in _disjoint_edges(F, count, np.random.default_rng(seed)):
+        m = len(V) + len(new_V)
+        edge = V[b] - V[a]
+        outward = np.cross(edge, normals[f] + normals[g])  # in the surface, into face g
+        outward *= lift * np.linalg.norm(edge) / max(np.linalg.norm(outward), 1e-300)
+        new_V.append((V[a] + V[b]) / 2 + outward)
+        keep[g] = False
+        new_F += [[b, m, d], [m, a, d], [a, m, b]]
+    return np.vstack([V, new_V]), np.vstack([F[keep], new_F])
+
+
+def scanned(mesh, seed: int = 0):
+    """``mesh`` (a :class:`~shapespectra.Mesh`) as a scan makes it, cleaned: one edge in 20 split
+    1e-6 of its length from an end (vertices of a millionth of the usual mass) and one in 50
+    closed by a near-collinear cap (lifted 1e-3 of its edge)."""
+    from .mesh import clean_mesh
+
+    V, F = with_slivers(mesh.vertices, mesh.faces, len(mesh.faces) // 20, seed=seed, at=1e-6)
+    V, F = with_t_junctions(V, F, len(mesh.faces) // 50, seed=seed + 1, lift=1e-3)
+    return clean_mesh(V, F)
+
+
+def dust(count: int = 44, smallest: float = 1e-4, seed: int = 1):
+    """``count`` icospheres, their areas log-spaced from ``smallest`` to 1 (a game model of many
+    parts, or a scan with specks): ``(V, F)``."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for area in np.geomspace(smallest, 1.0, count):
+        sphere = trimesh.creation.icosphere(subdivisions=3 if area > 1e-2 else 2)
+        sphere.apply_scale(np.sqrt(area / sphere.area))
+        sphere.apply_translation(rng.uniform(-3, 3, 3))
+        parts.append(sphere)
+    mesh = trimesh.util.concatenate(parts)
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+
+
+def boundary_edges(F: np.ndarray) -> int:
+    """How many edges have one face only."""
+    return sum(len(faces) == 1 for faces in _edge_faces(np.asarray(F)).values())
