@@ -13,6 +13,7 @@ writer against trimesh's exporter.
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
 import time
 from pathlib import Path
@@ -31,11 +32,13 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float], float]:
-    """``requests`` re-filters spread over ``clients`` threads; latencies (ms) and requests/s."""
+def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float], list[float], float]:
+    """``requests`` re-filters spread over ``clients`` threads; latencies over HTTP (ms), the
+    server's own times (its ``Server-Timing`` header, ms) and requests/s."""
     import threading
 
     latencies: list[float] = []
+    server: list[float] = []
     lock = threading.Lock()
 
     def client(seed: int, count: int) -> None:
@@ -50,6 +53,7 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
                 assert response.status_code == 200 and response.content[:4] == b"glTF"
                 with lock:
                     latencies.append(elapsed)
+                    server.append(float(response.headers["Server-Timing"].split("dur=")[1]))
 
     threads = [threading.Thread(target=client, args=(i, requests // clients)) for i in range(clients)]
     start = time.perf_counter()
@@ -57,7 +61,7 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
         t.start()
     for t in threads:
         t.join()
-    return latencies, len(latencies) / (time.perf_counter() - start)
+    return latencies, server, len(latencies) / (time.perf_counter() - start)
 
 
 def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 4, 16)) -> list[dict]:
@@ -83,10 +87,11 @@ def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 
                 rows.append(
                     {
                         "clients": count,
-                        "requests": sum(len(lat) for lat, _ in rounds),
-                        "p50_ms": statistics.median(percentile(lat, 50) for lat, _ in rounds),
-                        "p95_ms": statistics.median(percentile(lat, 95) for lat, _ in rounds),
-                        "requests_per_s": statistics.median(rate for _, rate in rounds),
+                        "requests": sum(len(lat) for lat, _, _ in rounds),
+                        "p50_ms": statistics.median(percentile(lat, 50) for lat, _, _ in rounds),
+                        "p95_ms": statistics.median(percentile(lat, 95) for lat, _, _ in rounds),
+                        "server_p50_ms": statistics.median(percentile(own, 50) for _, own, _ in rounds),
+                        "requests_per_s": statistics.median(rate for _, _, rate in rounds),
                         "repeats": repeats,
                     }
                 )
@@ -94,33 +99,36 @@ def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 
 
 
 def encoding_ms(mesh_path: Path, repeats: int = 20) -> dict:
-    """Median and p95 ms of the GLB encoding alone: the service's direct writer and trimesh's exporter."""
+    """Median and p95 ms and bytes of the GLB encoding alone, per ``compress`` option of the
+    service's writer (its face setup done once, as a re-filter's), and trimesh's exporter."""
     mesh = ss.load_mesh(mesh_path)
-    times: dict[str, list[float]] = {"direct": [], "trimesh": []}
-    for _ in range(repeats):
-        t = time.perf_counter()
-        ss.export_mesh(mesh.vertices, mesh.faces, "glb")
-        times["direct"].append(1e3 * (time.perf_counter() - t))
-        t = time.perf_counter()
-        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(
-            file_type="glb", include_normals=True
-        )
-        times["trimesh"].append(1e3 * (time.perf_counter() - t))
-    return {k: {"p50_ms": statistics.median(v), "p95_ms": percentile(v, 95)} for k, v in times.items()}
+    encoders = {c: ss.mesh_encoder(mesh.faces, "glb", c) for c in ss.EXPORT_FORMATS["glb"].compressions}
+    exporters = {f"compress={c}": functools.partial(encode, mesh.vertices) for c, encode in encoders.items()}
+    exporters["trimesh exporter"] = lambda: trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(
+        file_type="glb", include_normals=True
+    )
+    report = {}
+    for name, export in exporters.items():
+        size = len(export())
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            export()
+            times.append(1e3 * (time.perf_counter() - t))
+        report[name] = {"p50_ms": statistics.median(times), "p95_ms": percentile(times, 95), "bytes": size}
+    return report
 
 
 def print_table(rows: list[dict], encoding: dict | None = None) -> None:
-    print("| measure | p50 ms | p95 ms | requests/s |")
-    print("|---|---:|---:|---:|")
+    print("| measure | p50 ms | p95 ms | server p50 ms | requests/s |")
+    print("|---|---:|---:|---:|---:|")
     for r in rows:
         print(
             f"| POST /filter over HTTP, {r['clients']} client(s), {r['requests']} requests | {r['p50_ms']:.1f} | "
-            f"{r['p95_ms']:.1f} | {r['requests_per_s']:.0f} |"
+            f"{r['p95_ms']:.1f} | {r['server_p50_ms']:.1f} | {r['requests_per_s']:.0f} |"
         )
-    for name, label in (("direct", "direct writer (face setup included)"), ("trimesh", "trimesh exporter")):
-        if encoding:
-            e = encoding[name]
-            print(f"| GLB encoding, {label} | {e['p50_ms']:.1f} | {e['p95_ms']:.1f} | |")
+    for name, e in (encoding or {}).items():
+        print(f"| GLB encoding, {name}, {e['bytes']:,} bytes | {e['p50_ms']:.1f} | {e['p95_ms']:.1f} | | |")
 
 
 def main() -> None:

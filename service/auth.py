@@ -14,7 +14,7 @@ from .errors import NotAuthenticated
 bearer = HTTPBearer(auto_error=False, description="an API key, when the service has API_KEYS set")
 
 
-def client_id(
+async def client_id(
     request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 ) -> str:
     """Who is asking: a hash of the API key, or ``"anonymous"`` when the service has no keys."""

@@ -9,12 +9,13 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 import shapespectra as ss
+from shapespectra.export.normals import compile_now
 from store import Settings, get_settings
 
 from . import errors
 from .auth import client_id
 from .deps import Resources
-from .middleware import BodyGuard, latency_recorder
+from .middleware import BodyGuard, LatencyRecorder
 from .routes import batches, decompositions, health, meshes, methods
 
 WEB_DIR = Path(__file__).parent / "web"
@@ -41,6 +42,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Nonlinear spectral processing of 3D shapes: upload, decompose on workers, re-filter to glTF.",
     )
     app.state.settings = settings
+    compile_now()  # the GLB writer's kernel, before the first re-filter rather than in it
     if settings.redis_url:
         app.state.resources = Resources.create(settings)
     errors.install(app)
@@ -58,7 +60,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         stall_seconds=settings.request_body_timeout_seconds,
         exempt=is_upload,
     )
-    app.middleware("http")(latency_recorder(metrics_of))
+    app.add_middleware(LatencyRecorder, metrics_of=metrics_of)
 
     protected = [Depends(client_id)]  # API keys, when configured
     app.include_router(meshes.router, dependencies=protected)

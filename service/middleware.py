@@ -59,23 +59,38 @@ class BodyGuard:
         await self.app(scope, guarded, send)
 
 
-def latency_recorder(metrics_of: Callable[[Scope], object]):
-    """``record_latency(request, call_next)`` for ``app.middleware("http")``: every answer's latency,
-    by method, route and status, those of unhandled errors (a 500) included."""
+class LatencyRecorder:
+    """Every answer's latency, by method, route and status, those of unhandled errors (a 500)
+    included, in the metrics of ``metrics_of(scope)``; and in the answer's ``Server-Timing``
+    header (``app;dur=<ms>``, up to its first byte). Plain ASGI: the body passes through as it is
+    (Starlette's ``BaseHTTPMiddleware`` streamed every response through a queue of its own, 0.5 ms
+    of a re-filter's 4.7)."""
 
-    async def record_latency(request, call_next):
+    def __init__(self, app: ASGIApp, metrics_of: Callable[[Scope], object]):
+        self.app = app
+        self.metrics_of = metrics_of
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
         start = time.perf_counter()
         status = 500
+
+        async def timed(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+                timing = f"app;dur={1e3 * (time.perf_counter() - start):.2f}".encode()
+                message = {**message, "headers": [*message.get("headers", []), (b"server-timing", timing)]}
+            await send(message)
+
         try:
-            response = await call_next(request)
-            status = response.status_code
-            return response
+            await self.app(scope, receive, timed)
         finally:
-            metrics = metrics_of(request.scope)
+            metrics = self.metrics_of(scope)
             if metrics is not None:
-                route = getattr(request.scope.get("route"), "path", "unmatched")
-                metrics.latency.labels(request.method, route, str(status)).observe(
+                route = getattr(scope.get("route"), "path", "unmatched")
+                metrics.latency.labels(scope["method"], route, str(status)).observe(
                     time.perf_counter() - start
                 )
-
-    return record_latency

@@ -25,7 +25,7 @@ class CachedDecomposition:
         self.meta = meta
         self.synthesizer = store.synthesizer(dec_id, meta)
         self.faces = store.result_faces(dec_id)
-        self._encoders: dict[str, ss.export.MeshEncoder] = {}
+        self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
 
     @property
@@ -34,17 +34,18 @@ class CachedDecomposition:
 
     @property
     def nbytes(self) -> int:
-        """Memory held: the all-pass shape, the displacements read so far, the faces (twice: the
-        encoders keep theirs)."""
-        return self.synthesizer.nbytes + 2 * self.faces.nbytes
+        """Memory held: the all-pass shape, the displacements read so far, the faces (and a copy
+        in each encoder)."""
+        return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes
 
-    def encode(self, gains: np.ndarray, format: str) -> bytes:
-        """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``."""
+    def encode(self, gains: np.ndarray, format: str, compress: str = "none") -> bytes:
+        """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``, encoded
+        as ``compress``."""
         chosen = ss.EXPORT_FORMATS.lookup(format)
         with self._lock:
-            encoder = self._encoders.get(format)
+            encoder = self._encoders.get((format, compress))
             if encoder is None:
-                encoder = self._encoders[format] = chosen.encoder(self.faces)
+                encoder = self._encoders[format, compress] = chosen.make_encoder(self.faces, compress)
         return encoder(self.synthesizer.vertices(gains, np.dtype(chosen.vertex_dtype).type))
 
 

@@ -10,7 +10,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 """
 
 from .bands import BandTable, Synthesizer
-from .decomposition import ALGORITHM_VERSION, Decomposition, decompose
+from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh
 from .filters import PRESETS, Transfer
@@ -48,5 +48,6 @@ __all__ = [
     "mesh_encoder",
     "register",
     "resolve_params",
+    "warm_up",
     "write_mesh",
 ]

@@ -232,3 +232,24 @@ def decompose(
         direction=result.direction,
         mesh_hash=mesh.hash if faces is None else None,
     )
+
+
+def warm_up() -> float:
+    """Load and run once what a process's first decomposition would otherwise pay for: the
+    solver's libraries (MKL for PARDISO: about a second), libigl's operators, the first symbolic
+    analysis, the GLB encoder. A worker calls it before it takes jobs, so each job's forked work
+    horse starts warm. Returns the seconds it took.
+    """
+    import time
+
+    import trimesh
+
+    from .export import export_mesh
+
+    started = time.perf_counter()
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
+        dec = decompose(V, F, method=method, **params)
+    export_mesh(dec.synthesize(), F, "glb")
+    return time.perf_counter() - started

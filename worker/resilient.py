@@ -7,6 +7,9 @@ to Redis fails), and its work horse, forked into a process group of its own, out
   stored if Redis is back when it ends (else the job counts as abandoned, and is retried);
 * the work horse dies with its worker (``PR_SET_PDEATHSIG``), so no computation outlives the
   process that answers for it;
+* :func:`run` loads and runs the library once before it takes jobs
+  (:func:`shapespectra.warm_up`): rq forks a work horse per job, and each horse inherits the
+  warm parent instead of importing the solver's libraries and analysing its first matrix anew;
 * :func:`run` starts the work loop again, with a new worker, whenever it ends for any reason but
   a stop asked for (SIGTERM, SIGINT) or the end of a burst: 1 s, then doubling to 30 s between
   attempts while Redis stays away.
@@ -23,6 +26,7 @@ import redis
 from rq import Worker
 from rq.serializers import JSONSerializer
 
+import shapespectra as ss
 from store import Settings
 from store.processes import alive, die_with_parent
 
@@ -74,6 +78,9 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
     def stop(signum, frame):
         stopping.append(signum)
 
+    from . import jobs  # noqa: F401  (imported here, the horses inherit it)
+
+    log.info("worker: library warmed up in %.2f s", ss.warm_up())
     delay, generation = 1.0, 0
     while not stopping:
         worker = None

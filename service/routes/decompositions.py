@@ -14,7 +14,7 @@ from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
-from .meshes import FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
+from .meshes import COMPRESS_QUERY, FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/decompositions", tags=["decompositions"])
 
@@ -127,13 +127,19 @@ def cancel_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep
     },
 )
 def filter_decomposition(
-    dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep, format: str = FORMAT_QUERY
+    dec_id: str,
+    body: FilterRequest,
+    resources: ResourcesDep,
+    client: ClientDep,
+    format: str = FORMAT_QUERY,
+    compress: str = COMPRESS_QUERY,
 ):
     chosen = ss.EXPORT_FORMATS.lookup(format)
+    chosen.check_compress(compress)
     cached = finished(resources, dec_id, client)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
-    return mesh_file(cached.encode(gains, chosen.name), chosen.name, headers=headers)
+    return mesh_file(cached.encode(gains, chosen.name, compress), chosen.name, headers=headers)
 
 
 @router.post(

@@ -30,6 +30,12 @@ MESH_FILE_RESPONSE = {
 """The 200 response of every route that answers a mesh file, one content type per export format."""
 
 FORMAT_QUERY = Query(DEFAULT_FORMAT, description=f"the file format: {', '.join(ss.EXPORT_FORMATS)}")
+COMPRESS_QUERY = Query(
+    "none",
+    description="the encoding, for GLB: none (float32, every reader), quantize (KHR_mesh_quantization, "
+    "half the bytes) or meshopt (EXT_meshopt_compression over quantize, a quarter; needs a meshopt decoder, "
+    "as three.js's MeshoptDecoder)",
+)
 
 
 def _format_of(explicit: str | None, upload: Upload) -> str:
@@ -119,11 +125,18 @@ def get_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
 
 
 @router.get("/{mesh_id}/file", response_class=Response, responses={200: MESH_FILE_RESPONSE})
-def get_mesh_file(mesh_id: str, resources: ResourcesDep, client: ClientDep, format: str = FORMAT_QUERY):
+def get_mesh_file(
+    mesh_id: str,
+    resources: ResourcesDep,
+    client: ClientDep,
+    format: str = FORMAT_QUERY,
+    compress: str = COMPRESS_QUERY,
+):
     chosen = ss.EXPORT_FORMATS.lookup(format)
+    chosen.check_compress(compress)
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
-    content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name)
+    content = chosen.make_encoder(mesh.faces, compress)(mesh.vertices)
     return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
 
 

@@ -2,7 +2,9 @@
 
 A format is an :class:`ExportFormat` registered by its module: a name, a media type and an
 ``encoder(faces)`` that prepares what depends on the faces once and returns ``encode(vertices)``
-(a re-filter encodes many vertex sets of one face list). The command line, the library and every
+(a re-filter encodes many vertex sets of one face list); a format with encodings other than its
+plain one (GLB: ``"quantize"``, ``"meshopt"``) lists them in ``compressions`` and takes
+``encoder(faces, compress)``. The command line, the library and every
 route of the service write through :func:`export_mesh` or :func:`mesh_encoder`; adding a format
 is one module here.
 
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..registry import Registry
 
 MeshEncoder = Callable[[np.ndarray], bytes]
@@ -37,6 +40,7 @@ class ExportFormat:
     encoder : ``encoder(faces)`` for faces ``(m, 3)`` -> a :data:`MeshEncoder`
     rank : position in listings, lowest first
     vertex_dtype : the precision the format keeps (a caller may compute vertices in it)
+    compressions : the encodings it offers, the plain one (``"none"``) first
     """
 
     name: str
@@ -45,20 +49,37 @@ class ExportFormat:
     encoder: Callable[[np.ndarray], MeshEncoder]
     rank: int = 100
     vertex_dtype: str = "float64"
+    compressions: tuple[str, ...] = ("none",)
+
+    def check_compress(self, compress: str) -> None:
+        """Raise :class:`~shapespectra.errors.ParameterError` unless ``compress`` is one of ours."""
+        if compress not in self.compressions:
+            raise ParameterError(
+                "compress", f"{self.name} is written as {' or '.join(self.compressions)}, not {compress!r}"
+            )
+
+    def make_encoder(self, faces: np.ndarray, compress: str = "none") -> MeshEncoder:
+        """``encode(vertices)`` for ``faces`` ``(m, 3)`` in the encoding ``compress``."""
+        self.check_compress(compress)
+        return self.encoder(faces) if compress == "none" else self.encoder(faces, compress)
 
 
 EXPORT_FORMATS: Registry[ExportFormat] = Registry("format")
 """Every export format by name, in listing order."""
 
 
-def mesh_encoder(faces: np.ndarray, format: str = "glb") -> MeshEncoder:
-    """``encode(vertices)`` for meshes with ``faces`` ``(m, 3)`` in ``format``."""
-    return EXPORT_FORMATS.lookup(format.lower().lstrip(".")).encoder(np.asarray(faces))
+def mesh_encoder(faces: np.ndarray, format: str = "glb", compress: str = "none") -> MeshEncoder:
+    """``encode(vertices)`` for meshes with ``faces`` ``(m, 3)`` in ``format`` and encoding ``compress``."""
+    return EXPORT_FORMATS.lookup(format.lower().lstrip(".")).make_encoder(np.asarray(faces), compress)
 
 
-def export_mesh(vertices: np.ndarray, faces: np.ndarray, format: str = "glb") -> bytes:
-    """File bytes of a mesh ``(n, 3)``, ``(m, 3)`` in ``format`` (a name in :data:`EXPORT_FORMATS`)."""
-    return mesh_encoder(faces, format)(np.asarray(vertices, dtype=np.float64))
+def export_mesh(
+    vertices: np.ndarray, faces: np.ndarray, format: str = "glb", compress: str = "none"
+) -> bytes:
+    """File bytes of a mesh ``(n, 3)``, ``(m, 3)`` in ``format`` (a name in :data:`EXPORT_FORMATS`),
+    encoded as ``compress`` (one of the format's ``compressions``: GLB has ``"quantize"`` and
+    ``"meshopt"``)."""
+    return mesh_encoder(faces, format, compress)(np.asarray(vertices, dtype=np.float64))
 
 
 def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> None:

@@ -3,20 +3,34 @@
 Every GLB the project writes comes from here (the re-filter, mesh downloads, the command line,
 batches). The faces never change between re-filters of one decomposition, so :class:`GlbEncoder`
 prepares everything that depends on them once (against trimesh's exporter: bench/README.md).
-The output passes the Khronos glTF validator with no errors, warnings or hints.
+Three encodings (:data:`COMPRESSIONS`):
+
+* ``"none"``: float32 positions and normals, uint32 indices; every glTF reader takes it;
+* ``"quantize"`` (``KHR_mesh_quantization``): positions as uint16 on a grid of the bounding box's
+  longest side / 65535 (the node's uniform scale and translation map them back: at most 7.6e-6
+  of that side off), normals as normalised int8, indices as uint16 where they fit: half the
+  bytes (nefertiti: 1.20 MB of 2.40);
+* ``"meshopt"`` (``EXT_meshopt_compression`` over the quantised data): meshoptimizer's vertex and
+  index codecs, the faces reordered once for the vertex cache (the same triangles): a quarter of
+  the bytes (0.60 MB), decoded by three.js's ``MeshoptDecoder``, glTF-Transform and Babylon.js.
+
+Every output passes the Khronos glTF validator with no errors, warnings or hints.
 """
 
 from __future__ import annotations
 
 import json
 import struct
+from dataclasses import dataclass
 
+import meshoptimizer
 import numpy as np
-import scipy.sparse as sp
 
+from ..errors import ParameterError
 from . import EXPORT_FORMATS, ExportFormat
+from .normals import normals_and_bounds
 
-_FLOAT, _UINT32 = 5126, 5125
+_BYTE, _UINT16, _UINT32, _FLOAT = 5120, 5123, 5125, 5126
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 MATERIAL = {
@@ -32,61 +46,162 @@ MATERIAL = {
 black without an environment; scans are often open)."""
 
 
+COMPRESSIONS = ("none", "quantize", "meshopt")
+"""The GLB encodings, plainest first (see the module docstring)."""
+
+GRID = 65535
+"""Quantisation steps along the bounding box's longest side."""
+
+
 class GlbEncoder:
     """Encodes meshes of one fixed face list; the face-dependent parts are built once.
 
     Parameters
     ----------
     F : (m, 3) int faces
+    compress : one of :data:`COMPRESSIONS`
     """
 
-    def __init__(self, F: np.ndarray):
+    def __init__(self, F: np.ndarray, compress: str = "none"):
+        if compress not in COMPRESSIONS:
+            raise ParameterError("compress", f"must be one of {', '.join(COMPRESSIONS)}, got {compress!r}")
+        self.compress = compress
         F = np.ascontiguousarray(F, dtype=np.int32)
-        self.faces = F
-        self._corners = [np.ascontiguousarray(F[:, i]) for i in range(3)]
-        self._incidence: sp.csr_matrix | None = None
-        self.indices = F.astype("<u4").tobytes()
-
-    def _vertex_faces(self, n: int) -> sp.csr_matrix:
-        """``(n, m)`` vertex-face incidence: sums face normals into vertices with one sparse product."""
-        if self._incidence is None or self._incidence.shape[0] != n:
-            F = self.faces
-            self._incidence = sp.csr_matrix(
-                (np.ones(F.size, np.float32), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(n, len(F))
+        if compress == "meshopt" and F.size:
+            reordered = np.empty(F.size, np.uint32)
+            meshoptimizer.optimize_vertex_cache(
+                reordered, F.ravel().astype(np.uint32), F.size, int(F.max()) + 1
             )
-        return self._incidence
+            F = reordered.astype(np.int32).reshape(-1, 3)
+        self.faces = F
+        small = compress != "none" and (not F.size or F.max() < 65535)
+        self.index_type = _UINT16 if small else _UINT32
+        indices = F.astype("<u2" if small else "<u4").ravel()
+        if compress == "meshopt":
+            meshoptimizer.encode_index_version(1)
+            self.indices = View(
+                meshoptimizer.encode_index_buffer(
+                    indices.astype(np.uint32), F.size, int(F.max()) + 1 if F.size else 0
+                ),
+                indices.nbytes,
+                indices.itemsize,
+                F.size,
+                "TRIANGLES",
+            )
+        else:
+            self.indices = View(indices.tobytes(), indices.nbytes, None, F.size)
 
-    def normals(self, VT: np.ndarray) -> np.ndarray:
-        """Area-weighted unit vertex normals ``(n, 3)`` float32 of float32 vertices ``VT`` ``(3, n)``."""
-        p0 = VT[:, self._corners[0]]
-        a = VT[:, self._corners[1]] - p0
-        b = VT[:, self._corners[2]] - p0
-        face_n = np.empty((len(self.faces), 3), np.float32)
-        face_n[:, 0] = a[1] * b[2] - a[2] * b[1]
-        face_n[:, 1] = a[2] * b[0] - a[0] * b[2]
-        face_n[:, 2] = a[0] * b[1] - a[1] * b[0]
-        N = self._vertex_faces(VT.shape[1]) @ face_n
-        length = np.sqrt(np.einsum("ij,ij->i", N, N))
-        N /= np.maximum(length, 1e-30)[:, None]
-        N[length < 1e-30] = (0.0, 0.0, 1.0)  # a vertex of only degenerate faces, or of none: any unit vector
-        return N.astype("<f4", copy=False)
+    def __call__(self, V: np.ndarray) -> bytes:
+        return self.encode(V)
 
     def encode(self, V: np.ndarray) -> bytes:
         """GLB bytes of vertices ``V`` ``(n, 3)`` with this encoder's faces."""
         positions = np.ascontiguousarray(V, dtype="<f4")
-        VT = np.ascontiguousarray(positions.T)  # row-wise reductions and gathers are much faster
-        bounds = (VT.min(axis=1).tolist(), VT.max(axis=1).tolist())
-        return _glb(positions, self.normals(VT), self.indices, bounds)
+        normals, low, high = normals_and_bounds(positions, self.faces)
+        n = len(positions)
+        if self.compress == "none":
+            return _glb(
+                [
+                    View(positions.tobytes(), positions.nbytes, 12, n),
+                    View(normals.tobytes(), normals.nbytes, 12, n),
+                ],
+                [_FLOAT, _FLOAT],
+                self.indices,
+                self.index_type,
+                (low.tolist(), high.tolist()),
+                node={},
+            )
+        step = np.float32(max(float((high - low).max()), 1e-30) / GRID)
+        grid = np.zeros((n, 4), "<u2")  # stride 8: glTF aligns vertex attributes to 4 bytes
+        grid[:, :3] = np.rint((positions - low) / step)
+        top = np.rint((high - low) / step)
+        packed = np.zeros((n, 4), "i1")
+        packed[:, :3] = np.rint(normals * 127)
+        views = [grid, packed]
+        if self.compress == "meshopt":
+            meshoptimizer.encode_vertex_version(0)  # EXT_meshopt_compression's vertex codec
+            views = [
+                View(
+                    meshoptimizer.encode_vertex_buffer(a, n, a.itemsize * 4),
+                    a.nbytes,
+                    a.itemsize * 4,
+                    n,
+                    "ATTRIBUTES",
+                )
+                for a in views
+            ]
+        else:
+            views = [View(a.tobytes(), a.nbytes, a.itemsize * 4, n) for a in views]
+        return _glb(
+            views,
+            [_UINT16, _BYTE],
+            self.indices,
+            self.index_type,
+            ([0, 0, 0], top.astype(int).tolist()),
+            node={"translation": low.tolist(), "scale": [float(step)] * 3},
+        )
 
 
-def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: tuple[list, list]) -> bytes:
-    sizes = [positions.nbytes, normals.nbytes, len(index_blob)]
-    offsets = np.cumsum([0] + sizes)
+@dataclass(frozen=True)
+class View:
+    """One buffer view's bytes: raw, or meshopt-compressed (``mode``) standing for ``length`` bytes."""
+
+    data: bytes
+    length: int
+    stride: int | None
+    count: int
+    mode: str | None = None
+
+
+def _glb(
+    attributes: list[View],
+    types: list[int],
+    indices: View,
+    index_type: int,
+    bounds: tuple[list, list],
+    node: dict,
+) -> bytes:
+    """A GLB of one primitive: POSITION and NORMAL ``attributes`` of component ``types``, indices."""
+    compressed = indices.mode is not None
+    quantized = types[0] != _FLOAT
+    chunks, views, stored, fallback = [], [], 0, 0
+    for view, target in zip(
+        [*attributes, indices], (_ARRAY_BUFFER, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER), strict=True
+    ):
+        entry = {"buffer": 1 if compressed else 0, "byteOffset": fallback if compressed else stored}
+        entry.update(byteLength=view.length, target=target)
+        if view.stride is not None and target == _ARRAY_BUFFER and quantized:
+            entry["byteStride"] = view.stride
+        if compressed:
+            entry["extensions"] = {
+                "EXT_meshopt_compression": {
+                    "buffer": 0,
+                    "byteOffset": stored,
+                    "byteLength": len(view.data),
+                    "byteStride": view.stride,
+                    "count": view.count,
+                    "mode": view.mode,
+                }
+            }
+            fallback += view.length + (-view.length % 4)
+        views.append(entry)
+        chunks += [view.data, b"\x00" * (-len(view.data) % 4)]
+        stored += len(view.data) + (-len(view.data) % 4)
+    buffers = [{"byteLength": stored}]
+    extensions = []
+    if quantized:
+        extensions.append("KHR_mesh_quantization")
+    if compressed:
+        extensions.append("EXT_meshopt_compression")
+        buffers.append(
+            {"byteLength": fallback, "extensions": {"EXT_meshopt_compression": {"fallback": True}}}
+        )
+    count = attributes[0].count
     doc = {
         "asset": {"version": "2.0", "generator": "shapespectra"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0}],
+        "nodes": [{"mesh": 0, **node}],
         "meshes": [
             {
                 "primitives": [
@@ -95,39 +210,34 @@ def _glb(positions: np.ndarray, normals: np.ndarray, index_blob: bytes, bounds: 
             }
         ],
         "materials": [MATERIAL],
-        "buffers": [{"byteLength": int(offsets[-1])}],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": int(offsets[i]), "byteLength": sizes[i], "target": target}
-            for i, target in enumerate((_ARRAY_BUFFER, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER))
-        ],
+        "buffers": buffers,
+        "bufferViews": views,
         "accessors": [
             {
                 "bufferView": 0,
-                "componentType": _FLOAT,
-                "count": len(positions),
+                "componentType": types[0],
+                "count": count,
                 "type": "VEC3",
                 "min": bounds[0],
                 "max": bounds[1],
             },
-            {"bufferView": 1, "componentType": _FLOAT, "count": len(positions), "type": "VEC3"},
-            {"bufferView": 2, "componentType": _UINT32, "count": len(index_blob) // 4, "type": "SCALAR"},
+            {"bufferView": 1, "componentType": types[1], "count": count, "type": "VEC3"}
+            | ({"normalized": True} if quantized else {}),
+            {"bufferView": 2, "componentType": index_type, "count": indices.count, "type": "SCALAR"},
         ],
     }
+    if extensions:
+        doc["extensionsUsed"] = doc["extensionsRequired"] = extensions
     header = json.dumps(doc, separators=(",", ":")).encode()
     header += b" " * (-len(header) % 4)
-    pad = b"\x00" * (-int(offsets[-1]) % 4)
-    binary_length = int(offsets[-1]) + len(pad)
-    total = 12 + 8 + len(header) + 8 + binary_length
+    total = 12 + 8 + len(header) + 8 + stored
     return b"".join(
         [
             struct.pack("<4sII", b"glTF", 2, total),
             struct.pack("<I4s", len(header), b"JSON"),
             header,
-            struct.pack("<I4s", binary_length, b"BIN\x00"),
-            memoryview(positions).cast("B"),
-            memoryview(normals).cast("B"),
-            index_blob,
-            pad,
+            struct.pack("<I4s", stored, b"BIN\x00"),
+            *chunks,
         ]
     )
 
@@ -137,8 +247,9 @@ EXPORT_FORMATS.register(
         "glb",
         "model/gltf-binary",
         "binary glTF 2.0 with normals",
-        lambda faces: GlbEncoder(faces).encode,
+        GlbEncoder,
         rank=0,
         vertex_dtype="float32",
+        compressions=COMPRESSIONS,
     )
 )

@@ -229,6 +229,15 @@ def test_filter_errors(client, run_jobs, cow_id):
         assert response.status_code == 422, (raw, response.text)
     response = client.post(f"/v1/decompositions/{dec_id}/filter?format=fbx", json={})
     assert response.status_code == 422 and "format: must be one of glb" in response.json()["detail"]
+    for query, message in [
+        ("compress=zip", "compress: glb is written as none or quantize or meshopt, not 'zip'"),
+        ("format=obj&compress=meshopt", "compress: obj is written as none, not 'meshopt'"),
+    ]:
+        response = client.post(f"/v1/decompositions/{dec_id}/filter?{query}", json={})
+        assert response.status_code == 422 and message in response.json()["detail"], response.text
+    for compress in ("quantize", "meshopt"):  # and the real ones answer
+        response = client.post(f"/v1/decompositions/{dec_id}/filter?compress={compress}", json={})
+        assert response.status_code == 200 and response.content[:4] == b"glTF"
 
 
 def test_delete_cancels_a_queued_decomposition(client, run_jobs, cow_id, jobs):

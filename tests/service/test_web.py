@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import COW
-from tests.service.conftest import ROOT
+from tests.service.conftest import ROOT, wait_finished
 from tests.toy_method import toy_registered
 
 pytestmark = pytest.mark.slow
@@ -145,3 +145,49 @@ def test_api_errors_are_shown(page, tmp_path):
     page.wait_for_selector("#error", state="visible")
     text = page.inner_text("#error-text")
     assert "Upload failed: 422" in text and "no faces" in text
+
+
+LOAD_GLB = """async ([url, gains]) => {
+  const { GLTFLoader } = await import("three/addons/loaders/GLTFLoader.js");
+  const { MeshoptDecoder } = await import("three/addons/libs/meshopt_decoder.module.js");
+  const THREE = await import("three");
+  const response = await fetch(url, {method: "POST", headers: {"content-type": "application/json"},
+                                     body: JSON.stringify({gains})});
+  const bytes = await response.arrayBuffer();
+  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parseAsync(bytes, "");
+  const mesh = gltf.scene.children[0];
+  mesh.updateMatrixWorld(true);
+  const attribute = mesh.geometry.getAttribute("position");
+  const world = [];
+  const v = new THREE.Vector3();
+  for (let i = 0; i < attribute.count; i++) {
+    v.fromBufferAttribute(attribute, i).applyMatrix4(mesh.matrixWorld);
+    world.push(v.x, v.y, v.z);
+  }
+  return {bytes: bytes.byteLength, triangles: mesh.geometry.index.count / 3, world};
+}"""
+
+
+def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
+    """The page's own three.js (GLTFLoader, with its MeshoptDecoder for meshopt) reads every
+    encoding of a re-filter to the positions of the plain one, within the quantisation grid."""
+    mesh_id = api.post("/v1/meshes", files={"file": (COW.name, COW.read_bytes())}).json()["id"]
+    dec = api.post(
+        "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m3", "params": {"steps": 6}}
+    ).json()
+    dec, _ = wait_finished(api, dec["id"])
+    assert dec["status"] == "finished", dec
+    gains = [1.0, 2.0, 0.5, 1.0, 1.0]
+    url = f"/v1/decompositions/{dec['id']}/filter"
+    plain = api.post(f"{url}?format=json", json={"gains": gains}).json()
+    expected = np.asarray(plain["vertices"])
+    side = np.ptp(expected, axis=0).max()
+    sizes = {}
+    for compress in ("none", "quantize", "meshopt"):
+        loaded = page.evaluate(LOAD_GLB, [f"{url}?compress={compress}", gains])
+        world = np.asarray(loaded["world"]).reshape(-1, 3)
+        assert loaded["triangles"] == len(plain["faces"])
+        assert np.abs(world - expected).max() <= side / 65535 / 2 + 1e-6 * side, compress
+        sizes[compress] = loaded["bytes"]
+    assert sizes["meshopt"] < sizes["quantize"] < sizes["none"]
+    assert page.problems == []

@@ -1,0 +1,54 @@
+"""Area-weighted unit vertex normals and the bounding box for the writers, compiled (numba).
+
+The GLB of every re-filter carries the normals and the position bounds of the filtered shape, so
+they are computed per request: one pass over the faces (cross products summed into their
+corners) and one over the vertices, 0.7 ms for nefertiti's 100k faces, where NumPy's gathers and
+a sparse product took 6.2 ms and its column-wise min and max 2.2 ms more (bench/README.md,
+"Re-filters"). The normals are the same to the last bit: the sums run in the same order, in
+float32.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def _normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    N = np.zeros((V.shape[0], 3), np.float32)
+    low = np.full(3, np.inf, np.float32)
+    high = np.full(3, -np.inf, np.float32)
+    for f in range(F.shape[0]):
+        i, j, k = F[f, 0], F[f, 1], F[f, 2]
+        ax, ay, az = V[j, 0] - V[i, 0], V[j, 1] - V[i, 1], V[j, 2] - V[i, 2]
+        bx, by, bz = V[k, 0] - V[i, 0], V[k, 1] - V[i, 1], V[k, 2] - V[i, 2]
+        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        for v in (i, j, k):
+            N[v, 0] += nx
+            N[v, 1] += ny
+            N[v, 2] += nz
+    for v in range(V.shape[0]):
+        for c in range(3):
+            low[c] = min(low[c], V[v, c])
+            high[c] = max(high[c], V[v, c])
+        length = np.sqrt(N[v, 0] * N[v, 0] + N[v, 1] * N[v, 1] + N[v, 2] * N[v, 2])
+        if length < 1e-30:  # a vertex of only degenerate faces, or of none: any unit vector
+            N[v, 0], N[v, 1], N[v, 2] = 0.0, 0.0, 1.0
+        else:
+            N[v, 0] /= length
+            N[v, 1] /= length
+            N[v, 2] /= length
+    return N, low, high
+
+
+def normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Of float32 vertices ``V`` ``(n, 3)`` and int32 faces ``F`` ``(m, 3)`` (both C-contiguous):
+    the area-weighted unit normals ``(n, 3)`` float32, ``(0, 0, 1)`` at a vertex whose faces have
+    no area (or that has none), and the per-axis minimum and maximum ``(3,)`` of ``V``."""
+    return _normals_and_bounds(V, F)
+
+
+def compile_now() -> None:
+    """Compile the kernel (or load it from numba's cache) now rather than in the first request."""
+    normals_and_bounds(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]], np.int32))
