@@ -5,7 +5,8 @@
 Cases (issue 2's targets):
 
 * ``m3`` with defaults (3 cMCF + 10 TV steps) on an 18k-vertex mesh (nefertiti decimated by
-  libigl to 36k faces);
+  libigl to 36k faces), with the paper's ``direction="offset"``, which the baseline implements
+  (the default normal direction costs the same);
 * ``m1`` with 32 steps on nefertiti (50k vertices).
 
 The baseline does the same steps the obvious way: per step, ``K(w) = G^T diag(a w) G`` by sparse
@@ -80,7 +81,7 @@ def load_cases(mesh_dir: Path):
     )
     small = ss.clean_mesh(np.asarray(V), np.asarray(F))
     return [
-        (f"nefertiti decimated ({len(small.vertices):,} v)", small, "m3", {}),
+        (f"nefertiti decimated ({len(small.vertices):,} v)", small, "m3", {"direction": "offset"}),
         (f"nefertiti ({len(nef.vertices):,} v)", nef, "m1", {"steps": 32}),
     ]
 

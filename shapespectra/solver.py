@@ -170,11 +170,11 @@ class SPDSolver:
         """Solve for every column of ``B`` ``(n, C)`` with the current factor; returns ``(n, C)``."""
         B = np.asarray(B, dtype=np.float64)
         if self.backend == "pardiso":
-            # One right-hand side at a time: PARDISO's multi-column solve measured slower (bench/README.md).
+            # every column in one call: with the two-level factorisation (iparm 24 = 1) PARDISO
+            # solves three columns in 2.3 ms where one call per column took 3.0-3.4 ms (and a
+            # three-column call without it 10.7 ms: bench/README.md, "Solver choice")
             self._impl.set_phase(33)
-            X = np.column_stack(
-                [self._impl._call_pardiso(self._upper, B[:, c].copy()) for c in range(B.shape[1])]
-            )
+            X = self._impl._call_pardiso(self._upper, np.asfortranarray(B))
         elif self.backend == "qdldl":
             X = np.column_stack([self._impl.solve(B[:, c]) for c in range(B.shape[1])])
         else:
@@ -201,6 +201,9 @@ class SPDSolver:
             solver = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite
             solver.set_iparm(1, 1)  # use the iparm values below, not MKL's defaults
             solver.set_iparm(2, 2)  # nested dissection ordering (METIS)
+            solver.set_iparm(
+                24, 1
+            )  # the two-level parallel factorisation: 5.2-6.2 ms against 8.1-9.1 ms on 18k vertices
             solver.set_phase(11)  # ordering and symbolic analysis, once
             self._impl = solver
             self._call(upper, dummy)

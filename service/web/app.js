@@ -75,7 +75,6 @@ async function api(path, options = {}, retried = false) {
 
 const view = $("view");
 const renderer = new THREE.WebGLRenderer({ antialias: true });
-renderer.setPixelRatio(window.devicePixelRatio);
 renderer.setClearColor(0xe3e7ec);
 view.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
@@ -93,14 +92,19 @@ let originalMesh = null;
 let filteredMesh = null;
 let frameWaiters = [];
 
+// The canvas fills the view by CSS (style.css); its drawing buffer is the view's size times the
+// device pixel ratio, set again whenever the view's size or the ratio changes (a window moved to
+// another screen, a zoom).
 function resize() {
   const { clientWidth: w, clientHeight: h } = view;
+  renderer.setPixelRatio(window.devicePixelRatio || 1);
   renderer.setSize(w, h, false);
   camera.aspect = w / Math.max(h, 1);
   camera.updateProjectionMatrix();
+  drawSpectrum();
 }
+new ResizeObserver(resize).observe(view);
 window.addEventListener("resize", resize);
-resize();
 
 function animate() {
   controls.update();
@@ -115,7 +119,9 @@ const nextFrame = () => new Promise((resolve) => frameWaiters.push(resolve));
 
 function frame(object) {
   const sphere = new THREE.Box3().setFromObject(object).getBoundingSphere(new THREE.Sphere());
-  const distance = sphere.radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2)) * 1.1;
+  // the narrower of the two angles of view: a tall, narrow view must fit the width too
+  const half = Math.min(THREE.MathUtils.degToRad(camera.fov / 2), Math.atan(Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)) * camera.aspect));
+  const distance = sphere.radius / Math.sin(half) * 1.1;
   controls.target.copy(sphere.center);
   camera.position.copy(sphere.center).add(new THREE.Vector3(0.35, 0.25, 1).normalize().multiplyScalar(distance));
   camera.near = distance / 100;
@@ -154,8 +160,36 @@ async function loadOriginal(meshId) {
 
 // ---------------------------------------------------------------- 1. mesh upload ------------
 
+// A new mesh drops everything of the last one: its decomposition, bands, gains, curve, plot,
+// sliders and result; replies still on their way for it are ignored (the sequence numbers).
+function forgetDecomposition() {
+  state.dec = null;
+  state.displacements = null;
+  state.gains = [];
+  state.curve = null;
+  state.serverSeq++;
+  state.curveSeq++;
+  window.shapespectra.ready = false;
+  if (filteredMesh) {
+    shapes.remove(filteredMesh);
+    filteredMesh.geometry.dispose();
+    filteredMesh = null;
+  }
+  $("sliders").innerHTML = "";
+  $("spectrum-section").hidden = true;
+  $("result-section").hidden = true;
+  $("job-status").textContent = "";
+  $("latency").textContent = "";
+  $("curl").textContent = "";
+  $("progress").hidden = true;
+  setMode("sliders");
+}
+
 async function upload(file) {
   $("error").hidden = true;
+  forgetDecomposition();
+  state.mesh = null;
+  $("decompose").disabled = true;
   $("mesh-info").textContent = `uploading ${file.name} (${(file.size / 1e6).toFixed(1)} MB)...`;
   const form = new FormData();
   form.append("file", file, file.name);
@@ -233,6 +267,7 @@ async function decompose() {
   $("progress").hidden = false;
   $("progress-bar").style.width = "0%";
   const method = $("method").value;
+  const mesh = state.mesh;
   try {
     let body = await (await api("/v1/decompositions", {
       method: "POST",
@@ -245,6 +280,7 @@ async function decompose() {
       $("progress-bar").style.width = `${100 * body.progress}%`;
       await new Promise((r) => setTimeout(r, 250));
       body = await (await api(`/v1/decompositions/${body.id}`)).json();
+      if (state.mesh !== mesh) return; // another mesh was uploaded meanwhile
     }
     if (body.status !== "finished") throw new Error(`the decomposition ${body.status}${body.error ? ": " + body.error : ""}`);
     $("progress-bar").style.width = "100%";
@@ -254,7 +290,7 @@ async function decompose() {
     $("job-status").textContent = "";
     showError(`Decomposition failed: ${err.message}`);
   } finally {
-    $("decompose").disabled = false;
+    $("decompose").disabled = !state.mesh;
   }
 }
 $("decompose").onclick = decompose;
@@ -300,6 +336,7 @@ function positionsChanged() {
 
 // Set new gains: the vertices move by (g_new - g_old) D_b for each changed band only.
 async function setGains(gains, source = "program") {
+  if (!filteredMesh || !state.dec) return;
   const started = performance.now();
   const V = filteredMesh.geometry.attributes.position.array;
   let changed = 0;
@@ -410,6 +447,17 @@ async function applyCurve(source = "program") {
 const canvas = $("spectrum");
 const ctx = canvas.getContext("2d");
 const PAD = { l: 8, r: 8, t: 14, b: 18 };
+// The plot is drawn in CSS pixels (its size in style.css); its buffer has the device's pixels.
+const PLOT = { w: canvas.width, h: canvas.height };
+
+function fitPlotToDevice() {
+  const ratio = window.devicePixelRatio || 1;
+  if (canvas.width !== Math.round(PLOT.w * ratio) || canvas.height !== Math.round(PLOT.h * ratio)) {
+    canvas.width = Math.round(PLOT.w * ratio);
+    canvas.height = Math.round(PLOT.h * ratio);
+  }
+  ctx.setTransform(canvas.width / PLOT.w, 0, 0, canvas.height / PLOT.h, 0, 0);
+}
 
 function plotGeometry() {
   const t = state.dec.spectrum.t;
@@ -417,8 +465,8 @@ function plotGeometry() {
   const span = xs.length > 1 ? (xs[xs.length - 1] - xs[0]) / (xs.length - 1) : 1;
   const x0 = xs[0] - span / 2;
   const x1 = xs[xs.length - 1] + span / 2;
-  const w = canvas.width - PAD.l - PAD.r;
-  const h = canvas.height - PAD.t - PAD.b;
+  const w = PLOT.w - PAD.l - PAD.r;
+  const h = PLOT.h - PAD.t - PAD.b;
   return {
     xs, span, w, h,
     px: (x) => PAD.l + ((x - x0) / (x1 - x0)) * w,
@@ -431,11 +479,12 @@ function plotGeometry() {
 
 function drawSpectrum() {
   if (!state.dec) return;
+  fitPlotToDevice();
   const { spectrum, bands } = state.dec;
   const G = plotGeometry();
   const S = spectrum.S;
   const max = Math.max(...S) || 1;
-  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  ctx.clearRect(0, 0, PLOT.w, PLOT.h);
   bands.forEach((band, b) => {
     const left = G.px(axis(band.t_start) - G.span / 2);
     const right = G.px(axis(band.t_end) + G.span / 2);
@@ -463,9 +512,9 @@ function drawSpectrum() {
   ctx.fillStyle = "#5b6573";
   ctx.font = "10px sans-serif";
   ctx.textAlign = "left";
-  ctx.fillText(`t ${spectrum.t[0].toPrecision(2)}`, PAD.l, canvas.height - 4);
+  ctx.fillText(`t ${spectrum.t[0].toPrecision(2)}`, PAD.l, PLOT.h - 4);
   ctx.textAlign = "right";
-  ctx.fillText(`${spectrum.t[spectrum.t.length - 1].toPrecision(2)}${logScale() ? " (log)" : ""}`, canvas.width - PAD.r, canvas.height - 4);
+  ctx.fillText(`${spectrum.t[spectrum.t.length - 1].toPrecision(2)}${logScale() ? " (log)" : ""}`, PLOT.w - PAD.r, PLOT.h - 4);
   if (state.mode === "curve") {
     ctx.strokeStyle = "#c0392b";
     ctx.lineWidth = 2;
@@ -486,8 +535,8 @@ canvas.addEventListener("pointerdown", (e) => {
   if (state.mode !== "curve") return;
   const G = plotGeometry();
   const r = canvas.getBoundingClientRect();
-  const x = ((e.clientX - r.left) * canvas.width) / r.width;
-  const y = ((e.clientY - r.top) * canvas.height) / r.height;
+  const x = ((e.clientX - r.left) * PLOT.w) / r.width;
+  const y = ((e.clientY - r.top) * PLOT.h) / r.height;
   let best = null;
   state.curve.forEach((p, i) => {
     const d = Math.hypot(G.px(p.x) - x, G.pyH(p.h) - y);
@@ -502,7 +551,7 @@ canvas.addEventListener("pointermove", (e) => {
   if (dragging === null) return;
   const G = plotGeometry();
   const r = canvas.getBoundingClientRect();
-  state.curve[dragging].h = G.fromPyH(((e.clientY - r.top) * canvas.height) / r.height);
+  state.curve[dragging].h = G.fromPyH(((e.clientY - r.top) * PLOT.h) / r.height);
   drawSpectrum();
   applyCurve("slider");
 });
@@ -513,7 +562,7 @@ window.shapespectra.curvePoint = (i) => {
   const G = plotGeometry();
   const r = canvas.getBoundingClientRect();
   const p = state.curve[i];
-  return [r.left + (G.px(p.x) * r.width) / canvas.width, r.top + (G.pyH(p.h) * r.height) / canvas.height];
+  return [r.left + (G.px(p.x) * r.width) / PLOT.w, r.top + (G.pyH(p.h) * r.height) / PLOT.h];
 };
 
 // ---------------------------------------------------------------- 4. download and curl -------

@@ -23,7 +23,6 @@ import json
 import struct
 from dataclasses import dataclass
 
-import meshoptimizer
 import numpy as np
 
 from ..errors import ParameterError
@@ -66,6 +65,8 @@ class GlbEncoder:
         if compress not in COMPRESSIONS:
             raise ParameterError("compress", f"must be one of {', '.join(COMPRESSIONS)}, got {compress!r}")
         self.compress = compress
+        if compress == "meshopt":
+            import meshoptimizer  # 0.12 s to import: only where it is used
         F = np.ascontiguousarray(F, dtype=np.int32)
         if compress == "meshopt" and F.size:
             reordered = np.empty(F.size, np.uint32)
@@ -119,6 +120,8 @@ class GlbEncoder:
         packed[:, :3] = np.rint(normals * 127)
         views = [grid, packed]
         if self.compress == "meshopt":
+            import meshoptimizer
+
             meshoptimizer.encode_vertex_version(0)  # EXT_meshopt_compression's vertex codec
             views = [
                 View(

@@ -10,12 +10,12 @@ float32.
 
 from __future__ import annotations
 
-import numba
+import functools
+
 import numpy as np
 
 
-@numba.njit(cache=True, nogil=True)
-def _normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _normals_and_bounds_py(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     N = np.zeros((V.shape[0], 3), np.float32)
     low = np.full(3, np.inf, np.float32)
     high = np.full(3, -np.inf, np.float32)
@@ -42,11 +42,20 @@ def _normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nd
     return N, low, high
 
 
+@functools.cache
+def _kernel():
+    """The compiled kernel, built (or loaded from numba's cache) on first use: importing numba
+    costs a process 0.3 s and 80 MB, which only the writers need."""
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(_normals_and_bounds_py)
+
+
 def normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Of float32 vertices ``V`` ``(n, 3)`` and int32 faces ``F`` ``(m, 3)`` (both C-contiguous):
     the area-weighted unit normals ``(n, 3)`` float32, ``(0, 0, 1)`` at a vertex whose faces have
     no area (or that has none), and the per-axis minimum and maximum ``(3,)`` of ``V``."""
-    return _normals_and_bounds(V, F)
+    return _kernel()(V, F)
 
 
 def compile_now() -> None:

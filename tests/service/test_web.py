@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
 import pytest
 
-from tests.conftest import COW
+from tests.conftest import COW, DATA
 from tests.service.conftest import ROOT, wait_finished
 from tests.toy_method import toy_registered
 
@@ -38,16 +39,23 @@ def browser():
         browser.close()
 
 
-@pytest.fixture
-def page(browser, base_url):
-    page = browser.new_page(viewport={"width": 1280, "height": 820})
+def open_page(browser, base_url, width=1280, height=820, scale=1):
+    """The page in a new browser context at a ``scale`` device pixel ratio, its errors collected."""
+    context = browser.new_context(viewport={"width": width, "height": height}, device_scale_factor=scale)
+    page = context.new_page()
     page.problems = []
     page.on("console", lambda m: m.type == "error" and page.problems.append(m.text))
     page.on("pageerror", lambda e: page.problems.append(str(e)))
     page.goto(base_url + "/")
     page.wait_for_selector("#method option", state="attached")
+    return page
+
+
+@pytest.fixture
+def page(browser, base_url):
+    page = open_page(browser, base_url)
     yield page
-    page.close()
+    page.context.close()
 
 
 def positions(page) -> np.ndarray:
@@ -190,4 +198,107 @@ def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
         assert np.abs(world - expected).max() <= side / 65535 / 2 + 1e-6 * side, compress
         sizes[compress] = loaded["bytes"]
     assert sizes["meshopt"] < sizes["quantize"] < sizes["none"]
+    assert page.problems == []
+
+
+VIEW_FIT = """() => {
+  const view = document.getElementById("view").getBoundingClientRect();
+  const canvas = document.querySelector("#view canvas");
+  const box = canvas.getBoundingClientRect();
+  const plot = document.getElementById("spectrum");
+  return {
+    view: [view.left, view.top, view.width, view.height],
+    canvas: [box.left, box.top, box.width, box.height],
+    buffer: [canvas.width, canvas.height],
+    plot: [plot.getBoundingClientRect().width, plot.width],
+    ratio: window.devicePixelRatio,
+    scroll: [document.scrollingElement.scrollWidth, window.innerWidth,
+             document.scrollingElement.scrollHeight, window.innerHeight],
+  };
+}"""
+
+
+def assert_view_fits(page) -> None:
+    """The 3D canvas covers the view exactly, its buffer at the device's pixels, nothing scrolls,
+    and the mesh is drawn whole in the middle of the view (not a zoomed corner of it)."""
+    page.wait_for_timeout(300)  # a resize reaches the renderer on the next frame
+    fit = page.evaluate(VIEW_FIT)
+    assert fit["canvas"] == pytest.approx(fit["view"], abs=1), fit
+    assert fit["buffer"] == [round(fit["view"][2] * fit["ratio"]), round(fit["view"][3] * fit["ratio"])], fit
+    width, inner_width, height, inner_height = fit["scroll"]
+    assert width <= inner_width and height <= inner_height, f"the page scrolls: {fit['scroll']}"
+    from io import BytesIO
+
+    from PIL import Image
+
+    shot = np.asarray(Image.open(BytesIO(page.locator("#view").screenshot())).convert("RGB"), np.float64)
+    background = np.median(np.concatenate([shot[:4].reshape(-1, 3), shot[-4:].reshape(-1, 3)]), axis=0)
+    ys, xs = np.nonzero(np.abs(shot - background).sum(axis=2) > 40)
+    rows, cols = shot.shape[:2]
+    assert 0.02 < len(xs) / (rows * cols) < 0.6, "the mesh does not show at a sensible size"
+    assert abs(xs.mean() / cols - 0.5) < 0.15 and abs(ys.mean() / rows - 0.5) < 0.15, "the mesh is off centre"
+    assert xs.min() > 0 and xs.max() < cols - 1 and ys.min() > 0 and ys.max() < rows - 1, (
+        "the mesh is cut off"
+    )
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_the_view_fits_the_window_at_every_pixel_ratio_and_after_a_resize(browser, base_url, scale):
+    page = open_page(browser, base_url, width=1000, height=860, scale=scale)
+    try:
+        page.set_input_files("#file", str(COW))
+        page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+        assert_view_fits(page)
+        page.set_viewport_size({"width": 1400, "height": 900})
+        assert_view_fits(page)
+        page.set_viewport_size({"width": 1000, "height": 700})  # the view shrinks again
+        assert_view_fits(page)
+        page.select_option("#method", "m3")
+        page.fill('[data-name="steps"]', "4")
+        page.click("#decompose")
+        page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+        css_width, buffer_width = page.evaluate(VIEW_FIT)["plot"]
+        assert buffer_width == round(css_width * scale), (
+            "the spectrum plot is not drawn at the device's pixels"
+        )
+        assert page.problems == []
+    finally:
+        page.context.close()
+
+
+def test_a_second_upload_starts_afresh(page):
+    page.set_input_files("#file", str(COW))
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    page.select_option("#method", "m3")
+    page.fill('[data-name="steps"]', "4")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    assert page.is_visible("#spectrum-section")
+
+    homer = DATA / "homer.obj"
+    page.set_input_files("#file", str(homer))
+    page.wait_for_function(
+        "document.getElementById('mesh-info').textContent.startsWith('homer.obj:')", timeout=60_000
+    )
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    assert page.evaluate("window.shapespectra.state.dec") is None
+    assert page.is_hidden("#spectrum-section") and page.is_hidden("#result-section")
+    assert page.locator("#sliders input").count() == 0
+    assert page.evaluate("window.shapespectra.positions()") is None  # the old result left the scene
+    page.evaluate("window.shapespectra.setGains([0, 0, 0])")  # nothing to filter: no error either
+
+    page.select_option("#method", "m3")
+    page.fill('[data-name="steps"]', "4")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
+    assert page.evaluate("window.shapespectra.state.dec.mesh_id") == mesh_id
+    page.click("[data-preset=smooth]")
+    with page.expect_download() as download:
+        page.click("#download")
+    assert download.value.suggested_filename == f"{mesh_id[:12]}-m3.glb"
+    data = download.value.path().read_bytes()
+    header = json.loads(data[20 : 20 + int.from_bytes(data[12:16], "little")])
+    vertices = page.evaluate("window.shapespectra.state.mesh.vertices")
+    assert header["accessors"][0]["count"] == vertices == len(positions(page))
     assert page.problems == []
