@@ -13,6 +13,17 @@ ROOT = Path(__file__).resolve().parents[1]
 MESH_DIR = ROOT.parent / "shared" / "meshes"
 """Where the real meshes are by default: ``../shared/meshes`` beside the checkout."""
 
+MESHES = [
+    "cow.obj",
+    "bob.off",
+    "fandisk.obj",
+    "homer.obj",
+    "cheburashka.obj",
+    "stanford-bunny.obj",
+    "nefertiti.obj",
+]
+"""The bundled real meshes, smallest first, as the tables list them."""
+
 
 def timed(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
     """Median wall time of ``repeats`` calls of ``fn``, seconds, and the last call's result."""

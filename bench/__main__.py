@@ -24,19 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-from bench import MESH_DIR, ROOT, lb_vs_m3, refilter
+from bench import MESH_DIR, MESHES, ROOT, lb_vs_m3, refilter
 from bench.machine import machine, machine_line
 from bench.scaling import run_case_in_fresh_process
 
-MESHES = [
-    "cow.obj",
-    "bob.off",
-    "fandisk.obj",
-    "homer.obj",
-    "cheburashka.obj",
-    "stanford-bunny.obj",
-    "nefertiti.obj",
-]
 METHODS = {"naive": {}, "m1": {}, "m2": {}, "m3": {}, "lb": {"k": 200}}
 SECTIONS = ("methods", "refilter", "lb")
 

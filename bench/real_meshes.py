@@ -32,22 +32,13 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import shapespectra as ss
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, MESHES, ROOT
 from bench.machine import machine, machine_line
 from shapespectra.diagnostics import count_spikes
 from shapespectra.harmonics import manifold_harmonics
 from shapespectra.operators import Geometry, normalization
 from shapespectra.testing import dust, scanned
 
-MESHES = [
-    "cow.obj",
-    "bob.off",
-    "fandisk.obj",
-    "homer.obj",
-    "cheburashka.obj",
-    "stanford-bunny.obj",
-    "nefertiti.obj",
-]
 SCANNED = ["cheburashka.obj", "stanford-bunny.obj", "nefertiti.obj"]
 M3_VARIANTS = {"m3": {}, "m3 offset": {"direction": "offset"}, "m3 authors": {"regularization": "authors"}}
 
