@@ -193,7 +193,7 @@ def serve(
     settings = get_settings()
     supervisor = Supervisor()
     redis_children: list[Child] = []
-    data_dir = Path(settings.data_dir)
+    data_dir = Path(settings.data_dir).resolve()  # Redis changes to its --dir before it binds the socket
     embedded = not settings.redis_url
     try:
         if embedded:

@@ -34,6 +34,20 @@ def test_serve_prints_the_url_and_is_ready(served):
     assert any(data_dir.iterdir())  # the embedded Redis keeps its files there
 
 
+def test_serve_with_the_default_data_dir_relative_to_where_it_runs(tmp_path):
+    """As `bash dev.sh serve` on a fresh checkout: DATA_DIR unset, so ``.shapespectra`` under the
+    working directory (Redis changes to its folder before it binds its socket: a relative socket
+    path failed there)."""
+    serve = ServeProcess(tmp_path / ".shapespectra")
+    del serve.env["DATA_DIR"]
+    serve.start()
+    try:
+        assert httpx.get(f"{serve.url}/readyz").json() == {"status": "ready", "workers": 1}
+        assert (tmp_path / ".shapespectra" / "queue.sock").is_socket()
+    finally:
+        serve.stop()
+
+
 def run_batch(url: str, *args, cwd) -> subprocess.CompletedProcess:
     """``shapespectra batch --server url args...`` in a subprocess."""
     command = [sys.executable, "-m", "shapespectra", "batch", "--server", url, *map(str, args)]
