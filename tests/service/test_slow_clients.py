@@ -8,6 +8,7 @@ import threading
 import time
 
 import httpx
+import numpy as np
 import pytest
 import trimesh
 
@@ -102,6 +103,7 @@ def test_a_large_text_upload_holds_nothing_else(serve, tmp_path):
             target=lambda: done.append(api.post("/v1/meshes", files={"file": ("big.obj", big)}).status_code)
         )
         upload.start()
+        started = time.perf_counter()
         latencies, downloads = [], []
         while upload.is_alive():
             latencies.append(healthz_seconds(probe))
@@ -110,8 +112,18 @@ def test_a_large_text_upload_holds_nothing_else(serve, tmp_path):
             downloads.append(time.perf_counter() - start)
             time.sleep(0.05)
         upload.join()
+        upload_seconds = time.perf_counter() - started
     assert done == [201] and len(latencies) >= 3
-    assert max(latencies) < 0.1 and max(downloads) < 1.0, (latencies, downloads)
+    # a parse in the API's event loop would hold one probe for most of the upload; on 2 cores
+    # shared by the test, the API and the intake process, a probe can still wait for a time
+    # slice now and then (one of 30-odd took 0.32 s once), so the typical probe is bounded
+    # tightly and the slowest one against the upload's own duration
+    assert np.percentile(latencies, 90) < 0.1, latencies
+    assert max(latencies) < 0.4 * upload_seconds and max(downloads) < 1.0, (
+        upload_seconds,
+        latencies,
+        downloads,
+    )
     print(
         f"\n{len(V):,}-vertex OBJ ({len(big) / 1e6:.0f} MB) parsed while /healthz took at most {1e3 * max(latencies):.0f} ms "
         f"and an OBJ download at most {1e3 * max(downloads):.0f} ms ({len(latencies)} probes)"
