@@ -136,7 +136,7 @@ def get_mesh_file(
     chosen.check_compress(compress)
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
-    content = chosen.make_encoder(mesh.faces, compress)(mesh.vertices)
+    content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name, compress)
     return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
 
 

@@ -103,8 +103,8 @@ class GlbEncoder:
         if self.compress == "none":
             return _glb(
                 [
-                    View(positions.tobytes(), positions.nbytes, 12, n),
-                    View(normals.tobytes(), normals.nbytes, 12, n),
+                    View(_raw(positions), positions.nbytes, 12, n),
+                    View(_raw(normals), normals.nbytes, 12, n),
                 ],
                 [_FLOAT, _FLOAT],
                 self.indices,
@@ -134,7 +134,7 @@ class GlbEncoder:
                 for a in views
             ]
         else:
-            views = [View(a.tobytes(), a.nbytes, a.itemsize * 4, n) for a in views]
+            views = [View(_raw(a), a.nbytes, a.itemsize * 4, n) for a in views]
         return _glb(
             views,
             [_UINT16, _BYTE],
@@ -145,11 +145,16 @@ class GlbEncoder:
         )
 
 
+def _raw(array: np.ndarray) -> memoryview:
+    """The bytes of a C-contiguous array without a copy (the GLB's join makes the one copy)."""
+    return memoryview(array).cast("B")
+
+
 @dataclass(frozen=True)
 class View:
     """One buffer view's bytes: raw, or meshopt-compressed (``mode``) standing for ``length`` bytes."""
 
-    data: bytes
+    data: bytes | memoryview
     length: int
     stride: int | None
     count: int

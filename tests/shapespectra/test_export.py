@@ -54,23 +54,12 @@ def test_write_mesh_takes_the_format_from_the_suffix(cow, tmp_path):
 
 
 def test_glb_normals_and_material(cow):
-    doc, normals = glb_parts(ss.export_mesh(cow.vertices, cow.faces, "glb"))
+    doc, _, normals, _ = read_glb(ss.export_mesh(cow.vertices, cow.faces, "glb"))
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
     expected = trimesh.Trimesh(cow.vertices, cow.faces, process=False).vertex_normals
     assert np.median(np.einsum("ij,ij->i", normals, expected)) > 0.999  # area-weighted, as trimesh's
     material = doc["materials"][doc["meshes"][0]["primitives"][0]["material"]]
     assert material["pbrMetallicRoughness"]["metallicFactor"] == 0.0  # not glTF's fully metallic default
-
-
-def glb_parts(data: bytes) -> tuple[dict, np.ndarray]:
-    """The JSON chunk and the NORMAL array of a GLB written by the project."""
-    json_length = int.from_bytes(data[12:16], "little")
-    doc = json.loads(data[20 : 20 + json_length])
-    binary = data[20 + json_length + 8 :]
-    accessor = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]]
-    view = doc["bufferViews"][accessor["bufferView"]]
-    normals = np.frombuffer(binary, "<f4", accessor["count"] * 3, view["byteOffset"]).reshape(-1, 3)
-    return doc, normals
 
 
 def test_every_glb_is_clean_by_the_khronos_validator(cow, tmp_path):
@@ -90,7 +79,7 @@ def test_every_glb_is_clean_by_the_khronos_validator(cow, tmp_path):
         paths.append(tmp_path / f"{name}.glb")
         paths[-1].write_bytes(ss.export_mesh(V, F, "glb"))
     assert_clean(validate_glb(paths))
-    _, normals = glb_parts(paths[2].read_bytes())
+    _, _, normals, _ = read_glb(paths[2].read_bytes())
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
 
 
