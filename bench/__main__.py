@@ -2,14 +2,16 @@
 
     .venv/bin/python -m bench [--meshes ../shared/meshes] [--repeats 3] [--sections methods refilter lb]
 
-Sections (all by default; about 20 minutes on 2 cores, most of it lb with k = 2000):
+Sections (all by default; about 30 minutes on 2 cores, most of it lb with k = 2000):
 
 * ``methods``: every method on every bundled mesh with its defaults (lb: k = 200): total time,
   time per step, the assembly / factorisation / solve split (of all steps) and peak memory;
   medians of ``--repeats`` runs, each in a fresh process (so its peak RSS is its own);
 * ``refilter``: re-filter latency (p50, p95) and throughput over HTTP with 1, 4 and 16 concurrent
   clients on nefertiti (``shapespectra serve`` in a subprocess); medians of ``--repeats`` rounds;
-* ``lb``: the paper's comparison, m3 against lb with k = 200 and 2000 on 18k vertices (``--lb-k``).
+* ``lb``: the paper's comparison, m3 against lb with k = 200 and 2000 on 18k vertices (``--lb-k``);
+* ``targets``: issue 13's speed targets, each with its peer and the ratio (:mod:`bench.targets`,
+  about 8 minutes).
 
 The solver comparison (solvers.py), the scaling curve to 1M vertices (scaling.py) and large
 uploads (upload.py) are scripts of their own in this folder.
@@ -24,12 +26,12 @@ import sys
 import time
 from pathlib import Path
 
-from bench import MESH_DIR, MESHES, ROOT, lb_vs_m3, refilter
+from bench import MESH_DIR, MESHES, ROOT, lb_vs_m3, refilter, targets
 from bench.machine import machine, machine_line
 from bench.scaling import run_case_in_fresh_process
 
 METHODS = {"naive": {}, "m1": {}, "m2": {}, "m3": {}, "lb": {"k": 200}}
-SECTIONS = ("methods", "refilter", "lb")
+SECTIONS = ("methods", "refilter", "lb", "targets")
 
 
 def methods_section(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
@@ -83,6 +85,8 @@ def main() -> None:
         report["glb_encoding"] = refilter.encoding_ms(nefertiti)
     if "lb" in args.sections:
         report["lb_vs_m3"] = lb_vs_m3.measure(args.meshes, args.lb_k, args.repeats)
+    if "targets" in args.sections:
+        report["targets"] = targets.measure(args.meshes, max(args.repeats, 5))
 
     print(f"machine: {machine_line()}; medians of {args.repeats} runs\n")
     if "methods" in report:
@@ -94,6 +98,9 @@ def main() -> None:
     if "lb_vs_m3" in report:
         print("\n## m3 against Laplace-Beltrami filtering (the paper's Fig. 6)\n")
         lb_vs_m3.print_table(report["lb_vs_m3"])
+    if "targets" in report:
+        print("\n## Speed targets (issue 13), each with its peer\n")
+        targets.print_table(report["targets"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(f"\n(JSON in {args.out})")

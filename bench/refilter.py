@@ -64,10 +64,13 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
     return latencies, server, len(latencies) / (time.perf_counter() - start)
 
 
-def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 4, 16)) -> list[dict]:
-    """Re-filter latency and throughput over HTTP: one row per client count, medians of ``repeats`` rounds."""
+def measure(
+    mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 4, 16), api_processes: int = 1
+) -> list[dict]:
+    """Re-filter latency and throughput over HTTP: one row per client count, medians of ``repeats``
+    rounds, with ``api_processes`` API processes."""
     rows = []
-    with running_service(workers=1) as (base, _):
+    with running_service(workers=1, api_processes=api_processes) as (base, _):
         with httpx.Client(base_url=base, timeout=300) as client:
             mesh_id = client.post(
                 "/v1/meshes", files={"file": (mesh_path.name, mesh_path.read_bytes())}
@@ -81,12 +84,15 @@ def measure(mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 
                 dec = client.get(f"/v1/decompositions/{dec['id']}").json()
             assert dec["status"] == "finished", dec
             url = f"/v1/decompositions/{dec['id']}/filter"
-            client.post(url, json={"gains": [1.0] * 32})  # warm the cache
+            for _ in range(4 * api_processes):  # warm every process's cache (connections spread)
+                with httpx.Client(base_url=base, timeout=300) as fresh:
+                    fresh.post(url, json={"gains": [1.0] * 32})
             for count in clients:
                 rounds = [load(base, url, count, requests) for _ in range(repeats)]
                 rows.append(
                     {
                         "clients": count,
+                        "api_processes": api_processes,
                         "requests": sum(len(lat) for lat, _, _ in rounds),
                         "p50_ms": statistics.median(percentile(lat, 50) for lat, _, _ in rounds),
                         "p95_ms": statistics.median(percentile(lat, 95) for lat, _, _ in rounds),
@@ -124,7 +130,8 @@ def print_table(rows: list[dict], encoding: dict | None = None) -> None:
     print("|---|---:|---:|---:|---:|")
     for r in rows:
         print(
-            f"| POST /filter over HTTP, {r['clients']} client(s), {r['requests']} requests | {r['p50_ms']:.1f} | "
+            f"| POST /filter over HTTP, {r['clients']} client(s), {r['api_processes']} API process(es), "
+            f"{r['requests']} requests | {r['p50_ms']:.1f} | "
             f"{r['p95_ms']:.1f} | {r['server_p50_ms']:.1f} | {r['requests_per_s']:.0f} |"
         )
     for name, e in (encoding or {}).items():
@@ -138,9 +145,14 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--api-processes", nargs="+", type=int, default=[1, 2], help="default: 1 and 2")
     args = parser.parse_args()
     mesh_path = args.meshes / "nefertiti.obj"
-    rows = measure(mesh_path, args.requests, args.repeats)
+    rows = [
+        row
+        for processes in args.api_processes
+        for row in measure(mesh_path, args.requests, args.repeats, api_processes=processes)
+    ]
     print(
         f"machine: {machine_line()}; nefertiti, 32 bands, 4 gains changed; medians of {args.repeats} rounds\n"
     )

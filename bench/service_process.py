@@ -22,7 +22,9 @@ def free_port() -> int:
 
 
 @contextmanager
-def running_service(workers: int = 1, **settings: str) -> Iterator[tuple[str, subprocess.Popen]]:
+def running_service(
+    workers: int = 1, api_processes: int = 1, **settings: str
+) -> Iterator[tuple[str, subprocess.Popen]]:
     """The service's base URL and its process (the API runs in it; workers and Redis do not).
 
     ``settings`` are service settings as environment variables (``MAX_VERTICES="5000000"``).
@@ -33,7 +35,8 @@ def running_service(workers: int = 1, **settings: str) -> Iterator[tuple[str, su
     env.update(DATA_DIR=data_dir, KEY_PREFIX="bench:", QUEUE_NAME="bench")
     env.update(settings)
     server = subprocess.Popen(
-        [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", str(workers)],
+        [sys.executable, "-m", "shapespectra", "serve", "--port", str(port), "--workers", str(workers)]
+        + ["--api-processes", str(api_processes)],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

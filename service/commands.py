@@ -39,7 +39,7 @@ def run_serve(args: argparse.Namespace) -> int:
     require_service_extra("serve")
     from .serve import serve
 
-    return serve(args.host, args.port, args.workers, args.adopt_redis)
+    return serve(args.host, args.port, args.workers, args.adopt_redis, args.api_processes)
 
 
 def run_batch(args: argparse.Namespace) -> int:
@@ -61,6 +61,11 @@ def add_serve(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1", help="default 127.0.0.1")
     p.add_argument("--port", type=int, default=8000, help="default 8000")
     p.add_argument("--workers", type=int, help="worker processes (default: WORKER_COUNT, 1)")
+    p.add_argument(
+        "--api-processes",
+        type=int,
+        help="API processes sharing the port (default: API_PROCESSES, 1: the API runs in this process)",
+    )
     p.add_argument(
         "--adopt-redis",
         action="store_true",

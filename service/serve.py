@@ -12,19 +12,25 @@ in one command, supervised.
 * A child that exits is started again (0.5 s, doubling to 10 s while it keeps failing), with a
   log line; a worker's job is released at once (retried by rq's rule) instead of after rq's 60 s
   of grace.
-* The API runs in a thread (uvicorn); the main thread supervises.
+* The API runs in a thread (uvicorn); the main thread supervises. With ``--api-processes N``
+  (N > 1) it runs in N supervised processes instead (:mod:`service.api_process`) that accept on
+  one listening socket bound here. They share the band cache through the cache Redis; each keeps
+  its own in-memory re-filter cache (``REFILTER_CACHE_BYTES`` each) and its own upload readers,
+  and their metrics are summed (``PROMETHEUS_MULTIPROC_DIR`` under ``DATA_DIR``).
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,8 +41,7 @@ import uvicorn
 from store import Jobs, Store, get_settings
 from store.processes import alive, die_with_parent
 
-from .main import create_app
-from .protocol import protocol_with
+from .api_process import api_config
 
 log = logging.getLogger("shapespectra.serve")
 
@@ -55,6 +60,8 @@ class Child:
     env: dict[str, str] | None = None
     on_exit: Callable[[Child, int], None] | None = None
     """Called with the child and the pid of the process that ended (before the restart)."""
+    pass_fds: tuple[int, ...] = ()
+    """File descriptors the child inherits (an API process's listening socket)."""
     proc: subprocess.Popen | None = None
     started: float = 0.0
     delay: float = FIRST_RESTART_SECONDS
@@ -70,7 +77,11 @@ class Supervisor:
     def start(self, child: Child) -> Child:
         parent = os.getpid()
         child.proc = subprocess.Popen(
-            child.argv, env=child.env, process_group=0, preexec_fn=lambda: die_with_parent(parent)
+            child.argv,
+            env=child.env,
+            process_group=0,
+            preexec_fn=lambda: die_with_parent(parent),
+            pass_fds=child.pass_fds,
         )
         child.started = time.monotonic()
         child.restart_at = None
@@ -187,7 +198,11 @@ def wait_for_redis(url: str, child: Child | None, seconds: float = 30) -> None:
 
 
 def serve(
-    host: str = "127.0.0.1", port: int = 8000, workers: int | None = None, adopt_redis: bool = False
+    host: str = "127.0.0.1",
+    port: int = 8000,
+    workers: int | None = None,
+    adopt_redis: bool = False,
+    api_processes: int | None = None,
 ) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     settings = get_settings()
@@ -261,35 +276,106 @@ def serve(
         for i in range(count)
     ]
 
-    server = uvicorn.Server(
-        uvicorn.Config(
-            create_app(settings),
-            host=host,
-            port=port,
-            log_level="info",
-            http=protocol_with(settings.request_header_timeout_seconds),
-            timeout_keep_alive=5,
-            limit_concurrency=settings.limit_concurrency,
+    api_processes = settings.api_processes if api_processes is None else api_processes
+    try:
+        if api_processes > 1:
+            started = serve_api_in_processes(supervisor, settings, env, host, port, api_processes, data_dir)
+        else:
+            started = serve_api_in_a_thread(supervisor, settings, host, port)
+    except OSError as exc:
+        print(f"shapespectra serve: cannot listen on {host}:{port}: {exc}", file=sys.stderr)
+        supervisor.stop(worker_children, 30)
+        supervisor.stop(redis_children, 30)
+        return 1
+    if started:
+        where = f"embedded Redis in {data_dir}" if embedded else settings.redis_url
+        apis = f", {api_processes} API processes" if api_processes > 1 else ""
+        print(
+            f"ShapeSpectra API on http://{host}:{port}/ ({count} worker(s){apis}, {where}); Ctrl-C stops it",
+            flush=True,
         )
-    )
+    started.wait_for_stop()
+    supervisor.stop(worker_children, 30)
+    supervisor.stop(redis_children, 30)
+    return 0 if started else 1
+
+
+class RunningApi:
+    """The API while it runs: truthy once it answered, :meth:`wait_for_stop` supervises until a
+    signal (or the API's end) and stops it."""
+
+    def __init__(self, supervisor: Supervisor, is_up: Callable[[], bool], stop: Callable[[], None]):
+        self.supervisor = supervisor
+        self.is_up = is_up
+        self.stop = stop
+        self.stopping: list[int] = []
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, frame: self.stopping.append(signum))
+        self.started = False
+
+    def __bool__(self) -> bool:
+        return self.started
+
+    def wait_for_stop(self) -> None:
+        while not self.stopping and self.is_up():
+            self.supervisor.poll()
+            time.sleep(0.2)
+        self.stop()
+
+
+def serve_api_in_a_thread(supervisor: Supervisor, settings, host: str, port: int) -> RunningApi:
+    server = uvicorn.Server(api_config(settings, host=host, port=port))
     api = threading.Thread(target=server.run, name="api", daemon=True)
-    stopping: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stopping.append(signum))
+
+    def stop() -> None:
+        server.should_exit = True
+        api.join(timeout=30)
+
+    running = RunningApi(supervisor, api.is_alive, stop)
     api.start()
     while not server.started and api.is_alive():
         time.sleep(0.05)
-    if server.started:
-        where = f"embedded Redis in {data_dir.resolve()}" if embedded else settings.redis_url
-        print(
-            f"ShapeSpectra API on http://{host}:{port}/ ({count} worker(s), {where}); Ctrl-C stops it",
-            flush=True,
-        )
-    while not stopping and api.is_alive():
-        supervisor.poll()
-        time.sleep(0.2)
-    server.should_exit = True
-    api.join(timeout=30)
-    supervisor.stop(worker_children, 30)
-    supervisor.stop(redis_children, 30)
-    return 0 if server.started else 1
+    running.started = server.started
+    return running
+
+
+def serve_api_in_processes(
+    supervisor: Supervisor, settings, env: dict[str, str], host: str, port: int, count: int, data_dir: Path
+) -> RunningApi:
+    """``count`` supervised API processes accepting on one socket bound here."""
+    metrics_dir = data_dir / "metrics"
+    shutil.rmtree(metrics_dir, ignore_errors=True)  # counters of processes of an earlier serve
+    metrics_dir.mkdir(parents=True)
+    listener = socket.create_server((host, port), backlog=2048)  # OSError: the port is taken
+    listener.set_inheritable(True)
+    api_env = dict(
+        env, MAX_RESULT_BYTES=str(settings.max_result_bytes), PROMETHEUS_MULTIPROC_DIR=str(metrics_dir)
+    )
+
+    def forget(child: Child, pid: int) -> None:
+        from prometheus_client.multiprocess import mark_process_dead
+
+        mark_process_dead(pid, str(metrics_dir))
+
+    children: list[Child] = []
+
+    def stop() -> None:
+        supervisor.stop(children, 30)
+        listener.close()
+
+    running = RunningApi(supervisor, lambda: True, stop)  # a process that ends is started again
+    argv = [sys.executable, "-m", "service.api_process", "--fd", str(listener.fileno())]
+    children += [
+        supervisor.start(Child(f"api {i}", argv, api_env, forget, pass_fds=(listener.fileno(),)))
+        for i in range(count)
+    ]
+    url = f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/healthz"
+    while not running.stopping and any(c.proc.poll() is None for c in children):
+        try:
+            with urllib.request.urlopen(url, timeout=1) as answer:
+                running.started = answer.status == 200
+                break
+        except OSError:
+            supervisor.poll()
+            time.sleep(0.1)
+    return running

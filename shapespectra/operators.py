@@ -241,6 +241,11 @@ class Geometry:
         it back, exactly, and changes nothing else. ``after`` is changed in place and returned.
         """
         count, label = self.components
+        if count == 1:  # most meshes: one weighted sum per column
+            total = mass.sum()
+            if total > 0:
+                after += (mass @ (before - after)) / total
+            return after
         weight = np.bincount(label, weights=mass, minlength=count)
         if not np.all(weight > 0):
             return after

@@ -200,7 +200,9 @@ class SPDSolver:
         if self._impl is None:
             solver = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite
             solver.set_iparm(1, 1)  # use the iparm values below, not MKL's defaults
-            solver.set_iparm(2, 2)  # nested dissection ordering (METIS)
+            # nested dissection ordering, METIS's parallel version: 6-8 % off m1 and m3 on 18k
+            # vertices against the serial one (the analysis is a tenth of a short flow)
+            solver.set_iparm(2, 3)
             solver.set_iparm(
                 24, 1
             )  # the two-level parallel factorisation: 5.2-6.2 ms against 8.1-9.1 ms on 18k vertices

@@ -68,6 +68,12 @@ class Settings(BaseSettings):
         30, description="how often workers look for abandoned jobs and requeue them"
     )
     worker_count: int = Field(1, description="workers `shapespectra serve` starts")
+    api_processes: int = Field(
+        1,
+        ge=1,
+        description="API processes `shapespectra serve` starts (1: the API runs in serve's own process); "
+        "they share one port and the band cache, each holds its own REFILTER_CACHE_BYTES",
+    )
     cors_origins: list[str] = Field(
         default_factory=list, description="origins allowed by CORS (none: CORS off)"
     )

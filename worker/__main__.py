@@ -5,12 +5,20 @@ It rides out Redis outages and restarts its work loop by itself (:mod:`worker.re
 
 from __future__ import annotations
 
-import argparse
-import logging
+import os
 
-from store import get_settings
+# Before NumPy loads: OpenBLAS without its thread pool. rq forks a work horse per job, and a pool
+# the parent had is rebuilt in each horse at its first BLAS call (60-100 ms of every job on the
+# cow; bench/README.md, "Jobs"). The flows run OpenBLAS on one thread anyway; the sparse
+# factorisations are MKL's, which keeps its threads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .resilient import run
+import argparse  # noqa: E402
+import logging  # noqa: E402
+
+from store import get_settings  # noqa: E402
+
+from .resilient import run  # noqa: E402
 
 
 def check(settings) -> int:

@@ -51,6 +51,8 @@ def processes(serve: ServeProcess) -> dict[str, list[int]]:
             found["queue"].append(pid)
         elif "cache.sock" in line:
             found["cache"].append(pid)
+        elif "service.api_process" in line:
+            found.setdefault("api", []).append(pid)
         elif "-m worker" in line:
             parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
             found["worker" if parent == serve.proc.pid else "horse"].append(pid)
@@ -211,6 +213,59 @@ def test_serve_killed_leaves_nothing_running(tmp_path):
             assert wait_status(api, dec_id, {"finished", "failed"}, 120)[0] == "finished"
     finally:
         again.stop()
+
+
+def filter_on_a_new_connection(url: str, dec_id: str) -> bytes:
+    """One re-filter on a connection of its own (so the kernel picks the API process anew)."""
+    with httpx.Client(base_url=url, timeout=30) as fresh:
+        response = fresh.post(f"/v1/decompositions/{dec_id}/filter", json={"gains": [2.0] + [1.0] * 7})
+    assert response.status_code == 200, response.text
+    return response.content
+
+
+def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tmp_path):
+    """--api-processes 2: both accept on one port; each is SIGKILLed in turn (the second one
+    after the first came back, so the answers then come from a process that never saw the
+    decomposition: it reads the bands the other read, from the cache Redis); /metrics counts
+    the requests of every process, the dead ones' too."""
+    serve = ServeProcess(tmp_path / "data", workers=1).start("--api-processes", "2")
+    try:
+        assert "(1 worker(s), 2 API processes, embedded Redis in" in serve.log
+        first = sorted(processes(serve)["api"])
+        assert len(first) == 2
+        with httpx.Client(base_url=serve.url, timeout=30) as api:
+            dec_id = submit(api, upload_cow(api), {"method": "m3", "params": {"bands": 8}})
+            assert wait_status(api, dec_id, {"finished", "failed"}, 120)[0] == "finished"
+        expected = filter_on_a_new_connection(serve.url, dec_id)
+        answered = 1
+        for victim in first:
+            os.kill(victim, signal.SIGKILL)
+            started = time.monotonic()
+            for _ in range(10):  # the other process answers alone meanwhile
+                assert filter_on_a_new_connection(serve.url, dec_id) == expected
+                answered += 1
+            while len(alive(processes(serve).get("api", []))) < 2:
+                assert time.monotonic() - started < 20, serve.log[-2000:]
+                time.sleep(0.1)
+            print(f"API process {victim} killed: two again after {time.monotonic() - started:.1f} s")
+        assert not set(processes(serve)["api"]) & set(first)
+        for _ in range(10):
+            assert filter_on_a_new_connection(serve.url, dec_id) == expected
+            answered += 1
+        assert serve.log.count("exited with signal 9; starting it again") == 2
+        metrics = httpx.get(f"{serve.url}/metrics").text
+        counted = sum(
+            float(line.rsplit(" ", 1)[1])
+            for line in metrics.splitlines()
+            if line.startswith("shapespectra_request_seconds_count{")
+            and 'route="/v1/decompositions/{dec_id}/filter"' in line
+            and 'status="200"' in line
+        )
+        assert counted == answered
+        children = serve.children()
+    finally:
+        serve.stop()
+    assert serve.proc.returncode == 0 and alive(children) == []
 
 
 def test_serve_stopped_by_sigterm_stops_its_children(tmp_path):
