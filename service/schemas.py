@@ -50,6 +50,9 @@ class MeshPublic(BaseModel):
     vertices: int
     faces: int
     components: int
+    up_axis: Literal["y", "z"] = Field(
+        "y", description="the axis most likely up (glTF: y; a flat base facing -z: z); a viewer's first guess"
+    )
     area: float
     bbox: list[list[float]] = Field(description="[[xmin, ymin, zmin], [xmax, ymax, zmax]]")
     report: dict[str, Any] = Field(description="what the intake found and cleaned")
@@ -88,11 +91,15 @@ class Spectrum(BaseModel):
 
 
 class BandsLayout(BaseModel):
-    """How ``GET /v1/decompositions/{id}/bands`` is laid out (little-endian float32, no padding).
+    """How ``GET /v1/decompositions/{id}/bands`` is laid out (little-endian).
 
-    The all-pass vertices ``(vertices, 3)``, then for each band its displacement per unit of gain
-    ``D_b`` ``(vertices, 3)``, then uint32 faces ``(faces, 3)``. The filtered mesh for gains
-    ``g_b`` is ``V = allpass + sum_b (g_b - 1) D_b``, for every method.
+    ``encoding=float32`` (the default): the all-pass vertices float32 ``(vertices, 3)``, then for
+    each band its displacement per unit of gain ``D_b`` float32 ``(vertices, 3)``, then uint32
+    faces ``(faces, 3)``, no padding. ``encoding=int16``: the all-pass vertices, then one float32
+    scale per band, then each band as int16 ``(vertices, 3)`` padded to 4 bytes (``D_b = q *
+    scale``) where its scale is positive, float32 where it is 0, then the faces
+    (``shapespectra.compact``). The filtered mesh for gains ``g_b`` is
+    ``V = allpass + sum_b (g_b - 1) D_b``, for every method.
     """
 
     vertices: int

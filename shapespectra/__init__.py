@@ -9,6 +9,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
+from . import compact
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
@@ -41,6 +42,7 @@ __all__ = [
     "Synthesizer",
     "Transfer",
     "clean_mesh",
+    "compact",
     "decompose",
     "export_mesh",
     "flow",

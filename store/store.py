@@ -103,6 +103,7 @@ class Store:
             "vertices": len(mesh.vertices),
             "faces": len(mesh.faces),
             "components": mesh.components,
+            "up_axis": mesh.up_axis,
             "area": mesh.area,
             "bbox": mesh.bbox,
             "report": mesh.report,

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
@@ -155,27 +157,44 @@ def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep, clie
     return Gains(gains=table.gains(body.gains, body.transfer).tolist())
 
 
+BandEncoding = Literal["float32", "int16"]
+ENCODING_QUERY = Query(
+    "float32",
+    description="float32: raw; int16: each band as int16 with a scale of its own where that keeps the "
+    "recombined mesh within 1e-3 of the mean edge length for every gain in [0, 3] (float32 where it "
+    "would not); see BandsLayout",
+)
+
+
 @router.get(
     "/{dec_id}/bands",
     response_class=Response,
     responses={
         200: {
-            "description": "the all-pass vertices and every band's displacement, raw float32 (see BandsLayout)",
+            "description": "the all-pass vertices and every band's displacement (see BandsLayout)",
             "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
         },
         409: {"description": "not finished"},
     },
 )
-def get_bands(dec_id: str, resources: ResourcesDep, client: ClientDep):
+def get_bands(
+    dec_id: str,
+    resources: ResourcesDep,
+    client: ClientDep,
+    encoding: BandEncoding = ENCODING_QUERY,
+):
     cached = finished(resources, dec_id, client)
     synth = cached.synthesizer
-    parts = [synth.allpass.astype("<f4")]
-    parts += [synth.displacement(b).astype("<f4", copy=False) for b in range(cached.table.n_bands)]
-    parts.append(cached.faces.astype("<u4"))
+    displacements = [synth.displacement(b) for b in range(cached.table.n_bands)]
+    if encoding == "int16":
+        tolerance = ss.compact.TOLERANCE_EDGES * ss.compact.mean_edge_length(synth.allpass, cached.faces)
+        payload = ss.compact.encode(synth.allpass, displacements, cached.faces, tolerance)
+    else:
+        parts = [synth.allpass.astype("<f4"), *(d.astype("<f4", copy=False) for d in displacements)]
+        parts.append(cached.faces.astype("<u4"))
+        payload = b"".join(memoryview(np.ascontiguousarray(p)).cast("B") for p in parts)
     return Response(
-        b"".join(memoryview(np.ascontiguousarray(p)).cast("B") for p in parts),
-        media_type="application/octet-stream",
-        headers={"Cache-Control": "private, max-age=3600"},
+        payload, media_type="application/octet-stream", headers={"Cache-Control": "private, max-age=3600"}
     )
 
 

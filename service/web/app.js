@@ -1,22 +1,37 @@
 // ShapeSpectra web front end: upload, decompose on the service's workers, shape the spectrum,
 // see the result live. Every rule comes from the service: the methods and their forms
 // (/v1/methods), the presets and the time axis (the decomposition), the gains a transfer curve
-// implies (POST .../gains). Slider moves recombine the bands here, in the browser, from one
-// download of GET .../bands: V = allpass + sum_b (g_b - 1) D_b, the same for every method
-// (shapespectra/bands.py). The server's re-filter is used for downloads.
+// implies (POST .../gains), the up axis (the upload's guess). Slider moves recombine the bands
+// here, in the browser, from one download of GET .../bands?encoding=int16: V = allpass +
+// sum_b (g_b - 1) D_b, the same for every method (shapespectra/bands.py; the int16 layout is
+// shapespectra/compact.py's, exact to 1e-3 of an edge for every gain the sliders offer). Bands
+// that would exceed BANDS_BUDGET_MB are not downloaded: the service re-filters every change
+// instead. The server's re-filter is used for downloads.
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
+import { RoomEnvironment } from "three/addons/environments/RoomEnvironment.js";
+import { ViewHelper } from "three/addons/helpers/ViewHelper.js";
 
 const $ = (id) => document.getElementById(id);
-const GAIN_MAX = 3;
+const GAIN_MAX = 3; // shapespectra.compact.GAIN_RANGE: the int16 bands keep their bound over [0, 3]
+const BANDS_BUDGET_MB = Number(new URLSearchParams(location.search).get("bands_budget_mb") || 64);
+const LARGE_MESH_VERTICES = 200000;
+const loader = () => new GLTFLoader().setRequestHeader(authHeaders()).setMeshoptDecoder(MeshoptDecoder);
 
 const state = {
   methods: null,
   mesh: null, // {id, vertices, faces, ...}
   dec: null, // GET /v1/decompositions/{id} body, finished
-  displacements: null, // D_b per band, Float32Array (vertices x 3)
+  displacements: null, // D_b per band, Float32Array (vertices x 3); null when the service re-filters
+  allpass: null, // the all-pass (= input) vertices, Float32Array
+  remote: false, // bands over the budget: every change is filtered by the service
   gains: [],
+  undo: [], // earlier gain vectors (each edit pushes the one before it)
+  redo: [],
+  solo: null, // the band shown alone over the base, or null
+  soloGains: null, // the gains before solo
   curve: null, // [{x: axis(t), h}] control points of H(t)
   mode: "sliders",
   serverSeq: 0,
@@ -24,12 +39,15 @@ const state = {
 };
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
 window.shapespectra = {
+  heatMax: 0,
   state,
   latencies: [],
   ready: false,
   positions: () => filteredMesh?.geometry.attributes.position.array,
   setGains: (gains) => setGains(gains),
   curveTransfer: () => curveTransfer(),
+  plotLabels: [], // the band labels drawn on the plot, [x0, x1] in CSS px
+  frameMs: 0,
 };
 
 // ---------------------------------------------------------------- errors and the API --------
@@ -76,20 +94,27 @@ async function api(path, options = {}, retried = false) {
 const view = $("view");
 const renderer = new THREE.WebGLRenderer({ antialias: true });
 renderer.setClearColor(0xe3e7ec);
+renderer.autoClear = false; // the split view and the axis gizmo draw into one frame
+renderer.domElement.id = "scene";
 view.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
 const camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
 const controls = new OrbitControls(camera, renderer.domElement);
 controls.enableDamping = true;
-scene.add(new THREE.HemisphereLight(0xffffff, 0x445566, 1.2));
+const hemisphere = new THREE.HemisphereLight(0xffffff, 0x445566, 1.2);
+scene.add(hemisphere);
 const keyLight = new THREE.DirectionalLight(0xffffff, 1.6);
 keyLight.position.set(1, 1.5, 2);
 camera.add(keyLight);
 scene.add(camera);
+const studio = new THREE.PMREMGenerator(renderer).fromScene(new RoomEnvironment(), 0.04).texture;
 const material = new THREE.MeshStandardMaterial({ color: 0xb9c4cf, roughness: 0.55, metalness: 0.05, side: THREE.DoubleSide });
 const originalMaterial = new THREE.MeshStandardMaterial({ color: 0xd8b48a, roughness: 0.6, side: THREE.DoubleSide });
-let originalMesh = null;
+const heatMaterial = new THREE.MeshStandardMaterial({ vertexColors: true, roughness: 0.7, side: THREE.DoubleSide });
+let originalMesh = null; // the uploaded mesh (a glTF scene)
 let filteredMesh = null;
+let grid = null;
+const gizmo = new ViewHelper(camera, renderer.domElement);
 let frameWaiters = [];
 
 // The canvas fills the view by CSS (style.css); its drawing buffer is the view's size times the
@@ -99,16 +124,50 @@ function resize() {
   const { clientWidth: w, clientHeight: h } = view;
   renderer.setPixelRatio(window.devicePixelRatio || 1);
   renderer.setSize(w, h, false);
-  camera.aspect = w / Math.max(h, 1);
+  camera.aspect = (compareMode() === "split" ? w / 2 : w) / Math.max(h, 1);
   camera.updateProjectionMatrix();
   drawSpectrum();
 }
 new ResizeObserver(resize).observe(view);
 window.addEventListener("resize", resize);
 
+const compareMode = () => $("compare").value;
+
+// One frame: the filtered mesh (or the original, or both side by side), then the gizmo.
+function render() {
+  const { clientWidth: w, clientHeight: h } = view;
+  renderer.setScissorTest(false);
+  renderer.clear();
+  const mode = compareMode();
+  if (mode === "split" && originalMesh && filteredMesh) {
+    renderer.setScissorTest(true);
+    for (const [x, showFiltered] of [[0, false], [w / 2, true]]) {
+      originalMesh.visible = !showFiltered;
+      filteredMesh.visible = showFiltered;
+      renderer.setViewport(x, 0, w / 2, h);
+      renderer.setScissor(x, 0, w / 2, h);
+      renderer.render(scene, camera);
+    }
+    renderer.setScissorTest(false);
+  } else {
+    if (originalMesh) originalMesh.visible = mode === "original" || !filteredMesh;
+    if (filteredMesh) filteredMesh.visible = mode !== "original";
+    renderer.setViewport(0, 0, w, h);
+    renderer.render(scene, camera);
+  }
+  renderer.setViewport(0, 0, w, h);
+  if ($("grid").checked) gizmo.render(renderer);
+}
+
+let lastFrame = performance.now();
 function animate() {
+  const now = performance.now();
+  const ms = now - lastFrame;
+  lastFrame = now;
+  window.shapespectra.frameMs = 0.9 * window.shapespectra.frameMs + 0.1 * ms;
+  if (gizmo.animating) gizmo.update(ms / 1000);
   controls.update();
-  renderer.render(scene, camera);
+  render();
   const waiters = frameWaiters;
   frameWaiters = [];
   waiters.forEach((resolve) => resolve(performance.now()));
@@ -116,6 +175,14 @@ function animate() {
 }
 requestAnimationFrame(animate);
 const nextFrame = () => new Promise((resolve) => frameWaiters.push(resolve));
+setInterval(() => {
+  const mesh = filteredMesh || originalMesh?.getObjectByProperty("isMesh", true);
+  const triangles = mesh ? mesh.geometry.index.count / 3 : 0;
+  $("readout").textContent = mesh
+    ? `${triangles.toLocaleString()} triangles · ${window.shapespectra.frameMs.toFixed(1)} ms a frame`
+    : "";
+}, 500);
+renderer.domElement.addEventListener("pointerup", (e) => gizmo.handleClick(e));
 
 function frame(object) {
   const sphere = new THREE.Box3().setFromObject(object).getBoundingSphere(new THREE.Sphere());
@@ -123,39 +190,144 @@ function frame(object) {
   const half = Math.min(THREE.MathUtils.degToRad(camera.fov / 2), Math.atan(Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)) * camera.aspect));
   const distance = sphere.radius / Math.sin(half) * 1.1;
   controls.target.copy(sphere.center);
+  gizmo.center.copy(sphere.center);
+  camera.up.set(0, 1, 0);
   camera.position.copy(sphere.center).add(new THREE.Vector3(0.35, 0.25, 1).normalize().multiplyScalar(distance));
   camera.near = distance / 100;
   camera.far = distance * 10;
   camera.updateProjectionMatrix();
   controls.update();
+  placeGrid(object);
+}
+$("fit").onclick = () => frame(shapes);
+
+// A ground grid under the mesh, on the plane the up axis stands on.
+function placeGrid(object) {
+  if (grid) scene.remove(grid);
+  const box = new THREE.Box3().setFromObject(object);
+  if (box.isEmpty()) return;
+  const size = box.getSize(new THREE.Vector3());
+  const extent = 1.6 * Math.max(size.x, size.z, 1e-9);
+  grid = new THREE.GridHelper(extent, 16, 0x8a94a3, 0xbcc3cc);
+  grid.position.set((box.min.x + box.max.x) / 2, box.min.y, (box.min.z + box.max.z) / 2);
+  grid.visible = $("grid").checked;
+  scene.add(grid);
+}
+$("grid").onchange = (e) => grid && (grid.visible = e.target.checked);
+
+// Shading: smooth or flat normals, a wireframe, or a studio environment light (RoomEnvironment).
+function applyShading() {
+  const mode = $("shading").value;
+  scene.environment = mode === "studio" ? studio : null;
+  hemisphere.intensity = mode === "studio" ? 0.3 : 1.2;
+  for (const m of [material, originalMaterial, heatMaterial]) {
+    m.flatShading = mode === "flat";
+    m.wireframe = mode === "wireframe";
+    m.metalness = mode === "studio" ? 0.35 : 0.05;
+    m.roughness = mode === "studio" ? 0.3 : 0.55;
+    m.needsUpdate = true;
+  }
+}
+$("shading").onchange = applyShading;
+
+function applyCompare() {
+  const heat = compareMode() === "heat";
+  if (filteredMesh) filteredMesh.material = heat ? heatMaterial : material;
+  $("legend").hidden = !heat || !state.allpass;
+  if (heat && !state.allpass && filteredMesh) showError("The heat map needs the bands, which this mesh is too large to download.");
+  $("split-labels").hidden = compareMode() !== "split";
+  resize();
+  if (heat) paintHeat();
+}
+$("compare").onchange = applyCompare;
+
+// The heat map: each vertex coloured by its distance from the original (the all-pass shape,
+// which is the input), on a blue-to-yellow scale from 0 to the largest distance.
+const HEAT = [[0.05, 0.1, 0.45], [0.1, 0.45, 0.75], [0.2, 0.7, 0.45], [0.95, 0.85, 0.2], [0.85, 0.25, 0.15]];
+function heatColour(x) {
+  const f = Math.min(Math.max(x, 0), 1) * (HEAT.length - 1);
+  const i = Math.min(Math.floor(f), HEAT.length - 2);
+  const t = f - i;
+  return HEAT[i].map((c, k) => c + t * (HEAT[i + 1][k] - c));
+}
+function paintHeat() {
+  if (!filteredMesh || !state.allpass || compareMode() !== "heat") return;
+  const V = filteredMesh.geometry.attributes.position.array;
+  const V0 = state.allpass;
+  const n = V.length / 3;
+  const distance = new Float32Array(n);
+  let max = 0;
+  for (let i = 0; i < n; i++) {
+    const dx = V[3 * i] - V0[3 * i], dy = V[3 * i + 1] - V0[3 * i + 1], dz = V[3 * i + 2] - V0[3 * i + 2];
+    distance[i] = Math.hypot(dx, dy, dz);
+    if (distance[i] > max) max = distance[i];
+  }
+  let colours = filteredMesh.geometry.getAttribute("color");
+  if (!colours || colours.count !== n) {
+    colours = new THREE.BufferAttribute(new Float32Array(3 * n), 3);
+    filteredMesh.geometry.setAttribute("color", colours);
+  }
+  for (let i = 0; i < n; i++) colours.array.set(heatColour(max ? distance[i] / max : 0), 3 * i);
+  colours.needsUpdate = true;
+  $("legend-max").textContent = max.toPrecision(3);
+  $("legend-note").textContent = `distance from the original, mesh units (${(max / state.meanEdge).toFixed(2)} mean edges at most)`;
+  window.shapespectra.heatMax = max;
+  const bar = $("legend-bar").getContext("2d");
+  for (let x = 0; x < 160; x++) {
+    const [r, g, b] = heatColour(x / 159);
+    bar.fillStyle = `rgb(${255 * r},${255 * g},${255 * b})`;
+    bar.fillRect(x, 0, 1, 10);
+  }
 }
 
-function showOriginal(flag) {
-  if (originalMesh) originalMesh.visible = flag || !filteredMesh;
-  if (filteredMesh) filteredMesh.visible = !flag;
-}
-$("show-original").onchange = (e) => showOriginal(e.target.checked);
-
-// glTF is Y-up; many scans are Z-up. The meshes sit in one group that this turns.
-const shapes = new THREE.Group();
-scene.add(shapes);
-$("z-up").onchange = (e) => {
-  shapes.rotation.x = e.target.checked ? -Math.PI / 2 : 0;
-  shapes.updateMatrixWorld(true);
-  frame(shapes);
+$("screenshot").onclick = () => {
+  render(); // the drawing buffer is kept only until the frame is shown: read it in the same task
+  renderer.domElement.toBlob((blob) => {
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = `shapespectra-${(state.mesh?.id || "view").slice(0, 12)}.png`;
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+  }, "image/png");
 };
 
-async function loadOriginal(meshId) {
-  const gltf = await new GLTFLoader().setRequestHeader(authHeaders()).loadAsync(`/v1/meshes/${meshId}/file?format=glb`);
+// The meshes sit in one group that turns a Z-up mesh to three.js's Y-up.
+const shapes = new THREE.Group();
+scene.add(shapes);
+function setZUp(flag) {
+  $("z-up").checked = flag;
+  shapes.rotation.x = flag ? -Math.PI / 2 : 0;
+  shapes.updateMatrixWorld(true);
+  frame(shapes);
+}
+$("z-up").onchange = (e) => setZUp(e.target.checked);
+
+function meanEdge(positions, index) {
+  let total = 0;
+  const step = Math.max(1, Math.floor(index.length / 3 / 20000)) * 3; // a sample of faces is enough
+  let count = 0;
+  for (let f = 0; f < index.length; f += step) {
+    for (let k = 0; k < 3; k++) {
+      const a = 3 * index[f + k], b = 3 * index[f + ((k + 1) % 3)];
+      total += Math.hypot(positions[a] - positions[b], positions[a + 1] - positions[b + 1], positions[a + 2] - positions[b + 2]);
+      count++;
+    }
+  }
+  return count ? total / count : 1;
+}
+
+async function loadOriginal(mesh) {
+  // a quarter of the bytes for large meshes (quantised positions, which only the view needs)
+  const compress = mesh.vertices > LARGE_MESH_VERTICES ? "meshopt" : "none";
+  const gltf = await loader().loadAsync(`/v1/meshes/${mesh.id}/file?format=glb&compress=${compress}`);
+  if (state.mesh !== mesh) return; // another upload overtook this one
   if (originalMesh) shapes.remove(originalMesh);
-  if (filteredMesh) shapes.remove(filteredMesh);
-  filteredMesh = null;
   originalMesh = gltf.scene;
   originalMesh.traverse((node) => {
     if (node.isMesh) node.material = originalMaterial;
   });
   shapes.add(originalMesh);
-  frame(shapes);
+  setZUp(mesh.up_axis === "z");
 }
 
 // ---------------------------------------------------------------- 1. mesh upload ------------
@@ -165,7 +337,12 @@ async function loadOriginal(meshId) {
 function forgetDecomposition() {
   state.dec = null;
   state.displacements = null;
+  state.allpass = null;
+  state.remote = false;
   state.gains = [];
+  state.undo = [];
+  state.redo = [];
+  state.solo = null;
   state.curve = null;
   state.serverSeq++;
   state.curveSeq++;
@@ -182,6 +359,9 @@ function forgetDecomposition() {
   $("latency").textContent = "";
   $("curl").textContent = "";
   $("progress").hidden = true;
+  $("bands-mode").textContent = "";
+  $("compare").value = "filtered";
+  applyCompare();
   setMode("sliders");
 }
 
@@ -189,6 +369,8 @@ async function upload(file) {
   $("error").hidden = true;
   forgetDecomposition();
   state.mesh = null;
+  if (originalMesh) shapes.remove(originalMesh);
+  originalMesh = null;
   $("decompose").disabled = true;
   $("mesh-info").textContent = `uploading ${file.name} (${(file.size / 1e6).toFixed(1)} MB)...`;
   const form = new FormData();
@@ -200,7 +382,7 @@ async function upload(file) {
     $("mesh-info").textContent = `${file.name}: ${mesh.vertices.toLocaleString()} vertices, ${mesh.faces.toLocaleString()} faces, `
       + `${mesh.components} component(s)${cleaned.length ? "; cleaned: " + cleaned.join(", ") : ""}`;
     $("decompose").disabled = false;
-    await loadOriginal(mesh.id);
+    await loadOriginal(mesh);
   } catch (err) {
     $("mesh-info").textContent = "";
     showError(`Upload failed: ${err.message}`);
@@ -297,34 +479,93 @@ $("decompose").onclick = decompose;
 
 // ---------------------------------------------------------------- bands and recombination ----
 
+// The bands' largest size (all float32, which the int16 layout never exceeds), in bytes.
+const bandsBytes = (L) => 4 * (3 * L.vertices * (1 + L.bands) + L.bands + 3 * L.faces);
+
 async function loadBands(dec) {
-  const buffer = await (await api(`/v1/decompositions/${dec.id}/bands`)).arrayBuffer();
   const L = dec.layout;
-  const size = L.vertices * 3;
-  const expected = 4 * (size * (1 + L.bands) + L.faces * 3);
-  if (buffer.byteLength !== expected) throw new Error(`bands payload has ${buffer.byteLength} bytes, expected ${expected}`);
-  const positions = Float32Array.from(new Float32Array(buffer, 0, size)); // the all-pass shape, moved in place
-  state.displacements = Array.from({ length: L.bands }, (_, b) => new Float32Array(buffer, 4 * size * (1 + b), size));
-  const faces = new Uint32Array(buffer, 4 * size * (1 + L.bands), L.faces * 3);
   state.dec = dec;
   state.gains = new Array(L.bands).fill(1);
-
-  const geometry = new THREE.BufferGeometry();
-  geometry.setAttribute("position", new THREE.BufferAttribute(positions, 3));
-  geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+  state.remote = bandsBytes(L) > BANDS_BUDGET_MB * 1e6;
+  let geometry;
+  if (state.remote) {
+    // Too large to recombine here: the service re-filters every change (meshopt GLB).
+    geometry = await fetchFiltered(state.gains);
+    $("bands-mode").textContent = `The bands would be ${(bandsBytes(L) / 1e6).toFixed(0)} MB, over this page's budget of `
+      + `${BANDS_BUDGET_MB} MB: each change is filtered by the service instead (slower; the heat map needs the bands).`;
+  } else {
+    const buffer = await (await api(`/v1/decompositions/${dec.id}/bands?encoding=int16`)).arrayBuffer();
+    const { allpass, displacements, faces } = decodeBands(buffer, L);
+    state.allpass = allpass;
+    state.displacements = displacements;
+    state.meanEdge = meanEdge(allpass, faces);
+    geometry = new THREE.BufferGeometry();
+    geometry.setAttribute("position", new THREE.BufferAttribute(Float32Array.from(allpass), 3)); // moved in place
+    geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+    $("bands-mode").textContent = `bands downloaded once (${(buffer.byteLength / 1e6).toFixed(1)} MB): every change is recombined here`;
+  }
   if (filteredMesh) shapes.remove(filteredMesh);
   filteredMesh = new THREE.Mesh(geometry, material);
   shapes.add(filteredMesh);
-  positionsChanged();
+  if (!state.remote) positionsChanged();
   if (!originalMesh) frame(shapes);
-  showOriginal($("show-original").checked);
   initCurve();
   buildSliders();
   drawSpectrum();
   $("spectrum-section").hidden = false;
   $("result-section").hidden = false;
+  applyCompare();
   updateCurl();
+  updateHistoryButtons();
+  $("spectrum-section").scrollIntoView({ block: "start", behavior: "instant" });
   window.shapespectra.ready = true;
+}
+
+// GET .../bands?encoding=int16 (shapespectra/compact.py): all-pass float32, one float32 scale
+// per band (0: the band is float32), each band int16 padded to 4 bytes or float32, the faces.
+function decodeBands(buffer, L) {
+  const size = 3 * L.vertices;
+  const allpass = new Float32Array(buffer, 0, size);
+  const scales = new Float32Array(buffer, 4 * size, L.bands);
+  let offset = 4 * (size + L.bands);
+  const displacements = [];
+  for (let b = 0; b < L.bands; b++) {
+    if (scales[b] > 0) {
+      const q = new Int16Array(buffer, offset, size);
+      const D = new Float32Array(size);
+      for (let i = 0; i < size; i++) D[i] = q[i] * scales[b];
+      displacements.push(D);
+      offset += 2 * size + ((2 * size) % 4);
+    } else {
+      displacements.push(new Float32Array(buffer, offset, size));
+      offset += 4 * size;
+    }
+  }
+  if (offset + 12 * L.faces !== buffer.byteLength) throw new Error(`bands payload has ${buffer.byteLength} bytes, expected ${offset + 12 * L.faces}`);
+  return { allpass, displacements, faces: new Uint32Array(buffer, offset, 3 * L.faces) };
+}
+
+// The service's re-filter of `gains` as a geometry (remote mode and nothing else).
+async function fetchFiltered(gains) {
+  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt`, {
+    method: "POST",
+    headers: { "content-type": "application/json" },
+    body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000) }),
+  });
+  const gltf = await loader().parseAsync(await response.arrayBuffer(), "");
+  gltf.scene.updateMatrixWorld(true);
+  const mesh = gltf.scene.getObjectByProperty("isMesh", true);
+  // quantised positions come with the node transform that scales them back: float32 positions
+  // in the mesh's own units, normals computed again
+  const quantised = mesh.geometry.attributes.position;
+  const floats = new Float32Array(3 * quantised.count);
+  const p = new THREE.Vector3();
+  for (let i = 0; i < quantised.count; i++) p.fromBufferAttribute(quantised, i).applyMatrix4(mesh.matrixWorld).toArray(floats, 3 * i);
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute("position", new THREE.BufferAttribute(floats, 3));
+  geometry.setIndex(mesh.geometry.index);
+  geometry.computeVertexNormals();
+  return geometry;
 }
 
 function positionsChanged() {
@@ -332,33 +573,120 @@ function positionsChanged() {
   geometry.attributes.position.needsUpdate = true;
   geometry.computeVertexNormals();
   geometry.computeBoundingSphere();
+  paintHeat();
 }
 
-// Set new gains: the vertices move by (g_new - g_old) D_b for each changed band only.
-async function setGains(gains, source = "program") {
+// Set new gains: the vertices move by (g_new - g_old) D_b for each changed band only (in remote
+// mode the service filters them, the newest request winning). `record`: the edit's kind for
+// undo (false: not an edit); edits of one kind less than a second apart are one step of undo.
+const MERGE_MS = 1000;
+let remoteBusy = false;
+let remoteNext = null;
+async function setGains(gains, source = "program", record = "program") {
   if (!filteredMesh || !state.dec) return;
+  gains = gains.map((g) => Math.min(GAIN_MAX, Math.max(0, g)));
+  if (gains.every((g, b) => g === state.gains[b])) return;
   const started = performance.now();
-  const V = filteredMesh.geometry.attributes.position.array;
-  let changed = 0;
-  gains.forEach((g, b) => {
-    const delta = g - state.gains[b];
-    if (delta === 0) return;
-    const D = state.displacements[b];
-    for (let i = 0; i < V.length; i++) V[i] += delta * D[i];
-    state.gains[b] = g;
-    changed++;
-  });
-  if (!changed) return;
-  positionsChanged();
-  syncSliders();
-  drawSpectrum();
-  updateCurl();
+  if (record) {
+    if (state.solo !== null) endSolo(false);
+    const now = performance.now();
+    if (!(record === state.lastEdit && now - state.lastEditAt < MERGE_MS)) state.undo.push(state.gains.slice());
+    state.lastEdit = record;
+    state.lastEditAt = now;
+    state.redo = [];
+  }
+  if (state.remote) {
+    state.gains = gains.slice();
+    syncSliders();
+    drawSpectrum();
+    updateCurl();
+    updateHistoryButtons();
+    remoteNext = gains.slice();
+    if (remoteBusy) return;
+    remoteBusy = true;
+    try {
+      while (remoteNext) {
+        const asked = remoteNext;
+        remoteNext = null;
+        const dec = state.dec;
+        const geometry = await fetchFiltered(asked);
+        if (dec !== state.dec || !filteredMesh) return; // another mesh meanwhile
+        filteredMesh.geometry.dispose();
+        filteredMesh.geometry = geometry;
+      }
+    } finally {
+      remoteBusy = false;
+    }
+  } else {
+    const V = filteredMesh.geometry.attributes.position.array;
+    gains.forEach((g, b) => {
+      const delta = g - state.gains[b];
+      if (delta === 0) return;
+      const D = state.displacements[b];
+      for (let i = 0; i < V.length; i++) V[i] += delta * D[i];
+      state.gains[b] = g;
+    });
+    positionsChanged();
+    syncSliders();
+    drawSpectrum();
+    updateCurl();
+    updateHistoryButtons();
+  }
   const shown = await nextFrame();
   const latency = shown - started;
   if (source === "slider") {
     window.shapespectra.latencies.push(latency);
-    $("latency").textContent = `slider to frame: ${latency.toFixed(1)} ms (${state.dec.layout.vertices.toLocaleString()} vertices)`;
+    $("latency").textContent = `slider to frame: ${latency.toFixed(1)} ms (${state.dec.layout.vertices.toLocaleString()} vertices${state.remote ? ", filtered by the service" : ""})`;
   }
+}
+
+// Undo and redo of gain edits (sliders, presets, the curve); solo is a view, not an edit.
+function updateHistoryButtons() {
+  $("undo").disabled = !state.undo.length;
+  $("redo").disabled = !state.redo.length;
+}
+function undo() {
+  if (!state.undo.length) return;
+  if (state.solo !== null) endSolo(false);
+  state.redo.push(state.gains.slice());
+  setGains(state.undo.pop(), "program", false);
+  updateHistoryButtons();
+}
+function redo() {
+  if (!state.redo.length) return;
+  if (state.solo !== null) endSolo(false);
+  state.undo.push(state.gains.slice());
+  setGains(state.redo.pop(), "program", false);
+  updateHistoryButtons();
+}
+$("undo").onclick = undo;
+$("redo").onclick = redo;
+window.addEventListener("keydown", (e) => {
+  if (!(e.ctrlKey || e.metaKey) || e.key.toLowerCase() !== "z" || e.target.matches("input[type=number], input[type=text]")) return;
+  e.preventDefault();
+  if (e.shiftKey) redo();
+  else undo();
+});
+
+// Solo: only band b's contribution over the base (every other gain 0, b's as it was, 1 at least).
+function solo(b) {
+  if (state.solo === b) return endSolo(true);
+  if (state.solo === null) state.soloGains = state.gains.slice();
+  state.solo = b;
+  const gains = state.gains.map(() => 0);
+  gains[b] = Math.max(state.soloGains[b], 1);
+  setGains(gains, "program", false);
+  syncSolo();
+}
+function endSolo(restore) {
+  const gains = state.soloGains;
+  state.solo = null;
+  state.soloGains = null;
+  syncSolo();
+  if (restore) setGains(gains, "program", false);
+}
+function syncSolo() {
+  for (const button of $("sliders").querySelectorAll("button")) button.classList.toggle("on", Number(button.dataset.band) === state.solo);
 }
 
 // ---------------------------------------------------------------- 3. sliders, presets, curve -
@@ -371,19 +699,20 @@ function buildSliders() {
     row.className = "slider";
     row.innerHTML = `<span title="t ${band.t_start.toPrecision(3)} .. ${band.t_end.toPrecision(3)}">band ${b}</span>`
       + `<input type="range" min="0" max="${GAIN_MAX}" step="0.05" value="1" data-band="${b}" aria-label="gain of band ${b}">`
-      + `<output>1.00</output>`;
+      + `<output>1.00</output><button data-band="${b}" title="show band ${b} alone over the base (again: back)">S</button>`;
+    row.querySelector("button").onclick = () => solo(b);
     row.querySelector("input").addEventListener("input", (e) => {
       const gains = state.gains.slice();
       gains[b] = Number(e.target.value);
       setMode("sliders");
-      setGains(gains, "slider");
+      setGains(gains, "slider", `slider ${b}`);
     });
     box.append(row);
   });
 }
 
 function syncSliders() {
-  for (const input of $("sliders").querySelectorAll("input")) {
+  for (const input of $("sliders").querySelectorAll("input[type=range]")) {
     const g = state.gains[Number(input.dataset.band)];
     input.value = String(g);
     input.nextElementSibling.textContent = g.toFixed(2);
@@ -395,7 +724,7 @@ for (const button of document.querySelectorAll("[data-preset]")) {
   button.onclick = () => {
     setMode("sliders");
     const name = button.dataset.preset;
-    setGains(name === "reset" ? state.gains.map(() => 1) : state.dec.presets[name]);
+    setGains(name === "reset" ? state.gains.map(() => 1) : state.dec.presets[name], "program", `preset ${name}`);
   };
 }
 
@@ -439,14 +768,14 @@ async function applyCurve(source = "program") {
     body: JSON.stringify({ transfer: curveTransfer() }),
   });
   const { gains } = await response.json();
-  if (seq === state.curveSeq && state.mode === "curve") await setGains(gains, source);
+  if (seq === state.curveSeq && state.mode === "curve") await setGains(gains, source, "curve");
 }
 
 // ---------------------------------------------------------------- the spectrum plot ----------
 
 const canvas = $("spectrum");
 const ctx = canvas.getContext("2d");
-const PAD = { l: 8, r: 8, t: 14, b: 18 };
+const PAD = { l: 40, r: 30, t: 16, b: 30 };
 // The plot is drawn in CSS pixels (its size in style.css); its buffer has the device's pixels.
 const PLOT = { w: canvas.width, h: canvas.height };
 
@@ -459,23 +788,58 @@ function fitPlotToDevice() {
   ctx.setTransform(canvas.width / PLOT.w, 0, 0, canvas.height / PLOT.h, 0, 0);
 }
 
+// x: the time axis (log or linear, the decomposition's); each step k owns the interval between
+// the midpoints to its neighbours, so bands tile the axis without gaps whatever the spacing.
 function plotGeometry() {
   const t = state.dec.spectrum.t;
   const xs = t.map(axis);
-  const span = xs.length > 1 ? (xs[xs.length - 1] - xs[0]) / (xs.length - 1) : 1;
-  const x0 = xs[0] - span / 2;
-  const x1 = xs[xs.length - 1] + span / 2;
+  const K = xs.length;
+  const half = K > 1 ? (xs[1] - xs[0]) / 2 : 0.5;
+  const last = K > 1 ? (xs[K - 1] - xs[K - 2]) / 2 : 0.5;
+  const edges = [xs[0] - half, ...xs.slice(1).map((x, k) => (xs[k] + x) / 2), xs[K - 1] + last];
+  const x0 = edges[0];
+  const x1 = edges[K];
   const w = PLOT.w - PAD.l - PAD.r;
   const h = PLOT.h - PAD.t - PAD.b;
+  const S = state.dec.spectrum.S;
+  const logS = $("log-s").checked;
+  const positive = S.filter((v) => v > 0);
+  const sMax = Math.max(...S) || 1;
+  const sMin = positive.length ? Math.max(Math.min(...positive), sMax * 1e-6) : sMax * 1e-6;
+  const sFrac = (v) => (logS ? (Math.log10(Math.max(v, sMin)) - Math.log10(sMin)) / (Math.log10(sMax) - Math.log10(sMin) || 1) : v / sMax);
   return {
-    xs, span, w, h,
+    xs, edges, w, h, sMax, sMin, logS,
     px: (x) => PAD.l + ((x - x0) / (x1 - x0)) * w,
     fromPx: (p) => x0 + ((p - PAD.l) / w) * (x1 - x0),
-    pyS: (s, max) => PAD.t + h - (s / max) * h,
+    pyS: (v) => PAD.t + h - sFrac(v) * h,
     pyH: (g) => PAD.t + h - (g / GAIN_MAX) * h,
     fromPyH: (p) => Math.min(GAIN_MAX, Math.max(0, ((PAD.t + h - p) / h) * GAIN_MAX)),
+    band: (b) => {
+      // the step indices of band b: t_start .. t_end among the steps
+      const band = state.dec.bands[b];
+      const first = t.findIndex((v) => v >= band.t_start * (1 - 1e-12));
+      let lastStep = first;
+      while (lastStep + 1 < K && t[lastStep + 1] <= band.t_end * (1 + 1e-12)) lastStep++;
+      return [first, lastStep];
+    },
   };
 }
+
+// Ticks: decades on a log axis, 1-2-5 steps on a linear one.
+function ticks(lo, hi, log) {
+  if (log) {
+    const out = [];
+    for (let e = Math.ceil(Math.log10(lo) - 1e-9); e <= Math.floor(Math.log10(hi) + 1e-9); e++) out.push(10 ** e);
+    return out.length >= 2 ? out : [lo, hi];
+  }
+  const raw = (hi - lo) / 4;
+  const mag = 10 ** Math.floor(Math.log10(raw || 1));
+  const step = [1, 2, 5, 10].map((m) => m * mag).find((v) => v >= raw) || mag;
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-12 * step; v += step) out.push(v);
+  return out;
+}
+const short = (v) => (v === 0 ? "0" : Math.abs(Math.log10(Math.abs(v))) >= 3 ? v.toExponential(0) : String(+v.toPrecision(2)));
 
 function drawSpectrum() {
   if (!state.dec) return;
@@ -483,38 +847,78 @@ function drawSpectrum() {
   const { spectrum, bands } = state.dec;
   const G = plotGeometry();
   const S = spectrum.S;
-  const max = Math.max(...S) || 1;
   ctx.clearRect(0, 0, PLOT.w, PLOT.h);
+  ctx.font = "9px sans-serif";
+  window.shapespectra.plotLabels = [];
+  let lastLabelEnd = -Infinity;
   bands.forEach((band, b) => {
-    const left = G.px(axis(band.t_start) - G.span / 2);
-    const right = G.px(axis(band.t_end) + G.span / 2);
-    ctx.fillStyle = b % 2 ? "rgba(221,132,82,0.16)" : "rgba(76,114,176,0.16)";
+    const [first, last] = G.band(b);
+    const left = G.px(G.edges[first]);
+    const right = G.px(G.edges[last + 1]);
+    const soloed = state.solo !== null && state.solo !== b;
+    ctx.fillStyle = b % 2 ? "rgba(221,132,82,0.18)" : "rgba(76,114,176,0.18)";
+    if (soloed) ctx.fillStyle = "rgba(150,150,150,0.08)";
     ctx.fillRect(left, PAD.t, right - left, G.h);
-    // the band's gain as a bar top
-    ctx.strokeStyle = "rgba(43,108,176,0.9)";
+    ctx.strokeStyle = "rgba(43,108,176,0.9)"; // the band's gain as a bar top
     ctx.lineWidth = 2;
     ctx.beginPath();
-    ctx.moveTo(left + 1, G.pyH(state.gains[b]));
-    ctx.lineTo(right - 1, G.pyH(state.gains[b]));
+    ctx.moveTo(left + 0.5, G.pyH(state.gains[b]));
+    ctx.lineTo(right - 0.5, G.pyH(state.gains[b]));
     ctx.stroke();
-    if (bands.length <= 24) {
+    // labels only where they fit after the last one drawn: never overlapping
+    const label = String(b);
+    const width = ctx.measureText(label).width;
+    const centre = (left + right) / 2;
+    if (centre - width / 2 > lastLabelEnd + 3) {
       ctx.fillStyle = "#5b6573";
-      ctx.font = "9px sans-serif";
       ctx.textAlign = "center";
-      ctx.fillText(String(b), (left + right) / 2, PAD.t - 3);
+      ctx.fillText(label, centre, PAD.t - 4);
+      window.shapespectra.plotLabels.push([centre - width / 2, centre + width / 2]);
+      lastLabelEnd = centre + width / 2;
     }
   });
+  // S(t)
   ctx.strokeStyle = "#222";
   ctx.lineWidth = 1.3;
   ctx.beginPath();
-  G.xs.forEach((x, k) => (k ? ctx.lineTo(G.px(x), G.pyS(S[k], max)) : ctx.moveTo(G.px(x), G.pyS(S[k], max))));
+  G.xs.forEach((x, k) => (k ? ctx.lineTo(G.px(x), G.pyS(S[k])) : ctx.moveTo(G.px(x), G.pyS(S[k]))));
   ctx.stroke();
-  ctx.fillStyle = "#5b6573";
-  ctx.font = "10px sans-serif";
-  ctx.textAlign = "left";
-  ctx.fillText(`t ${spectrum.t[0].toPrecision(2)}`, PAD.l, PLOT.h - 4);
+  // axes: t below, S(t) on the left, the gain on the right
+  ctx.strokeStyle = "#9aa4b1";
+  ctx.lineWidth = 1;
+  ctx.strokeRect(PAD.l, PAD.t, G.w, G.h);
+  ctx.fillStyle = "#3a4350";
+  ctx.textAlign = "center";
+  const t = spectrum.t;
+  const tLo = fromAxis(G.fromPx(PAD.l));
+  const tHi = fromAxis(G.fromPx(PAD.l + G.w));
+  for (const v of ticks(Math.max(tLo, 1e-300), tHi, logScale())) {
+    const x = G.px(axis(v));
+    if (x < PAD.l - 0.5 || x > PAD.l + G.w + 0.5) continue;
+    ctx.beginPath();
+    ctx.moveTo(x, PAD.t + G.h);
+    ctx.lineTo(x, PAD.t + G.h + 3);
+    ctx.stroke();
+    ctx.fillText(short(v), x, PAD.t + G.h + 12);
+  }
+  ctx.fillText(`t (flow time${logScale() ? ", log" : ""})`, PAD.l + G.w / 2, PLOT.h - 3);
   ctx.textAlign = "right";
-  ctx.fillText(`${spectrum.t[spectrum.t.length - 1].toPrecision(2)}${logScale() ? " (log)" : ""}`, PLOT.w - PAD.r, PLOT.h - 4);
+  const sTicks = G.logS ? ticks(G.sMin, G.sMax, true) : ticks(0, G.sMax, false);
+  for (const v of sTicks.filter((_, i, all) => all.length <= 4 || i % Math.ceil(all.length / 4) === 0)) {
+    const y = G.pyS(v);
+    if (y < PAD.t - 0.5 || y > PAD.t + G.h + 0.5) continue;
+    ctx.fillText(v === 0 ? "0" : v.toExponential(0), PAD.l - 3, y + 3);
+  }
+  ctx.save();
+  ctx.translate(9, PAD.t + G.h / 2);
+  ctx.rotate(-Math.PI / 2);
+  ctx.textAlign = "center";
+  ctx.fillText("S(t)", 0, 0);
+  ctx.restore();
+  ctx.textAlign = "left";
+  ctx.fillStyle = "rgba(43,108,176,1)";
+  for (const g of [0, 1, 2, 3]) ctx.fillText(String(g), PAD.l + G.w + 3, G.pyH(g) + 3);
+  ctx.fillText("gain", PAD.l + G.w + 2, PAD.t - 4);
   if (state.mode === "curve") {
     ctx.strokeStyle = "#c0392b";
     ctx.lineWidth = 2;
@@ -529,14 +933,40 @@ function drawSpectrum() {
     }
   }
 }
+$("log-s").onchange = drawSpectrum;
+
+const plotPoint = (e) => {
+  const r = canvas.getBoundingClientRect();
+  return [((e.clientX - r.left) * PLOT.w) / r.width, ((e.clientY - r.top) * PLOT.h) / r.height];
+};
+
+// The tooltip: the band under the pointer, its t-range, its share of the energy and its gain.
+function showTooltip(e) {
+  const G = plotGeometry();
+  const [x, y] = plotPoint(e);
+  const tip = $("tooltip");
+  const b = state.dec.bands.findIndex((_, i) => {
+    const [first, last] = G.band(i);
+    return x >= G.px(G.edges[first]) && x < G.px(G.edges[last + 1]);
+  });
+  if (b < 0 || y < PAD.t || y > PAD.t + G.h) {
+    tip.hidden = true;
+    return;
+  }
+  const band = state.dec.bands[b];
+  const total = state.dec.bands.reduce((sum, other) => sum + Math.abs(other.energy), 0) || 1;
+  tip.textContent = `band ${b}: t ${band.t_start.toPrecision(3)} .. ${band.t_end.toPrecision(3)} · `
+    + `energy ${(100 * Math.abs(band.energy) / total).toFixed(1)} % · gain ${state.gains[b].toFixed(2)}`;
+  tip.hidden = false;
+  tip.style.left = `${Math.min(x + 10, PLOT.w - tip.offsetWidth)}px`;
+  tip.style.top = `${Math.max(0, y - 28)}px`;
+}
 
 let dragging = null;
 canvas.addEventListener("pointerdown", (e) => {
   if (state.mode !== "curve") return;
   const G = plotGeometry();
-  const r = canvas.getBoundingClientRect();
-  const x = ((e.clientX - r.left) * PLOT.w) / r.width;
-  const y = ((e.clientY - r.top) * PLOT.h) / r.height;
+  const [x, y] = plotPoint(e);
   let best = null;
   state.curve.forEach((p, i) => {
     const d = Math.hypot(G.px(p.x) - x, G.pyH(p.h) - y);
@@ -548,14 +978,14 @@ canvas.addEventListener("pointerdown", (e) => {
   }
 });
 canvas.addEventListener("pointermove", (e) => {
-  if (dragging === null) return;
+  if (dragging === null) return showTooltip(e);
   const G = plotGeometry();
-  const r = canvas.getBoundingClientRect();
-  state.curve[dragging].h = G.fromPyH(((e.clientY - r.top) * PLOT.h) / r.height);
+  state.curve[dragging].h = G.fromPyH(plotPoint(e)[1]);
   drawSpectrum();
   applyCurve("slider");
 });
 canvas.addEventListener("pointerup", () => (dragging = null));
+canvas.addEventListener("pointerleave", () => ($("tooltip").hidden = true));
 
 // Page coordinates of curve point i (for tests and tools driving the page).
 window.shapespectra.curvePoint = (i) => {

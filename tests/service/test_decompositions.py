@@ -95,6 +95,34 @@ def test_bands_recombine_on_a_client_with_no_knowledge_of_the_method(client, run
     assert np.abs(V - local.synthesize(gains)).max() < 1e-5 * np.ptp(cow.vertices)
 
 
+@pytest.mark.parametrize("method", ["m1", "m3", "lb"])
+def test_int16_bands_are_smaller_and_within_a_thousandth_of_an_edge_for_every_gain(
+    client, run_jobs, cow_id, cow, method
+):
+    """GET .../bands?encoding=int16 against the float32 payload, decoded by its documented layout:
+    at every corner gain (all 0, all 3) and at random gains the recombined mesh stays within
+    1e-3 of the mean edge length, and it is smaller."""
+    params = {"k": 60, "bands": 12} if method == "lb" else {"steps": 13, "bands": 12}
+    body = decomposed(client, run_jobs, cow_id, method, **params)
+    layout = body["layout"]
+    n, m, B = layout["vertices"], layout["faces"], layout["bands"]
+    plain = client.get(f"/v1/decompositions/{body['id']}/bands").content
+    compact = client.get(f"/v1/decompositions/{body['id']}/bands?encoding=int16").content
+    floats = np.frombuffer(plain, "<f4", n * 3 * (1 + B)).reshape(1 + B, n, 3)
+    allpass, displacements, faces = ss.compact.decode(compact, n, m, B)
+    np.testing.assert_array_equal(allpass, floats[0])
+    np.testing.assert_array_equal(faces, cow.faces)
+    scales = np.frombuffer(compact, "<f4", B, 4 * n * 3)
+    assert np.count_nonzero(scales) >= B // 2 and len(compact) < 0.8 * len(plain)
+    edge = ss.compact.mean_edge_length(cow.vertices, cow.faces)
+    rng = np.random.default_rng(3)
+    for gains in [np.zeros(B), np.full(B, 3.0), *rng.uniform(0, 3, (10, B))]:
+        want = floats[0] + np.tensordot((gains - 1).astype(np.float32), floats[1:], axes=1)
+        got = allpass + sum(np.float32(g - 1) * D for g, D in zip(gains, displacements, strict=True))
+        assert np.abs(got - want).max() < 1e-3 * edge
+    assert client.get(f"/v1/decompositions/{body['id']}/bands?encoding=int8").status_code == 422
+
+
 def test_float16_bands_halve_the_cache_and_stay_close(client, run_jobs, cow_id, cow):
     params = {"steps": 9, "bands": 8}
     bodies = {}

@@ -117,8 +117,8 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
         arg=presets["exaggerate"],
     )
     assert np.abs(positions(page) - after).max() > 0
-    page.check("#show-original")
-    page.uncheck("#show-original")
+    page.select_option("#compare", "original")
+    page.select_option("#compare", "filtered")
     page.check("#z-up")
     page.uncheck("#z-up")
     assert "curl -X POST" in page.inner_text("#curl") and dec_id in page.inner_text("#curl")
@@ -203,7 +203,7 @@ def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
 
 VIEW_FIT = """() => {
   const view = document.getElementById("view").getBoundingClientRect();
-  const canvas = document.querySelector("#view canvas");
+  const canvas = document.querySelector("#scene");
   const box = canvas.getBoundingClientRect();
   const plot = document.getElementById("spectrum");
   return {
@@ -223,6 +223,13 @@ def assert_view_fits(page) -> None:
     and the mesh is drawn whole in the middle of the view (not a zoomed corner of it)."""
     page.wait_for_timeout(300)  # a resize reaches the renderer on the next frame
     fit = page.evaluate(VIEW_FIT)
+    # the mesh alone: no toolbar, readout, grid or gizmo in the picture
+    page.evaluate("""() => {
+      for (const id of ["toolbar", "readout"]) document.getElementById(id).style.visibility = "hidden";
+      const grid = document.getElementById("grid");
+      if (grid.checked) grid.click();
+    }""")
+    page.wait_for_timeout(100)
     assert fit["canvas"] == pytest.approx(fit["view"], abs=1), fit
     assert fit["buffer"] == [round(fit["view"][2] * fit["ratio"]), round(fit["view"][3] * fit["ratio"])], fit
     width, inner_width, height, inner_height = fit["scroll"]
@@ -301,4 +308,191 @@ def test_a_second_upload_starts_afresh(page):
     header = json.loads(data[20 : 20 + int.from_bytes(data[12:16], "little")])
     vertices = page.evaluate("window.shapespectra.state.mesh.vertices")
     assert header["accessors"][0]["count"] == vertices == len(positions(page))
+    assert page.problems == []
+
+
+def canvas_pixels(page) -> np.ndarray:
+    from io import BytesIO
+
+    from PIL import Image
+
+    return np.asarray(Image.open(BytesIO(page.locator("#scene").screenshot())).convert("RGB"), np.float64)
+
+
+def decomposed_page(page, method="m3", **params):
+    page.set_input_files("#file", str(COW))
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    page.select_option("#method", method)
+    for name, value in params.items():
+        page.fill(f'[data-name="{name}"]', str(value))
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scale):
+    """Each shading and each comparison changes the picture; the heat map's legend states the
+    largest distance from the original, which is the mesh's own; the screenshot has the device's
+    pixels; the readout counts the triangles."""
+    page = open_page(browser, base_url, width=1200, height=800, scale=scale)
+    try:
+        decomposed_page(page, steps=6)
+        page.click("[data-preset=exaggerate]")
+        page.wait_for_timeout(300)
+        assert page.inner_text("#readout").startswith("5,804 triangles")
+        shots = {}
+        for shading in ("smooth", "flat", "wireframe", "studio"):
+            page.select_option("#shading", shading)
+            page.wait_for_timeout(200)
+            shots[shading] = canvas_pixels(page)
+        for shading in ("flat", "wireframe", "studio"):
+            assert np.abs(shots[shading] - shots["smooth"]).mean() > 0.5, f"{shading} looks like smooth"
+        page.select_option("#shading", "smooth")
+        for compare in ("original", "split", "heat"):
+            page.select_option("#compare", compare)
+            page.wait_for_timeout(200)
+            shots[compare] = canvas_pixels(page)
+            assert np.abs(shots[compare] - shots["smooth"]).mean() > 0.5, f"{compare} looks like filtered"
+        assert page.is_visible("#legend")
+        allpass = np.asarray(
+            api.post(
+                f"/v1/decompositions/{page.evaluate('window.shapespectra.state.dec.id')}/filter?format=json",
+                json={},
+            ).json()["vertices"]
+        )
+        largest = np.linalg.norm(positions(page) - allpass, axis=1).max()
+        assert page.evaluate("window.shapespectra.heatMax") == pytest.approx(largest, rel=1e-3)
+        assert float(page.inner_text("#legend-max")) == pytest.approx(largest, rel=2e-3)
+        page.select_option("#compare", "split")
+        assert page.is_visible("#split-labels")
+        before = canvas_pixels(page)
+        page.click("#grid")  # off: no grid, no gizmo
+        page.wait_for_timeout(200)
+        assert np.abs(canvas_pixels(page) - before).mean() > 0.05
+        with page.expect_download() as download:
+            page.click("#screenshot")
+        from io import BytesIO
+
+        from PIL import Image
+
+        png = Image.open(BytesIO(download.value.path().read_bytes()))
+        view = page.evaluate(
+            "[document.getElementById('view').clientWidth, document.getElementById('view').clientHeight]"
+        )
+        assert png.size == (round(view[0] * scale), round(view[1] * scale))
+        page.click("#fit")
+        ARTIFACTS.mkdir(exist_ok=True)
+        page.select_option("#compare", "heat")
+        page.screenshot(path=str(ARTIFACTS / f"web-heat-dpr{scale}.png"))
+        assert page.problems == []
+    finally:
+        page.context.close()
+
+
+def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(page):
+    decomposed_page(page, method="m1", steps=65, bands=64)
+    labels = sorted(page.evaluate("window.shapespectra.plotLabels"))
+    assert 4 <= len(labels) < 64  # not every one of 64 fits in 290 px
+    assert all(a[1] < b[0] for a, b in zip(labels, labels[1:], strict=False)), labels
+    box = page.locator("#spectrum").bounding_box()
+    before = page.locator("#spectrum").screenshot()
+    page.check("#log-s")
+    assert page.locator("#spectrum").screenshot() != before
+    page.mouse.move(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
+    page.wait_for_selector("#tooltip", state="visible")
+    text = page.inner_text("#tooltip")
+    band = int(text.split(":")[0].split()[1])
+    t_range = page.evaluate(
+        f"(b => `t ${{b.t_start.toPrecision(3)}} .. ${{b.t_end.toPrecision(3)}}`)(window.shapespectra.state.dec.bands[{band}])"
+    )
+    assert text.startswith(f"band {band}: {t_range} ·"), text
+    assert "energy" in text and "gain 1.00" in text
+    page.mouse.move(box["x"] - 20, box["y"])
+    page.wait_for_selector("#tooltip", state="hidden")
+    assert page.problems == []
+
+
+def test_solo_undo_and_redo(page, api):
+    decomposed_page(page, steps=6)
+    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    B = page.evaluate("window.shapespectra.state.gains.length")
+    presets = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]
+    gains = "window.shapespectra.state.gains"
+    page.click("[data-preset=smooth]")
+    page.click("[data-preset=exaggerate]")
+    assert page.evaluate(gains) == presets["exaggerate"]
+    page.click("#undo")
+    assert page.evaluate(gains) == presets["smooth"]
+    page.keyboard.press("Control+z")
+    assert page.evaluate(gains) == [1] * B and page.is_disabled("#undo")
+    page.keyboard.press("Control+Shift+z")
+    assert page.evaluate(gains) == presets["smooth"]
+    page.click("#redo")
+    assert page.evaluate(gains) == presets["exaggerate"]
+    # solo band 2: only its contribution over the base, as the service filters those gains
+    page.click('#sliders button[data-band="2"]')
+    alone = [0.0] * B
+    alone[2] = max(presets["exaggerate"][2], 1)
+    assert page.evaluate(gains) == alone
+    page.wait_for_timeout(100)
+    server = np.asarray(
+        api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": alone}).json()["vertices"]
+    )
+    assert np.abs(positions(page) - server).max() < 1e-4 * np.ptp(server)
+    page.click('#sliders button[data-band="2"]')  # again: back
+    assert page.evaluate(gains) == presets["exaggerate"]
+    assert page.problems == []
+
+
+def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_url, api):
+    """With the budget below the cow's bands (as a 1M-vertex mesh is below 64 MB) the page never
+    downloads the bands and shows the service's re-filter of every change."""
+    context = browser.new_context(viewport={"width": 1200, "height": 800})
+    page = context.new_page()
+    page.problems = []
+    page.on("pageerror", lambda e: page.problems.append(str(e)))
+    requested = []
+    page.on("request", lambda r: requested.append(r.url))
+    page.goto(base_url + "/?bands_budget_mb=0.05")
+    page.wait_for_selector("#method option", state="attached")
+    try:
+        decomposed_page(page, steps=6)
+        assert "over this page's budget of 0.05 MB" in page.inner_text("#bands-mode")
+        assert not any("/bands" in url for url in requested)
+        page.click("[data-preset=exaggerate]")
+        dec_id = page.evaluate("window.shapespectra.state.dec.id")
+        want = np.asarray(
+            api.post(
+                f"/v1/decompositions/{dec_id}/filter?format=json",
+                json={"gains": page.evaluate("window.shapespectra.state.gains")},
+            ).json()["vertices"]
+        )
+        page.wait_for_function("window.shapespectra.latencies !== null && !document.hidden")
+        deadline = 50
+        while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
+            page.wait_for_timeout(100)
+            deadline -= 1
+        # meshopt's quantised positions: within 16-bit steps of the box
+        assert np.abs(positions(page) - want).max() < 2e-3 * np.ptp(want)
+        assert sum("/filter?compress=meshopt" in url for url in requested) >= 2
+        assert page.problems == []
+    finally:
+        context.close()
+
+
+def test_the_up_axis_is_guessed_at_upload(page, tmp_path):
+    import trimesh
+
+    cone = tmp_path / "cone.obj"
+    trimesh.creation.cone(radius=1.0, height=2.0, sections=48).export(cone)
+    page.set_input_files("#file", str(cone))
+    page.wait_for_function(
+        "document.getElementById('mesh-info').textContent.startsWith('cone.obj:')", timeout=60_000
+    )
+    page.wait_for_function("document.getElementById('z-up').checked", timeout=10_000)
+    page.set_input_files("#file", str(COW))
+    page.wait_for_function(
+        "document.getElementById('mesh-info').textContent.startsWith('cow.obj:')", timeout=60_000
+    )
+    page.wait_for_function("!document.getElementById('z-up').checked", timeout=10_000)
     assert page.problems == []

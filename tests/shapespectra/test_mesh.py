@@ -371,3 +371,14 @@ def test_signed_zeros_and_float32_noise_hash_alike():
     assert geometry_hash(V.astype(np.float32).astype(np.float64), F) == h
     assert geometry_hash(V + 1e-6, F) != h  # a real difference is one
     assert geometry_hash(V, F[::-1]) != h
+
+
+def test_the_up_axis_is_guessed_from_a_flat_base_and_glTF_is_y_up():
+    import trimesh
+
+    cone = trimesh.creation.cone(radius=1.0, height=2.0, sections=48)  # its flat base faces -z
+    V, F = np.asarray(cone.vertices), np.asarray(cone.faces)
+    assert ss.mesh.guess_up_axis(V, F) == "z"
+    assert ss.mesh.guess_up_axis(V[:, [0, 2, 1]] * [1, -1, 1], F[:, [0, 2, 1]]) == "y"  # base facing -y
+    assert ss.mesh.guess_up_axis(V, F, "glb") == "y"
+    assert ss.mesh.guess_up_axis(*(lambda s: (s.vertices, s.faces))(trimesh.creation.icosphere(3))) == "y"

@@ -1,0 +1,50 @@
+"""The README's screenshots of the web page: ``.venv/bin/python docs/make_screenshots.py [MESH]``.
+
+Starts ``shapespectra serve`` on a free port (embedded Redis, one worker), opens the page in
+Debian's chromium at device pixel ratio 2, uploads the mesh (default: nefertiti from
+``../shared/meshes``), decomposes it with m3, applies the exaggerate preset and saves
+``docs/web.png`` (studio light), ``docs/web-split.png`` (original | filtered) and
+``docs/web-heat.png`` (the displacement heat map).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench import MESH_DIR  # noqa: E402
+from bench.service_process import running_service  # noqa: E402
+
+
+def main() -> None:
+    from playwright.sync_api import sync_playwright
+
+    mesh = Path(sys.argv[1]) if len(sys.argv) > 1 else MESH_DIR / "nefertiti.obj"
+    with running_service(workers=1) as (base, _), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox"])
+        page = browser.new_context(viewport={"width": 1280, "height": 760}, device_scale_factor=2).new_page()
+        page.goto(base + "/")
+        page.wait_for_selector("#method option", state="attached")
+        page.set_input_files("#file", str(mesh))
+        page.wait_for_function("!document.getElementById('decompose').disabled", timeout=120_000)
+        page.select_option("#method", "m3")
+        page.click("#decompose")
+        page.wait_for_function("window.shapespectra.ready === true", timeout=300_000)
+        page.click("[data-preset=exaggerate]")
+        page.select_option("#shading", "studio")
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(ROOT / "docs" / "web.png"))
+        page.select_option("#shading", "smooth")
+        for mode in ("split", "heat"):
+            page.select_option("#compare", mode)
+            page.wait_for_timeout(500)
+            page.screenshot(path=str(ROOT / "docs" / f"web-{mode}.png"))
+        browser.close()
+    print("docs/web.png, docs/web-split.png, docs/web-heat.png")
+
+
+if __name__ == "__main__":
+    main()
