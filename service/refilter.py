@@ -27,6 +27,8 @@ class CachedDecomposition:
         self.faces = store.result_faces(dec_id)
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
+        self._store = store
+        self._asset: ss.assets.GlbAsset | None | bool = False  # False: not looked for yet
 
     @property
     def table(self) -> ss.BandTable:
@@ -36,7 +38,27 @@ class CachedDecomposition:
     def nbytes(self) -> int:
         """Memory held: the all-pass shape, the displacements read so far, the faces (and a copy
         in each encoder)."""
-        return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes
+        kept = self._asset.nbytes if isinstance(self._asset, ss.assets.GlbAsset) else 0
+        return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes + kept
+
+    def asset(self) -> ss.assets.GlbAsset | None:
+        """The uploaded GLB ready to take filtered positions, or ``None`` (none kept, or evicted)."""
+        with self._lock:
+            if self._asset is False:
+                request = self._store.request(self.id) or {}
+                source = self._store.mesh_asset(request.get("mesh_id", ""))
+                self._asset = None
+                if source is not None:
+                    try:  # the all-pass shape is the input to rounding: each file vertex finds its own
+                        self._asset = ss.assets.GlbAsset(source, self.synthesizer.allpass, self.faces)
+                    except ss.assets.AssetError:
+                        self._asset = None  # checked at upload; bare geometry if it ever fails here
+            return self._asset
+
+    def encode_asset(self, gains: np.ndarray) -> bytes | None:
+        """The uploaded GLB with the filtered positions for ``gains`` ``(B,)``, or ``None``."""
+        asset = self.asset()
+        return None if asset is None else asset.write(self.synthesizer.vertices(gains))
 
     def encode(self, gains: np.ndarray, format: str, compress: str = "none") -> bytes:
         """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``, encoded

@@ -9,7 +9,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
-from . import compact
+from . import assets, compact
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
@@ -41,6 +41,7 @@ __all__ = [
     "ShapeSpectraError",
     "Synthesizer",
     "Transfer",
+    "assets",
     "clean_mesh",
     "compact",
     "decompose",

@@ -334,6 +334,14 @@ MAX_EXTENT = 1e150
 """Largest span of coordinates: areas (its square) stay finite in float64."""
 
 
+def position_keys(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The merge grid's cell of each of ``points`` ``(k, 3)``, as ``(k,)`` comparable keys: the
+    grid of :data:`MERGE_RESOLUTION` of the extent of the box ``lo``..``hi``, centred on it."""
+    extent = float((np.asarray(hi) - np.asarray(lo)).max())
+    grid = np.rint((points - (lo + hi) / 2) / (extent * MERGE_RESOLUTION)).astype(np.int64)  # |grid| <= 5e9
+    return np.ascontiguousarray(grid).view(np.dtype((np.void, grid.dtype.itemsize * 3))).ravel()
+
+
 def _merge_by_position(V: np.ndarray, F: np.ndarray, report: dict) -> tuple[np.ndarray, np.ndarray]:
     """Step 1: vertices at one position (to :data:`MERGE_RESOLUTION` of the mesh's extent) become one.
 
@@ -349,8 +357,7 @@ def _merge_by_position(V: np.ndarray, F: np.ndarray, report: dict) -> tuple[np.n
         )
     if extent == 0:
         raise MeshError("every vertex is at the same position: nothing is left to process")
-    grid = np.rint((V - (lo + hi) / 2) / (extent * MERGE_RESOLUTION)).astype(np.int64)  # |grid| <= 5e9
-    rows = np.ascontiguousarray(grid).view(np.dtype((np.void, grid.dtype.itemsize * 3))).ravel()
+    rows = position_keys(V, lo, hi)
     _, first, group = np.unique(rows, return_index=True, return_inverse=True)
     order = np.argsort(first)  # positions by first appearance
     new_index = np.empty(len(order), dtype=np.int64)

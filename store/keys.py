@@ -6,6 +6,7 @@ Keys, under the deployment's ``key_prefix`` (``P``):
 ``P mesh:{id}:meta``                   JSON: counts, area, bbox, cleaning report
 ``P mesh:{id}:vertices``               float64 ``(n, 3)``, raw little-endian bytes
 ``P mesh:{id}:faces``                  int32 ``(m, 3)``
+``P mesh:{id}:asset``                  the uploaded file, when its layout is kept (GLB: shapespectra.assets)
 ``P mesh:{id}:seen``                   a marker that outlives the mesh: evicted, not unknown
 ``P dec:{id}:request``                 JSON: mesh id, method, params (defaults filled)
 ``P dec:{id}:band:{b}``                float32 (or float16 on request) ``(n, C)``, one key per band

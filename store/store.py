@@ -91,11 +91,23 @@ class Store:
 
     # -- meshes --------------------------------------------------------------------------------
 
-    def put_mesh(self, mesh: ss.Mesh, filename: str | None = None) -> tuple[dict, bool]:
-        """Store a cleaned mesh; returns its public record and whether it was new."""
+    def put_mesh(
+        self, mesh: ss.Mesh, filename: str | None = None, asset: bytes | None = None
+    ) -> tuple[dict, bool]:
+        """Store a cleaned mesh and, when given, the asset it came from (the file as uploaded,
+        :mod:`shapespectra.assets`); returns its public record and whether it was new.
+
+        The same geometry uploaded again with an asset replaces the stored asset (the latest
+        upload's textures and materials are the ones written back)."""
         k = self.keys
         existing = self.mesh_meta(mesh.hash)
         if existing is not None and self.cache.exists(k.mesh(mesh.hash, "vertices")):
+            if asset is not None:
+                existing["report"]["asset"] = mesh.report.get("asset")
+                with self.cache.pipeline() as pipe:
+                    pipe.set(k.mesh(mesh.hash, "asset"), asset, ex=self.ttl)
+                    pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(existing), ex=self.ttl)
+                    pipe.execute()
             self.touch_mesh(mesh.hash)
             return existing, False
         meta = {
@@ -117,12 +129,18 @@ class Store:
             pipe.set(k.mesh(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(meta), ex=self.ttl)
+            if asset is not None:
+                pipe.set(k.mesh(mesh.hash, "asset"), asset, ex=self.ttl)
             pipe.execute()
         return meta, True
 
+    def mesh_asset(self, mesh_id: str) -> bytes | None:
+        """The asset a mesh came from, as uploaded, or ``None`` (none kept, or evicted)."""
+        return self.cache.get(self.keys.mesh(mesh_id, "asset"))
+
     def touch_mesh(self, mesh_id: str) -> None:
         with self.cache.pipeline() as pipe:
-            for part in ("meta", "vertices", "faces"):
+            for part in ("meta", "vertices", "faces", "asset"):
                 pipe.expire(self.keys.mesh(mesh_id, part), self.ttl)
             pipe.execute()
 
@@ -163,7 +181,7 @@ class Store:
 
     def delete_mesh(self, mesh_id: str) -> None:
         """Delete a mesh and its marker (an evicted one too); raises :class:`NotFound` if neither is here."""
-        stored = self.cache.delete(*(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces")))
+        stored = self.cache.delete(*(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces", "asset")))
         if not stored + self.redis.delete(self.keys.mesh(mesh_id, "seen")):
             raise NotFound("mesh", mesh_id)
 

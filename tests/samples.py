@@ -47,3 +47,133 @@ def needle_obj() -> bytes:
 
 NEEDLE_FAILING_M2 = {"method": "m2", "params": {"schedule": "uniform", "dt": 0.5, "steps": 3}}
 """A request the service accepts for any mesh and the needle fails at its first step."""
+
+
+def textured_glb() -> bytes:
+    """A GLB as an artist's tool writes it: two primitives of one mesh, each with TEXCOORD_0 and
+    normals, the first split at every face (a UV seam along every edge), the second welded with a
+    COLOR_0; an embedded 4x4 PNG texture with its sampler; the mesh under a child node of a
+    translated, rotated and scaled root. Together the primitives close a bumpy icosphere."""
+    import io
+    import struct
+
+    import numpy as np
+    import trimesh
+    from PIL import Image
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    bumps = 1 + 0.1 * np.sin(3 * sphere.vertices[:, 0]) * np.cos(
+        2 * sphere.vertices[:, 1]
+    )  # something to filter
+    V, F = np.asarray(sphere.vertices * bumps[:, None], np.float32), np.asarray(sphere.faces)
+    upper = V[F].mean(axis=1)[:, 2] > 0
+    blobs, views, accessors = [], [], []
+
+    def add(array: np.ndarray, target: int | None, kind: str, component: int) -> int:
+        data = np.ascontiguousarray(array).tobytes()
+        offset = sum(len(b) for b in blobs)
+        blobs.append(data + b"\0" * (-len(data) % 4))
+        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
+        if target:
+            view["target"] = target
+        views.append(view)
+        accessor = {
+            "bufferView": len(views) - 1,
+            "componentType": component,
+            "count": len(array),
+            "type": kind,
+        }
+        if kind == "VEC3" and component == 5126:
+            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
+        accessors.append(accessor)
+        return len(accessors) - 1
+
+    def uv_of(points):
+        return np.stack(
+            [np.arctan2(points[:, 1], points[:, 0]) / (2 * np.pi) + 0.5, points[:, 2] * 0.5 + 0.5], 1
+        )
+
+    primitives = []
+    # 1: every face with vertices of its own
+    split_V = V[F[upper]].reshape(-1, 3)
+    split_F = np.arange(len(split_V), dtype=np.uint32)
+    normals = split_V / np.linalg.norm(split_V, axis=1, keepdims=True)
+    primitives.append(
+        {
+            "attributes": {
+                "POSITION": add(split_V, 34962, "VEC3", 5126),
+                "NORMAL": add(normals.astype(np.float32), 34962, "VEC3", 5126),
+                "TEXCOORD_0": add(uv_of(split_V).astype(np.float32), 34962, "VEC2", 5126),
+            },
+            "indices": add(split_F, 34963, "SCALAR", 5125),
+            "material": 0,
+        }
+    )
+    # 2: the lower half welded, with vertex colours
+    used = np.unique(F[~upper])
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    low_V = V[used]
+    primitives.append(
+        {
+            "attributes": {
+                "POSITION": add(low_V, 34962, "VEC3", 5126),
+                "NORMAL": add(
+                    (low_V / np.linalg.norm(low_V, axis=1, keepdims=True)).astype(np.float32),
+                    34962,
+                    "VEC3",
+                    5126,
+                ),
+                "TEXCOORD_0": add(uv_of(low_V).astype(np.float32), 34962, "VEC2", 5126),
+                "COLOR_0": add(np.clip(np.abs(low_V), 0, 1).astype(np.float32), 34962, "VEC3", 5126),
+            },
+            "indices": add(remap[F[~upper]].astype(np.uint32).ravel(), 34963, "SCALAR", 5125),
+            "material": 0,
+        }
+    )
+    png = io.BytesIO()
+    Image.fromarray(np.arange(48, dtype=np.uint8).reshape(4, 4, 3) * 5).save(png, format="PNG")
+    png_bytes = png.getvalue()
+    offset = sum(len(b) for b in blobs)
+    blobs.append(png_bytes + b"\0" * (-len(png_bytes) % 4))
+    views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(png_bytes)})
+    binary = b"".join(blobs)
+    gltf = {
+        "asset": {"version": "2.0", "generator": "ShapeSpectra tests"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [
+            {
+                "name": "root",
+                "children": [1],
+                "translation": [2.0, -1.0, 0.5],
+                "rotation": [0.0, 0.3826834, 0.0, 0.9238795],
+                "scale": [2.0, 2.0, 2.0],
+            },
+            {"name": "ball", "mesh": 0, "translation": [0.0, 0.5, 0.0]},
+        ],
+        "meshes": [{"name": "ball", "primitives": primitives}],
+        "materials": [
+            {
+                "name": "painted",
+                "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "metallicFactor": 0.0},
+            }
+        ],
+        "textures": [{"sampler": 0, "source": 0}],
+        "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}],
+        "images": [{"bufferView": len(views) - 1, "mimeType": "image/png"}],
+        "buffers": [{"byteLength": len(binary)}],
+        "bufferViews": views,
+        "accessors": accessors,
+    }
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    return b"".join(
+        [
+            struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(text) + 8 + len(binary)),
+            struct.pack("<II", len(text), 0x4E4F534A),
+            text,
+            struct.pack("<II", len(binary), 0x004E4942),
+            binary,
+        ]
+    )

@@ -16,7 +16,7 @@ from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
-from .meshes import COMPRESS_QUERY, FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
+from .meshes import ASSET_QUERY, COMPRESS_QUERY, FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/decompositions", tags=["decompositions"])
 
@@ -135,12 +135,17 @@ def filter_decomposition(
     client: ClientDep,
     format: str = FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
+    asset: bool = ASSET_QUERY,
 ):
     chosen = ss.EXPORT_FORMATS.lookup(format)
     chosen.check_compress(compress)
     cached = finished(resources, dec_id, client)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
+    if asset and chosen.name == "glb" and compress == "none":
+        content = cached.encode_asset(gains)
+        if content is not None:
+            return mesh_file(content, "glb", headers={**headers, "X-Asset": "kept"})
     return mesh_file(cached.encode(gains, chosen.name, compress), chosen.name, headers=headers)
 
 

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 import shapespectra as ss
 from shapespectra.mesh import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
+from store.errors import NotFound
 
 from .. import access
 from ..auth import ClientDep
@@ -30,6 +31,12 @@ MESH_FILE_RESPONSE = {
 """The 200 response of every route that answers a mesh file, one content type per export format."""
 
 FORMAT_QUERY = Query(DEFAULT_FORMAT, description=f"the file format: {', '.join(ss.EXPORT_FORMATS)}")
+ASSET_QUERY = Query(
+    True,
+    description="for a mesh uploaded as GLB (its mesh.report.asset kept): the uploaded file itself, its "
+    "materials, textures, UVs, colours and nodes, with the positions (and normals) of the result; false: bare "
+    "geometry. Applies to format=glb with compress=none (the X-Asset header says when it did)",
+)
 COMPRESS_QUERY = Query(
     "none",
     description="the encoding, for GLB: none (float32, every reader), quantize (KHR_mesh_quantization, "
@@ -109,13 +116,41 @@ async def upload_mesh(
         fmt = _format_of(format, upload)
         s = resources.settings
         mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
-    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name)
+        asset = await run_in_threadpool(keep_asset, upload, fmt, mesh)
+    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name, asset)
     access.claim(resources, "mesh", mesh.hash, client)
     return JSONResponse(
         public(meta).model_dump(),
         status_code=201 if created else 200,
         headers={"Location": f"/v1/meshes/{mesh.hash}"},
     )
+
+
+NOT_KEPT = {
+    "gltf": "a glTF (JSON) file is written back as bare geometry; send it as GLB to keep its materials, "
+    "textures and nodes",
+    "obj": "the OBJ's UVs, normals and materials are not kept: results are bare geometry",
+    "ply": "the PLY's per-vertex properties (colours) are not kept: results are bare geometry",
+    "off": "the OFF's colours, if any, are not kept: results are bare geometry",
+}
+
+
+def keep_asset(upload, fmt: str, mesh: ss.Mesh) -> bytes | None:
+    """The uploaded file's bytes when its own layout can be written back (a GLB,
+    :mod:`shapespectra.assets`), else ``None``; what is or is not kept goes to the mesh's report."""
+    if fmt != "glb":
+        if fmt in NOT_KEPT:
+            mesh.report["asset"] = {"format": fmt, "kept": False, "reason": NOT_KEPT[fmt]}
+        return None
+    upload.file.seek(0)
+    source = upload.file.read()
+    try:
+        notes = ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).notes
+    except ss.assets.AssetError as exc:
+        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": f"{exc}: results are bare geometry"}
+        return None
+    mesh.report["asset"] = {"format": fmt, "kept": True, "notes": notes}
+    return source
 
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
@@ -131,13 +166,34 @@ def get_mesh_file(
     client: ClientDep,
     format: str = FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
+    asset: bool = ASSET_QUERY,
 ):
     chosen = ss.EXPORT_FORMATS.lookup(format)
     chosen.check_compress(compress)
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
+    if asset and chosen.name == "glb" and compress == "none":
+        source = resources.store.mesh_asset(mesh_id)
+        if source is not None:
+            return mesh_file(source, "glb", filename=f"{mesh_id[:12]}.glb", headers={"X-Asset": "kept"})
     content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name, compress)
     return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
+
+
+@router.get(
+    "/{mesh_id}/asset-map",
+    responses={404: {"description": "unknown mesh, or none of its asset is kept"}},
+)
+def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep) -> dict:
+    """For a mesh whose uploaded GLB is kept: per primitive of it (mesh and primitive index), the
+    cleaned vertex each of its vertices takes its position from (-1: none, kept as it was). A
+    client that recombines the bands itself moves a textured copy of the asset with it."""
+    access.check(resources, "mesh", mesh_id, client)
+    mesh = resources.store.require_mesh(mesh_id)
+    source = resources.store.mesh_asset(mesh_id)
+    if source is None:
+        raise NotFound("asset of mesh", mesh_id)
+    return {"primitives": ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).vertex_map}
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)

@@ -18,6 +18,7 @@ const $ = (id) => document.getElementById(id);
 const GAIN_MAX = 3; // shapespectra.compact.GAIN_RANGE: the int16 bands keep their bound over [0, 3]
 const BANDS_BUDGET_MB = Number(new URLSearchParams(location.search).get("bands_budget_mb") || 64);
 const LARGE_MESH_VERTICES = 200000;
+MeshoptDecoder.useWorkers(2); // meshopt GLBs decode in web workers, not in the page's thread
 const loader = () => new GLTFLoader().setRequestHeader(authHeaders()).setMeshoptDecoder(MeshoptDecoder);
 
 const state = {
@@ -40,10 +41,22 @@ const state = {
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
 window.shapespectra = {
   heatMax: 0,
+  shown: 0, // filtered meshes received from the service (remote mode)
   state,
   latencies: [],
   ready: false,
-  positions: () => filteredMesh?.geometry.attributes.position.array,
+  positions: null, // set below: the filtered vertices
+  assetPositions: () => { // the textured copy's world positions, per primitive (tests)
+    if (!assetCopy) return null;
+    assetCopy.updateMatrixWorld(true);
+    const inverse = assetCopy.matrixWorld.clone().invert();
+    return assetCopy.userData.targets.map(({ node }) => {
+      const m = node.matrixWorld.clone().premultiply(inverse);
+      const a = node.geometry.attributes.position;
+      const p = new THREE.Vector3();
+      return Array.from({ length: a.count }, (_, i) => p.fromBufferAttribute(a, i).applyMatrix4(m).toArray());
+    });
+  },
   setGains: (gains) => setGains(gains),
   curveTransfer: () => curveTransfer(),
   plotLabels: [], // the band labels drawn on the plot, [x0, x1] in CSS px
@@ -112,6 +125,8 @@ const material = new THREE.MeshStandardMaterial({ color: 0xb9c4cf, roughness: 0.
 const originalMaterial = new THREE.MeshStandardMaterial({ color: 0xd8b48a, roughness: 0.6, side: THREE.DoubleSide });
 const heatMaterial = new THREE.MeshStandardMaterial({ vertexColors: true, roughness: 0.7, side: THREE.DoubleSide });
 let originalMesh = null; // the uploaded mesh (a glTF scene)
+let assetCopy = null; // a textured copy of an uploaded GLB that follows the filtered mesh
+const assetMaterials = [];
 let filteredMesh = null;
 let grid = null;
 const gizmo = new ViewHelper(camera, renderer.domElement);
@@ -127,6 +142,7 @@ function resize() {
   camera.aspect = (compareMode() === "split" ? w / 2 : w) / Math.max(h, 1);
   camera.updateProjectionMatrix();
   drawSpectrum();
+  requestRender();
 }
 new ResizeObserver(resize).observe(view);
 window.addEventListener("resize", resize);
@@ -139,11 +155,17 @@ function render() {
   renderer.setScissorTest(false);
   renderer.clear();
   const mode = compareMode();
+  const textured = assetCopy !== null && mode !== "heat";
+  if (assetCopy) assetCopy.visible = false;
+  const showResult = (flag) => {
+    if (filteredMesh) filteredMesh.visible = flag && !textured;
+    if (assetCopy) assetCopy.visible = flag && textured;
+  };
   if (mode === "split" && originalMesh && filteredMesh) {
     renderer.setScissorTest(true);
     for (const [x, showFiltered] of [[0, false], [w / 2, true]]) {
       originalMesh.visible = !showFiltered;
-      filteredMesh.visible = showFiltered;
+      showResult(showFiltered);
       renderer.setViewport(x, 0, w / 2, h);
       renderer.setScissor(x, 0, w / 2, h);
       renderer.render(scene, camera);
@@ -151,7 +173,7 @@ function render() {
     renderer.setScissorTest(false);
   } else {
     if (originalMesh) originalMesh.visible = mode === "original" || !filteredMesh;
-    if (filteredMesh) filteredMesh.visible = mode !== "original";
+    showResult(mode !== "original");
     renderer.setViewport(0, 0, w, h);
     renderer.render(scene, camera);
   }
@@ -159,30 +181,43 @@ function render() {
   if ($("grid").checked) gizmo.render(renderer);
 }
 
-let lastFrame = performance.now();
+// Frames are drawn when something changed (the camera, a mesh, a mode), not continuously: an idle
+// page costs nothing, and a large mesh on a slow renderer does not queue frame after frame in
+// front of everything else the page has to do.
+let needsRender = true;
+const requestRender = () => (needsRender = true);
+controls.addEventListener("change", requestRender);
 function animate() {
-  const now = performance.now();
-  const ms = now - lastFrame;
-  lastFrame = now;
-  window.shapespectra.frameMs = 0.9 * window.shapespectra.frameMs + 0.1 * ms;
-  if (gizmo.animating) gizmo.update(ms / 1000);
-  controls.update();
-  render();
-  const waiters = frameWaiters;
-  frameWaiters = [];
-  waiters.forEach((resolve) => resolve(performance.now()));
+  if (gizmo.animating) {
+    gizmo.update(1 / 60);
+    needsRender = true;
+  }
+  controls.update(); // damping: "change" events while the camera still glides
+  if (needsRender) {
+    needsRender = false;
+    const started = performance.now();
+    render();
+    const ms = performance.now() - started;
+    window.shapespectra.frameMs = window.shapespectra.frameMs ? 0.8 * window.shapespectra.frameMs + 0.2 * ms : ms;
+    const waiters = frameWaiters;
+    frameWaiters = [];
+    waiters.forEach((resolve) => resolve(performance.now()));
+  }
   requestAnimationFrame(animate);
 }
 requestAnimationFrame(animate);
-const nextFrame = () => new Promise((resolve) => frameWaiters.push(resolve));
+const nextFrame = () => new Promise((resolve) => {
+  frameWaiters.push(resolve);
+  requestRender();
+});
 setInterval(() => {
   const mesh = filteredMesh || originalMesh?.getObjectByProperty("isMesh", true);
   const triangles = mesh ? mesh.geometry.index.count / 3 : 0;
   $("readout").textContent = mesh
-    ? `${triangles.toLocaleString()} triangles · ${window.shapespectra.frameMs.toFixed(1)} ms a frame`
+    ? `${triangles.toLocaleString()} triangles · ${window.shapespectra.frameMs.toFixed(1)} ms to draw`
     : "";
 }, 500);
-renderer.domElement.addEventListener("pointerup", (e) => gizmo.handleClick(e));
+renderer.domElement.addEventListener("pointerup", (e) => gizmo.handleClick(e) && requestRender());
 
 function frame(object) {
   const sphere = new THREE.Box3().setFromObject(object).getBoundingSphere(new THREE.Sphere());
@@ -212,21 +247,30 @@ function placeGrid(object) {
   grid.position.set((box.min.x + box.max.x) / 2, box.min.y, (box.min.z + box.max.z) / 2);
   grid.visible = $("grid").checked;
   scene.add(grid);
+  requestRender();
 }
-$("grid").onchange = (e) => grid && (grid.visible = e.target.checked);
+$("grid").onchange = (e) => {
+  if (grid) grid.visible = e.target.checked;
+  requestRender();
+};
 
 // Shading: smooth or flat normals, a wireframe, or a studio environment light (RoomEnvironment).
 function applyShading() {
   const mode = $("shading").value;
   scene.environment = mode === "studio" ? studio : null;
   hemisphere.intensity = mode === "studio" ? 0.3 : 1.2;
-  for (const m of [material, originalMaterial, heatMaterial]) {
+  for (const m of [material, originalMaterial, heatMaterial, ...assetMaterials]) {
     m.flatShading = mode === "flat";
     m.wireframe = mode === "wireframe";
+    if (assetMaterials.includes(m)) {
+      m.needsUpdate = true;
+      continue; // an asset's own materials keep their metalness and roughness
+    }
     m.metalness = mode === "studio" ? 0.35 : 0.05;
     m.roughness = mode === "studio" ? 0.3 : 0.55;
     m.needsUpdate = true;
   }
+  requestRender();
 }
 $("shading").onchange = applyShading;
 
@@ -269,6 +313,7 @@ function paintHeat() {
   }
   for (let i = 0; i < n; i++) colours.array.set(heatColour(max ? distance[i] / max : 0), 3 * i);
   colours.needsUpdate = true;
+  requestRender();
   $("legend-max").textContent = max.toPrecision(3);
   $("legend-note").textContent = `distance from the original, mesh units (${(max / state.meanEdge).toFixed(2)} mean edges at most)`;
   window.shapespectra.heatMax = max;
@@ -323,11 +368,18 @@ async function loadOriginal(mesh) {
   if (state.mesh !== mesh) return; // another upload overtook this one
   if (originalMesh) shapes.remove(originalMesh);
   originalMesh = gltf.scene;
+  state.gltf = gltf;
+  state.assetKept = Boolean(mesh.report.asset?.kept); // the file itself came back: its own materials
+  assetMaterials.length = 0;
   originalMesh.traverse((node) => {
-    if (node.isMesh) node.material = originalMaterial;
+    if (!node.isMesh) return;
+    if (state.assetKept) assetMaterials.push(node.material);
+    else node.material = originalMaterial;
   });
+  applyShading();
   shapes.add(originalMesh);
   setZUp(mesh.up_axis === "z");
+  requestRender();
 }
 
 // ---------------------------------------------------------------- 1. mesh upload ------------
@@ -339,6 +391,8 @@ function forgetDecomposition() {
   state.displacements = null;
   state.allpass = null;
   state.remote = false;
+  if (assetCopy) shapes.remove(assetCopy);
+  assetCopy = null;
   state.gains = [];
   state.undo = [];
   state.redo = [];
@@ -487,10 +541,10 @@ async function loadBands(dec) {
   state.dec = dec;
   state.gains = new Array(L.bands).fill(1);
   state.remote = bandsBytes(L) > BANDS_BUDGET_MB * 1e6;
-  let geometry;
+  let filtered;
   if (state.remote) {
     // Too large to recombine here: the service re-filters every change (meshopt GLB).
-    geometry = await fetchFiltered(state.gains);
+    filtered = await fetchFiltered(state.gains);
     $("bands-mode").textContent = `The bands would be ${(bandsBytes(L) / 1e6).toFixed(0)} MB, over this page's budget of `
       + `${BANDS_BUDGET_MB} MB: each change is filtered by the service instead (slower; the heat map needs the bands).`;
   } else {
@@ -499,14 +553,17 @@ async function loadBands(dec) {
     state.allpass = allpass;
     state.displacements = displacements;
     state.meanEdge = meanEdge(allpass, faces);
-    geometry = new THREE.BufferGeometry();
+    const geometry = new THREE.BufferGeometry();
     geometry.setAttribute("position", new THREE.BufferAttribute(Float32Array.from(allpass), 3)); // moved in place
     geometry.setIndex(new THREE.BufferAttribute(faces, 1));
+    filtered = { geometry, matrix: new THREE.Matrix4() };
     $("bands-mode").textContent = `bands downloaded once (${(buffer.byteLength / 1e6).toFixed(1)} MB): every change is recombined here`;
   }
   if (filteredMesh) shapes.remove(filteredMesh);
-  filteredMesh = new THREE.Mesh(geometry, material);
+  filteredMesh = null;
+  showFiltered(filtered);
   shapes.add(filteredMesh);
+  if (!state.remote && state.assetKept) await copyAsset(state.mesh);
   if (!state.remote) positionsChanged();
   if (!originalMesh) frame(shapes);
   initCurve();
@@ -545,7 +602,9 @@ function decodeBands(buffer, L) {
   return { allpass, displacements, faces: new Uint32Array(buffer, offset, 3 * L.faces) };
 }
 
-// The service's re-filter of `gains` as a geometry (remote mode and nothing else).
+// The service's re-filter of `gains` (remote mode and nothing else): the meshopt GLB's mesh, its
+// quantised positions and normals as they came (no pass over the vertices here: a 1M-vertex
+// mesh must not hold the tab) and the node transform that scales them back.
 async function fetchFiltered(gains) {
   const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt`, {
     method: "POST",
@@ -555,17 +614,84 @@ async function fetchFiltered(gains) {
   const gltf = await loader().parseAsync(await response.arrayBuffer(), "");
   gltf.scene.updateMatrixWorld(true);
   const mesh = gltf.scene.getObjectByProperty("isMesh", true);
-  // quantised positions come with the node transform that scales them back: float32 positions
-  // in the mesh's own units, normals computed again
-  const quantised = mesh.geometry.attributes.position;
-  const floats = new Float32Array(3 * quantised.count);
+  return { geometry: mesh.geometry, matrix: mesh.matrixWorld.clone() };
+}
+
+function showFiltered({ geometry, matrix }) {
+  if (filteredMesh) {
+    filteredMesh.geometry.dispose();
+    filteredMesh.geometry = geometry;
+  } else {
+    filteredMesh = new THREE.Mesh(geometry, material);
+  }
+  filteredMesh.matrixAutoUpdate = false;
+  filteredMesh.matrix.copy(matrix);
+  filteredMesh.matrixWorldNeedsUpdate = true;
+  window.shapespectra.shown++;
+  requestRender();
+}
+
+// The filtered vertices in the mesh's units (the tests' and tools' view; dequantised on request).
+window.shapespectra.positions = () => {
+  if (!filteredMesh) return undefined;
+  const position = filteredMesh.geometry.attributes.position;
+  if (!state.remote) return position.array;
+  const out = new Float32Array(3 * position.count);
   const p = new THREE.Vector3();
-  for (let i = 0; i < quantised.count; i++) p.fromBufferAttribute(quantised, i).applyMatrix4(mesh.matrixWorld).toArray(floats, 3 * i);
-  const geometry = new THREE.BufferGeometry();
-  geometry.setAttribute("position", new THREE.BufferAttribute(floats, 3));
-  geometry.setIndex(mesh.geometry.index);
-  geometry.computeVertexNormals();
-  return geometry;
+  for (let i = 0; i < position.count; i++) p.fromBufferAttribute(position, i).applyMatrix4(filteredMesh.matrix).toArray(out, 3 * i);
+  return out;
+};
+
+// A textured copy of the uploaded GLB: each of its vertices follows the cleaned vertex the service
+// maps it to (GET /v1/meshes/{id}/asset-map), in its node's own space, so UV seams stay closed.
+async function copyAsset(mesh) {
+  const { primitives } = await (await api(`/v1/meshes/${mesh.id}/asset-map`)).json();
+  if (state.mesh !== mesh || !state.gltf) return;
+  const copy = state.gltf.scene.clone(true);
+  const originals = [];
+  state.gltf.scene.traverse((node) => node.isMesh && originals.push(node));
+  const copies = [];
+  copy.traverse((node) => node.isMesh && copies.push(node));
+  copy.updateMatrixWorld(true);
+  const rootInverse = copy.matrixWorld.clone().invert();
+  assetCopy = copy;
+  assetCopy.userData.targets = primitives.flatMap((entry) => {
+    const at = originals.findIndex((node) => {
+      const link = state.gltf.parser.associations.get(node);
+      return link && link.meshes === entry.mesh && link.primitives === entry.primitive;
+    });
+    if (at < 0) return [];
+    const node = copies[at];
+    node.geometry = node.geometry.clone();
+    const toLocal = node.matrixWorld.clone().premultiply(rootInverse).invert();
+    return [{ node, where: Int32Array.from(entry.vertices), toLocal, normalMatrix: new THREE.Matrix3().setFromMatrix4(toLocal).invert().transpose() }];
+  });
+  shapes.add(assetCopy);
+}
+
+function moveAsset() {
+  if (!assetCopy) return;
+  const V = filteredMesh.geometry.attributes.position.array;
+  const N = filteredMesh.geometry.attributes.normal.array;
+  const p = new THREE.Vector3();
+  const n = new THREE.Vector3();
+  for (const { node, where, toLocal, normalMatrix } of assetCopy.userData.targets) {
+    const position = node.geometry.attributes.position;
+    const normal = node.geometry.attributes.normal;
+    for (let i = 0; i < where.length; i++) {
+      const j = 3 * where[i];
+      if (j < 0) continue;
+      p.set(V[j], V[j + 1], V[j + 2]).applyMatrix4(toLocal);
+      position.setXYZ(i, p.x, p.y, p.z);
+      if (normal) {
+        n.set(N[j], N[j + 1], N[j + 2]).applyMatrix3(normalMatrix).normalize();
+        normal.setXYZ(i, n.x, n.y, n.z);
+      }
+    }
+    position.needsUpdate = true;
+    if (normal) normal.needsUpdate = true;
+    node.geometry.computeBoundingSphere();
+  }
 }
 
 function positionsChanged() {
@@ -573,7 +699,9 @@ function positionsChanged() {
   geometry.attributes.position.needsUpdate = true;
   geometry.computeVertexNormals();
   geometry.computeBoundingSphere();
+  moveAsset();
   paintHeat();
+  requestRender();
 }
 
 // Set new gains: the vertices move by (g_new - g_old) D_b for each changed band only (in remote
@@ -609,10 +737,9 @@ async function setGains(gains, source = "program", record = "program") {
         const asked = remoteNext;
         remoteNext = null;
         const dec = state.dec;
-        const geometry = await fetchFiltered(asked);
+        const filtered = await fetchFiltered(asked);
         if (dec !== state.dec || !filteredMesh) return; // another mesh meanwhile
-        filteredMesh.geometry.dispose();
-        filteredMesh.geometry = geometry;
+        showFiltered(filtered);
       }
     } finally {
       remoteBusy = false;

@@ -391,6 +391,16 @@ def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scal
 
 def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(page):
     decomposed_page(page, method="m1", steps=65, bands=64)
+    # the spectrum came into view, and 64 sliders scroll in their own list above a Download button
+    # that stays on screen
+    layout = page.evaluate("""() => {
+      const box = (id) => document.getElementById(id).getBoundingClientRect();
+      const list = document.getElementById("sliders");
+      return {spectrum: box("spectrum").top, download: box("download").bottom, height: window.innerHeight,
+              scrolls: list.scrollHeight > list.clientHeight};
+    }""")
+    assert 0 <= layout["spectrum"] < layout["height"] / 2 and layout["download"] <= layout["height"], layout
+    assert layout["scrolls"], layout
     labels = sorted(page.evaluate("window.shapespectra.plotLabels"))
     assert 4 <= len(labels) < 64  # not every one of 64 fits in 290 px
     assert all(a[1] < b[0] for a, b in zip(labels, labels[1:], strict=False)), labels
@@ -495,4 +505,43 @@ def test_the_up_axis_is_guessed_at_upload(page, tmp_path):
         "document.getElementById('mesh-info').textContent.startsWith('cow.obj:')", timeout=60_000
     )
     page.wait_for_function("!document.getElementById('z-up').checked", timeout=10_000)
+    assert page.problems == []
+
+
+def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_path):
+    """The page keeps an uploaded GLB's own materials (its texture) for the original and for a
+    copy that follows the sliders, vertex by vertex as the service maps it; the download is the
+    whole asset."""
+    from tests.samples import textured_glb
+
+    path = tmp_path / "ball.glb"
+    path.write_bytes(textured_glb())
+    page.set_input_files("#file", str(path))
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    page.select_option("#method", "m3")
+    page.fill('[data-name="steps"]', "6")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    assert (
+        page.evaluate(
+            "(() => { let maps = 0; window.shapespectra.state.gltf.scene.traverse((n) => n.isMesh && n.material.map && maps++); return maps; })()"
+        )
+        == 2
+    )
+    page.click("[data-preset=exaggerate]")
+    page.wait_for_timeout(200)
+    mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
+    mapped = api.get(f"/v1/meshes/{mesh_id}/asset-map").json()["primitives"]
+    filtered = positions(page)
+    copies = page.evaluate("window.shapespectra.assetPositions()")
+    assert len(copies) == 2
+    for entry, copy in zip(mapped, copies, strict=True):
+        want = filtered[np.asarray(entry["vertices"])]
+        assert np.abs(np.asarray(copy) - want).max() < 1e-5 * np.ptp(filtered)
+    with page.expect_download() as download:
+        page.click("#download")
+    data = download.value.path().read_bytes()
+    length = int.from_bytes(data[12:16], "little")
+    gltf = json.loads(data[20 : 20 + length])
+    assert gltf["materials"][0]["name"] == "painted" and len(gltf["images"]) == 1
     assert page.problems == []

@@ -1,0 +1,101 @@
+"""Assets through the service: a textured GLB uploaded, filtered and answered as itself."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+
+import shapespectra as ss
+from tests.conftest import COW
+from tests.gltf_validator import validate_glb
+from tests.samples import textured_glb
+from tests.service.conftest import decomposed
+
+
+def chunks(glb: bytes) -> tuple[dict, bytes]:
+    length = struct.unpack_from("<I", glb, 12)[0]
+    return json.loads(glb[20 : 20 + length]), glb[28 + length :]
+
+
+def accessor_bytes(gltf: dict, binary: bytes, index: int) -> bytes:
+    view = gltf["bufferViews"][gltf["accessors"][index]["bufferView"]]
+    return binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
+
+
+def test_a_textured_glb_comes_back_whole_with_the_filtered_shape(client, run_jobs, tmp_path):
+    source = textured_glb()
+    response = client.post(
+        "/v1/meshes?format=glb", content=source, headers={"content-type": "application/octet-stream"}
+    )
+    assert response.status_code in (200, 201), response.text
+    mesh = response.json()
+    assert mesh["report"]["asset"] == {"format": "glb", "kept": True, "notes": []}
+    # the mesh's file is the upload itself
+    original = client.get(f"/v1/meshes/{mesh['id']}/file?format=glb")
+    assert original.content == source and original.headers["x-asset"] == "kept"
+    bare = client.get(f"/v1/meshes/{mesh['id']}/file?format=glb&asset=false")
+    assert "x-asset" not in bare.headers and "images" not in chunks(bare.content)[0]
+
+    mapped = client.get(f"/v1/meshes/{mesh['id']}/asset-map").json()["primitives"]
+    assert [(p["mesh"], p["primitive"]) for p in mapped] == [(0, 0), (0, 1)]
+    assert all(0 <= v < mesh["vertices"] for p in mapped for v in p["vertices"])
+    counts = [
+        chunks(source)[0]["accessors"][p["attributes"]["POSITION"]]["count"]
+        for p in chunks(source)[0]["meshes"][0]["primitives"]
+    ]
+    assert [len(p["vertices"]) for p in mapped] == counts
+    assert client.get(f"/v1/meshes/{ss_cow_id(client)}/asset-map").status_code == 404
+
+    body = decomposed(client, run_jobs, mesh["id"], "m3", steps=6)
+    gains = list(np.linspace(0, 2.5, len(body["bands"])))
+    filtered = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
+    assert filtered.status_code == 200 and filtered.headers["x-asset"] == "kept"
+    before, bin_before = chunks(source)
+    after, bin_after = chunks(filtered.content)
+    assert [m["name"] for m in after["materials"]] == ["painted"] and after["images"] == before["images"]
+    assert after["nodes"] == before["nodes"] and after["samplers"] == before["samplers"]
+    assert len(after["meshes"][0]["primitives"]) == 2
+    for old, new in zip(before["meshes"][0]["primitives"], after["meshes"][0]["primitives"], strict=True):
+        assert old == new
+        for name in ("TEXCOORD_0", "COLOR_0"):
+            if name in old["attributes"]:
+                index = old["attributes"][name]
+                assert accessor_bytes(after, bin_after, index) == accessor_bytes(before, bin_before, index)
+        index = old["attributes"]["POSITION"]
+        assert accessor_bytes(after, bin_after, index) != accessor_bytes(before, bin_before, index)
+    image = before["bufferViews"][before["images"][0]["bufferView"]]
+    assert (
+        bin_after[image["byteOffset"] : image["byteOffset"] + image["byteLength"]][:8] == b"\x89PNG\r\n\x1a\n"
+    )
+    # read as one shape, the answer is the service's bare result
+    bare_result = client.post(
+        f"/v1/decompositions/{body['id']}/filter?format=json&asset=false", json={"gains": gains}
+    )
+    want = np.asarray(bare_result.json()["vertices"])
+    got = ss.load_mesh(filtered.content, format="glb").vertices
+    assert np.abs(got - want).max() < 1e-5 * np.ptp(want)
+    path = tmp_path / "filtered.glb"
+    path.write_bytes(filtered.content)
+    report = validate_glb([path])[0]
+    assert report["errors"] == 0 and report["warnings"] == 0, report
+    # every gain at 1: the input's positions to float32
+    allpass = chunks(client.post(f"/v1/decompositions/{body['id']}/filter", json={}).content)
+    for primitive in before["meshes"][0]["primitives"]:
+        index = primitive["attributes"]["POSITION"]
+        a = np.frombuffer(accessor_bytes(*allpass, index), "<f4")
+        b = np.frombuffer(accessor_bytes(before, bin_before, index), "<f4")
+        assert np.abs(a - b).max() < 1e-6 * np.ptp(b)
+    # other formats and compressions are bare geometry, as before
+    meshopt = client.post(f"/v1/decompositions/{body['id']}/filter?compress=meshopt", json={"gains": gains})
+    assert "x-asset" not in meshopt.headers
+
+
+def ss_cow_id(client) -> str:
+    return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+
+
+def test_formats_whose_layout_is_not_kept_say_so(client):
+    obj = client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
+    assert obj["report"]["asset"]["kept"] is False and "UVs" in obj["report"]["asset"]["reason"]

@@ -1,0 +1,119 @@
+"""Assets kept whole (shapespectra.assets): a textured GLB filtered and written back in its own layout."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+import shapespectra as ss
+from shapespectra.assets import AssetError, GlbAsset
+from tests.gltf_validator import validate_glb
+from tests.samples import textured_glb
+
+
+def chunks(glb: bytes) -> tuple[dict, bytes]:
+    length = struct.unpack_from("<I", glb, 12)[0]
+    return json.loads(glb[20 : 20 + length]), glb[28 + length :]
+
+
+def accessor(gltf: dict, binary: bytes, index: int) -> np.ndarray:
+    a = gltf["accessors"][index]
+    view = gltf["bufferViews"][a["bufferView"]]
+    width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[a["type"]]
+    dtype = {5126: "<f4", 5125: "<u4"}[a["componentType"]]
+    return np.frombuffer(binary, dtype, a["count"] * width, view.get("byteOffset", 0)).reshape(
+        a["count"], width
+    )
+
+
+@pytest.fixture(scope="module")
+def asset():
+    source = textured_glb()
+    mesh = ss.load_mesh(source, format="glb")
+    dec = ss.decompose(mesh, method="m3", steps=6)
+    return source, mesh, dec
+
+
+def test_the_input_is_read_as_one_closed_shape(asset):
+    source, mesh, _ = asset
+    assert mesh.components == 1 and mesh.report["merged_vertices"] > 0
+    assert len(mesh.vertices) == 162  # the icosphere's vertices, every seam merged
+
+
+def test_with_every_gain_at_1_the_asset_comes_back(asset, tmp_path):
+    source, mesh, dec = asset
+    kept = GlbAsset(source, mesh.vertices, mesh.faces)
+    assert kept.notes == []  # every vertex of the file found its cleaned vertex
+    out = kept.write(dec.synthesize(np.ones(dec.n_bands)))
+    before, bin_before = chunks(source)
+    after, bin_after = chunks(out)
+    box = np.ptp(mesh.vertices, axis=0).max()
+    for primitive in before["meshes"][0]["primitives"]:
+        position = primitive["attributes"]["POSITION"]
+        np.testing.assert_allclose(
+            accessor(after, bin_after, position), accessor(before, bin_before, position), atol=1e-6 * box
+        )
+    path = tmp_path / "allpass.glb"
+    path.write_bytes(out)
+    assert validate_glb([path])[0]["errors"] == 0
+
+
+def test_a_filtered_asset_keeps_everything_but_positions_and_normals(asset, tmp_path):
+    source, mesh, dec = asset
+    gains = np.linspace(0.0, 2.5, dec.n_bands)
+    filtered = dec.synthesize(gains)
+    out = GlbAsset(source, mesh.vertices, mesh.faces).write(filtered)
+    before, bin_before = chunks(source)
+    after, bin_after = chunks(out)
+    rewritten = set()
+    for primitive in before["meshes"][0]["primitives"]:
+        rewritten |= {primitive["attributes"]["POSITION"], primitive["attributes"]["NORMAL"]}
+    # the JSON: the same but for the positions' bounds
+    for index in rewritten:
+        for key in ("min", "max"):
+            after["accessors"][index].pop(key, None)
+            before["accessors"][index].pop(key, None)
+    assert after == before
+    # the binary: every byte outside the rewritten accessors as it was (UVs, colours, indices, the PNG)
+    mask = np.ones(len(bin_before), bool)
+    for index in rewritten:
+        view = before["bufferViews"][before["accessors"][index]["bufferView"]]
+        mask[view["byteOffset"] : view["byteOffset"] + view["byteLength"]] = False
+    assert len(bin_after) == len(bin_before)
+    assert np.array_equal(np.frombuffer(bin_after, np.uint8)[mask], np.frombuffer(bin_before, np.uint8)[mask])
+    # positions moved, in each node's local space: read back as one shape, the file is the filtered mesh
+    again = ss.load_mesh(out, format="glb")
+    assert len(again.vertices) == len(mesh.vertices)  # the seams stayed closed: they merge again
+    box = np.ptp(filtered, axis=0).max()
+    assert np.abs(again.vertices - filtered).max() < 1e-5 * box
+    assert np.abs(again.vertices - mesh.vertices).max() > 1e-3 * box
+    # normals: unit length, pointing outwards like the ball's
+    for primitive in after["meshes"][0]["primitives"]:
+        normals = accessor(after, bin_after, primitive["attributes"]["NORMAL"])
+        np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-5)
+        positions = accessor(after, bin_after, primitive["attributes"]["POSITION"])
+        assert np.mean(np.einsum("ij,ij->i", normals, positions - positions.mean(axis=0)) > 0) > 0.9
+    path = tmp_path / "filtered.glb"
+    path.write_bytes(out)
+    report = validate_glb([path])[0]
+    assert report["errors"] == 0 and report["warnings"] == 0, report
+
+
+def test_a_compressed_asset_is_refused_clearly(asset):
+    source, mesh, _ = asset
+    gltf, binary = chunks(source)
+    gltf["extensionsUsed"] = ["KHR_mesh_quantization"]
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    glb = struct.pack("<III", 0x46546C67, 2, 28 + len(text) + len(binary))
+    glb += (
+        struct.pack("<II", len(text), 0x4E4F534A)
+        + text
+        + struct.pack("<II", len(binary), 0x004E4942)
+        + binary
+    )
+    with pytest.raises(AssetError, match="KHR_mesh_quantization"):
+        GlbAsset(glb, mesh.vertices, mesh.faces)
