@@ -181,7 +181,9 @@ class Store:
 
     def delete_mesh(self, mesh_id: str) -> None:
         """Delete a mesh and its marker (an evicted one too); raises :class:`NotFound` if neither is here."""
-        stored = self.cache.delete(*(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces", "asset")))
+        stored = self.cache.delete(
+            *(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces", "asset"))
+        )
         if not stored + self.redis.delete(self.keys.mesh(mesh_id, "seen")):
             raise NotFound("mesh", mesh_id)
 
