@@ -4,12 +4,15 @@ Starts ``shapespectra serve`` on a free port (embedded Redis, one worker), opens
 Debian's chromium at device pixel ratio 2, uploads the mesh (default: nefertiti from
 ``../shared/meshes``), decomposes it with m3, applies the exaggerate preset and saves
 ``docs/web.png`` (studio light), ``docs/web-split.png`` (original | filtered) and
-``docs/web-heat.png`` (the displacement heat map).
+``docs/web-heat.png`` (the displacement heat map); then a textured GLB (the tests' bumpy ball
+with a checker texture) before and after the exaggerate preset: ``docs/asset-before.png`` and
+``docs/asset-after.png``.
 """
 
 from __future__ import annotations
 
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,8 +45,33 @@ def main() -> None:
             page.select_option("#compare", mode)
             page.wait_for_timeout(500)
             page.screenshot(path=str(ROOT / "docs" / f"web-{mode}.png"))
+        textured(page, Path(tempfile.mkdtemp()))
         browser.close()
-    print("docs/web.png, docs/web-split.png, docs/web-heat.png")
+    print("docs/web.png, docs/web-split.png, docs/web-heat.png, docs/asset-before.png, docs/asset-after.png")
+
+
+def textured(page, folder: Path) -> None:
+    import numpy as np
+
+    from tests.samples import textured_glb
+
+    checker = ((np.indices((64, 64)).sum(axis=0) // 8) % 2).astype(np.uint8)
+    texture = np.stack([200 * checker + 40, 120 + 60 * checker, 60 + 0 * checker], axis=2).astype(np.uint8)
+    path = folder / "checker-ball.glb"
+    path.write_bytes(textured_glb(texture))
+    page.set_input_files("#file", str(path))
+    page.wait_for_function("document.getElementById('mesh-info').textContent.startsWith('checker-ball.glb:')")
+    page.wait_for_function("!document.getElementById('decompose').disabled")
+    page.select_option("#method", "m3")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=300_000)
+    page.select_option("#compare", "original")
+    page.wait_for_timeout(500)
+    page.locator("#view").screenshot(path=str(ROOT / "docs" / "asset-before.png"))
+    page.select_option("#compare", "filtered")
+    page.evaluate("window.shapespectra.setGains(window.shapespectra.state.gains.map(() => 3))")
+    page.wait_for_timeout(500)
+    page.locator("#view").screenshot(path=str(ROOT / "docs" / "asset-after.png"))
 
 
 if __name__ == "__main__":

@@ -28,7 +28,9 @@ class CachedDecomposition:
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
-        self._asset: ss.assets.GlbAsset | None | bool = False  # False: not looked for yet
+        self._asset = False  # False: not looked for yet
+        self._format: str | None | bool = False
+        self._mesh_id = ""
 
     @property
     def table(self) -> ss.BandTable:
@@ -38,25 +40,37 @@ class CachedDecomposition:
     def nbytes(self) -> int:
         """Memory held: the all-pass shape, the displacements read so far, the faces (and a copy
         in each encoder)."""
-        kept = self._asset.nbytes if isinstance(self._asset, ss.assets.GlbAsset) else 0
+        kept = self._asset.nbytes if self._asset else 0
         return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes + kept
 
-    def asset(self) -> ss.assets.GlbAsset | None:
-        """The uploaded GLB ready to take filtered positions, or ``None`` (none kept, or evicted)."""
+    def asset_format(self) -> str | None:
+        """The format of the mesh's kept upload (``glb``, ``obj``, ``ply``), or ``None``."""
+        if self._format is False:
+            request = self._store.request(self.id) or {}
+            meta = self._store.mesh_meta(request.get("mesh_id", "")) or {}
+            kept = meta.get("report", {}).get("asset") or {}
+            self._format = kept.get("format") if kept.get("kept") else None
+            self._mesh_id = request.get("mesh_id", "")
+        return self._format
+
+    def asset(self):
+        """The kept upload ready to take filtered positions (:mod:`shapespectra.assets`), or
+        ``None`` (none kept, or evicted)."""
         with self._lock:
             if self._asset is False:
-                request = self._store.request(self.id) or {}
-                source = self._store.mesh_asset(request.get("mesh_id", ""))
+                own = self.asset_format()
+                source = None if own is None else self._store.mesh_asset(self._mesh_id)
                 self._asset = None
                 if source is not None:
+                    writer = ss.assets.ASSET_WRITERS[own]
                     try:  # the all-pass shape is the input to rounding: each file vertex finds its own
-                        self._asset = ss.assets.GlbAsset(source, self.synthesizer.allpass, self.faces)
+                        self._asset = writer(source, self.synthesizer.allpass, self.faces)
                     except ss.assets.AssetError:
                         self._asset = None  # checked at upload; bare geometry if it ever fails here
             return self._asset
 
     def encode_asset(self, gains: np.ndarray) -> bytes | None:
-        """The uploaded GLB with the filtered positions for ``gains`` ``(B,)``, or ``None``."""
+        """The kept upload with the filtered positions for ``gains`` ``(B,)``, or ``None``."""
         asset = self.asset()
         return None if asset is None else asset.write(self.synthesizer.vertices(gains))
 

@@ -9,7 +9,11 @@ so every vertex of the file finds the one it was merged into, and the vertices o
 together), recomputes the normals and leaves every other byte of the binary chunk as it was; in
 the JSON only the positions' ``min`` and ``max`` change.
 
-glTF binary (GLB) is kept this way. A scene of several nodes is one shape, as the reader sees it
+Formats: GLB (:class:`GlbAsset`), OBJ with UVs, normals or materials (:class:`ObjAsset`), a zip
+of an OBJ with its MTL and textures (:class:`ZippedObjAsset`), PLY with vertex properties
+beyond x, y, z (:class:`PlyAsset`). STL holds nothing but geometry.
+
+In a GLB a scene of several nodes is one shape, as the reader sees it
 (every primitive in world space, node transforms applied); positions are written back in each
 node's local space. A mesh used by several nodes (instancing) is written for the first node that
 uses it; tangents, skins and morph targets are kept as they were (the skin's bind pose is what
@@ -19,8 +23,10 @@ cannot be kept at all raises :class:`AssetError` (the caller writes bare geometr
 
 from __future__ import annotations
 
+import io
 import json
 import struct
+import zipfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -284,3 +290,267 @@ def _glb(gltf: dict, binary: bytes) -> bytes:
             binary,
         ]
     )
+
+
+def _fmt(values: np.ndarray) -> bytes:
+    return b" ".join(b"%.9g" % v for v in values)
+
+
+class ObjAsset:
+    """An OBJ file ready to take filtered vertices: each ``v`` line gets the filtered position of
+    the cleaned vertex at its place (colours after x y z kept), each ``vn`` the normal of the
+    cleaned vertex its first face corner uses; ``vt``, faces, groups, ``mtllib`` and ``usemtl``
+    lines and every other byte stay as they were.
+
+    Parameters
+    ----------
+    source : the OBJ's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+
+    def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
+        self.lines = bytes(source).splitlines(keepends=True)
+        self.faces = np.asarray(faces)
+        self.notes: list[str] = []
+        self._v: list[int] = []  # line numbers of the v lines
+        self._vn: list[int] = []
+        positions = []
+        vn_vertex: dict[int, int] = {}  # vn index -> the v index of the first corner using it
+        try:
+            for number, line in enumerate(self.lines):
+                words = line.split()
+                if not words:
+                    continue
+                if words[0] == b"v":
+                    self._v.append(number)
+                    positions.append([float(w) for w in words[1:4]])
+                elif words[0] == b"vn":
+                    self._vn.append(number)
+                elif words[0] == b"f":
+                    for corner in words[1:]:
+                        parts = corner.split(b"/")
+                        if len(parts) == 3 and parts[2]:
+                            v, vn = int(parts[0]), int(parts[2])
+                            v = v - 1 if v > 0 else len(self._v) + v
+                            vn = vn - 1 if vn > 0 else len(self._vn) + vn
+                            vn_vertex.setdefault(vn, v)
+        except ValueError as exc:
+            raise AssetError(f"an OBJ line this writer cannot read: {exc}") from None
+        if not positions:
+            raise AssetError("the OBJ has no vertices")
+        self._where = VertexLocator(cleaned).locate(np.asarray(positions))
+        missing = int((self._where < 0).sum())
+        if missing:
+            self.notes.append(f"{missing} vertices no face uses: kept")
+        self._vn_vertex = np.array([vn_vertex.get(i, -1) for i in range(len(self._vn))], np.int64)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(map(len, self.lines)) + self._where.nbytes + self._vn_vertex.nbytes
+
+    def write(self, filtered: np.ndarray) -> bytes:
+        """The OBJ with the filtered cleaned vertices ``filtered`` ``(n, 3)``."""
+        filtered = np.asarray(filtered, np.float64)
+        normals = vertex_normals(filtered, self.faces)
+        lines = list(self.lines)
+        for number, where in zip(self._v, self._where, strict=True):
+            if where < 0:
+                continue
+            line = lines[number]
+            body = line.rstrip(b"\r\n")
+            words = body.split()
+            lines[number] = (
+                b"v " + _fmt(filtered[where]) + b"".join(b" " + w for w in words[4:]) + line[len(body) :]
+            )
+        for number, vertex in zip(self._vn, self._vn_vertex, strict=True):
+            if vertex < 0 or self._where[vertex] < 0:
+                continue
+            line = lines[number]
+            body = line.rstrip(b"\r\n")
+            lines[number] = b"vn " + _fmt(normals[self._where[vertex]]) + line[len(body) :]
+        return b"".join(lines)
+
+
+PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+
+
+class PlyAsset:
+    """A PLY file ready to take filtered vertices: ``x y z`` (and ``nx ny nz``, recomputed) of its
+    vertex element rewritten in place; colours, other vertex properties, faces and other elements
+    stay as they were, byte for byte. The vertex element must come first and hold no lists.
+
+    Parameters
+    ----------
+    source : the PLY's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+
+    def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
+        source = bytes(source)
+        end = source.find(b"end_header")
+        if not source.startswith(b"ply") or end < 0:
+            raise AssetError("not a PLY file")
+        self.body_start = source.index(b"\n", end) + 1
+        header = source[: self.body_start].decode("ascii", "replace").splitlines()
+        self.encoding = next((line.split()[1] for line in header if line.startswith("format")), "")
+        elements: list[tuple[str, int, list[tuple[str, str]]]] = []
+        for line in header:
+            words = line.split()
+            if words[:1] == ["element"]:
+                elements.append((words[1], int(words[2]), []))
+            elif words[:1] == ["property"] and elements:
+                if words[1] == "list":
+                    elements[-1][2].append(("list", words[-1]))
+                else:
+                    elements[-1][2].append((words[2], words[1]))
+        if not elements or elements[0][0] != "vertex":
+            raise AssetError("the PLY's first element is not its vertices")
+        _, self.count, properties = elements[0]
+        names = [name for name, _ in properties]
+        if "list" in names or any(kind not in PLY_TYPES for name, kind in properties):
+            raise AssetError("the PLY's vertex element holds lists or unknown types")
+        if not {"x", "y", "z"} <= set(names):
+            raise AssetError("the PLY's vertices have no x, y, z")
+        self.names = names
+        self.source = source
+        self.faces = np.asarray(faces)
+        self.notes: list[str] = []
+        if self.encoding == "ascii":
+            rows = source[self.body_start :].split(b"\n", self.count)[: self.count]
+            self._rows = rows
+            table = np.array([[float(w) for w in row.split()[: len(names)]] for row in rows])
+            positions = table[:, [names.index(c) for c in "xyz"]]
+        elif self.encoding in ("binary_little_endian", "binary_big_endian"):
+            order = "<" if self.encoding == "binary_little_endian" else ">"
+            self.dtype = np.dtype([(name, order + PLY_TYPES[kind]) for name, kind in properties])
+            if self.body_start + self.count * self.dtype.itemsize > len(source):
+                raise AssetError("the PLY is shorter than its vertex element")
+            table = np.frombuffer(source, self.dtype, self.count, self.body_start)
+            positions = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+        else:
+            raise AssetError(f"unknown PLY encoding {self.encoding!r}")
+        self._where = VertexLocator(cleaned).locate(positions)
+        missing = int((self._where < 0).sum())
+        if missing:
+            self.notes.append(f"{missing} vertices no face uses: kept")
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.source) + self._where.nbytes
+
+    def write(self, filtered: np.ndarray) -> bytes:
+        """The PLY with the filtered cleaned vertices ``filtered`` ``(n, 3)``."""
+        filtered = np.asarray(filtered, np.float64)
+        normals = vertex_normals(filtered, self.faces) if "nx" in self.names else None
+        found = self._where >= 0
+        at = np.where(found, self._where, 0)
+        if self.encoding == "ascii":
+            rows = list(self._rows)
+            columns = {c: self.names.index(c) for c in ("x", "y", "z", "nx", "ny", "nz") if c in self.names}
+            for i in np.nonzero(found)[0]:
+                words = rows[i].split()
+                for k, c in enumerate("xyz"):
+                    words[columns[c]] = b"%.9g" % filtered[at[i], k]
+                if normals is not None:
+                    for k, c in enumerate(("nx", "ny", "nz")):
+                        words[columns[c]] = b"%.9g" % normals[at[i], k]
+                rows[i] = b" ".join(words) + (b"\r" if rows[i].endswith(b"\r") else b"")
+            rest = self.source[self.body_start :].split(b"\n", self.count)[self.count :]
+            return self.source[: self.body_start] + b"\n".join(rows + rest)
+        out = bytearray(self.source)
+        table = np.ndarray((self.count,), self.dtype, out, self.body_start)
+        for k, c in enumerate("xyz"):
+            table[c][found] = filtered[at[found], k]
+        if normals is not None:
+            for k, c in enumerate(("nx", "ny", "nz")):
+                if c in self.names:
+                    table[c][found] = normals[at[found], k]
+        return bytes(out)
+
+
+class ZippedObjAsset:
+    """A zip of one OBJ with its MTL and textures: the OBJ written back as :class:`ObjAsset` does,
+    every other member (and the members' order, names and compression) as it was.
+
+    Parameters
+    ----------
+    source : the zip's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+
+    def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
+        self.source = bytes(source)
+        self.member = obj_member(self.source)
+        with zipfile.ZipFile(io.BytesIO(self.source)) as archive:
+            self.obj = ObjAsset(archive.read(self.member), cleaned, faces)
+        self.notes = self.obj.notes
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.source) + self.obj.nbytes
+
+    def write(self, filtered: np.ndarray) -> bytes:
+        out = io.BytesIO()
+        with zipfile.ZipFile(io.BytesIO(self.source)) as archive, zipfile.ZipFile(out, "w") as written:
+            for info in archive.infolist():
+                data = self.obj.write(filtered) if info.filename == self.member else archive.read(info)
+                written.writestr(info, data, compress_type=info.compress_type)
+        return out.getvalue()
+
+
+def obj_member(source: bytes, largest: int | None = None) -> str:
+    """The name of the one OBJ in a zip; raises :class:`AssetError` for none, several, or one
+    larger than ``largest`` bytes unpacked."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(bytes(source))) as archive:
+            found = [
+                info
+                for info in archive.infolist()
+                if info.filename.lower().endswith(".obj") and not info.filename.startswith("__MACOSX/")
+            ]
+    except zipfile.BadZipFile as exc:
+        raise AssetError(f"not a readable zip: {exc}") from None
+    if len(found) != 1:
+        raise AssetError(f"a zip upload must hold exactly one .obj file, this one holds {len(found)}")
+    if largest is not None and found[0].file_size > largest:
+        raise AssetError(
+            f"its OBJ unpacks to {found[0].file_size:,} bytes, more than the limit of {largest:,}"
+        )
+    return found[0].filename
+
+
+def read_zipped_obj(source: bytes, largest: int | None = None) -> bytes:
+    """The OBJ of a zip upload (see :func:`obj_member`)."""
+    member = obj_member(source, largest)
+    with zipfile.ZipFile(io.BytesIO(bytes(source))) as archive:
+        return archive.read(member)
+
+
+ASSET_WRITERS = {"glb": GlbAsset, "obj": ObjAsset, "ply": PlyAsset, "zip": ZippedObjAsset}
+"""The formats whose files are written back in their own layout, by their writer."""
+
+
+def carries_more_than_geometry(source: bytes, format: str) -> bool:
+    """Whether a file holds anything the bare geometry loses: a GLB always (materials, nodes);
+    an OBJ with UVs, normals or materials; a PLY with vertex properties beyond x, y, z or
+    elements beyond vertices and faces."""
+    if format in ("glb", "zip"):
+        return True
+    if format == "obj":
+        return any(
+            line.split()[:1] in ([b"vt"], [b"vn"], [b"mtllib"], [b"usemtl"])
+            for line in bytes(source).splitlines()
+        )
+    if format == "ply":
+        end = source.find(b"end_header")
+        header = bytes(source[: max(end, 0)]).decode("ascii", "replace").splitlines()
+        elements, extra = [], False
+        for line in header:
+            words = line.split()
+            if words[:1] == ["element"]:
+                elements.append(words[1])
+            elif words[:1] == ["property"] and elements and elements[-1] == "vertex":
+                extra |= words[-1] not in ("x", "y", "z")
+        return extra or any(e not in ("vertex", "face") for e in elements)
+    return False

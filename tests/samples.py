@@ -49,10 +49,10 @@ NEEDLE_FAILING_M2 = {"method": "m2", "params": {"schedule": "uniform", "dt": 0.5
 """A request the service accepts for any mesh and the needle fails at its first step."""
 
 
-def textured_glb() -> bytes:
+def textured_glb(texture: np.ndarray | None = None) -> bytes:
     """A GLB as an artist's tool writes it: two primitives of one mesh, each with TEXCOORD_0 and
     normals, the first split at every face (a UV seam along every edge), the second welded with a
-    COLOR_0; an embedded 4x4 PNG texture with its sampler; the mesh under a child node of a
+    COLOR_0; an embedded PNG texture (4x4, or ``texture`` ``(h, w, 3)`` uint8) with its sampler; the mesh under a child node of a
     translated, rotated and scaled root. Together the primitives close a bumpy icosphere."""
     import io
     import struct
@@ -132,7 +132,8 @@ def textured_glb() -> bytes:
         }
     )
     png = io.BytesIO()
-    Image.fromarray(np.arange(48, dtype=np.uint8).reshape(4, 4, 3) * 5).save(png, format="PNG")
+    pixels = np.arange(48, dtype=np.uint8).reshape(4, 4, 3) * 5 if texture is None else texture
+    Image.fromarray(pixels).save(png, format="PNG")
     png_bytes = png.getvalue()
     offset = sum(len(b) for b in blobs)
     blobs.append(png_bytes + b"\0" * (-len(png_bytes) % 4))
@@ -177,3 +178,67 @@ def textured_glb() -> bytes:
             binary,
         ]
     )
+
+
+def textured_obj() -> tuple[bytes, bytes, bytes]:
+    """An OBJ with UVs (a seam: corners of one vertex with different vt), normals, a material
+    library and two materials, and its MTL and a 2x2 PNG texture: (obj, mtl, png)."""
+    import io
+
+    import trimesh
+    from PIL import Image
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    V = sphere.vertices * (1 + 0.1 * np.sin(3 * sphere.vertices[:, [0]]))
+    lines = ["# made by the ShapeSpectra tests", "mtllib ball.mtl", "o ball"]
+    lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in V]
+    lines += [f"vt {u:.4f} {v:.4f}" for u, v in ((0, 0), (1, 0), (0, 1), (1, 1))]
+    lines += [f"vn {x:.4f} {y:.4f} {z:.4f}" for x, y, z in sphere.vertices]
+    for half, name in (
+        (sphere.faces[: len(sphere.faces) // 2], "red"),
+        (sphere.faces[len(sphere.faces) // 2 :], "blue"),
+    ):
+        lines.append(f"usemtl {name}")
+        for k, (a, b, c) in enumerate(half):
+            t = (k % 2) * 2  # alternate vt: every vertex gets corners with different UVs
+            lines.append(f"f {a + 1}/{t + 1}/{a + 1} {b + 1}/{t + 2}/{b + 1} {c + 1}/{4 - t}/{c + 1}")
+    mtl = b"newmtl red\nKd 1 0 0\nmap_Kd ball.png\nnewmtl blue\nKd 0 0 1\n"
+    png = io.BytesIO()
+    Image.fromarray(np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)).save(
+        png, format="PNG"
+    )
+    return ("\n".join(lines) + "\n").encode(), mtl, png.getvalue()
+
+
+def coloured_ply(binary: bool = True) -> bytes:
+    """A PLY whose vertices have colours and a quality value besides x y z (float32), its faces
+    after; binary little-endian or ASCII."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    V = (sphere.vertices * (1 + 0.1 * np.sin(3 * sphere.vertices[:, [1]]))).astype(np.float32)
+    n, m = len(V), len(sphere.faces)
+    colours = (np.abs(sphere.vertices) * 255).astype(np.uint8)
+    quality = np.linspace(0, 1, n, dtype=np.float32)
+    header = (
+        f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\ncomment ShapeSpectra tests\n"
+        f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float quality\n"
+        f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    if not binary:
+        rows = [
+            f"{x:.7g} {y:.7g} {z:.7g} {r} {g} {b} {q:.4g}"
+            for (x, y, z), (r, g, b), q in zip(V, colours, quality, strict=True)
+        ]
+        rows += [f"3 {a} {b} {c}" for a, b, c in sphere.faces]
+        return header + ("\n".join(rows) + "\n").encode()
+    vertex = np.zeros(
+        n, [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1"), ("q", "<f4")]
+    )
+    vertex["x"], vertex["y"], vertex["z"] = V.T
+    vertex["r"], vertex["g"], vertex["b"] = colours.T
+    vertex["q"] = quality
+    face = np.zeros(m, [("k", "u1"), ("i", "<i4", 3)])
+    face["k"], face["i"] = 3, sphere.faces
+    return header + vertex.tobytes() + face.tobytes()

@@ -15,8 +15,15 @@ from store import Store
 from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
-from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
-from .meshes import ASSET_QUERY, COMPRESS_QUERY, FORMAT_QUERY, MESH_FILE_RESPONSE, mesh_file
+from ..schemas import DEFAULT_FORMAT, DecompositionCreate, DecompositionPublic, FilterRequest, Gains
+from .meshes import (
+    ASSET_QUERY,
+    COMPRESS_QUERY,
+    MESH_FILE_RESPONSE,
+    OUTPUT_FORMAT_QUERY,
+    bare_format,
+    mesh_file,
+)
 
 router = APIRouter(prefix="/v1/decompositions", tags=["decompositions"])
 
@@ -133,19 +140,21 @@ def filter_decomposition(
     body: FilterRequest,
     resources: ResourcesDep,
     client: ClientDep,
-    format: str = FORMAT_QUERY,
+    format: str | None = OUTPUT_FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
-    chosen = ss.EXPORT_FORMATS.lookup(format)
-    chosen.check_compress(compress)
     cached = finished(resources, dec_id, client)
+    own = cached.asset_format()
+    wanted = (format or own or DEFAULT_FORMAT).lower()
+    chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
+    chosen.check_compress(compress)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
-    if asset and chosen.name == "glb" and compress == "none":
+    if asset and wanted == own and compress == "none":
         content = cached.encode_asset(gains)
         if content is not None:
-            return mesh_file(content, "glb", headers={**headers, "X-Asset": "kept"})
+            return mesh_file(content, own, headers={**headers, "X-Asset": "kept"})
     return mesh_file(cached.encode(gains, chosen.name, compress), chosen.name, headers=headers)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import PurePath
 
 from fastapi import APIRouter, Query, Request, Response
@@ -33,9 +34,15 @@ MESH_FILE_RESPONSE = {
 FORMAT_QUERY = Query(DEFAULT_FORMAT, description=f"the file format: {', '.join(ss.EXPORT_FORMATS)}")
 ASSET_QUERY = Query(
     True,
-    description="for a mesh uploaded as GLB (its mesh.report.asset kept): the uploaded file itself, its "
-    "materials, textures, UVs, colours and nodes, with the positions (and normals) of the result; false: bare "
-    "geometry. Applies to format=glb with compress=none (the X-Asset header says when it did)",
+    description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ or PLY with more "
+    "than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and other "
+    "properties kept, with the positions (and normals) of the result; false: bare geometry. Applies when the "
+    "format is the upload's own and compress=none (the X-Asset header says when it did)",
+)
+OUTPUT_FORMAT_QUERY = Query(
+    None,
+    description=f"the file format: {', '.join(ss.EXPORT_FORMATS)} (or zip, for an OBJ uploaded in a zip with "
+    "its MTL and textures); default the upload's own when it is kept (see asset), else glb",
 )
 COMPRESS_QUERY = Query(
     "none",
@@ -64,10 +71,11 @@ def mesh_file(
     content: bytes, format: str, filename: str | None = None, headers: dict | None = None
 ) -> Response:
     """A response carrying a mesh file of ``format`` (its media type from the export registry)."""
-    headers = dict(headers or {})
+    headers = {"X-Format": format, **(headers or {})}
     if filename:
         headers["Content-Disposition"] = f'attachment; filename="{filename}"'
-    return Response(content, media_type=ss.EXPORT_FORMATS[format].media_type, headers=headers)
+    media = ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else "application/zip"
+    return Response(content, media_type=media, headers=headers)
 
 
 def public(meta: dict) -> MeshPublic:
@@ -113,10 +121,21 @@ async def upload_mesh(
     with await read_upload(request, limit) as upload:
         if not upload.size:
             raise ss.MeshError("the upload is empty")
-        fmt = _format_of(format, upload)
         s = resources.settings
-        mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
-        asset = await run_in_threadpool(keep_asset, upload, fmt, mesh)
+        if _is_zip(format, upload):
+            # an OBJ with its MTL and textures: the geometry from the OBJ, the zip kept whole
+            source = await run_in_threadpool(upload.file.read)
+            try:
+                obj = await run_in_threadpool(ss.assets.read_zipped_obj, source, limit)
+            except ss.assets.AssetError as exc:
+                raise ss.MeshError(f"cannot use the zip: {exc}") from None
+            inner = Upload(io.BytesIO(obj), upload.name, len(obj))
+            mesh = await read_mesh(inner, "obj", s.max_vertices, s.intake_processes, s.intake_memory_bytes)
+            asset = await run_in_threadpool(keep_asset, source, "zip", mesh)
+        else:
+            fmt = _format_of(format, upload)
+            mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
+            asset = await run_in_threadpool(keep_asset, upload, fmt, mesh)
     meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name, asset)
     access.claim(resources, "mesh", mesh.hash, client)
     return JSONResponse(
@@ -129,28 +148,53 @@ async def upload_mesh(
 NOT_KEPT = {
     "gltf": "a glTF (JSON) file is written back as bare geometry; send it as GLB to keep its materials, "
     "textures and nodes",
-    "obj": "the OBJ's UVs, normals and materials are not kept: results are bare geometry",
-    "ply": "the PLY's per-vertex properties (colours) are not kept: results are bare geometry",
-    "off": "the OFF's colours, if any, are not kept: results are bare geometry",
+    "off": "an OFF file's colours, if any, are not kept: results are bare geometry",
 }
 
 
-def keep_asset(upload, fmt: str, mesh: ss.Mesh) -> bytes | None:
-    """The uploaded file's bytes when its own layout can be written back (a GLB,
-    :mod:`shapespectra.assets`), else ``None``; what is or is not kept goes to the mesh's report."""
-    if fmt != "glb":
-        if fmt in NOT_KEPT:
-            mesh.report["asset"] = {"format": fmt, "kept": False, "reason": NOT_KEPT[fmt]}
-        return None
+def _is_zip(explicit: str | None, upload: Upload) -> bool:
+    if explicit is not None:
+        return explicit.lower() == "zip"
+    if upload.name and PurePath(upload.name).suffix.lower() == ".zip":
+        return True
+    head = upload.file.read(4)
     upload.file.seek(0)
-    source = upload.file.read()
+    return head == b"PK\x03\x04"
+
+
+def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
+    """The uploaded file's bytes when it holds more than the geometry and its own layout can be
+    written back (GLB, OBJ, PLY: :mod:`shapespectra.assets`), else ``None``; what is or is not
+    kept goes to the mesh's report."""
+    if fmt in NOT_KEPT:
+        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": NOT_KEPT[fmt]}
+        return None
+    if fmt not in ss.assets.ASSET_WRITERS:
+        return None
+    if isinstance(source, Upload):
+        source.file.seek(0)
+        source = source.file.read()
+    if not ss.assets.carries_more_than_geometry(source, fmt):
+        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": "the file holds only geometry"}
+        return None
     try:
-        notes = ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).notes
+        notes = ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).notes
     except ss.assets.AssetError as exc:
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": f"{exc}: results are bare geometry"}
         return None
     mesh.report["asset"] = {"format": fmt, "kept": True, "notes": notes}
     return source
+
+
+def bare_format(wanted: str) -> str:
+    """The export format of a bare result for a wanted format (a zip's OBJ is an OBJ)."""
+    return "obj" if wanted == "zip" else wanted
+
+
+def kept_format(meta: dict) -> str | None:
+    """The format of a mesh's kept asset, or ``None``."""
+    asset = meta.get("report", {}).get("asset") or {}
+    return asset.get("format") if asset.get("kept") else None
 
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
@@ -164,18 +208,20 @@ def get_mesh_file(
     mesh_id: str,
     resources: ResourcesDep,
     client: ClientDep,
-    format: str = FORMAT_QUERY,
+    format: str | None = OUTPUT_FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
-    chosen = ss.EXPORT_FORMATS.lookup(format)
-    chosen.check_compress(compress)
     access.check(resources, "mesh", mesh_id, client)
-    mesh = resources.store.require_mesh(mesh_id)
-    if asset and chosen.name == "glb" and compress == "none":
+    own = kept_format(resources.store.require_mesh_meta(mesh_id))
+    wanted = (format or own or DEFAULT_FORMAT).lower()
+    if asset and wanted == own and compress == "none":
         source = resources.store.mesh_asset(mesh_id)
         if source is not None:
-            return mesh_file(source, "glb", filename=f"{mesh_id[:12]}.glb", headers={"X-Asset": "kept"})
+            return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers={"X-Asset": "kept"})
+    chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
+    chosen.check_compress(compress)
+    mesh = resources.store.require_mesh(mesh_id)
     content = ss.export_mesh(mesh.vertices, mesh.faces, chosen.name, compress)
     return mesh_file(content, chosen.name, filename=f"{mesh_id[:12]}.{chosen.name}")
 

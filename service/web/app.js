@@ -1146,7 +1146,8 @@ $("download").onclick = async () => {
     if (seq !== state.serverSeq) return;
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
-    a.download = `${(state.mesh?.id || "mesh").slice(0, 12)}-${state.dec.method}.glb`;
+    // the upload's own format when it is kept (a textured GLB, an OBJ with its materials, a zip)
+    a.download = `${(state.mesh?.id || "mesh").slice(0, 12)}-${state.dec.method}.${response.headers.get("x-format") || "glb"}`;
     a.click();
     setTimeout(() => URL.revokeObjectURL(a.href), 10000);
   } catch (err) {

@@ -6,6 +6,7 @@ import json
 import struct
 
 import numpy as np
+import pytest
 
 import shapespectra as ss
 from tests.conftest import COW
@@ -96,6 +97,93 @@ def ss_cow_id(client) -> str:
     return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
 
 
-def test_formats_whose_layout_is_not_kept_say_so(client):
+def test_a_file_of_bare_geometry_keeps_nothing_and_says_so(client):
     obj = client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()
-    assert obj["report"]["asset"]["kept"] is False and "UVs" in obj["report"]["asset"]["reason"]
+    assert obj["report"]["asset"] == {
+        "format": "obj",
+        "kept": False,
+        "reason": "the file holds only geometry",
+    }
+
+
+def upload_and_filter(client, run_jobs, name: str, content: bytes) -> tuple[dict, dict, list[float]]:
+    response = client.post("/v1/meshes", files={"file": (name, content)})
+    assert response.status_code in (200, 201), response.text
+    mesh = response.json()
+    body = decomposed(client, run_jobs, mesh["id"], "m3", steps=6)
+    return mesh, body, list(np.linspace(0, 2.5, len(body["bands"])))
+
+
+def test_an_obj_with_uvs_and_materials_comes_back_as_itself(client, run_jobs):
+    from tests.samples import textured_obj
+
+    source, _, _ = textured_obj()
+    mesh, body, gains = upload_and_filter(client, run_jobs, "ball.obj", source)
+    assert mesh["report"]["asset"] == {"format": "obj", "kept": True, "notes": []}
+    out = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
+    assert out.headers["x-asset"] == "kept" and out.headers["x-format"] == "obj"
+    kept = [line for line in source.splitlines() if not line.startswith((b"v ", b"vn "))]
+    assert [line for line in out.content.splitlines() if not line.startswith((b"v ", b"vn "))] == kept
+    want = np.asarray(
+        client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains}).json()[
+            "vertices"
+        ]
+    )
+    assert np.abs(ss.load_mesh(out.content, format="obj").vertices - want).max() < 1e-6 * np.ptp(want)
+    converted = client.post(f"/v1/decompositions/{body['id']}/filter?format=glb", json={"gains": gains})
+    assert converted.content[:4] == b"glTF" and "x-asset" not in converted.headers
+
+
+def test_an_obj_zip_with_its_mtl_and_texture_is_answered_as_a_zip(client, run_jobs):
+    import io
+    import zipfile
+
+    from tests.samples import textured_obj
+
+    obj, mtl, png = textured_obj()
+    packed = io.BytesIO()
+    with zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("ball/ball.obj", obj)
+        archive.writestr("ball/ball.mtl", mtl)
+        archive.writestr("ball/ball.png", png)
+    mesh, body, gains = upload_and_filter(client, run_jobs, "ball.zip", packed.getvalue())
+    assert mesh["report"]["asset"] == {"format": "zip", "kept": True, "notes": []}
+    out = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
+    assert out.headers["content-type"] == "application/zip" and out.headers["x-asset"] == "kept"
+    with zipfile.ZipFile(io.BytesIO(out.content)) as archive:
+        assert archive.namelist() == ["ball/ball.obj", "ball/ball.mtl", "ball/ball.png"]
+        assert archive.read("ball/ball.mtl") == mtl and archive.read("ball/ball.png") == png
+        written = archive.read("ball/ball.obj")
+    assert written != obj and ss.load_mesh(written, format="obj").vertices.shape == (mesh["vertices"], 3)
+    as_obj = client.post(f"/v1/decompositions/{body['id']}/filter?format=obj", json={"gains": gains})
+    assert as_obj.headers["x-format"] == "obj" and "x-asset" not in as_obj.headers
+    # a zip without an OBJ, or with two, is refused clearly
+    for members in ([], ["a.obj", "b.obj"]):
+        bad = io.BytesIO()
+        with zipfile.ZipFile(bad, "w") as archive:
+            archive.writestr("readme.txt", b"hello")
+            for name in members:
+                archive.writestr(name, obj)
+        answer = client.post("/v1/meshes", files={"file": ("bad.zip", bad.getvalue())})
+        assert answer.status_code == 422 and "exactly one .obj" in answer.json()["detail"], answer.text
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_a_coloured_ply_keeps_its_colours(client, run_jobs, binary):
+    from tests.samples import coloured_ply
+
+    source = coloured_ply(binary)
+    mesh, body, gains = upload_and_filter(client, run_jobs, "ball.ply", source)
+    assert mesh["report"]["asset"]["kept"] is True
+    out = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
+    assert out.headers["x-format"] == "ply" and out.headers["x-asset"] == "kept"
+    end = source.index(b"end_header\n") + len(b"end_header\n")
+    assert out.content[:end] == source[:end]
+    if binary:  # the same bytes but for x y z
+        assert len(out.content) == len(source)
+    want = np.asarray(
+        client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains}).json()[
+            "vertices"
+        ]
+    )
+    assert np.abs(ss.load_mesh(out.content, format="ply").vertices - want).max() < 1e-6 * np.ptp(want)

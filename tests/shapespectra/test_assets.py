@@ -117,3 +117,67 @@ def test_a_compressed_asset_is_refused_clearly(asset):
     )
     with pytest.raises(AssetError, match="KHR_mesh_quantization"):
         GlbAsset(glb, mesh.vertices, mesh.faces)
+
+
+def test_an_obj_keeps_its_uvs_materials_and_face_layout():
+    from shapespectra.assets import ObjAsset
+    from tests.samples import textured_obj
+
+    source, _, _ = textured_obj()
+    mesh = ss.load_mesh(source, format="obj")
+    dec = ss.decompose(mesh, method="m3", steps=6)
+    filtered = dec.synthesize(np.linspace(0.0, 2.5, dec.n_bands))
+    kept = ObjAsset(source, mesh.vertices, mesh.faces)
+    assert kept.notes == []
+    out = kept.write(filtered)
+    before, after = source.splitlines(), out.splitlines()
+    assert len(before) == len(after)
+    for old, new in zip(before, after, strict=True):
+        kind = old.split()[0]
+        if kind in (b"v", b"vn"):
+            assert new.split()[0] == kind
+        else:
+            assert new == old  # vt, f, usemtl, mtllib, comments: byte for byte
+    again = ss.load_mesh(out, format="obj")
+    assert len(again.vertices) == len(mesh.vertices)
+    assert np.abs(again.vertices - filtered).max() < 1e-6 * np.ptp(filtered)
+    normals = np.array([[float(w) for w in line.split()[1:]] for line in after if line.startswith(b"vn ")])
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-6)
+    # every gain at 1: the input, to the digits the file had
+    allpass = ObjAsset(source, mesh.vertices, mesh.faces).write(dec.synthesize(np.ones(dec.n_bands)))
+    np.testing.assert_allclose(
+        ss.load_mesh(allpass, format="obj").vertices, mesh.vertices, atol=1e-6 * np.ptp(mesh.vertices)
+    )
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_a_ply_keeps_its_colours_and_other_properties(binary):
+    from shapespectra.assets import PlyAsset
+    from tests.samples import coloured_ply
+
+    source = coloured_ply(binary)
+    mesh = ss.load_mesh(source, format="ply")
+    dec = ss.decompose(mesh, method="m3", steps=6)
+    filtered = dec.synthesize(np.linspace(0.0, 2.5, dec.n_bands))
+    out = PlyAsset(source, mesh.vertices, mesh.faces).write(filtered)
+    header_end = source.index(b"end_header\n") + len(b"end_header\n")
+    assert out[:header_end] == source[:header_end]
+    n = len(mesh.vertices)
+    if binary:
+        dtype = np.dtype(
+            [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1"), ("q", "<f4")]
+        )
+        old = np.frombuffer(source, dtype, n, header_end)
+        new = np.frombuffer(out, dtype, n, header_end)
+        for name in ("r", "g", "b", "q"):
+            assert np.array_equal(old[name], new[name])
+        assert (
+            out[header_end + n * dtype.itemsize :] == source[header_end + n * dtype.itemsize :]
+        )  # the faces
+    else:
+        old_rows, new_rows = source[header_end:].splitlines(), out[header_end:].splitlines()
+        for a, b in zip(old_rows[:n], new_rows[:n], strict=True):
+            assert a.split()[3:] == b.split()[3:]
+        assert old_rows[n:] == new_rows[n:]
+    again = ss.load_mesh(out, format="ply")
+    assert np.abs(again.vertices - filtered).max() < 1e-6 * np.ptp(filtered)
