@@ -378,4 +378,6 @@ def serve_api_in_processes(
         except OSError:
             supervisor.poll()
             time.sleep(0.1)
+    if not running.started:
+        running.is_up = lambda: False  # none came up: stop instead of restarting them for ever
     return running

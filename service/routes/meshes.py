@@ -237,8 +237,8 @@ def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep) -> d
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
     source = resources.store.mesh_asset(mesh_id)
-    if source is None:
-        raise NotFound("asset of mesh", mesh_id)
+    if source is None or kept_format(resources.store.require_mesh_meta(mesh_id)) != "glb":
+        raise NotFound("kept GLB of mesh", mesh_id)
     return {"primitives": ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).vertex_map}
 
 

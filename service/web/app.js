@@ -369,7 +369,8 @@ async function loadOriginal(mesh) {
   if (originalMesh) shapes.remove(originalMesh);
   originalMesh = gltf.scene;
   state.gltf = gltf;
-  state.assetKept = Boolean(mesh.report.asset?.kept); // the file itself came back: its own materials
+  // a kept GLB came back as itself: its own materials (OBJ and PLY assets are shown as geometry)
+  state.assetKept = Boolean(mesh.report.asset?.kept) && mesh.report.asset.format === "glb";
   assetMaterials.length = 0;
   originalMesh.traverse((node) => {
     if (!node.isMesh) return;

@@ -130,6 +130,7 @@ def test_an_obj_with_uvs_and_materials_comes_back_as_itself(client, run_jobs):
         ]
     )
     assert np.abs(ss.load_mesh(out.content, format="obj").vertices - want).max() < 1e-6 * np.ptp(want)
+    assert client.get(f"/v1/meshes/{mesh['id']}/asset-map").status_code == 404  # a map is a GLB's
     converted = client.post(f"/v1/decompositions/{body['id']}/filter?format=glb", json={"gains": gains})
     assert converted.content[:4] == b"glTF" and "x-asset" not in converted.headers
 

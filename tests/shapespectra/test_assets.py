@@ -84,6 +84,13 @@ def test_a_filtered_asset_keeps_everything_but_positions_and_normals(asset, tmp_
         mask[view["byteOffset"] : view["byteOffset"] + view["byteLength"]] = False
     assert len(bin_after) == len(bin_before)
     assert np.array_equal(np.frombuffer(bin_after, np.uint8)[mask], np.frombuffer(bin_before, np.uint8)[mask])
+    # seams: the split vertices of one point get one position, bit for bit
+    split = before["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+    old_positions, new_positions = accessor(before, bin_before, split), accessor(after, bin_after, split)
+    _, point = np.unique(old_positions, axis=0, return_inverse=True)
+    assert point.max() + 1 < len(old_positions)  # there are seams
+    for p in range(point.max() + 1):
+        assert len(np.unique(new_positions[point.ravel() == p], axis=0)) == 1
     # positions moved, in each node's local space: read back as one shape, the file is the filtered mesh
     again = ss.load_mesh(out, format="glb")
     assert len(again.vertices) == len(mesh.vertices)  # the seams stayed closed: they merge again
