@@ -16,8 +16,9 @@ beyond x, y, z (:class:`PlyAsset`). STL holds nothing but geometry.
 In a GLB a scene of several nodes is one shape, as the reader sees it
 (every primitive in world space, node transforms applied); positions are written back in each
 node's local space. A mesh used by several nodes (instancing) is written for the first node that
-uses it; tangents, skins and morph targets are kept as they were (the skin's bind pose is what
-is filtered). What cannot be kept this way is said in :attr:`GlbAsset.notes`, and a file that
+uses it; tangents are recomputed from the new positions and normals and the UVs (kept where
+there is no float32 TEXCOORD_0 and NORMAL, saying so); skins and morph targets are kept as they
+were (the skin's bind pose is what is filtered). What cannot be kept this way is said in :attr:`GlbAsset.notes`, and a file that
 cannot be kept at all raises :class:`AssetError` (the caller writes bare geometry instead).
 """
 
@@ -82,6 +83,10 @@ class Target:
     normal: int | None
     matrix: np.ndarray
     where: np.ndarray
+    tangent: int | None = None
+    """TANGENT, recomputed from the new positions and normals and the UVs (TEXCOORD_0)."""
+    uv: int | None = None
+    indices: int | None = None
 
 
 def _node_matrix(node: dict) -> np.ndarray:
@@ -232,11 +237,79 @@ class GlbAsset:
                         attributes.get("NORMAL"),
                         matrix,
                         where,
+                        attributes.get("TANGENT"),
+                        attributes.get("TEXCOORD_0"),
+                        primitive.get("indices"),
                     )
                 )
-                if "TANGENT" in attributes:
-                    self.notes.append(f"tangents of mesh {mesh_index} kept from the input (not recomputed)")
+                if "TANGENT" in attributes and not self._tangents_writable(targets[-1]):
+                    targets[-1].tangent = None
+                    self.notes.append(
+                        f"tangents of mesh {mesh_index} kept from the input (not recomputed: they need float32 "
+                        "TEXCOORD_0 and NORMAL)"
+                    )
         return targets
+
+    def _tangents_writable(self, target: Target) -> bool:
+        accessors = self.gltf["accessors"]
+        return (
+            target.uv is not None
+            and target.normal is not None
+            and accessors[target.uv].get("componentType") == FLOAT
+            and accessors[target.uv].get("type") == "VEC2"
+            and accessors[target.tangent].get("componentType") == FLOAT
+            and accessors[target.tangent].get("type") == "VEC4"
+            and not accessors[target.tangent].get("sparse")
+        )
+
+    def _array(self, binary, index: int, width: int, dtype: str) -> np.ndarray:
+        """A view of accessor ``index`` as ``(count, width)`` of ``dtype`` into ``binary``."""
+        accessor = self.gltf["accessors"][index]
+        if accessor.get("sparse") or "bufferView" not in accessor:
+            raise AssetError(f"accessor {index} is sparse or has no buffer view")
+        view = self.gltf["bufferViews"][accessor["bufferView"]]
+        start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
+        size = np.dtype(dtype).itemsize
+        stride = view.get("byteStride", width * size)
+        return np.ndarray((accessor["count"], width), dtype, binary, start, (stride, size))
+
+    def _triangles(self, target: Target, count: int) -> np.ndarray:
+        if target.indices is None:
+            return np.arange(count - count % 3).reshape(-1, 3)
+        kind = {5121: "<u1", 5123: "<u2", 5125: "<u4"}[
+            self.gltf["accessors"][target.indices]["componentType"]
+        ]
+        return self._array(self.binary, target.indices, 1, kind).reshape(-1, 3).astype(np.int64)
+
+    def _write_tangents(
+        self, binary: bytearray, target: Target, positions: np.ndarray, normals: np.ndarray
+    ) -> None:
+        """Tangents by the UVs' gradient over each face (Lengyel's), summed per vertex, made
+        orthogonal to the normal; w is the handedness of the UV frame."""
+        uv = self._array(self.binary, target.uv, 2, "<f4").astype(np.float64)
+        faces = self._triangles(target, len(positions))
+        e1 = positions[faces[:, 1]] - positions[faces[:, 0]]
+        e2 = positions[faces[:, 2]] - positions[faces[:, 0]]
+        d1 = uv[faces[:, 1]] - uv[faces[:, 0]]
+        d2 = uv[faces[:, 2]] - uv[faces[:, 0]]
+        det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+        r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1, det), 0.0)[:, None]
+        t_face = (e1 * d2[:, [1]] - e2 * d1[:, [1]]) * r
+        b_face = (e2 * d1[:, [0]] - e1 * d2[:, [0]]) * r
+        t = np.zeros_like(positions)
+        b = np.zeros_like(positions)
+        for corner in range(3):
+            np.add.at(t, faces[:, corner], t_face)
+            np.add.at(b, faces[:, corner], b_face)
+        t -= normals * np.einsum("ij,ij->i", normals, t)[:, None]
+        length = np.linalg.norm(t, axis=1)
+        old = self._array(self.binary, target.tangent, 4, "<f4")
+        usable = (length > 1e-12) & (target.where >= 0)
+        out = self._array(binary, target.tangent, 4, "<f4")
+        out[usable, :3] = t[usable] / length[usable, None]
+        handed = np.einsum("ij,ij->i", np.cross(normals, t), b)
+        out[usable, 3] = np.where(handed < 0, -1.0, 1.0)[usable]
+        out[~usable] = old[~usable]
 
     def write(self, filtered: np.ndarray) -> bytes:
         """The GLB with the filtered cleaned vertices ``filtered`` ``(n, 3)`` in place of the positions."""
@@ -273,6 +346,13 @@ class GlbAsset:
                 if "min" in declared or "max" in declared:
                     declared["min"] = normal_out.min(axis=0).astype(float).tolist()
                     declared["max"] = normal_out.max(axis=0).astype(float).tolist()
+                if target.tangent is not None:
+                    self._write_tangents(binary, target, local, normal_out.astype(np.float64))
+                    declared = gltf["accessors"][target.tangent]
+                    if "min" in declared or "max" in declared:
+                        written = self._array(binary, target.tangent, 4, "<f4")
+                        declared["min"] = written.min(axis=0).astype(float).tolist()
+                        declared["max"] = written.max(axis=0).astype(float).tolist()
         return _glb(gltf, bytes(binary))
 
 

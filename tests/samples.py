@@ -52,7 +52,7 @@ NEEDLE_FAILING_M2 = {"method": "m2", "params": {"schedule": "uniform", "dt": 0.5
 def textured_glb(texture: np.ndarray | None = None) -> bytes:
     """A GLB as an artist's tool writes it: two primitives of one mesh, each with TEXCOORD_0 and
     normals, the first split at every face (a UV seam along every edge), the second welded with a
-    COLOR_0; an embedded PNG texture (4x4, or ``texture`` ``(h, w, 3)`` uint8) with its sampler; the mesh under a child node of a
+    COLOR_0 and TANGENT; an embedded PNG texture (4x4, or ``texture`` ``(h, w, 3)`` uint8) with its sampler; the mesh under a child node of a
     translated, rotated and scaled root. Together the primitives close a bumpy icosphere."""
     import io
     import struct
@@ -87,6 +87,12 @@ def textured_glb(texture: np.ndarray | None = None) -> bytes:
             accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
         accessors.append(accessor)
         return len(accessors) - 1
+
+    def tangents_of(points):  # some unit tangent with its handedness, as a tool would have it
+        normal = points / np.linalg.norm(points, axis=1, keepdims=True)
+        t = np.cross([0.0, 0.0, 1.0], normal) + [1e-3, 0, 0]
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        return np.hstack([t, np.ones((len(t), 1))]).astype(np.float32)
 
     def uv_of(points):
         return np.stack(
@@ -126,6 +132,7 @@ def textured_glb(texture: np.ndarray | None = None) -> bytes:
                 ),
                 "TEXCOORD_0": add(uv_of(low_V).astype(np.float32), 34962, "VEC2", 5126),
                 "COLOR_0": add(np.clip(np.abs(low_V), 0, 1).astype(np.float32), 34962, "VEC3", 5126),
+                "TANGENT": add(tangents_of(low_V), 34962, "VEC4", 5126),
             },
             "indices": add(remap[F[~upper]].astype(np.uint32).ravel(), 34963, "SCALAR", 5125),
             "material": 0,

@@ -70,7 +70,11 @@ def test_a_filtered_asset_keeps_everything_but_positions_and_normals(asset, tmp_
     after, bin_after = chunks(out)
     rewritten = set()
     for primitive in before["meshes"][0]["primitives"]:
-        rewritten |= {primitive["attributes"]["POSITION"], primitive["attributes"]["NORMAL"]}
+        rewritten |= {
+            primitive["attributes"][name]
+            for name in ("POSITION", "NORMAL", "TANGENT")
+            if name in primitive["attributes"]
+        }
     # the JSON: the same but for the positions' bounds
     for index in rewritten:
         for key in ("min", "max"):
@@ -103,6 +107,28 @@ def test_a_filtered_asset_keeps_everything_but_positions_and_normals(asset, tmp_
         np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1, atol=1e-5)
         positions = accessor(after, bin_after, primitive["attributes"]["POSITION"])
         assert np.mean(np.einsum("ij,ij->i", normals, positions - positions.mean(axis=0)) > 0) > 0.9
+    # tangents: recomputed, unit, orthogonal to the new normals, along the UVs' u direction
+    welded = after["meshes"][0]["primitives"][1]["attributes"]
+    tangents = np.frombuffer(
+        bin_after,
+        "<f4",
+        4 * after["accessors"][welded["TANGENT"]]["count"],
+        after["bufferViews"][after["accessors"][welded["TANGENT"]]["bufferView"]]["byteOffset"],
+    ).reshape(-1, 4)
+    normals = accessor(after, bin_after, welded["NORMAL"])
+    np.testing.assert_allclose(np.linalg.norm(tangents[:, :3], axis=1), 1, atol=1e-5)
+    assert np.abs(np.einsum("ij,ij->i", tangents[:, :3], normals)).max() < 1e-5
+    assert set(np.unique(tangents[:, 3])) <= {-1.0, 1.0}
+    positions = accessor(after, bin_after, welded["POSITION"]).astype(np.float64)
+    uv = accessor(after, bin_after, welded["TEXCOORD_0"]).astype(np.float64)
+    faces = accessor(after, bin_after, before["meshes"][0]["primitives"][1]["indices"]).reshape(-1, 3)
+    e1, e2 = positions[faces[:, 1]] - positions[faces[:, 0]], positions[faces[:, 2]] - positions[faces[:, 0]]
+    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    dp_du = (e1 * d2[:, [1]] - e2 * d1[:, [1]]) / det[:, None]
+    dp_du /= np.linalg.norm(dp_du, axis=1, keepdims=True)
+    mean_tangent = tangents[faces, :3].mean(axis=1)
+    assert np.median(np.einsum("ij,ij->i", mean_tangent, dp_du)) > 0.9
     path = tmp_path / "filtered.glb"
     path.write_bytes(out)
     report = validate_glb([path])[0]
