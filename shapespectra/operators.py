@@ -19,6 +19,7 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
+from .face_gradients import COMPILED_FACES, compiled_norms2, hat_gradients
 from .solver import SPDSolver
 
 _CHUNK = 1 << 16
@@ -105,22 +106,14 @@ class StiffnessAssembler:
 
     Parameters
     ----------
-    G : (3m, n) sparse gradient of the fixed metric
+    hat : (m, 3, 3) the hat gradients of the fixed metric (:func:`.face_gradients.hat_gradients`)
     F : (m, 3) faces
     areas : (m,) face areas of the fixed metric
+    n : number of vertices
     """
 
-    def __init__(self, G: sp.spmatrix, F: np.ndarray, areas: np.ndarray):
-        n = G.shape[1]
+    def __init__(self, hat: np.ndarray, F: np.ndarray, areas: np.ndarray, n: int):
         m = len(F)
-        # hat[f, i, d]: component d of the gradient of vertex F[f, i]'s hat function on face f,
-        # read from libigl's G.
-        coo = G.tocoo()
-        face = coo.row % m
-        dim = coo.row // m
-        local = (F[face] == coo.col[:, None]).argmax(axis=1)
-        hat = np.zeros((m, 3, 3))
-        np.add.at(hat, (face, local, dim), coo.data)
         local_k = areas[:, None, None] * np.einsum("fid,fjd->fij", hat, hat)
 
         rows = np.repeat(F, 3, axis=1).ravel()  # F[f, i] for (i, j) in row-major order
@@ -172,8 +165,8 @@ class Geometry:
     F : (m, 3) faces
     center : (3,), scale : float -- ``V_input = center + scale * V``
     areas : (m,) face areas; mass : (n,) lumped mass
-    G : (3m, n) gradient; assembler : the fixed pattern of ``M + dt K(w)`` (both built when first
-    used: the linear baseline needs neither)
+    G : (3m, n) gradient; hat : (m, 3, 3) hat gradients; assembler : the fixed pattern of
+    ``M + dt K(w)`` (each built when first used: the linear baseline needs none, large meshes no G)
     """
 
     V: np.ndarray
@@ -198,9 +191,21 @@ class Geometry:
         return gradient(self.V, self.F)
 
     @cached_property
+    def hat(self) -> np.ndarray:
+        """``(m, 3, 3)`` the hat gradients of the fixed metric (:mod:`.face_gradients`)."""
+        return hat_gradients(self.V, self.F)
+
+    @cached_property
     def assembler(self) -> StiffnessAssembler:
         """The fixed pattern of ``M + dt K(w)``."""
-        return StiffnessAssembler(self.G, self.F, self.areas)
+        return StiffnessAssembler(self.hat, self.F, self.areas, self.n)
+
+    def face_gradient_norms2(self, u: np.ndarray) -> np.ndarray:
+        """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` on the fixed metric:
+        ``G @ u`` on small meshes, the compiled loop on large ones (:mod:`.face_gradients`)."""
+        if len(self.F) >= COMPILED_FACES:
+            return compiled_norms2(self.hat, self.F, u)
+        return face_gradient_norms2(self.G, u)
 
     def cotangent_stiffness(self) -> sp.csc_matrix:
         """``K(1)`` ``(n, n)``, the cotangent Laplacian (libigl's, negated: positive semi-definite),

@@ -29,7 +29,7 @@ import scipy.sparse as sp
 from pydantic import Field
 
 from ..flows import tv_weights
-from ..operators import face_gradient_norms2, lumped_mass, vertex_normals
+from ..operators import lumped_mass, vertex_normals
 from ..params import MAX_STEPS, TVParams, t_end_field
 from . import FlowMethod, FlowStart, register
 
@@ -71,7 +71,7 @@ class M3(FlowMethod):
 
     def weights(self, geom, u, params):
         """``(m,)``: the TV weight of the scalar ``f`` ``(n, 1)`` (:func:`~shapespectra.flows.tv_weights`)."""
-        return tv_weights(face_gradient_norms2(geom.G, u)[:, 0], params["eps"], params["regularization"])
+        return tv_weights(geom.face_gradient_norms2(u)[:, 0], params["eps"], params["regularization"])
 
     def cost_steps(self, params):
         return params["steps"] + params["base_steps"]

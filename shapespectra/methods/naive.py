@@ -9,7 +9,6 @@ the paper pairs the coordinates in M1.
 from __future__ import annotations
 
 from ..flows import tv_weights
-from ..operators import face_gradient_norms2
 from ..params import TVParams
 from . import FlowMethod, register
 
@@ -33,4 +32,4 @@ class Naive(FlowMethod):
 
     def weights(self, geom, u, params):
         """``(m, 3)``: the TV weight of ``|grad u_c|^2`` per channel (:func:`~shapespectra.flows.tv_weights`)."""
-        return tv_weights(face_gradient_norms2(geom.G, u), params["eps"], params["regularization"])
+        return tv_weights(geom.face_gradient_norms2(u), params["eps"], params["regularization"])
