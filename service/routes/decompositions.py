@@ -15,13 +15,14 @@ from store import Store
 from .. import access
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
-from ..schemas import DEFAULT_FORMAT, DecompositionCreate, DecompositionPublic, FilterRequest, Gains
+from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
 from .meshes import (
     ASSET_QUERY,
     COMPRESS_QUERY,
     MESH_FILE_RESPONSE,
     OUTPUT_FORMAT_QUERY,
     bare_format,
+    choose_output,
     mesh_file,
 )
 
@@ -146,12 +147,12 @@ def filter_decomposition(
 ):
     cached = finished(resources, dec_id, client)
     own = cached.asset_format()
-    wanted = (format or own or DEFAULT_FORMAT).lower()
+    wanted, as_kept = choose_output(format, own, asset, compress)
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
     chosen.check_compress(compress)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
-    if asset and wanted == own and compress == "none":
+    if as_kept:
         content = cached.encode_asset(gains)
         if content is not None:
             return mesh_file(content, own, headers={**headers, "X-Asset": "kept"})

@@ -186,6 +186,15 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
     return source
 
 
+def choose_output(format: str | None, own: str | None, asset: bool, compress: str) -> tuple[str, bool]:
+    """The format of a result and whether it is the kept upload itself: the format asked for,
+    else the upload's own ``own`` (when it is kept), else glb; the kept upload when that is its
+    own format, uncompressed, and ``asset`` is on (the caller falls back to bare geometry if the
+    kept file is gone)."""
+    wanted = (format or own or DEFAULT_FORMAT).lower()
+    return wanted, bool(asset and own is not None and wanted == own and compress == "none")
+
+
 def bare_format(wanted: str) -> str:
     """The export format of a bare result for a wanted format (a zip's OBJ is an OBJ)."""
     return "obj" if wanted == "zip" else wanted
@@ -214,8 +223,8 @@ def get_mesh_file(
 ):
     access.check(resources, "mesh", mesh_id, client)
     own = kept_format(resources.store.require_mesh_meta(mesh_id))
-    wanted = (format or own or DEFAULT_FORMAT).lower()
-    if asset and wanted == own and compress == "none":
+    wanted, as_kept = choose_output(format, own, asset, compress)
+    if as_kept:
         source = resources.store.mesh_asset(mesh_id)
         if source is not None:
             return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers={"X-Asset": "kept"})

@@ -319,8 +319,8 @@ def canvas_pixels(page) -> np.ndarray:
     return np.asarray(Image.open(BytesIO(page.locator("#scene").screenshot())).convert("RGB"), np.float64)
 
 
-def decomposed_page(page, method="m3", **params):
-    page.set_input_files("#file", str(COW))
+def decomposed_page(page, method="m3", path=COW, **params):
+    page.set_input_files("#file", str(path))
     page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
     page.select_option("#method", method)
     for name, value in params.items():
@@ -516,12 +516,7 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
 
     path = tmp_path / "ball.glb"
     path.write_bytes(textured_glb())
-    page.set_input_files("#file", str(path))
-    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
-    page.select_option("#method", "m3")
-    page.fill('[data-name="steps"]', "6")
-    page.click("#decompose")
-    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    decomposed_page(page, path=path, steps=6)
     assert (
         page.evaluate(
             "(() => { let maps = 0; window.shapespectra.state.gltf.scene.traverse((n) => n.isMesh && n.material.map && maps++); return maps; })()"
