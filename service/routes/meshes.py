@@ -31,7 +31,6 @@ MESH_FILE_RESPONSE = {
 }
 """The 200 response of every route that answers a mesh file, one content type per export format."""
 
-FORMAT_QUERY = Query(DEFAULT_FORMAT, description=f"the file format: {', '.join(ss.EXPORT_FORMATS)}")
 ASSET_QUERY = Query(
     True,
     description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ or PLY with more "
