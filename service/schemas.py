@@ -105,6 +105,10 @@ class BandsLayout(BaseModel):
     vertices: int
     faces: int
     bands: int
+    gain_range: list[float] = Field(
+        default_factory=lambda: list(ss.compact.GAIN_RANGE),
+        description="the gains a client should offer: int16 bands keep their error bound over this range",
+    )
 
 
 class DecompositionPublic(BaseModel):

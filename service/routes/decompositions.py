@@ -62,7 +62,12 @@ def public(state: dict) -> DecompositionPublic:
             stop_reason=table.stop_reason,
             steps_run=table.steps_run,
             solver=table.solver or None,
-            layout={"vertices": meta["vertices"], "faces": meta["faces"], "bands": table.n_bands},
+            layout={
+                "vertices": meta["vertices"],
+                "faces": meta["faces"],
+                "bands": table.n_bands,
+                "gain_range": list(ss.compact.GAIN_RANGE),
+            },
         )
         body["links"].update(
             filter=f"/v1/decompositions/{dec_id}/filter",

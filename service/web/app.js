@@ -15,7 +15,9 @@ import { RoomEnvironment } from "three/addons/environments/RoomEnvironment.js";
 import { ViewHelper } from "three/addons/helpers/ViewHelper.js";
 
 const $ = (id) => document.getElementById(id);
-const GAIN_MAX = 3; // shapespectra.compact.GAIN_RANGE: the int16 bands keep their bound over [0, 3]
+// The largest gain the sliders offer: the service's (layout.gain_range, shapespectra.compact's
+// GAIN_RANGE), over which its int16 bands keep their error bound; set from each decomposition.
+let GAIN_MAX = 3;
 const BANDS_BUDGET_MB = Number(new URLSearchParams(location.search).get("bands_budget_mb") || 64);
 const LARGE_MESH_VERTICES = 200000;
 MeshoptDecoder.useWorkers(2); // meshopt GLBs decode in web workers, not in the page's thread
@@ -539,6 +541,7 @@ const bandsBytes = (L) => 4 * (3 * L.vertices * (1 + L.bands) + L.bands + 3 * L.
 
 async function loadBands(dec) {
   const L = dec.layout;
+  GAIN_MAX = L.gain_range[1];
   state.dec = dec;
   state.gains = new Array(L.bands).fill(1);
   state.remote = bandsBytes(L) > BANDS_BUDGET_MB * 1e6;

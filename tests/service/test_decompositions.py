@@ -33,7 +33,12 @@ def test_submit_poll_and_filter_match_the_library(client, run_jobs, cow_id, cow,
     assert body["spectrum"]["time_axis"] == "log" and len(body["spectrum"]["t"]) == 7
     assert body["presets"] == {name: g.tolist() for name, g in local.table.presets().items()}
     assert body["params"]["base_steps"] == 3  # defaults filled in
-    assert body["layout"] == {"vertices": 2903, "faces": 5804, "bands": 7}
+    assert body["layout"] == {
+        "vertices": 2903,
+        "faces": 5804,
+        "bands": 7,
+        "gain_range": list(ss.compact.GAIN_RANGE),
+    }
 
     gains = [0.0, 0.5, 1.0, 1.0, 2.0, 1.0, 3.0]
     size = np.ptp(cow.vertices)
