@@ -5,11 +5,17 @@ read in ``job.meta["error"]`` and its kind in ``job.meta["error_kind"]`` (the ta
 :mod:`store.jobs`): ``input`` (the mesh or the parameters), ``timeout`` (past
 ``JOB_TIMEOUT_SECONDS``), ``missing`` (what the job needs is gone from Redis), all three never
 retried since they would fail the same way, or ``internal`` (retried).
+
+A job that ends while Redis is away waits for it, up to :data:`RESULT_WAIT_SECONDS`, to store its
+result: a computation is not thrown away for an outage of seconds.
 """
 
 from __future__ import annotations
 
 import functools
+import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import redis
 from rq import get_current_job
@@ -17,6 +23,26 @@ from rq.timeouts import JobTimeoutException
 
 import shapespectra as ss
 from store import Store, get_settings
+
+RESULT_WAIT_SECONDS = 60.0
+"""How long a finished computation waits for Redis to come back to store its result."""
+REDIS_ERRORS = (redis.ConnectionError, redis.TimeoutError)
+T = TypeVar("T")
+
+
+def once_redis_answers(action: Callable[[], T], seconds: float = RESULT_WAIT_SECONDS) -> T:
+    """``action()``, tried again while Redis is unreachable (0.2 s, doubling to 2 s between
+    tries) for up to ``seconds``; then its error."""
+    deadline = time.monotonic() + seconds
+    delay = 0.2
+    while True:
+        try:
+            return action()
+        except REDIS_ERRORS:
+            if time.monotonic() + delay > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(2 * delay, 2.0)
 
 
 class JobInputError(Exception):
@@ -56,11 +82,13 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
                 job.meta["progress"] = value
                 try:
                     job.save_meta()
-                except (redis.ConnectionError, redis.TimeoutError):
+                except REDIS_ERRORS:
                     pass  # Redis is away for a moment: the job goes on, the next step tells
 
         dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
-        meta = store.put_result(decomposition_id, dec, request.get("band_dtype", "float32"))
+        meta = once_redis_answers(
+            lambda: store.put_result(decomposition_id, dec, request.get("band_dtype", "float32"))
+        )
     except Exception as exc:
         kind, message = failure(exc, job.timeout)
         job.meta.update(error=message, error_kind=kind)
@@ -69,7 +97,7 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
             job.retries_left = 0  # the same input fails the same way: no retry
         raise
     job.meta["progress"] = 1.0
-    job.save_meta()
+    once_redis_answers(job.save_meta)
     return {"bands": dec.n_bands, "bytes": meta["bytes"]}
 
 

@@ -225,8 +225,9 @@ def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
 
 
 def test_a_busy_standalone_worker_rides_out_a_redis_restart(stack):
-    """`python -m worker` alone (no serve to restart it): Redis goes away for 3 s while the worker
-    runs a job; the worker keeps its job, and the job finishes once Redis is back."""
+    """`python -m worker` alone (no serve to restart it): Redis goes away while the worker runs a
+    job, for longer than the job's computation (about 3 s on the cow): the job waits for Redis to
+    store its result, and finishes once Redis is back."""
     api, server = stack
     mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
     dec_id = api.post(
@@ -237,7 +238,7 @@ def test_a_busy_standalone_worker_rides_out_a_redis_restart(stack):
     while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05 and time.time() < deadline:
         time.sleep(0.1)
     server.stop()
-    time.sleep(3)
+    time.sleep(8)
     server.start()
     body, _ = wait_finished(api, dec_id, timeout=120)
     assert body["status"] == "finished", body

@@ -230,7 +230,10 @@ def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tm
     the requests of every process, the dead ones' too."""
     serve = ServeProcess(tmp_path / "data", workers=1).start("--api-processes", "2")
     try:
-        assert "(1 worker(s), 2 API processes, embedded Redis in" in serve.log
+        deadline = time.monotonic() + 20  # serve prints its line once its own probe saw the API up
+        while "(1 worker(s), 2 API processes, embedded Redis in" not in serve.log:
+            assert time.monotonic() < deadline, serve.log[-2000:]
+            time.sleep(0.1)
         first = sorted(processes(serve)["api"])
         assert len(first) == 2
         with httpx.Client(base_url=serve.url, timeout=30) as api:
