@@ -47,9 +47,7 @@ class CachedDecomposition:
         """The format of the mesh's kept upload (``glb``, ``obj``, ``ply``), or ``None``."""
         if self._format is False:
             request = self._store.request(self.id) or {}
-            meta = self._store.mesh_meta(request.get("mesh_id", "")) or {}
-            kept = meta.get("report", {}).get("asset") or {}
-            self._format = kept.get("format") if kept.get("kept") else None
+            self._format = self._store.kept_format(self._store.mesh_meta(request.get("mesh_id", "")) or {})
             self._mesh_id = request.get("mesh_id", "")
         return self._format
 

@@ -134,6 +134,12 @@ class Store:
             pipe.execute()
         return meta, True
 
+    @staticmethod
+    def kept_format(meta: dict) -> str | None:
+        """The format of the asset a mesh's record ``meta`` says is kept, or ``None``."""
+        asset = meta.get("report", {}).get("asset") or {}
+        return asset.get("format") if asset.get("kept") else None
+
     def mesh_asset(self, mesh_id: str) -> bytes | None:
         """The asset a mesh came from, as uploaded, or ``None`` (none kept, or evicted)."""
         return self.cache.get(self.keys.mesh(mesh_id, "asset"))

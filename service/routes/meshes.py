@@ -172,6 +172,16 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
         return None
     if isinstance(source, Upload):
         source.file.seek(0)
+        if fmt == "ply":  # its header tells: a PLY of bare geometry is not read whole into memory
+            head = source.file.read(HEAD_BYTES)
+            if not ss.assets.carries_more_than_geometry(head, fmt):
+                mesh.report["asset"] = {
+                    "format": fmt,
+                    "kept": False,
+                    "reason": "the file holds only geometry",
+                }
+                return None
+            source.file.seek(0)
         source = source.file.read()
     if not ss.assets.carries_more_than_geometry(source, fmt):
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": "the file holds only geometry"}
@@ -199,12 +209,6 @@ def bare_format(wanted: str) -> str:
     return "obj" if wanted == "zip" else wanted
 
 
-def kept_format(meta: dict) -> str | None:
-    """The format of a mesh's kept asset, or ``None``."""
-    asset = meta.get("report", {}).get("asset") or {}
-    return asset.get("format") if asset.get("kept") else None
-
-
 @router.get("/{mesh_id}", response_model=MeshPublic)
 def get_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
     access.check(resources, "mesh", mesh_id, client)
@@ -221,7 +225,7 @@ def get_mesh_file(
     asset: bool = ASSET_QUERY,
 ):
     access.check(resources, "mesh", mesh_id, client)
-    own = kept_format(resources.store.require_mesh_meta(mesh_id))
+    own = resources.store.kept_format(resources.store.require_mesh_meta(mesh_id))
     wanted, as_kept = choose_output(format, own, asset, compress)
     if as_kept:
         source = resources.store.mesh_asset(mesh_id)
@@ -245,7 +249,7 @@ def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep) -> d
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
     source = resources.store.mesh_asset(mesh_id)
-    if source is None or kept_format(resources.store.require_mesh_meta(mesh_id)) != "glb":
+    if source is None or resources.store.kept_format(resources.store.require_mesh_meta(mesh_id)) != "glb":
         raise NotFound("kept GLB of mesh", mesh_id)
     return {"primitives": ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).vertex_map}
 
