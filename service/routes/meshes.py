@@ -144,6 +144,7 @@ async def upload_mesh(
     )
 
 
+ONLY_GEOMETRY = "the file holds only geometry"
 NOT_KEPT = {
     "gltf": "a glTF (JSON) file is written back as bare geometry; send it as GLB to keep its materials, "
     "textures and nodes",
@@ -178,13 +179,13 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
                 mesh.report["asset"] = {
                     "format": fmt,
                     "kept": False,
-                    "reason": "the file holds only geometry",
+                    "reason": ONLY_GEOMETRY,
                 }
                 return None
             source.file.seek(0)
         source = source.file.read()
     if not ss.assets.carries_more_than_geometry(source, fmt):
-        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": "the file holds only geometry"}
+        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}
         return None
     try:
         notes = ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).notes
