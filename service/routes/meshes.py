@@ -173,17 +173,10 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
         return None
     if isinstance(source, Upload):
         source.file.seek(0)
-        if fmt == "ply":  # its header tells: a PLY of bare geometry is not read whole into memory
-            head = source.file.read(HEAD_BYTES)
-            if not ss.assets.carries_more_than_geometry(head, fmt):
-                mesh.report["asset"] = {
-                    "format": fmt,
-                    "kept": False,
-                    "reason": ONLY_GEOMETRY,
-                }
-                return None
-            source.file.seek(0)
-        source = source.file.read()
+        head = source.file.read(HEAD_BYTES)
+        # a PLY's header tells whether it holds more than geometry: one that does not is not read whole
+        whole = fmt != "ply" or ss.assets.carries_more_than_geometry(head, fmt)
+        source = head + source.file.read() if whole else head
     if not ss.assets.carries_more_than_geometry(source, fmt):
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}
         return None
