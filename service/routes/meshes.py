@@ -176,7 +176,9 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
         head = source.file.read(HEAD_BYTES)
         # a PLY's header tells whether it holds more than geometry: one that does not is not read whole
         whole = fmt != "ply" or ss.assets.carries_more_than_geometry(head, fmt)
-        source = head + source.file.read() if whole else head
+        if whole:
+            source.file.seek(0)
+        source = source.file.read() if whole else head
     if not ss.assets.carries_more_than_geometry(source, fmt):
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}
         return None
