@@ -58,17 +58,24 @@ def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
     return target
 
 
-def run_case(path: str, method: str, params: dict | None = None) -> dict:
-    """In a fresh process: one decomposition, timed by phase."""
+def run_case(
+    path: str, method: str, params: dict | None = None, warm: bool = False, repeats: int = 0
+) -> dict:
+    """In a fresh process: one decomposition of the mesh at ``path``, cleaned first (as the
+    service does at upload: ``clean_s``, not in ``seconds``), timed by phase; with ``warm``, after
+    :func:`shapespectra.warm_up`, as a worker's first job (``warm_up_s`` says how long that took);
+    with ``repeats``, that many more after it, their median in ``steady_s``."""
     import shapespectra as ss
     from shapespectra import operators, solver
 
+    warm_up_s = ss.warm_up() if warm else 0.0
+    t = time.perf_counter()
     if path.endswith(".npz"):
         data = np.load(path)
-        V, F = data["V"], data["F"]
+        mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
     else:
         mesh = ss.load_mesh(path)
-        V, F = mesh.vertices, mesh.faces
+    clean_s = time.perf_counter() - t
     phases = {"assembly": 0.0, "factorisation": 0.0, "solve": 0.0}
 
     def timed(name, fn):
@@ -85,22 +92,33 @@ def run_case(path: str, method: str, params: dict | None = None) -> dict:
     solver.SPDSolver.factor = timed("factorisation", solver.SPDSolver.factor)
     solver.SPDSolver.solve = timed("solve", solver.SPDSolver.solve)
     t = time.perf_counter()
-    dec = ss.decompose(V, F, method=method, **(CASES[method] if params is None else params))
+    dec = ss.decompose(mesh, method=method, **(CASES[method] if params is None else params))
     total = time.perf_counter() - t
     steps = dec.steps_run + dec.params.get("base_steps", 0) if method != "lb" else 0
+    again = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        ss.decompose(mesh, method=method, **(CASES[method] if params is None else params))
+        again.append(time.perf_counter() - t)
     return {
-        "n": len(V),
+        "n": len(mesh.vertices),
         "method": method,
         "seconds": total,
         "steps": steps,
         **phases,
         "peak_rss_gb": memory_mb(os.getpid())[1] / 1024,
+        "warm_up_s": warm_up_s,
+        "clean_s": clean_s,
+        "steady_s": float(np.median(again)) if again else None,
     }
 
 
-def run_case_in_fresh_process(path: str | Path, method: str, params: dict | None = None) -> dict:
+def run_case_in_fresh_process(
+    path: str | Path, method: str, params: dict | None = None, warm: bool = False, repeats: int = 0
+) -> dict:
     """:func:`run_case` in a new Python process, so the peak memory is that case's own."""
     command = [sys.executable, "-m", "bench.scaling", "--case", str(path), method, json.dumps(params)]
+    command += (["--warm"] if warm else []) + ["--repeats", str(repeats)]
     result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=True)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -113,10 +131,12 @@ def main() -> None:
     parser.add_argument("--sizes", nargs="+", default=["10k", "50k", "200k", "1m"])
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument("--case", nargs=3, help=argparse.SUPPRESS)  # path, method, params as JSON
+    parser.add_argument("--warm", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--repeats", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case:
         path, method, params = args.case
-        print(json.dumps(run_case(path, method, json.loads(params))))
+        print(json.dumps(run_case(path, method, json.loads(params), args.warm, args.repeats)))
         return
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []

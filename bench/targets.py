@@ -3,8 +3,11 @@
     .venv/bin/python -m bench.targets [--meshes ../shared/meshes] [--repeats 5] [--skip-large]
 
 * flows on nefertiti decimated to 18k vertices: m1 with 20 steps and m3 with its defaults (3 cMCF
-  + 10 TV steps, the paper's ``direction="offset"``), steady state (median of ``--repeats`` in
-  this process after one warm call) and first call (one decomposition in a fresh process). Peers:
+  + 10 TV steps, the paper's ``direction="offset"``), each method in processes of its own (one
+  method's memory slowed the next one's steady state by 10-30 % when they shared one): steady
+  state (median of ``--repeats`` after the first call), first call, a fresh process's first
+  decomposition after :func:`shapespectra.warm_up`, as a worker's first job (median of three
+  processes), and without it, as a library user's first call (one process). Peers:
   the spsolve loop of :mod:`bench.solvers`, run here, and the authors' MATLAB code under Octave
   7.3, whose times (3.3-3.5 s and 1.8-1.9 s on this machine) were measured by issue 13's reporter
   and are not rerun (Octave and their code are not part of the project);
@@ -25,7 +28,6 @@ from pathlib import Path
 
 import numpy as np
 
-import shapespectra as ss
 from bench import MESH_DIR, ROOT, jobs, refilter
 from bench.machine import machine_line
 from bench.scaling import build_mesh, run_case_in_fresh_process
@@ -56,20 +58,22 @@ def flow_rows(mesh_dir: Path, repeats: int) -> list[dict]:
         path = Path(folder) / "nefertiti-18k.npz"
         np.savez(path, V=mesh.vertices, F=mesh.faces)
         for method, params in FLOWS.items():
-            ss.decompose(mesh, method=method, **params)
-            times = []
-            for _ in range(repeats):
-                started = time.perf_counter()
-                ss.decompose(mesh, method=method, **params)
-                times.append(time.perf_counter() - started)
-            steady = statistics.median(times)
-            first = run_case_in_fresh_process(path, method, params)["seconds"]
+            # each in processes of its own, so that one method's memory does not slow the other's
+            runs = [run_case_in_fresh_process(path, method, params, warm=True, repeats=repeats)]
+            runs += [run_case_in_fresh_process(path, method, params, warm=True) for _ in range(2)]
+            steady = runs[0]["steady_s"]
+            first = statistics.median(r["seconds"] for r in runs)
+            cold = run_case_in_fresh_process(path, method, params)["seconds"]
             started = time.perf_counter()
             baseline(mesh.vertices, mesh.faces, method, **params)
             loop = time.perf_counter() - started
             goal = AUTHORS_SECONDS[method] / 10
             label = f"{method} {'20 steps' if method == 'm1' else '3 cMCF + 10 TV steps'}, {len(mesh.vertices):,} v"
-            for when, seconds in (("steady", steady), ("first call", first)):
+            for when, seconds in (
+                ("steady", steady),
+                ("first call after warm_up (a worker's first job)", first),
+                ("first call in a cold process (no warm_up)", cold),
+            ):
                 rows.append(
                     row(
                         f"{label}, {when}",

@@ -236,8 +236,8 @@ def decompose(
 
 def warm_up() -> float:
     """Load and run once what a process's first decomposition would otherwise pay for: the
-    solver's libraries (MKL for PARDISO: about a second), libigl's operators, the first symbolic
-    analysis, the GLB encoder. A worker calls it before it takes jobs, so each job's forked work
+    solver's libraries (MKL for PARDISO: about a second), numba and the compiled per-face kernels
+    (:mod:`.face_kernels`), the first symbolic analysis, the GLB encoder. A worker calls it before it takes jobs, so each job's forked work
     horse starts warm. Returns the seconds it took.
     """
     import time
@@ -247,7 +247,11 @@ def warm_up() -> float:
     from .export import export_mesh
 
     started = time.perf_counter()
-    sphere = trimesh.creation.icosphere(subdivisions=2)
+    # 41k vertices, so that MKL's memory pools grow here to a common mesh's size and not in the
+    # first job: on 18k vertices, the first m1 after a warm-up on 162 vertices took 0.40 s against
+    # 0.32 s for the next, the first m3 after one on 10k 0.18-0.22 s, after one on 41k 0.15-0.19 s
+    # against 0.15-0.16 s (bench.targets); the warm-up takes about 1.2 s instead of 0.7 s
+    sphere = trimesh.creation.icosphere(subdivisions=6)
     V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
     for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
         dec = decompose(V, F, method=method, **params)

@@ -19,38 +19,16 @@ import igl
 import numpy as np
 import scipy.sparse as sp
 
-from .face_gradients import COMPILED_FACES, compiled_norms2, hat_gradients
+from .face_kernels import (
+    face_areas,
+    hat_gradients,
+    local_stiffness,
+    lumped_mass,
+    scatter,
+    squared_gradient_norms,
+    upper_pattern,
+)
 from .solver import SPDSolver
-
-_CHUNK = 1 << 16
-"""Faces per chunk of the per-face computations that would otherwise make mesh-sized temporaries."""
-
-
-def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Triangle areas.
-
-    Parameters
-    ----------
-    V : (n, 3) float array
-    F : (m, 3) int array
-
-    Returns
-    -------
-    (m,) float array
-    """
-    areas = np.empty(len(F))
-    for start in range(0, len(F), _CHUNK):  # in chunks: the temporaries stay small on big meshes
-        f = F[start : start + _CHUNK]
-        e1 = V[f[:, 1]] - V[f[:, 0]]
-        e2 = V[f[:, 2]] - V[f[:, 0]]
-        areas[start : start + len(f)] = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
-    return areas
-
-
-def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Diagonal of the lumped barycentric mass matrix, ``(n,)``: a third of the incident area."""
-    a = face_areas(V, F)
-    return np.bincount(F.ravel(), weights=np.repeat(a / 3.0, 3), minlength=len(V))
 
 
 def normalization(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
@@ -58,14 +36,13 @@ def normalization(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
 
     Returns
     -------
-    center : (3,) float array, the area-weighted centroid of the surface
+    center : (3,) float array, the area-weighted centroid of the surface (``sum_i m_i V_i / A``
+        with the lumped mass ``m``: each face's centroid weighted by its area, exactly)
     scale : float, ``sqrt(total area)``; ``V_norm = (V - center) / scale``
     """
-    a = face_areas(V, F)
-    area = float(a.sum())
-    centroids = V[F].mean(axis=1)
-    center = (a[:, None] * centroids).sum(axis=0) / area
-    return center, float(np.sqrt(area))
+    mass = lumped_mass(V, F)
+    area = float(mass.sum())
+    return (mass @ V) / area, float(np.sqrt(area))
 
 
 def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -100,44 +77,28 @@ def face_gradient_norms2(G: sp.csr_matrix, u: np.ndarray) -> np.ndarray:
 class StiffnessAssembler:
     """Assembles ``M + dt K(w)`` into one fixed upper-triangular CSR pattern.
 
-    The pattern (every mesh edge once, plus the diagonal) is computed once; each call scatters
-    the per-face local matrices ``w_f a_f G_f^T G_f`` into it with one ``bincount``, so a flow step
-    does no sparse matrix product.
+    The pattern (every mesh edge once, plus the diagonal) and each face's local matrix
+    ``a_f G_f^T G_f`` are computed once; each call scatters ``w_f`` times the local matrices into
+    the pattern in one compiled loop (:mod:`.face_kernels`), so a flow step does no sparse matrix
+    product.
 
     Parameters
     ----------
-    hat : (m, 3, 3) the hat gradients of the fixed metric (:func:`.face_gradients.hat_gradients`)
+    hat : (m, 3, 3) the hat gradients of the fixed metric (:func:`.face_kernels.hat_gradients`)
     F : (m, 3) faces
     areas : (m,) face areas of the fixed metric
     n : number of vertices
     """
 
     def __init__(self, hat: np.ndarray, F: np.ndarray, areas: np.ndarray, n: int):
-        m = len(F)
-        local_k = areas[:, None, None] * np.einsum("fid,fjd->fij", hat, hat)
-
-        rows = np.repeat(F, 3, axis=1).ravel()  # F[f, i] for (i, j) in row-major order
-        cols = np.tile(F, (1, 3)).ravel()  # F[f, j]
-        upper = rows <= cols
-        keys = np.concatenate([rows[upper] * n + cols[upper], np.arange(n) * (n + 1)])
-        unique_keys, inverse = np.unique(keys, return_inverse=True)
         self.n = n
-        self.indices = (unique_keys % n).astype(np.int32)
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(unique_keys // n, minlength=n))]).astype(
-            np.int32
-        )
-        self.nnz = len(unique_keys)
-        self._upper = upper.reshape(m, 9)
-        self._local_k = local_k.reshape(m, 9)[self._upper]
-        self._face_of_entry = np.nonzero(self._upper)[0]
-        self._entry_slot = inverse[: upper.sum()]
-        self.diagonal_slot = inverse[upper.sum() :]
+        self.indptr, self.indices, self._slots, self.diagonal_slot = upper_pattern(F, n)
+        self.nnz = len(self.indices)
+        self._local = local_stiffness(hat, areas)
 
     def stiffness_data(self, w: np.ndarray) -> np.ndarray:
         """Data array of ``K(w)`` in the fixed pattern, for per-face weights ``w`` ``(m,)``."""
-        return np.bincount(
-            self._entry_slot, weights=self._local_k * w[self._face_of_entry], minlength=self.nnz
-        )
+        return scatter(self._slots, self._local, w, self.nnz)
 
     def system_data(self, mass: np.ndarray, dt: float, w: np.ndarray) -> np.ndarray:
         """Data array of ``diag(mass) + dt K(w)`` in the fixed pattern."""
@@ -165,8 +126,9 @@ class Geometry:
     F : (m, 3) faces
     center : (3,), scale : float -- ``V_input = center + scale * V``
     areas : (m,) face areas; mass : (n,) lumped mass
-    G : (3m, n) gradient; hat : (m, 3, 3) hat gradients; assembler : the fixed pattern of
-    ``M + dt K(w)`` (each built when first used: the linear baseline needs none, large meshes no G)
+    hat : (m, 3, 3) hat gradients; assembler : the fixed pattern of ``M + dt K(w)`` (each built
+    when first used: the linear baseline needs neither); G : (3m, n) libigl's gradient, which no
+    flow uses (for comparisons)
     """
 
     V: np.ndarray
@@ -187,12 +149,12 @@ class Geometry:
 
     @cached_property
     def G(self) -> sp.csr_matrix:
-        """The gradient ``(3m, n)`` of the fixed metric."""
+        """libigl's gradient ``(3m, n)`` of the fixed metric (the flows use :attr:`hat`)."""
         return gradient(self.V, self.F)
 
     @cached_property
     def hat(self) -> np.ndarray:
-        """``(m, 3, 3)`` the hat gradients of the fixed metric (:mod:`.face_gradients`)."""
+        """``(m, 3, 3)`` the hat gradients of the fixed metric (:mod:`.face_kernels`)."""
         return hat_gradients(self.V, self.F)
 
     @cached_property
@@ -201,11 +163,9 @@ class Geometry:
         return StiffnessAssembler(self.hat, self.F, self.areas, self.n)
 
     def face_gradient_norms2(self, u: np.ndarray) -> np.ndarray:
-        """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` on the fixed metric:
-        ``G @ u`` on small meshes, the compiled loop on large ones (:mod:`.face_gradients`)."""
-        if len(self.F) >= COMPILED_FACES:
-            return compiled_norms2(self.hat, self.F, u)
-        return face_gradient_norms2(self.G, u)
+        """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` on the fixed metric
+        (:func:`.face_kernels.squared_gradient_norms`)."""
+        return squared_gradient_norms(self.hat, self.F, u)
 
     def cotangent_stiffness(self) -> sp.csc_matrix:
         """``K(1)`` ``(n, n)``, the cotangent Laplacian (libigl's, negated: positive semi-definite),
@@ -228,11 +188,12 @@ class Geometry:
 
     @cached_property
     def components(self) -> tuple[int, np.ndarray]:
-        """The connected components: their number and each vertex's component ``(n,)``."""
+        """The connected components: their number and each vertex's component ``(n,)`` (from the
+        assembler's pattern, which every flow builds anyway)."""
         from scipy.sparse.csgraph import connected_components
 
-        F = self.F
-        edges = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(self.n, self.n))
+        asm = self.assembler
+        edges = sp.csr_matrix((np.ones(asm.nnz), asm.indices, asm.indptr), shape=(self.n, self.n))
         count, label = connected_components(edges, directed=False)
         return int(count), label
 

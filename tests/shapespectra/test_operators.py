@@ -6,7 +6,7 @@ import pytest
 import scipy.sparse as sp
 
 import shapespectra as ss
-from shapespectra.face_gradients import hat_gradients
+from shapespectra.face_kernels import hat_gradients, squared_gradient_norms
 from shapespectra.operators import Geometry, StiffnessAssembler, face_areas, face_gradient_norms2
 from shapespectra.solver import BACKENDS, SPDSolver
 from tests.conftest import REAL_MESHES
@@ -16,6 +16,32 @@ from tests.conftest import REAL_MESHES
 def geometry(request) -> Geometry:
     mesh = ss.load_mesh(request.param)
     return Geometry.from_mesh(mesh.vertices, mesh.faces)
+
+
+def test_areas_mass_and_pattern_are_libigls(geometry):
+    V, F = geometry.V, geometry.F
+    np.testing.assert_allclose(face_areas(V, F), igl.doublearea(V, F) / 2, rtol=1e-12)
+    M = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).diagonal()
+    np.testing.assert_allclose(geometry.mass, M, rtol=1e-12)
+    asm = geometry.assembler
+    edges = igl.edges(F)
+    want = sp.triu(
+        sp.coo_matrix((np.ones(len(edges)), (edges.min(axis=1), edges.max(axis=1))), shape=(geometry.n,) * 2)
+        + sp.identity(geometry.n)
+    ).tocsr()
+    want.sort_indices()
+    np.testing.assert_array_equal(asm.indptr, want.indptr)
+    np.testing.assert_array_equal(asm.indices, want.indices)
+    np.testing.assert_array_equal(asm.indices[asm.diagonal_slot], np.arange(geometry.n))
+
+
+def test_a_face_without_area_has_no_gradient():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]])
+    F = np.array([[0, 1, 2], [0, 1, 3]])
+    hat = hat_gradients(V, F)
+    assert np.all(hat[0] == 0)
+    np.testing.assert_allclose(hat[1], [[-1, -1, 0], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_allclose(face_areas(V, F), [0, 0.5])
 
 
 def test_normalization_gives_unit_area_and_zero_centroid(geometry):
@@ -72,10 +98,13 @@ def test_assembler_pattern_is_edges_plus_diagonal():
 
 def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(cow):
     """The per-face hat gradients equal libigl's G row by row; the compiled squared norms equal
-    ``|G u|^2``; a decomposition by the compiled path equals the sparse-product one."""
-    import shapespectra as ss
-    from shapespectra import operators
-    from shapespectra.face_gradients import compiled_norms2
+    ``|G u|^2``; a decomposition equals the same flow written with libigl's operators, sparse
+    products and ``spsolve``."""
+    import scipy.sparse.linalg as spla
+
+    from shapespectra.flows import FlowState
+    from shapespectra.params import flow_times
+    from shapespectra.spectral import spectral_bands
 
     V, F = cow.vertices, cow.faces
     hat = hat_gradients(V, F)
@@ -89,12 +118,23 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
         assert np.abs(rebuilt - G).max() < 1e-9 * np.abs(G).max()
     u = np.random.default_rng(0).normal(size=(len(V), 3))
     want = face_gradient_norms2(igl.grad(V, F).tocsr(), u)
-    np.testing.assert_allclose(compiled_norms2(hat, F, u), want, rtol=1e-10, atol=1e-12 * want.max())
-    sparse = ss.decompose(cow, method="m1", steps=8)
-    threshold = operators.COMPILED_FACES
-    operators.COMPILED_FACES = 0
-    try:
-        compiled = ss.decompose(cow, method="m1", steps=8)
-    finally:
-        operators.COMPILED_FACES = threshold
-    assert np.abs(compiled.bands - sparse.bands).max() < 1e-10 * np.abs(sparse.bands).max()
+    np.testing.assert_allclose(squared_gradient_norms(hat, F, u), want, rtol=1e-10, atol=1e-12 * want.max())
+
+    params = ss.resolve_params("m1", steps=8)
+    geom = Geometry.from_mesh(V, F)
+    Gs, a, M = igl.grad(geom.V, geom.F).tocsr(), igl.doublearea(geom.V, geom.F) / 2, sp.diags(geom.mass)
+
+    def reference_flow(times):
+        state = geom.V.copy()
+        yield FlowState(0, 0.0, state.copy())
+        for k in range(1, len(times)):
+            w = 1.0 / np.sqrt(face_gradient_norms2(Gs, state).sum(axis=1) + params["eps"] ** 2)
+            K = Gs.T @ sp.diags(np.tile(a * w, 3)) @ Gs
+            state = spla.spsolve((M + (times[k] - times[k - 1]) * K).tocsc(), M @ state)
+            yield FlowState(k, float(times[k]), state.copy())
+
+    reference = spectral_bands(
+        reference_flow(flow_times(params)), geom.mass, params["steps"], params["bands"]
+    )
+    ours = ss.decompose(cow, method="m1", steps=8)
+    assert np.abs(ours.bands - reference.bands).max() < 1e-8 * np.abs(reference.bands).max()

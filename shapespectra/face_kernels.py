@@ -1,0 +1,232 @@
+"""The per-face loops of the flows' operators, compiled (numba): areas and lumped mass, hat
+gradients, squared gradient norms, and the fixed pattern of ``M + dt K(w)`` with its scatter.
+
+Every one of these is a loop over faces that reads a face's three corners once. Written with
+NumPy they gather the corners into mesh-sized temporaries several times over (``V[F[:, i]]``,
+``np.cross``, ``np.unique`` for the pattern): on the 18k-vertex bench mesh the fixed operators
+took 61 ms a decomposition and the mass of each cMCF step 3 ms, a third of a short m3 flow
+beside PARDISO's work (bench/README.md, "Speed targets"). Compiled they take a few milliseconds.
+On a 1M-vertex mesh the squared norms alone went from 463 ms a step (``G @ u``: scipy's
+single-threaded ``csr_matvecs`` gathering ``u`` through 18M index entries) to 51 ms, and no
+``G`` (240 MB) is built.
+
+Each kernel is compiled the first time it is used (or loaded from numba's cache, beside this
+file); :func:`shapespectra.warm_up` does it before a worker takes jobs.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+UPPER_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+"""The six entries ``(i, j)`` of a face's symmetric 3 x 3 local matrix that the upper triangle holds."""
+
+
+def _areas_py(V, F, out):
+    for f in range(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        ux, uy, uz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+        vx, vy, vz = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        out[f] = 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+    return out
+
+
+def _mass_py(V, F, out):
+    out[:] = 0.0
+    for f in range(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        ux, uy, uz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+        vx, vy, vz = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        third = np.sqrt(nx * nx + ny * ny + nz * nz) / 6.0
+        out[a] += third
+        out[b] += third
+        out[c] += third
+    return out
+
+
+def _hat_py(V, F, out):
+    for f in range(F.shape[0]):
+        a, b, c = F[f, 0], F[f, 1], F[f, 2]
+        ux, uy, uz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
+        vx, vy, vz = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        twice_area2 = nx * nx + ny * ny + nz * nz
+        if twice_area2 == 0.0:
+            out[f] = 0.0
+            continue
+        # n x e / (2A)^2 with n the unnormalised normal (|n| = 2A) is unit(n) x e / 2A
+        s = 1.0 / twice_area2
+        for i in range(3):
+            p, q = F[f, (i + 1) % 3], F[f, (i + 2) % 3]  # the edge opposite corner i, from p to q
+            ex, ey, ez = V[q, 0] - V[p, 0], V[q, 1] - V[p, 1], V[q, 2] - V[p, 2]
+            out[f, i, 0] = (ny * ez - nz * ey) * s
+            out[f, i, 1] = (nz * ex - nx * ez) * s
+            out[f, i, 2] = (nx * ey - ny * ex) * s
+    return out
+
+
+def _norms2_py(hat, F, u, out):
+    for f in range(F.shape[0]):
+        i, j, k = F[f, 0], F[f, 1], F[f, 2]
+        for c in range(u.shape[1]):
+            ui, uj, uk = u[i, c], u[j, c], u[k, c]
+            gx = hat[f, 0, 0] * ui + hat[f, 1, 0] * uj + hat[f, 2, 0] * uk
+            gy = hat[f, 0, 1] * ui + hat[f, 1, 1] * uj + hat[f, 2, 1] * uk
+            gz = hat[f, 0, 2] * ui + hat[f, 1, 2] * uj + hat[f, 2, 2] * uk
+            out[f, c] = gx * gx + gy * gy + gz * gz
+    return out
+
+
+def _pattern_py(F, n, pairs):
+    m = F.shape[0]
+    # every row's candidate columns: its diagonal, then the larger end of each edge it starts
+    count = np.ones(n + 1, dtype=np.int64)
+    for f in range(m):
+        for e in range(3, 6):
+            r = min(F[f, pairs[e, 0]], F[f, pairs[e, 1]])
+            count[r + 1] += 1
+    count[0] = 0
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    columns = np.empty(start[n], dtype=np.int64)
+    for r in range(n):
+        columns[fill[r]] = r
+        fill[r] += 1
+    for f in range(m):
+        for e in range(3, 6):
+            p, q = F[f, pairs[e, 0]], F[f, pairs[e, 1]]
+            columns[fill[min(p, q)]] = max(p, q)
+            fill[min(p, q)] += 1
+    # sort each row (a handful of entries) and keep each column once
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    indices = np.empty(start[n], dtype=np.int32)
+    nnz = 0
+    for r in range(n):
+        lo, hi = start[r], start[r + 1]
+        for k in range(lo + 1, hi):  # insertion sort, in place
+            value = columns[k]
+            j = k - 1
+            while j >= lo and columns[j] > value:
+                columns[j + 1] = columns[j]
+                j -= 1
+            columns[j + 1] = value
+        for k in range(lo, hi):
+            if k == lo or columns[k] != columns[k - 1]:
+                indices[nnz] = columns[k]
+                nnz += 1
+        indptr[r + 1] = nnz
+    # where each face's six upper entries go
+    slots = np.empty((m, 6), dtype=np.int64)
+    for f in range(m):
+        for e in range(6):
+            p, q = F[f, pairs[e, 0]], F[f, pairs[e, 1]]
+            r, c = min(p, q), max(p, q)
+            k = indptr[r]
+            while indices[k] != c:
+                k += 1
+            slots[f, e] = k
+    diagonal = indptr[:-1].copy()  # every row starts with its diagonal
+    return indptr.astype(np.int32), indices[:nnz].copy(), slots, diagonal
+
+
+def _local_stiffness_py(hat, areas, pairs, out):
+    for f in range(hat.shape[0]):
+        for e in range(6):
+            i, j = pairs[e, 0], pairs[e, 1]
+            out[f, e] = areas[f] * (
+                hat[f, i, 0] * hat[f, j, 0] + hat[f, i, 1] * hat[f, j, 1] + hat[f, i, 2] * hat[f, j, 2]
+            )
+    return out
+
+
+def _scatter_py(slots, local, w, out):
+    out[:] = 0.0
+    for f in range(slots.shape[0]):
+        for e in range(6):
+            out[slots[f, e]] += local[f, e] * w[f]
+    return out
+
+
+@functools.cache
+def _compiled(name: str):
+    """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): importing numba costs
+    about half a second, so it happens on the first use, not at import."""
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(globals()[f"_{name}_py"])
+
+
+def _pairs() -> np.ndarray:
+    return np.array(UPPER_PAIRS, dtype=np.int64)
+
+
+def _vf(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle areas ``(m,)`` of vertices ``V`` ``(n, 3)`` and faces ``F`` ``(m, 3)``."""
+    V, F = _vf(V, F)
+    return _compiled("areas")(V, F, np.empty(len(F)))
+
+
+def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Diagonal of the lumped barycentric mass matrix ``(n,)``: a third of each incident area."""
+    V, F = _vf(V, F)
+    return _compiled("mass")(V, F, np.empty(len(V)))
+
+
+def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The gradients of the three hat functions of every face, ``(m, 3, 3)``: ``[f, i, d]`` is
+    component ``d`` of the gradient of vertex ``F[f, i]``'s hat function on face ``f``
+    (``n x e_i / 2A``, ``e_i`` the edge opposite corner ``i``; zero on a face without area)."""
+    V, F = _vf(V, F)
+    return _compiled("hat")(V, F, np.empty((len(F), 3, 3)))
+
+
+def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` from ``hat``
+    ``(m, 3, 3)`` (:func:`hat_gradients`) and faces ``F`` ``(m, 3)``."""
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    out = np.empty((len(F), u.shape[1]))
+    return _compiled("norms2")(np.ascontiguousarray(hat), np.ascontiguousarray(F, dtype=np.int64), u, out)
+
+
+def upper_pattern(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The upper triangle of ``M + dt K``'s pattern: every edge once and the diagonal.
+
+    Returns
+    -------
+    indptr : (n + 1,) int32 and indices : (nnz,) int32, CSR with sorted columns, each row's
+        diagonal first
+    slots : (m, 6) int64, where each face's entries :data:`UPPER_PAIRS` go in the data array
+    diagonal : (n,) int64, where each row's diagonal is
+    """
+    return _compiled("pattern")(np.ascontiguousarray(F, dtype=np.int64), int(n), _pairs())
+
+
+def local_stiffness(hat: np.ndarray, areas: np.ndarray) -> np.ndarray:
+    """``a_f grad_i . grad_j`` for each face's :data:`UPPER_PAIRS`, ``(m, 6)``."""
+    return _compiled("local_stiffness")(
+        np.ascontiguousarray(hat), np.ascontiguousarray(areas), _pairs(), np.empty((len(hat), 6))
+    )
+
+
+def scatter(slots: np.ndarray, local: np.ndarray, w: np.ndarray, nnz: int) -> np.ndarray:
+    """The data array ``(nnz,)`` of ``sum_f w_f local_f`` in the pattern of :func:`upper_pattern`."""
+    return _compiled("scatter")(slots, local, np.ascontiguousarray(w, dtype=np.float64), np.empty(nnz))
+
+
+def warm_up() -> None:
+    """Compile every kernel (or load it from numba's cache) on a two-face mesh."""
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    areas, hat = face_areas(V, F), hat_gradients(V, F)
+    lumped_mass(V, F)
+    squared_gradient_norms(hat, F, V[:, :1])
+    indptr, indices, slots, _ = upper_pattern(F, len(V))
+    scatter(slots, local_stiffness(hat, areas), np.ones(len(F)), len(indices))
