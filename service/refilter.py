@@ -28,9 +28,9 @@ class CachedDecomposition:
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
-        self._asset = False  # False: not looked for yet
-        self._format: str | None | bool = False
-        self._mesh_id = ""
+        self._asset = None
+        self._asset_kept: tuple[str | None, str | None] | None = None  # what self._asset was made from
+        self._mesh_id = (store.request(dec_id) or {}).get("mesh_id", "")
 
     @property
     def table(self) -> ss.BandTable:
@@ -44,19 +44,18 @@ class CachedDecomposition:
         return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes + kept
 
     def asset_format(self) -> str | None:
-        """The format of the mesh's kept upload (``glb``, ``obj``, ``ply``), or ``None``."""
-        if self._format is False:
-            request = self._store.request(self.id) or {}
-            self._format = self._store.kept_format(self._store.mesh_meta(request.get("mesh_id", "")) or {})
-            self._mesh_id = request.get("mesh_id", "")
-        return self._format
+        """The format of the mesh's kept upload (``glb``, ``obj``, ``ply``), or ``None``: read
+        from the mesh's record each time, since the same geometry uploaded again replaces it."""
+        return self._store.kept_asset(self._mesh_id)[0]
 
-    def asset(self):
-        """The kept upload ready to take filtered positions (:mod:`shapespectra.assets`), or
-        ``None`` (none kept, or evicted)."""
+    def asset(self) -> tuple[ss.assets.KeptAsset, str] | tuple[None, None]:
+        """The kept upload ready to take filtered positions (:mod:`shapespectra.assets`) and its
+        format, or ``(None, None)`` (none kept, or evicted). Built again when the kept file
+        changed (another upload of the same geometry, seen by its SHA-256 in the mesh's record)."""
+        kept = self._store.kept_asset(self._mesh_id)
         with self._lock:
-            if self._asset is False:
-                own = self.asset_format()
+            if kept != self._asset_kept:
+                own = kept[0]
                 source = None if own is None else self._store.mesh_asset(self._mesh_id)
                 self._asset = None
                 if source is not None:
@@ -65,12 +64,16 @@ class CachedDecomposition:
                         self._asset = writer(source, self.synthesizer.allpass, self.faces)
                     except ss.assets.AssetError:
                         self._asset = None  # checked at upload; bare geometry if it ever fails here
-            return self._asset
+                self._asset_kept = kept if source is not None else None
+            if self._asset is None:
+                return None, None
+            return self._asset, self._asset_kept[0]
 
-    def encode_asset(self, gains: np.ndarray) -> bytes | None:
-        """The kept upload with the filtered positions for ``gains`` ``(B,)``, or ``None``."""
-        asset = self.asset()
-        return None if asset is None else asset.write(self.synthesizer.vertices(gains))
+    def encode_asset(self, gains: np.ndarray) -> tuple[bytes, str] | None:
+        """The kept upload with the filtered positions for ``gains`` ``(B,)`` and its format, or
+        ``None``."""
+        asset, own = self.asset()
+        return None if asset is None else (asset.write(self.synthesizer.vertices(gains)), own)
 
     def encode(self, gains: np.ndarray, format: str, compress: str = "none") -> bytes:
         """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``, encoded

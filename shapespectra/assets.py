@@ -608,6 +608,9 @@ def read_zipped_obj(source: bytes, largest: int | None = None) -> bytes:
 
 
 ASSET_WRITERS = {"glb": GlbAsset, "obj": ObjAsset, "ply": PlyAsset, "zip": ZippedObjAsset}
+
+KeptAsset = GlbAsset | ObjAsset | PlyAsset | ZippedObjAsset
+"""An upload read by its writer, ready to take filtered positions (``write``)."""
 """The formats whose files are written back in their own layout, by their writer."""
 
 

@@ -98,12 +98,15 @@ class Store:
         :mod:`shapespectra.assets`); returns its public record and whether it was new.
 
         The same geometry uploaded again with an asset replaces the stored asset (the latest
-        upload's textures and materials are the ones written back)."""
+        upload's textures and materials are the ones written back); the record's
+        ``asset_sha256`` tells which file is kept, so a process holding an older one sees it
+        changed (:meth:`kept_asset`)."""
         k = self.keys
         existing = self.mesh_meta(mesh.hash)
         if existing is not None and self.cache.exists(k.mesh(mesh.hash, "vertices")):
             if asset is not None:
                 existing["report"]["asset"] = mesh.report.get("asset")
+                existing["asset_sha256"] = hashlib.sha256(asset).hexdigest()
                 with self.cache.pipeline() as pipe:
                     pipe.set(k.mesh(mesh.hash, "asset"), asset, ex=self.ttl)
                     pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(existing), ex=self.ttl)
@@ -121,6 +124,7 @@ class Store:
             "report": mesh.report,
             "filename": filename,
             "created": time.time(),
+            "asset_sha256": None if asset is None else hashlib.sha256(asset).hexdigest(),
         }
         # the marker first, with the bookkeeping: it outlives the mesh, so an evicted mesh is told
         # apart from one never uploaded
@@ -139,6 +143,13 @@ class Store:
         """The format of the asset a mesh's record ``meta`` says is kept, or ``None``."""
         asset = meta.get("report", {}).get("asset") or {}
         return asset.get("format") if asset.get("kept") else None
+
+    def kept_asset(self, mesh_id: str) -> tuple[str | None, str | None]:
+        """The format and SHA-256 of the asset a mesh keeps now, ``(None, None)`` for none (or
+        the mesh evicted): one read of its record."""
+        meta = self.mesh_meta(mesh_id) or {}
+        own = self.kept_format(meta)
+        return own, meta.get("asset_sha256") if own else None
 
     def mesh_asset(self, mesh_id: str) -> bytes | None:
         """The asset a mesh came from, as uploaded, or ``None`` (none kept, or evicted)."""

@@ -49,13 +49,30 @@ NEEDLE_FAILING_M2 = {"method": "m2", "params": {"schedule": "uniform", "dt": 0.5
 """A request the service accepts for any mesh and the needle fails at its first step."""
 
 
+def glb_container(gltf: dict, binary: bytes) -> bytes:
+    """A GLB file of a glTF JSON document and its binary chunk (4-byte aligned)."""
+    import struct
+
+    text = json.dumps(gltf).encode()
+    text += b" " * (-len(text) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    return b"".join(
+        [
+            struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(text) + 8 + len(binary)),
+            struct.pack("<II", len(text), 0x4E4F534A),
+            text,
+            struct.pack("<II", len(binary), 0x004E4942),
+            binary,
+        ]
+    )
+
+
 def textured_glb(texture: np.ndarray | None = None) -> bytes:
     """A GLB as an artist's tool writes it: two primitives of one mesh, each with TEXCOORD_0 and
     normals, the first split at every face (a UV seam along every edge), the second welded with a
     COLOR_0 and TANGENT; an embedded PNG texture (4x4, or ``texture`` ``(h, w, 3)`` uint8) with its sampler; the mesh under a child node of a
     translated, rotated and scaled root. Together the primitives close a bumpy icosphere."""
     import io
-    import struct
 
     import numpy as np
     import trimesh
@@ -174,17 +191,7 @@ def textured_glb(texture: np.ndarray | None = None) -> bytes:
         "bufferViews": views,
         "accessors": accessors,
     }
-    text = json.dumps(gltf).encode()
-    text += b" " * (-len(text) % 4)
-    return b"".join(
-        [
-            struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(text) + 8 + len(binary)),
-            struct.pack("<II", len(text), 0x4E4F534A),
-            text,
-            struct.pack("<II", len(binary), 0x004E4942),
-            binary,
-        ]
-    )
+    return glb_container(gltf, binary)
 
 
 def textured_obj() -> tuple[bytes, bytes, bytes]:
@@ -249,3 +256,126 @@ def coloured_ply(binary: bool = True) -> bytes:
     face = np.zeros(m, [("k", "u1"), ("i", "<i4", 3)])
     face["k"], face["i"] = 3, sphere.faces
     return header + vertex.tobytes() + face.tobytes()
+
+
+def skinned_morphed_glb() -> bytes:
+    """A GLB of a character's kind: one welded primitive (a bumpy icosphere) skinned to a chain of
+    two joints (JOINTS_0 as bytes, WEIGHTS_0 summing to 1, inverse bind matrices) with one morph
+    target (a POSITION displacement) and its default weight; the skinned node at the origin, as
+    glTF wants it (its own transform would be ignored), the joints under a translated root."""
+
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    V = sphere.vertices * (
+        1 + 0.1 * np.sin(3 * sphere.vertices[:, [0]]) * np.cos(2 * sphere.vertices[:, [1]])
+    )
+    V, F = V.astype("<f4"), np.asarray(sphere.faces, "<u4")
+    upper = np.clip(0.5 + V[:, 1], 0.0, 1.0)
+    joints = np.zeros((len(V), 4), "<u1")
+    joints[:, 1] = 1
+    weights = np.zeros((len(V), 4), "<f4")
+    weights[:, 0], weights[:, 1] = 1 - upper, upper
+    weights[:, 1] = 1 - weights[:, 0]  # a sum of exactly 1 in float32
+    joints[weights[:, 1] == 0, 1] = 0  # no joint named with no weight
+    bulge = (0.2 * V * (V[:, [2]] > 0)).astype("<f4")
+    inverse_bind = np.stack([np.eye(4), np.eye(4)]).astype("<f4")
+    inverse_bind[1, 3, 1] = -0.5  # column-major: the second joint sits 0.5 up
+    blobs, views, accessors = [], [], []
+
+    def add(array, kind, component, target=None, bounds=False):
+        data = np.ascontiguousarray(array).tobytes()
+        offset = sum(len(b) for b in blobs)
+        blobs.append(data + b"\0" * (-len(data) % 4))
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
+        if target:
+            views[-1]["target"] = target
+        accessor = {
+            "bufferView": len(views) - 1,
+            "componentType": component,
+            "count": len(array),
+            "type": kind,
+        }
+        if bounds:
+            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
+        accessors.append(accessor)
+        return len(accessors) - 1
+
+    primitive = {
+        "attributes": {
+            "POSITION": add(V, "VEC3", 5126, 34962, bounds=True),
+            "JOINTS_0": add(joints, "VEC4", 5121, 34962),
+            "WEIGHTS_0": add(weights, "VEC4", 5126, 34962),
+        },
+        "indices": add(F.ravel(), "SCALAR", 5125, 34963),
+        "targets": [{"POSITION": add(bulge, "VEC3", 5126, 34962, bounds=True)}],
+    }
+    bind = add(inverse_bind.reshape(2, 16), "MAT4", 5126)
+    binary = b"".join(blobs)
+    gltf = {
+        "asset": {"version": "2.0", "generator": "ShapeSpectra tests"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"name": "body", "mesh": 0, "skin": 0},
+            {"name": "rig", "translation": [0.0, -0.25, 0.0], "children": [2]},
+            {"name": "hip", "children": [3]},
+            {"name": "chest", "translation": [0.0, 0.5, 0.0], "rotation": [0.0, 0.0, 0.0998334, 0.9950042]},
+        ],
+        "skins": [{"joints": [2, 3], "skeleton": 2, "inverseBindMatrices": bind}],
+        "meshes": [{"name": "body", "primitives": [primitive], "weights": [0.5]}],
+        "buffers": [{"byteLength": len(binary)}],
+        "bufferViews": views,
+        "accessors": accessors,
+    }
+    return glb_container(gltf, binary)
+
+
+def scene_glb() -> bytes:
+    """A GLB scene of two meshes apart: a bumpy unit ball (mesh 0, at the origin) and a bumpy ball
+    a tenth its size (mesh 1, under a node translated and scaled by 0.1), positions and indices."""
+
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    blobs, views, accessors, meshes = [], [], [], []
+
+    def add(array, kind, component, target):
+        data = np.ascontiguousarray(array).tobytes()
+        offset = sum(len(b) for b in blobs)
+        blobs.append(data + b"\0" * (-len(data) % 4))
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data), "target": target})
+        accessor = {
+            "bufferView": len(views) - 1,
+            "componentType": component,
+            "count": len(array),
+            "type": kind,
+        }
+        if kind == "VEC3":
+            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
+        accessors.append(accessor)
+        return len(accessors) - 1
+
+    for seed in (0, 1):
+        rng = np.random.default_rng(seed)
+        V = (sphere.vertices * (1 + 0.05 * rng.standard_normal((len(sphere.vertices), 1)))).astype("<f4")
+        primitive = {
+            "attributes": {"POSITION": add(V, "VEC3", 5126, 34962)},
+            "indices": add(np.asarray(sphere.faces, "<u4").ravel(), "SCALAR", 5125, 34963),
+        }
+        meshes.append({"name": f"ball {seed}", "primitives": [primitive]})
+    binary = b"".join(blobs)
+    gltf = {
+        "asset": {"version": "2.0", "generator": "ShapeSpectra tests"},
+        "scene": 0,
+        "scenes": [{"nodes": [0, 1]}],
+        "nodes": [
+            {"name": "big", "mesh": 0},
+            {"name": "small", "mesh": 1, "translation": [3.0, 0.5, 0.0], "scale": [0.1, 0.1, 0.1]},
+        ],
+        "meshes": meshes,
+        "buffers": [{"byteLength": len(binary)}],
+        "bufferViews": views,
+        "accessors": accessors,
+    }
+    return glb_container(gltf, binary)

@@ -158,8 +158,9 @@ def filter_decomposition(
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     if as_kept:
-        content = cached.encode_asset(gains)
-        if content is not None:
+        kept = cached.encode_asset(gains)
+        if kept is not None:  # in its own format (read again: another upload may have replaced it)
+            content, own = kept
             return mesh_file(content, own, headers={**headers, "X-Asset": "kept"})
     return mesh_file(cached.encode(gains, chosen.name, compress), chosen.name, headers=headers)
 

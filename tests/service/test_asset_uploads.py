@@ -93,6 +93,36 @@ def test_a_textured_glb_comes_back_whole_with_the_filtered_shape(client, run_job
     assert "x-asset" not in meshopt.headers
 
 
+def test_the_same_geometry_uploaded_with_another_texture_is_answered_with_it(client, run_jobs):
+    """The re-filter cache of a process that already wrote the first upload's asset writes the
+    second's: the kept file is told by its digest in the mesh's record."""
+
+    def image_of(glb: bytes) -> bytes:
+        gltf, binary = chunks(glb)
+        view = gltf["bufferViews"][gltf["images"][0]["bufferView"]]
+        return binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
+
+    first, second = textured_glb(), textured_glb(np.full((8, 8, 3), 200, np.uint8))
+    assert image_of(first) != image_of(second)
+    upload = client.post(
+        "/v1/meshes?format=glb", content=first, headers={"content-type": "model/gltf-binary"}
+    )
+    body = decomposed(client, run_jobs, upload.json()["id"], "m3", steps=4)
+    gains = {"gains": [0.5] * len(body["bands"])}
+    answer = client.post(f"/v1/decompositions/{body['id']}/filter", json=gains)
+    assert answer.headers["x-asset"] == "kept" and image_of(answer.content) == image_of(first)
+    shape = ss.load_mesh(answer.content, format="glb").vertices
+    again = client.post(
+        "/v1/meshes?format=glb", content=second, headers={"content-type": "model/gltf-binary"}
+    )
+    assert again.status_code == 200 and again.json()["id"] == upload.json()["id"]
+    answer = client.post(f"/v1/decompositions/{body['id']}/filter", json=gains)
+    assert answer.headers["x-asset"] == "kept" and image_of(answer.content) == image_of(second)
+    # the same filtered shape: only the texture changed
+    assert np.abs(ss.load_mesh(answer.content, format="glb").vertices - shape).max() == 0
+    assert client.get(f"/v1/meshes/{upload.json()['id']}/file").content == second
+
+
 def ss_cow_id(client) -> str:
     return client.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
 

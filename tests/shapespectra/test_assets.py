@@ -11,7 +11,7 @@ import pytest
 import shapespectra as ss
 from shapespectra.assets import AssetError, GlbAsset
 from tests.gltf_validator import validate_glb
-from tests.samples import textured_glb
+from tests.samples import skinned_morphed_glb, textured_glb
 
 
 def chunks(glb: bytes) -> tuple[dict, bytes]:
@@ -130,6 +130,43 @@ def test_a_filtered_asset_keeps_everything_but_positions_and_normals(asset, tmp_
     mean_tangent = tangents[faces, :3].mean(axis=1)
     assert np.median(np.einsum("ij,ij->i", mean_tangent, dp_du)) > 0.9
     path = tmp_path / "filtered.glb"
+    path.write_bytes(out)
+    report = validate_glb([path])[0]
+    assert report["errors"] == 0 and report["warnings"] == 0, report
+
+
+def test_a_skinned_and_morphed_mesh_keeps_its_rig_and_targets_and_filters_its_bind_pose(tmp_path):
+    """The skin (joints, weights, inverse bind matrices) and the morph target come back byte for
+    byte; the positions written are the filtered bind pose (the POSITION attribute, not a posed
+    or morphed shape)."""
+    source = skinned_morphed_glb()
+    mesh = ss.load_mesh(source, format="glb")
+    before, bin_before = chunks(source)
+    primitive = before["meshes"][0]["primitives"][0]
+    bind_pose = accessor(before, bin_before, primitive["attributes"]["POSITION"])
+    assert np.abs(mesh.vertices - bind_pose).max() == 0  # read as the bind pose, unmorphed
+    dec = ss.decompose(mesh, method="m3", steps=6)
+    kept = GlbAsset(source, mesh.vertices, mesh.faces)
+    assert kept.notes == []
+    filtered = dec.synthesize(np.linspace(0.0, 2.5, dec.n_bands))
+    out = kept.write(filtered)
+    after, bin_after = chunks(out)
+    position = primitive["attributes"]["POSITION"]
+    for key in ("min", "max"):
+        after["accessors"][position].pop(key)
+        before["accessors"][position].pop(key)
+    assert after == before  # skins, nodes, mesh weights, targets: the same JSON
+    view = before["bufferViews"][before["accessors"][position]["bufferView"]]
+    mask = np.ones(len(bin_before), bool)
+    mask[view["byteOffset"] : view["byteOffset"] + view["byteLength"]] = False
+    assert np.array_equal(np.frombuffer(bin_after, np.uint8)[mask], np.frombuffer(bin_before, np.uint8)[mask])
+    written = accessor(after, bin_after, position)
+    box = np.ptp(filtered, axis=0).max()
+    assert np.abs(written - filtered).max() < 1e-6 * box
+    assert np.abs(written - bind_pose).max() > 1e-3 * box
+    allpass = accessor(*chunks(kept.write(dec.synthesize(np.ones(dec.n_bands)))), position)
+    assert np.abs(allpass - bind_pose).max() < 1e-6 * box
+    path = tmp_path / "rigged.glb"
     path.write_bytes(out)
     report = validate_glb([path])[0]
     assert report["errors"] == 0 and report["warnings"] == 0, report
