@@ -53,12 +53,25 @@ class MeshPublic(BaseModel):
     up_axis: Literal["y", "z"] = Field(
         "y", description="the axis most likely up (glTF: y; a flat base facing -z: z); a viewer's first guess"
     )
+    scene_meshes: int = Field(
+        1,
+        description="meshes in the uploaded scene (a GLB's); with more than one, parts=each can filter each on its own",
+    )
     area: float
     bbox: list[list[float]] = Field(description="[[xmin, ymin, zmin], [xmax, ymax, zmax]]")
     report: dict[str, Any] = Field(description="what the intake found and cleaned")
     cleaned: dict[str, int] = Field(
         default_factory=dict, description="the cleaning steps that changed the mesh, with their counts"
     )
+
+
+Parts = Annotated[
+    Literal["together", "each"],
+    Field(
+        description="a scene of several meshes (a GLB's mesh.scene_meshes > 1) decomposed as one shape, or "
+        "each mesh on its own, with its own scale (the flows only, not lb); for one mesh both are the same"
+    ),
+]
 
 
 class DecompositionCreate(BaseModel):
@@ -73,6 +86,7 @@ class DecompositionCreate(BaseModel):
         "float32",
         description="storage of the cached bands; float16 halves them (error about 7e-5 of the mesh size, bench/README.md)",
     )
+    parts: Parts = "together"
 
 
 class Band(BaseModel):
@@ -119,6 +133,7 @@ class DecompositionPublic(BaseModel):
     method: str
     params: dict[str, Any]
     band_dtype: str = "float32"
+    parts: Parts = "together"
     error: str | None = None
     bands: list[Band] | None = None
     spectrum: Spectrum | None = None
@@ -160,6 +175,7 @@ class BatchCreate(BaseModel):
     mesh_ids: list[str] = Field(min_length=1, max_length=1000)
     method: MethodName = DEFAULT_METHOD
     params: dict[str, Any] = Field(default_factory=dict)
+    parts: Parts = "together"
     filter: FilterRequest = Field(default_factory=FilterRequest)
     format: FormatName = DEFAULT_FORMAT
 
@@ -185,6 +201,7 @@ class MethodPublic(BaseModel):
     reference: str = Field(description="where it is in the paper")
     channels: int = Field(description="values per vertex of its bands")
     form: list[str] = Field(description="the parameters a form shows first")
+    parts: list[str] = Field(description="the parts= it takes: together, and each for the flows")
     params: dict[str, dict[str, Any]] = Field(
         description="JSON schema of each parameter, its range bounded by this service's limits"
     )

@@ -9,7 +9,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
-from . import assets, compact
+from . import assets, compact, parts
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
@@ -18,6 +18,7 @@ from .filters import PRESETS, Transfer
 from .flows import Flow, FlowState
 from .mesh import FORMATS, Mesh, clean_mesh, load_mesh
 from .methods import METHODS, FlowMethod, Method, flow, register, resolve_params
+from .parts import decompose_parts, part_labels
 
 __version__ = "0.1.0"
 
@@ -45,10 +46,13 @@ __all__ = [
     "clean_mesh",
     "compact",
     "decompose",
+    "decompose_parts",
     "export_mesh",
     "flow",
     "load_mesh",
     "mesh_encoder",
+    "part_labels",
+    "parts",
     "register",
     "resolve_params",
     "warm_up",

@@ -167,6 +167,7 @@ class GlbAsset:
                     f"its geometry is compressed or quantised ({extension}): written as bare geometry"
                 )
         self.faces = np.asarray(faces)
+        self.cleaned_vertices = len(cleaned)
         self.notes: list[str] = []
         locator = VertexLocator(cleaned)
         self._targets = self._primitives(locator)
@@ -175,6 +176,20 @@ class GlbAsset:
     def nbytes(self) -> int:
         """Memory held: the binary chunk and the vertex map."""
         return len(self.binary) + sum(t.where.nbytes for t in self._targets)
+
+    @property
+    def scene_meshes(self) -> int:
+        """How many of the file's meshes have vertices written (the parts of ``parts="each"``)."""
+        return len({t.mesh for t in self._targets})
+
+    def mesh_of_vertices(self) -> np.ndarray:
+        """``(n,)`` the index of the glTF mesh each cleaned vertex came from (the first one, where
+        meshes touch and their seams merged; -1 for none), for :func:`shapespectra.part_labels`."""
+        groups = np.full(self.cleaned_vertices, -1)
+        for t in reversed(self._targets):
+            found = t.where[t.where >= 0]
+            groups[found] = t.mesh
+        return groups
 
     @property
     def vertex_map(self) -> list[dict]:
@@ -387,6 +402,9 @@ class ObjAsset:
     source : the OBJ's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
 
+    scene_meshes = 1
+    """One mesh: the file is one shape."""
+
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         self.lines = bytes(source).splitlines(keepends=True)
         self.faces = np.asarray(faces)
@@ -466,6 +484,9 @@ class PlyAsset:
     ----------
     source : the PLY's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
+
+    scene_meshes = 1
+    """One mesh: the file is one shape."""
 
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         source = bytes(source)
@@ -558,6 +579,9 @@ class ZippedObjAsset:
     ----------
     source : the zip's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
+
+    scene_meshes = 1
+    """One mesh: the file is one shape."""
 
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         self.source = bytes(source)

@@ -119,28 +119,46 @@ class Jobs:
 
     # -- submission ----------------------------------------------------------------------------
 
-    def prepare(self, mesh_id: str, method: str, params: dict, band_dtype: str = "float32") -> dict:
+    def prepare(
+        self, mesh_id: str, method: str, params: dict, band_dtype: str = "float32", parts: str = "together"
+    ) -> dict:
         """The request record of a decomposition, checked against the limits; nothing is stored yet.
 
-        Raises :class:`~store.errors.NotFound` or :class:`~store.errors.MeshEvicted` for the mesh,
-        :class:`~shapespectra.ParameterError` for the parameters.
+        ``parts="each"`` decomposes each mesh of a scene on its own (:mod:`shapespectra.parts`);
+        for a mesh of one scene mesh it is the same decomposition as ``"together"``, and is asked
+        for as that (one id, computed once). Raises :class:`~store.errors.NotFound` or
+        :class:`~store.errors.MeshEvicted` for the mesh, :class:`~shapespectra.ParameterError`
+        for the parameters.
         """
         mesh = self.store.require_mesh_meta(mesh_id)
         resolved = ss.resolve_params(method, **params)
+        if parts == "each":
+            ss.parts.check_method(method)
+            if self.store.scene_meshes(mesh) < 2:
+                parts = "together"
         check_request(self.settings, mesh, method, resolved, band_dtype)
-        return {
-            "id": decomposition_id(mesh_id, method, resolved, band_dtype),
+        request = {
+            "id": decomposition_id(mesh_id, method, resolved, band_dtype, parts),
             "mesh_id": mesh_id,
             "method": method,
             "params": resolved,
             "band_dtype": band_dtype,
         }
+        if parts != "together":  # the records (and ids) of a whole-shape decomposition stay as they were
+            request["parts"] = parts
+        return request
 
     def submit(
-        self, mesh_id: str, method: str, params: dict, client: str = "anonymous", band_dtype: str = "float32"
+        self,
+        mesh_id: str,
+        method: str,
+        params: dict,
+        client: str = "anonymous",
+        band_dtype: str = "float32",
+        parts: str = "together",
     ) -> tuple[dict, bool]:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
-        request = self.prepare(mesh_id, method, params, band_dtype)
+        request = self.prepare(mesh_id, method, params, band_dtype, parts)
         dec_id = request["id"]
         self.store.put_request(dec_id, {**request, "created": time.time()})
         state = self.state(dec_id)

@@ -37,19 +37,21 @@ BAND_DTYPES = {"float32": "<f4", "float16": "<f2"}
 """How bands may be stored; f0, the residual and the base stay float32 whatever is chosen."""
 
 
-def decomposition_id(mesh_id: str, method: str, params: dict, band_dtype: str = "float32") -> str:
+def decomposition_id(
+    mesh_id: str, method: str, params: dict, band_dtype: str = "float32", parts: str = "together"
+) -> str:
     """Content hash of a decomposition request (32 hex digits)."""
-    key = json.dumps(
-        {
-            "mesh": mesh_id,
-            "method": method,
-            "params": params,
-            "version": ss.ALGORITHM_VERSION,
-            "store": STORE_VERSION,
-            "band_dtype": band_dtype,
-        },
-        sort_keys=True,
-    )
+    fields = {
+        "mesh": mesh_id,
+        "method": method,
+        "params": params,
+        "version": ss.ALGORITHM_VERSION,
+        "store": STORE_VERSION,
+        "band_dtype": band_dtype,
+    }
+    if parts != "together":  # the whole shape's ids stay what they were
+        fields["parts"] = parts
+    key = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(key.encode()).hexdigest()[:32]
 
 
@@ -143,6 +145,13 @@ class Store:
         """The format of the asset a mesh's record ``meta`` says is kept, or ``None``."""
         asset = meta.get("report", {}).get("asset") or {}
         return asset.get("format") if asset.get("kept") else None
+
+    @staticmethod
+    def scene_meshes(meta: dict) -> int:
+        """How many meshes the scene a mesh's record ``meta`` came from has (1 but for a kept GLB
+        of several)."""
+        asset = meta.get("report", {}).get("asset") or {}
+        return int(asset.get("meshes", 1)) if asset.get("kept") else 1
 
     def kept_asset(self, mesh_id: str) -> tuple[str | None, str | None]:
         """The format and SHA-256 of the asset a mesh keeps now, ``(None, None)`` for none (or

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from typing import TypeVar
 
+import numpy as np
 import redis
 from rq import get_current_job
 from rq.timeouts import JobTimeoutException
@@ -85,7 +86,11 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
                 except REDIS_ERRORS:
                     pass  # Redis is away for a moment: the job goes on, the next step tells
 
-        dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
+        if request.get("parts") == "each":
+            parts = scene_parts(store, request["mesh_id"], mesh)
+            dec = ss.decompose_parts(mesh, parts, request["method"], progress, **request["params"])
+        else:
+            dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
         meta = once_redis_answers(
             lambda: store.put_result(decomposition_id, dec, request.get("band_dtype", "float32"))
         )
@@ -99,6 +104,18 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
     job.meta["progress"] = 1.0
     once_redis_answers(job.save_meta)
     return {"bands": dec.n_bands, "bytes": meta["bytes"]}
+
+
+def scene_parts(store: Store, mesh_id: str, mesh: ss.Mesh) -> np.ndarray:
+    """``(n,)`` the part of each vertex of ``mesh``: each mesh of the kept GLB it came from, with
+    the meshes that touch it (:func:`shapespectra.part_labels`)."""
+    source = store.mesh_asset(mesh_id)
+    if source is None:
+        raise JobInputError(
+            f"the GLB of mesh {mesh_id}, which tells its scene's meshes apart, is no longer stored; upload it again"
+        )
+    groups = ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).mesh_of_vertices()
+    return ss.part_labels(mesh.faces, len(mesh.vertices), groups)
 
 
 def failure(exc: Exception, timeout: int | None) -> tuple[str, str]:

@@ -39,7 +39,10 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     # every item is checked (mesh, parameters, limits, gains) before any of it is queued
     for mesh_id in body.mesh_ids:
         access.check(resources, "mesh", mesh_id, client)
-    requests = [resources.jobs.prepare(mesh_id, body.method, body.params) for mesh_id in body.mesh_ids]
+    requests = [
+        resources.jobs.prepare(mesh_id, body.method, body.params, parts=body.parts)
+        for mesh_id in body.mesh_ids
+    ]
     planned = requests[0]["params"]["bands"]
     if body.filter.gains is not None and len(body.filter.gains) != planned:
         raise ss.ParameterError(
@@ -51,7 +54,7 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     items = []
     try:
         for mesh_id in body.mesh_ids:
-            state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client)
+            state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client, parts=body.parts)
             access.claim(resources, "decomposition", state["request"]["id"], client)
             items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
     except BaseException:

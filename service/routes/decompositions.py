@@ -40,6 +40,7 @@ def public(state: dict) -> DecompositionPublic:
         "method": request["method"],
         "params": request["params"],
         "band_dtype": request.get("band_dtype", "float32"),
+        "parts": request.get("parts", "together"),
         "error": state["error"],
         "links": {"self": f"/v1/decompositions/{dec_id}", "mesh": f"/v1/meshes/{request['mesh_id']}"},
     }
@@ -99,7 +100,9 @@ def finished(resources: Resources, dec_id: str, client: str):
 )
 def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, client: ClientDep):
     access.check(resources, "mesh", body.mesh_id, client)
-    state, done = resources.jobs.submit(body.mesh_id, body.method, body.params, client, body.band_dtype)
+    state, done = resources.jobs.submit(
+        body.mesh_id, body.method, body.params, client, body.band_dtype, body.parts
+    )
     access.claim(resources, "decomposition", state["request"]["id"], client)
     resources.metrics.cache.labels("decomposition", "hit" if done else "miss").inc()
     dec = public(state)

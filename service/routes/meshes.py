@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 
 import shapespectra as ss
 from shapespectra.mesh import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
+from store import Store
 from store.errors import NotFound
 
 from .. import access
@@ -79,7 +80,7 @@ def mesh_file(
 
 def public(meta: dict) -> MeshPublic:
     fields = {k: meta[k] for k in MeshPublic.model_fields if k in meta}
-    return MeshPublic(**fields, cleaned=cleaned_counts(meta["report"]))
+    return MeshPublic(**fields, cleaned=cleaned_counts(meta["report"]), scene_meshes=Store.scene_meshes(meta))
 
 
 @router.post(
@@ -183,11 +184,13 @@ def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}
         return None
     try:
-        notes = ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).notes
+        kept = ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces)
     except ss.assets.AssetError as exc:
         mesh.report["asset"] = {"format": fmt, "kept": False, "reason": f"{exc}: results are bare geometry"}
         return None
-    mesh.report["asset"] = {"format": fmt, "kept": True, "notes": notes}
+    mesh.report["asset"] = {"format": fmt, "kept": True, "notes": kept.notes}
+    if kept.scene_meshes > 1:  # what parts=each decomposes apart (Store.scene_meshes)
+        mesh.report["asset"]["meshes"] = kept.scene_meshes
     return source
 
 

@@ -36,6 +36,7 @@ def list_methods(settings: SettingsDep) -> dict[str, MethodPublic]:
             reference=method.reference,
             channels=method.channels,
             form=list(method.form),
+            parts=["together", "each"] if ss.parts.apart(method) else ["together"],
             params={
                 name: bounded(schema, limits[name]) if name in limits else schema
                 for name, schema in params.items()

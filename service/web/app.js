@@ -426,6 +426,7 @@ async function upload(file) {
   $("error").hidden = true;
   forgetDecomposition();
   state.mesh = null;
+  showParts();
   if (originalMesh) shapes.remove(originalMesh);
   originalMesh = null;
   $("decompose").disabled = true;
@@ -439,6 +440,7 @@ async function upload(file) {
     $("mesh-info").textContent = `${file.name}: ${mesh.vertices.toLocaleString()} vertices, ${mesh.faces.toLocaleString()} faces, `
       + `${mesh.components} component(s)${cleaned.length ? "; cleaned: " + cleaned.join(", ") : ""}`;
     $("decompose").disabled = false;
+    showParts();
     await loadOriginal(mesh);
   } catch (err) {
     $("mesh-info").textContent = "";
@@ -461,6 +463,7 @@ function renderParams() {
   const method = $("method").value;
   const spec = state.methods[method];
   $("method-help").textContent = spec.description;
+  showParts();
   const box = $("params");
   box.innerHTML = "";
   for (const name of spec.form) {
@@ -500,6 +503,17 @@ function readParams() {
   return params;
 }
 
+// "each mesh on its own": offered for a scene of several meshes and a method that takes it
+// (the service's mesh.scene_meshes and methods[...].parts)
+function showParts() {
+  const spec = state.methods[$("method").value];
+  $("parts-row").hidden = !(state.mesh && state.mesh.scene_meshes > 1 && spec && spec.parts.includes("each"));
+}
+
+function chosenParts() {
+  return !$("parts-row").hidden && $("each-mesh").checked ? "each" : "together";
+}
+
 async function decompose() {
   $("error").hidden = true;
   $("decompose").disabled = true;
@@ -511,7 +525,7 @@ async function decompose() {
     let body = await (await api("/v1/decompositions", {
       method: "POST",
       headers: { "content-type": "application/json" },
-      body: JSON.stringify({ mesh_id: state.mesh.id, method, params: readParams() }),
+      body: JSON.stringify({ mesh_id: state.mesh.id, method, params: readParams(), parts: chosenParts() }),
     })).json();
     const started = performance.now();
     while (body.status === "queued" || body.status === "running") {

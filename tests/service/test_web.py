@@ -540,3 +540,37 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
     gltf = json.loads(data[20 : 20 + length])
     assert gltf["materials"][0]["name"] == "painted" and len(gltf["images"]) == 1
     assert page.problems == []
+
+
+def test_a_scene_of_several_meshes_can_be_decomposed_each_on_its_own(page, api, tmp_path):
+    """The choice shows for a scene of several meshes and a method that takes it; checked, the
+    page's decomposition is the service's parts=each one (its filtered shape is that one's)."""
+    from tests.samples import scene_glb
+
+    path = tmp_path / "scene.glb"
+    path.write_bytes(scene_glb())
+    page.set_input_files("#file", str(path))
+    page.wait_for_function("!document.getElementById('decompose').disabled", timeout=60_000)
+    assert page.is_visible("#parts-row")
+    page.select_option("#method", "lb")
+    assert not page.is_visible("#parts-row")
+    page.select_option("#method", "m3")
+    assert page.is_visible("#parts-row")
+    page.check("#each-mesh")
+    page.fill('[data-name="steps"]', "6")
+    page.click("#decompose")
+    page.wait_for_function("window.shapespectra.ready === true", timeout=120_000)
+    dec = page.evaluate("window.shapespectra.state.dec")
+    assert dec["parts"] == "each"
+    page.click("[data-preset=exaggerate]")
+    page.wait_for_timeout(300)
+    gains = page.evaluate("window.shapespectra.state.gains")
+    served = api.post(f"/v1/decompositions/{dec['id']}/filter?format=json&asset=false", json={"gains": gains})
+    want = np.asarray(served.json()["vertices"])
+    assert np.abs(positions(page) - want).max() < 1e-4 * np.ptp(want, axis=0).max()
+    page.set_input_files("#file", str(COW))
+    page.wait_for_function(
+        "document.getElementById('mesh-info').textContent.startsWith('cow.obj:')", timeout=60_000
+    )
+    assert not page.is_visible("#parts-row")
+    assert page.problems == []
