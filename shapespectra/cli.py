@@ -20,6 +20,7 @@ from .errors import ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, write_mesh
 from .mesh import load_mesh
 from .methods import METHODS
+from .parts import check_method, decompose_parts, glb_parts
 from .solver import BACKENDS
 
 EXAMPLE_MESH = Path(__file__).parent / "data" / "cow.obj"
@@ -46,11 +47,20 @@ def method_params(args: argparse.Namespace) -> dict:
 
 def cmd_decompose(args: argparse.Namespace) -> int:
     mesh = load_mesh(args.mesh)
+    parts = None
+    if args.parts == "each":
+        check_method(args.method)
+        if mesh.report.get("format") == "glb":
+            parts = glb_parts(Path(args.mesh).read_bytes(), mesh)
+        else:
+            print(f"note: {Path(args.mesh).name} is one mesh: --parts each is the same as together")
     bar, progress = _progress_bar(f"{args.method} on {Path(args.mesh).name}")
     try:
-        dec = decompose(
-            mesh, method=args.method, progress=progress, solver=args.solver, **method_params(args)
-        )
+        params = method_params(args)
+        if parts is None:
+            dec = decompose(mesh, method=args.method, progress=progress, solver=args.solver, **params)
+        else:
+            dec = decompose_parts(mesh, parts, args.method, progress, args.solver, **params)
     finally:
         bar.close()
     out = args.output or Path(args.mesh).with_suffix(f".{args.method}.npz").name
@@ -240,6 +250,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
     p.add_argument(
         "--solver", choices=BACKENDS, help="sparse solver backend (default: the fastest installed)"
+    )
+    p.add_argument(
+        "--parts",
+        choices=("together", "each"),
+        default="together",
+        help="a GLB scene of several meshes as one shape (default), or each mesh on its own (the flows)",
     )
     add_param_flags(p)
     p.set_defaults(run=cmd_decompose)

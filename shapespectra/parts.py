@@ -50,6 +50,16 @@ def part_labels(faces: np.ndarray, n: int, groups: np.ndarray | None = None) -> 
     return connected_components(graph, directed=False)[1]
 
 
+def glb_parts(source: bytes, mesh: Mesh) -> np.ndarray:
+    """``(n,)`` the part of each vertex of ``mesh``, read from the GLB ``source`` it was cleaned
+    from: each mesh of the scene with the meshes that touch it (:func:`part_labels`); raises
+    :class:`~shapespectra.assets.AssetError` for a GLB whose layout cannot be read back."""
+    from .assets import GlbAsset
+
+    groups = GlbAsset(source, mesh.vertices, mesh.faces).mesh_of_vertices()
+    return part_labels(mesh.faces, len(mesh.vertices), groups)
+
+
 def apart(method: Method) -> bool:
     """Whether ``method``'s parts can be decomposed each on its own: the flows' (not ``lb``'s)."""
     return isinstance(method, FlowMethod)

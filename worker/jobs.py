@@ -107,15 +107,14 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
 
 
 def scene_parts(store: Store, mesh_id: str, mesh: ss.Mesh) -> np.ndarray:
-    """``(n,)`` the part of each vertex of ``mesh``: each mesh of the kept GLB it came from, with
-    the meshes that touch it (:func:`shapespectra.part_labels`)."""
+    """``(n,)`` the part of each vertex of ``mesh``: each mesh of the kept GLB it came from
+    (:func:`shapespectra.parts.glb_parts`)."""
     source = store.mesh_asset(mesh_id)
     if source is None:
         raise JobInputError(
             f"the GLB of mesh {mesh_id}, which tells its scene's meshes apart, is no longer stored; upload it again"
         )
-    groups = ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).mesh_of_vertices()
-    return ss.part_labels(mesh.faces, len(mesh.vertices), groups)
+    return ss.parts.glb_parts(source, mesh)
 
 
 def failure(exc: Exception, timeout: int | None) -> tuple[str, str]:

@@ -70,6 +70,7 @@ def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
         (["filter", "dec.npz", "--gains", "1,x", "-o", "out.glb"], "gains: must be comma-separated numbers"),
         (["filter", "dec.npz", "--transfer", "{kind", "-o", "out.glb"], "transfer: is not valid JSON"),
         (["filter", "dec.npz", "--gains", "1,2", "-o", "out.glb"], "gains: needs exactly 3 values"),
+        (["decompose", str(COW), "-m", "lb", "--parts", "each"], "eigenvalue ranges"),
     ],
 )
 def test_errors_are_one_line(tmp_path, capsys, monkeypatch, cow, args, message):
@@ -116,3 +117,21 @@ def test_demo_writes_every_file(tmp_path):
     smooth = ss.load_mesh(tmp_path / "out" / "cow-smooth.glb")
     expected = dec.synthesize(dec.table.presets()["smooth"])
     assert np.abs(smooth.vertices - expected).max() < 1e-5 * np.ptp(expected)
+
+
+def test_decompose_each_mesh_of_a_scene_on_its_own(tmp_path, capsys, monkeypatch):
+    from tests.samples import scene_glb
+
+    (tmp_path / "scene.glb").write_bytes(scene_glb())
+    code, out, _ = in_process(
+        capsys, monkeypatch, tmp_path, "decompose", "scene.glb", "-m", "m1", "--steps", "6", "--parts", "each"
+    )
+    assert code == 0 and "wrote scene.m1.npz" in out
+    mesh = ss.load_mesh(tmp_path / "scene.glb")
+    want = ss.decompose_parts(mesh, ss.part_labels(mesh.faces, len(mesh.vertices)), "m1", steps=6)
+    got = ss.Decomposition.load(tmp_path / "scene.m1.npz")
+    assert got.info["parts"] == 2 and np.abs(got.bands - want.bands).max() == 0
+    code, out, _ = in_process(
+        capsys, monkeypatch, tmp_path, "decompose", str(COW), "--steps", "4", "--parts", "each"
+    )
+    assert code == 0 and "is one mesh: --parts each is the same as together" in out
