@@ -632,10 +632,10 @@ def read_zipped_obj(source: bytes, largest: int | None = None) -> bytes:
 
 
 ASSET_WRITERS = {"glb": GlbAsset, "obj": ObjAsset, "ply": PlyAsset, "zip": ZippedObjAsset}
+"""The formats whose files are written back in their own layout, by their writer."""
 
 KeptAsset = GlbAsset | ObjAsset | PlyAsset | ZippedObjAsset
 """An upload read by its writer, ready to take filtered positions (``write``)."""
-"""The formats whose files are written back in their own layout, by their writer."""
 
 
 def carries_more_than_geometry(source: bytes, format: str) -> bool:

@@ -118,8 +118,7 @@ def decompose_parts(
         remap = np.full(len(V), -1)
         remap[vertices] = np.arange(len(vertices))
         faces = remap[F[parts[F[:, 0]] == parts[vertices[0]]]]
-        part_components = int(connected_components(_edges(faces, len(vertices)), directed=False)[0])
-        chosen.check_mesh(resolved, len(vertices), part_components)
+        chosen.check_mesh(resolved, len(vertices), int(part_labels(faces, len(vertices)).max()) + 1)
         geom = Geometry.from_mesh(V[vertices], faces)
 
         def part_progress(step, total, index=index):
@@ -171,7 +170,3 @@ def decompose_parts(
         mesh_hash=mesh.hash,
         info={"parts": len(members)},
     )
-
-
-def _edges(faces: np.ndarray, n: int) -> sp.csr_matrix:
-    return sp.csr_matrix((np.ones(faces.size), (faces.ravel(), faces[:, [1, 2, 0]].ravel())), shape=(n, n))
