@@ -67,6 +67,47 @@ def glb_container(gltf: dict, binary: bytes) -> bytes:
     )
 
 
+class GlbBuffers:
+    """The binary chunk, buffer views and accessors of a GLB being written by hand."""
+
+    def __init__(self):
+        self.blobs: list[bytes] = []
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+
+    def add(
+        self, array: np.ndarray, kind: str, component: int, target: int | None = None, bounds=False
+    ) -> int:
+        """An accessor of ``array`` (4-byte aligned in its own view); returns its index."""
+        data = np.ascontiguousarray(array).tobytes()
+        offset = sum(len(b) for b in self.blobs)
+        self.blobs.append(data + b"\0" * (-len(data) % 4))
+        self.views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
+        if target:
+            self.views[-1]["target"] = target
+        accessor = {
+            "bufferView": len(self.views) - 1,
+            "componentType": component,
+            "count": len(array),
+            "type": kind,
+        }
+        if bounds:
+            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
+        self.accessors.append(accessor)
+        return len(self.accessors) - 1
+
+    def glb(self, gltf: dict) -> bytes:
+        """The file: ``gltf`` with these buffers, views and accessors."""
+        binary = b"".join(self.blobs)
+        gltf = {
+            **gltf,
+            "buffers": [{"byteLength": len(binary)}],
+            "bufferViews": self.views,
+            "accessors": self.accessors,
+        }
+        return glb_container(gltf, binary)
+
+
 def textured_glb(texture: np.ndarray | None = None) -> bytes:
     """A GLB as an artist's tool writes it: two primitives of one mesh, each with TEXCOORD_0 and
     normals, the first split at every face (a UV seam along every edge), the second welded with a
@@ -281,25 +322,8 @@ def skinned_morphed_glb() -> bytes:
     bulge = (0.2 * V * (V[:, [2]] > 0)).astype("<f4")
     inverse_bind = np.stack([np.eye(4), np.eye(4)]).astype("<f4")
     inverse_bind[1, 3, 1] = -0.5  # column-major: the second joint sits 0.5 up
-    blobs, views, accessors = [], [], []
-
-    def add(array, kind, component, target=None, bounds=False):
-        data = np.ascontiguousarray(array).tobytes()
-        offset = sum(len(b) for b in blobs)
-        blobs.append(data + b"\0" * (-len(data) % 4))
-        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
-        if target:
-            views[-1]["target"] = target
-        accessor = {
-            "bufferView": len(views) - 1,
-            "componentType": component,
-            "count": len(array),
-            "type": kind,
-        }
-        if bounds:
-            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
-        accessors.append(accessor)
-        return len(accessors) - 1
+    buffers = GlbBuffers()
+    add = buffers.add
 
     primitive = {
         "attributes": {
@@ -311,7 +335,6 @@ def skinned_morphed_glb() -> bytes:
         "targets": [{"POSITION": add(bulge, "VEC3", 5126, 34962, bounds=True)}],
     }
     bind = add(inverse_bind.reshape(2, 16), "MAT4", 5126)
-    binary = b"".join(blobs)
     gltf = {
         "asset": {"version": "2.0", "generator": "ShapeSpectra tests"},
         "scene": 0,
@@ -324,11 +347,8 @@ def skinned_morphed_glb() -> bytes:
         ],
         "skins": [{"joints": [2, 3], "skeleton": 2, "inverseBindMatrices": bind}],
         "meshes": [{"name": "body", "primitives": [primitive], "weights": [0.5]}],
-        "buffers": [{"byteLength": len(binary)}],
-        "bufferViews": views,
-        "accessors": accessors,
     }
-    return glb_container(gltf, binary)
+    return buffers.glb(gltf)
 
 
 def scene_glb() -> bytes:
@@ -338,33 +358,16 @@ def scene_glb() -> bytes:
     import trimesh
 
     sphere = trimesh.creation.icosphere(subdivisions=3)
-    blobs, views, accessors, meshes = [], [], [], []
-
-    def add(array, kind, component, target):
-        data = np.ascontiguousarray(array).tobytes()
-        offset = sum(len(b) for b in blobs)
-        blobs.append(data + b"\0" * (-len(data) % 4))
-        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data), "target": target})
-        accessor = {
-            "bufferView": len(views) - 1,
-            "componentType": component,
-            "count": len(array),
-            "type": kind,
-        }
-        if kind == "VEC3":
-            accessor.update(min=array.min(axis=0).tolist(), max=array.max(axis=0).tolist())
-        accessors.append(accessor)
-        return len(accessors) - 1
+    buffers, meshes = GlbBuffers(), []
 
     for seed in (0, 1):
         rng = np.random.default_rng(seed)
         V = (sphere.vertices * (1 + 0.05 * rng.standard_normal((len(sphere.vertices), 1)))).astype("<f4")
         primitive = {
-            "attributes": {"POSITION": add(V, "VEC3", 5126, 34962)},
-            "indices": add(np.asarray(sphere.faces, "<u4").ravel(), "SCALAR", 5125, 34963),
+            "attributes": {"POSITION": buffers.add(V, "VEC3", 5126, 34962, bounds=True)},
+            "indices": buffers.add(np.asarray(sphere.faces, "<u4").ravel(), "SCALAR", 5125, 34963),
         }
         meshes.append({"name": f"ball {seed}", "primitives": [primitive]})
-    binary = b"".join(blobs)
     gltf = {
         "asset": {"version": "2.0", "generator": "ShapeSpectra tests"},
         "scene": 0,
@@ -374,8 +377,5 @@ def scene_glb() -> bytes:
             {"name": "small", "mesh": 1, "translation": [3.0, 0.5, 0.0], "scale": [0.1, 0.1, 0.1]},
         ],
         "meshes": meshes,
-        "buffers": [{"byteLength": len(binary)}],
-        "bufferViews": views,
-        "accessors": accessors,
     }
-    return glb_container(gltf, binary)
+    return buffers.glb(gltf)
