@@ -34,17 +34,13 @@ def _areas_py(V, F, out):
     return out
 
 
-def _mass_py(V, F, out):
+def _mass_py(F, areas, out):
     out[:] = 0.0
     for f in range(F.shape[0]):
-        a, b, c = F[f, 0], F[f, 1], F[f, 2]
-        ux, uy, uz = V[b, 0] - V[a, 0], V[b, 1] - V[a, 1], V[b, 2] - V[a, 2]
-        vx, vy, vz = V[c, 0] - V[a, 0], V[c, 1] - V[a, 1], V[c, 2] - V[a, 2]
-        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-        third = np.sqrt(nx * nx + ny * ny + nz * nz) / 6.0
-        out[a] += third
-        out[b] += third
-        out[c] += third
+        third = areas[f] / 3.0
+        out[F[f, 0]] += third
+        out[F[f, 1]] += third
+        out[F[f, 2]] += third
     return out
 
 
@@ -177,7 +173,7 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Diagonal of the lumped barycentric mass matrix ``(n,)``: a third of each incident area."""
     V, F = _vf(V, F)
-    return _compiled("mass")(V, F, np.empty(len(V)))
+    return _compiled("mass")(F, _compiled("areas")(V, F, np.empty(len(F))), np.empty(len(V)))
 
 
 def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
