@@ -34,7 +34,6 @@ import trimesh
 from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshError
-from .operators import face_areas
 
 FORMATS = ("obj", "ply", "stl", "off", "glb", "gltf")
 DEFAULT_MAX_VERTICES = 5_000_000
@@ -79,7 +78,7 @@ class Mesh:
     @property
     def area(self) -> float:
         """Total surface area, in input units squared."""
-        return float(face_areas(self.vertices, self.faces).sum())
+        return float(triangle_areas(self.vertices, self.faces).sum())
 
     @property
     def bbox(self) -> list[list[float]]:
@@ -116,6 +115,25 @@ CLEANING_STEPS = (
 def cleaned_counts(report: dict) -> dict[str, int]:
     """The non-zero counts of :data:`CLEANING_STEPS` in a cleaning ``report``."""
     return {step: int(report[step]) for step in CLEANING_STEPS if report.get(step)}
+
+
+_CHUNK = 1 << 16
+"""Faces per chunk of :func:`triangle_areas`, whose temporaries would otherwise be mesh-sized."""
+
+
+def triangle_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle areas ``(m,)`` of vertices ``V`` ``(n, 3)`` and faces ``F`` ``(m, 3)``, in NumPy.
+
+    The intake's: an upload's reader process cleans a mesh without loading numba (half a second
+    and 100 MB in each reader); the flows use the compiled :func:`.face_kernels.face_areas`.
+    """
+    areas = np.empty(len(F))
+    for start in range(0, len(F), _CHUNK):
+        f = F[start : start + _CHUNK]
+        e1 = V[f[:, 1]] - V[f[:, 0]]
+        e2 = V[f[:, 2]] - V[f[:, 0]]
+        areas[start : start + len(f)] = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    return areas
 
 
 def geometry_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -383,7 +401,7 @@ def _repair_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.n
     zero = _ZERO_AREA * diag2
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
     F = F[~repeated]
-    areas = face_areas(V, F)
+    areas = triangle_areas(V, F)
     if np.all(areas <= zero):
         merged = report.get("merged_vertices", 0)
         why = (
@@ -469,7 +487,7 @@ def _flip_flat_faces(
     def area_and_longest(k: int) -> tuple[float, int]:
         corners = V[F[k]]
         lengths = np.sum((np.roll(corners, -1, axis=0) - corners) ** 2, axis=1)  # edge i: i -> i + 1
-        return float(face_areas(corners, np.array([[0, 1, 2]]))[0]), int(np.argmax(lengths))
+        return float(triangle_areas(corners, np.array([[0, 1, 2]]))[0]), int(np.argmax(lengths))
 
     def is_flat(k: int) -> bool:
         area, i = area_and_longest(k)

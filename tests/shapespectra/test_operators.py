@@ -7,6 +7,7 @@ import scipy.sparse as sp
 
 import shapespectra as ss
 from shapespectra.face_kernels import hat_gradients, squared_gradient_norms
+from shapespectra.mesh import triangle_areas
 from shapespectra.operators import Geometry, StiffnessAssembler, face_areas, face_gradient_norms2
 from shapespectra.solver import BACKENDS, SPDSolver
 from tests.conftest import REAL_MESHES
@@ -21,6 +22,7 @@ def geometry(request) -> Geometry:
 def test_areas_mass_and_pattern_are_libigls(geometry):
     V, F = geometry.V, geometry.F
     np.testing.assert_allclose(face_areas(V, F), igl.doublearea(V, F) / 2, rtol=1e-12)
+    np.testing.assert_allclose(triangle_areas(V, F), face_areas(V, F), rtol=1e-12)  # the intake's
     M = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).diagonal()
     np.testing.assert_allclose(geometry.mass, M, rtol=1e-12)
     asm = geometry.assembler
