@@ -790,20 +790,16 @@ function updateHistoryButtons() {
   $("undo").disabled = !state.undo.length;
   $("redo").disabled = !state.redo.length;
 }
-function undo() {
-  if (!state.undo.length) return;
+// one step back (from undo to redo) or forward (from redo to undo)
+function travel(from, to) {
+  if (!from.length) return;
   if (state.solo !== null) endSolo(false);
-  state.redo.push(state.gains.slice());
-  setGains(state.undo.pop(), "program", false);
+  to.push(state.gains.slice());
+  setGains(from.pop(), "program", false);
   updateHistoryButtons();
 }
-function redo() {
-  if (!state.redo.length) return;
-  if (state.solo !== null) endSolo(false);
-  state.undo.push(state.gains.slice());
-  setGains(state.redo.pop(), "program", false);
-  updateHistoryButtons();
-}
+const undo = () => travel(state.undo, state.redo);
+const redo = () => travel(state.redo, state.undo);
 $("undo").onclick = undo;
 $("redo").onclick = redo;
 window.addEventListener("keydown", (e) => {
