@@ -91,21 +91,23 @@ def run_case(
     operators.StiffnessAssembler.system_data = timed("assembly", operators.StiffnessAssembler.system_data)
     solver.SPDSolver.factor = timed("factorisation", solver.SPDSolver.factor)
     solver.SPDSolver.solve = timed("solve", solver.SPDSolver.solve)
+    params = CASES[method] if params is None else params
     t = time.perf_counter()
-    dec = ss.decompose(mesh, method=method, **(CASES[method] if params is None else params))
+    dec = ss.decompose(mesh, method=method, **params)
     total = time.perf_counter() - t
+    first_phases = dict(phases)  # the first decomposition's, not the repeats'
     steps = dec.steps_run + dec.params.get("base_steps", 0) if method != "lb" else 0
     again = []
     for _ in range(repeats):
         t = time.perf_counter()
-        ss.decompose(mesh, method=method, **(CASES[method] if params is None else params))
+        ss.decompose(mesh, method=method, **params)
         again.append(time.perf_counter() - t)
     return {
         "n": len(mesh.vertices),
         "method": method,
         "seconds": total,
         "steps": steps,
-        **phases,
+        **first_phases,
         "peak_rss_gb": memory_mb(os.getpid())[1] / 1024,
         "warm_up_s": warm_up_s,
         "clean_s": clean_s,

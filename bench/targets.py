@@ -3,8 +3,8 @@
     .venv/bin/python -m bench.targets [--meshes ../shared/meshes] [--repeats 5] [--skip-large]
 
 * flows on nefertiti decimated to 18k vertices: m1 with 20 steps and m3 with its defaults (3 cMCF
-  + 10 TV steps, the paper's ``direction="offset"``), each method in processes of its own (one
-  method's memory slowed the next one's steady state by 10-30 % when they shared one): steady
+  + 10 TV steps, the paper's ``direction="offset"``), each method in processes of its own (with
+  both in one process, m3's steady state came out 0.21-0.27 s against 0.16-0.18 s): steady
   state (median of ``--repeats`` after the first call), first call, a fresh process's first
   decomposition after :func:`shapespectra.warm_up`, as a worker's first job (median of three
   processes), and without it, as a library user's first call (one process). Peers:

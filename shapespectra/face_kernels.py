@@ -172,8 +172,7 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Diagonal of the lumped barycentric mass matrix ``(n,)``: a third of each incident area."""
-    V, F = _vf(V, F)
-    return _compiled("mass")(F, _compiled("areas")(V, F, np.empty(len(F))), np.empty(len(V)))
+    return _compiled("mass")(_vf(V, F)[1], face_areas(V, F), np.empty(len(V)))
 
 
 def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
