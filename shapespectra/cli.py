@@ -53,7 +53,9 @@ def cmd_decompose(args: argparse.Namespace) -> int:
         if mesh.report.get("format") == "glb":
             parts = glb_parts(Path(args.mesh).read_bytes(), mesh)
         else:
-            print(f"note: {Path(args.mesh).name} is one mesh: --parts each is the same as together")
+            print(
+                f"note: {Path(args.mesh).name} is not a GLB, whose scene tells its meshes apart: decomposed together"
+            )
     bar, progress = _progress_bar(f"{args.method} on {Path(args.mesh).name}")
     try:
         params = method_params(args)

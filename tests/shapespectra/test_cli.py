@@ -134,4 +134,4 @@ def test_decompose_each_mesh_of_a_scene_on_its_own(tmp_path, capsys, monkeypatch
     code, out, _ = in_process(
         capsys, monkeypatch, tmp_path, "decompose", str(COW), "--steps", "4", "--parts", "each"
     )
-    assert code == 0 and "is one mesh: --parts each is the same as together" in out
+    assert code == 0 and "is not a GLB, whose scene tells its meshes apart: decomposed together" in out
