@@ -24,7 +24,7 @@ def api_config(settings: Settings, **where) -> uvicorn.Config:
     return uvicorn.Config(
         create_app(settings),
         log_level="info",
-        http=protocol_with(settings.request_header_timeout_seconds),
+        http=protocol_with(settings.request_header_timeout_seconds, settings.max_header_bytes),
         timeout_keep_alive=5,
         limit_concurrency=settings.limit_concurrency,
         **where,

@@ -11,6 +11,7 @@ from fastapi import Depends, Request
 from store import Jobs, Settings, Store
 
 from .errors import NotConfigured
+from .intake import IntakePool, intake_pool
 from .metrics import Metrics
 from .refilter import RefilterCache
 
@@ -23,6 +24,8 @@ class Resources:
     jobs: Jobs
     refilter: RefilterCache
     metrics: Metrics
+    intake: IntakePool | None
+    """The upload readers (``None``: uploads are read in the API's threads, ``INTAKE_PROCESSES=0``)."""
 
     @classmethod
     def create(cls, settings: Settings) -> Resources:
@@ -31,6 +34,12 @@ class Resources:
         connection = connect(settings.redis_url)
         cache = connect(settings.cache_redis_url) if settings.cache_redis_url else None
         store = Store.from_settings(connection, settings, cache)
+        intake = None
+        if settings.intake_processes > 0:
+            intake = intake_pool(
+                settings.intake_processes, settings.intake_memory_bytes, settings.intake_seconds
+            )
+            intake.start()
         return cls(
             settings=settings,
             redis=connection,
@@ -38,6 +47,7 @@ class Resources:
             jobs=Jobs(connection, store, settings),
             refilter=RefilterCache(store, settings.refilter_cache_bytes),
             metrics=Metrics(),
+            intake=intake,
         )
 
 

@@ -52,6 +52,13 @@ class NotConfigured(ServiceError):
     """The service runs without a Redis to talk to."""
 
 
+class Overloaded(ServiceError):
+    """More work of one kind is in flight than this process takes on (re-filters, upload reads):
+    shed with a 503 and ``Retry-After`` instead of queued without end."""
+
+    retry_after_seconds = 1
+
+
 STATUS: dict[type[Exception], tuple[int, dict[str, str]]] = {
     ss.MeshError: (422, {}),
     ss.ParameterError: (422, {}),
@@ -69,6 +76,7 @@ STATUS: dict[type[Exception], tuple[int, dict[str, str]]] = {
     MalformedBody: (400, {}),
     NotAuthenticated: (401, {"WWW-Authenticate": "Bearer"}),
     NotConfigured: (503, {}),
+    Overloaded: (503, {"Retry-After": str(Overloaded.retry_after_seconds)}),
 }
 """Domain error class -> (HTTP status, headers)."""
 
@@ -81,12 +89,17 @@ def status_of(exc: Exception) -> tuple[int, dict[str, str]]:
     raise LookupError(f"{type(exc).__name__} has no HTTP status")
 
 
+def error_response(exc: Exception) -> JSONResponse:
+    """The answer to a domain error (for the middleware, which answers outside the app's handlers)."""
+    status, headers = status_of(exc)
+    return JSONResponse({"detail": str(exc)}, status_code=status, headers=headers or None)
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers on ``app``."""
 
     async def domain_error(request: Request, exc: Exception):
-        status, headers = status_of(exc)
-        return JSONResponse({"detail": str(exc)}, status_code=status, headers=headers or None)
+        return error_response(exc)
 
     for cls in STATUS:
         app.add_exception_handler(cls, domain_error)

@@ -1,89 +1,386 @@
-"""Reading uploads in processes of their own.
+"""Reading uploads in processes of their own, each read bounded in time, memory and work.
 
-Parsing a large text mesh takes memory and time, holds the GIL and needs the lock trimesh's
-readers share: done in the API process it stalls every other request (``/healthz`` included).
-Here the file is read by a pool of ``INTAKE_PROCESSES`` processes (spawned once, each exiting
-when the API does, each with its address space capped at ``INTAKE_MEMORY_BYTES``); the API only waits for
-the cleaned arrays. ``INTAKE_PROCESSES=0`` reads in a thread of the API instead.
+Parsing an upload takes memory and time and holds the GIL: done in the API process, one file
+would stall every other request (``/healthz`` included) and leave its memory behind. Here a pool
+of ``INTAKE_PROCESSES`` reader processes (spawned, each exiting with the API, its address space
+capped at ``INTAKE_MEMORY_BYTES``) reads, triangulates and cleans each upload, and judges what of
+it can be kept (:func:`shapespectra.assets.examine`); the API only receives the cleaned arrays
+and the verdict. A read is one reader's for at most ``INTAKE_SECONDS``, and for no longer than
+its client waits: past the deadline, or when the client hangs up, the reader is killed and
+another started in its place, as it is after a reader dies or grows past
+:data:`RECYCLE_BYTES`. Uploads wait for a free reader in order of arrival, within the same deadline.
+
+The reader gets the upload's bytes (small ones) or the descriptor of its temporary file (passed
+over the pipe, never a path: nothing is resolved against any folder), and answers with JSON and
+raw little-endian arrays: no pickle crosses from a process that parsed hostile input.
+``INTAKE_PROCESSES=0`` reads in the API's threads instead (for tests and embedding; not for an
+API facing the open network).
 """
 
 from __future__ import annotations
 
 import asyncio
-import multiprocessing
+import dataclasses
+import json
 import os
+import socket
+import subprocess
+import sys
 import threading
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+import time
+from collections.abc import Awaitable, Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.reduction import recv_handle, send_handle
+from pathlib import Path
 
+import numpy as np
 from fastapi.concurrency import run_in_threadpool
+from starlette.requests import ClientDisconnect
 
 import shapespectra as ss
 from store.processes import exit_with_parent
 
+from .errors import Overloaded
 from .upload import Upload
 
 IN_MEMORY_BYTES = 8 * 1024 * 1024
-"""Uploads held in memory are sent to the reader as bytes; larger ones as a path to their file."""
+"""Uploads held in memory are sent to the reader as bytes; larger ones by their file's descriptor."""
 
-_pools: dict[tuple[int, int], ProcessPoolExecutor] = {}
-_lock = threading.Lock()
+ROOT = str(Path(__file__).resolve().parents[1])
+"""The folder the ``service`` package is in (the readers import it from there)."""
+
+RECYCLE_BYTES = 768 * 1024**2
+"""A reader holding more memory than this after a read is replaced (a large read leaves its
+memory with the process: the allocator does not give it back)."""
+
+POLL_SECONDS = 0.1
+"""How often a waiting read checks its deadline and its client."""
 
 
-def _start_reader(parent: int, memory_bytes: int) -> None:
+@dataclass
+class IntakeResult:
+    """A read upload.
+
+    Attributes
+    ----------
+    mesh : the cleaned mesh (its report says what was cleaned)
+    asset : what of the file is kept (:func:`shapespectra.assets.examine`), or ``None``
+    plan : the kept file's writer's plan (:class:`shapespectra.assets.Plan`, as bytes), or ``None``
+    parts : (n,) the scene mesh each vertex came from, for a scene of several, else ``None``
+    """
+
+    mesh: ss.Mesh
+    asset: dict | None
+    plan: bytes | None
+    parts: np.ndarray | None
+
+
+class IntakeDenied(ss.MeshError):
+    """A read stopped by the intake's own bounds (its deadline, its reader dying): the file's doing."""
+
+
+def read_upload_file(stream, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
+    """Read, clean and examine one upload from a binary ``stream`` (what a reader process does)."""
+    mesh = ss.load_mesh(stream, fmt, limits=limits)
+    stream.seek(0)
+    asset, plan, groups = ss.assets.examine(stream.read(), mesh.report, mesh.vertices, mesh.faces)
+    parts = None if groups is None else ss.part_labels(mesh.faces, len(mesh.vertices), groups)
+    return IntakeResult(mesh, asset, None if plan is None else plan.to_bytes(), parts)
+
+
+# -- the reader process ----------------------------------------------------------------------
+
+
+def reader_main(fd: int, parent: int, memory_bytes: int) -> None:
+    """A reader process (``python -m service.intake``): read the uploads sent over the socket
+    ``fd`` until it closes."""
+    import io
     import resource
 
     exit_with_parent(parent)
     resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-
-
-def _read(source: bytes | str, fmt: str, max_vertices: int) -> ss.Mesh:
-    try:
-        return ss.load_mesh(source, fmt, max_vertices)
-    except MemoryError:
-        raise ss.MeshError(
-            "reading the file needs more memory than this service gives a reader (INTAKE_MEMORY_BYTES); "
-            "decimate the mesh, or send it as binary PLY, STL or GLB"
-        ) from None
-
-
-def _pool(processes: int, memory_bytes: int) -> ProcessPoolExecutor:
-    with _lock:
-        key = (processes, memory_bytes)
-        if key not in _pools:
-            _pools[key] = ProcessPoolExecutor(
-                processes,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=_start_reader,
-                initargs=(os.getpid(), memory_bytes),
+    conn = Connection(fd)
+    conn.send_bytes(json.dumps({"ready": True, "rss": _rss()}).encode())
+    while True:
+        try:
+            task = json.loads(conn.recv_bytes())
+            if task["data"] == "fd":
+                stream = os.fdopen(recv_handle(conn), "rb")
+            else:
+                stream = io.BytesIO(conn.recv_bytes())
+        except (EOFError, OSError):
+            return
+        limits = ss.ReadLimits(**task["limits"])
+        try:
+            with stream:
+                result = read_upload_file(stream, task["format"], limits)
+        except ss.MeshError as exc:
+            conn.send_bytes(json.dumps({"error": str(exc), "rss": _rss()}).encode())
+            continue
+        except MemoryError:
+            conn.send_bytes(
+                json.dumps(
+                    {
+                        "error": "reading the file needs more memory than this service gives a reader "
+                        "(INTAKE_MEMORY_BYTES); decimate the mesh, or send it as binary PLY, STL or GLB",
+                        "rss": _rss(),
+                    }
+                ).encode()
             )
+            continue
+        _send_result(conn, result)
+
+
+def _send_result(conn: Connection, result: IntakeResult) -> None:
+    mesh = result.mesh
+    header = {
+        "report": mesh.report,
+        "hash": mesh.hash,
+        "vertices": len(mesh.vertices),
+        "faces": len(mesh.faces),
+        "asset": result.asset,
+        "plan": result.plan is not None,
+        "parts": result.parts is not None,
+        "rss": _rss(),
+    }
+    conn.send_bytes(json.dumps(header).encode())
+    conn.send_bytes(np.ascontiguousarray(mesh.vertices, "<f8"))
+    conn.send_bytes(np.ascontiguousarray(mesh.faces, "<i8"))
+    if result.plan is not None:
+        conn.send_bytes(result.plan)
+    if result.parts is not None:
+        conn.send_bytes(np.ascontiguousarray(result.parts, "<i8"))
+
+
+def _receive_result(conn: Connection) -> tuple[dict, IntakeResult | None]:
+    header = json.loads(conn.recv_bytes())
+    if "error" in header:
+        return header, None
+    n, m = header["vertices"], header["faces"]
+    vertices = np.frombuffer(conn.recv_bytes(), "<f8").reshape(n, 3)
+    faces = np.frombuffer(conn.recv_bytes(), "<i8").reshape(m, 3)
+    plan = conn.recv_bytes() if header["plan"] else None
+    parts = np.frombuffer(conn.recv_bytes(), "<i8") if header["parts"] else None
+    mesh = ss.Mesh(vertices=vertices, faces=faces, report=header["report"], hash=header["hash"])
+    return header, IntakeResult(mesh, header["asset"], plan, parts)
+
+
+def _rss() -> int:
+    """This process's resident memory, bytes."""
+    try:
+        with open("/proc/self/statm") as statm:
+            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError):
+        return 0
+
+
+# -- the pool, in the API process --------------------------------------------------------------
+
+
+class _Reader:
+    """One reader process (``python -m service.intake``, a program of its own: nothing of the
+    API's main module is imported again), its end of the socket and the thread that waits on it."""
+
+    def __init__(self, memory_bytes: int):
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
+        argv = [
+            sys.executable,
+            "-m",
+            "service.intake",
+            str(theirs.fileno()),
+            str(os.getpid()),
+            str(memory_bytes),
+        ]
+        with theirs:
+            self.process = subprocess.Popen(
+                argv, pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL
+            )
+        self.conn = Connection(ours.detach())
+        self.thread = ThreadPoolExecutor(1, thread_name_prefix="intake-pipe")
+        self.ready = self.thread.submit(self.conn.recv_bytes)  # the reader says it is ready
+        self.rss = 0
+
+    def exchange(self, task: dict, payload: bytes | int) -> tuple[dict, IntakeResult | None]:
+        """Send one read and wait for its answer (in this reader's thread); raises
+        :class:`EOFError` or :class:`OSError` when the process dies."""
+        self.rss = json.loads(self.ready.result())["rss"]
+        self.conn.send_bytes(json.dumps(task).encode())
+        if task["data"] == "fd":
+            send_handle(self.conn, payload, self.process.pid)
+        else:
+            self.conn.send_bytes(payload)
+        header, result = _receive_result(self.conn)
+        self.rss = header.get("rss", 0)
+        return header, result
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def kill(self) -> None:
+        """Stop the process (at once: it may be in the middle of a read) and free its socket."""
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait(5)
+        self.conn.close()
+        self.thread.shutdown(wait=False)
+
+
+class IntakePool:
+    """Reader processes for uploads (the module docstring); one per API process, shared by the
+    apps of that process.
+
+    Parameters
+    ----------
+    processes : readers (at most this many uploads are read at once)
+    memory_bytes : each reader's address space
+    seconds : the longest a read (with its wait for a reader) may take
+    """
+
+    def __init__(self, processes: int, memory_bytes: int, seconds: float):
+        self.processes = processes
+        self.memory_bytes = memory_bytes
+        self.seconds = seconds
+        self._idle: list[_Reader] = []
+        self._busy = 0
+        self._lock = threading.Lock()
+        self.replaced = 0
+        """Readers killed or lost and started again."""
+
+    def start(self) -> None:
+        """Start the readers now (each takes a second to import the readers' libraries)."""
+        with self._lock:
+            while len(self._idle) + self._busy < self.processes:
+                self._idle.append(_Reader(self.memory_bytes))
+
+    def _take(self) -> _Reader | None:
+        """A reader for one read, or ``None`` while all are busy."""
+        with self._lock:
+            if self._busy >= self.processes:
+                return None
+            self._busy += 1
+            while self._idle:
+                reader = self._idle.pop()
+                if reader.alive():
+                    return reader
+                reader.kill()
+                self.replaced += 1
+        return _Reader(self.memory_bytes)
+
+    def _give_back(self, reader: _Reader, usable: bool) -> None:
+        """A read ended: the reader is idle again, or replaced when it died, was killed or grew
+        past :data:`RECYCLE_BYTES`."""
+        if not usable or not reader.alive() or reader.rss > RECYCLE_BYTES:
+            reader.kill()
+            reader = _Reader(self.memory_bytes)
+            self.replaced += 1
+        with self._lock:
+            self._idle.append(reader)
+            self._busy -= 1
+
+    async def read(
+        self,
+        upload: Upload,
+        fmt: str,
+        limits: ss.ReadLimits,
+        disconnected: Callable[[], Awaitable[bool]],
+    ) -> IntakeResult:
+        """The upload read, checked, cleaned and examined (:func:`read_upload_file`); raises
+        :class:`~shapespectra.MeshError` for the file, :class:`IntakeDenied` past the deadline
+        or when the reader dies, :class:`~.errors.Overloaded` when no reader was free before the
+        deadline, :class:`ClientDisconnect` when the client hangs up meanwhile."""
+        deadline = time.monotonic() + self.seconds
+        reader = await run_in_threadpool(self._take)
+        while reader is None:  # every reader busy: wait
+            if time.monotonic() >= deadline:
+                raise Overloaded(
+                    f"every upload reader was busy for {self.seconds:g} s (INTAKE_SECONDS); send it again shortly"
+                )
+            await asyncio.sleep(POLL_SECONDS)
+            if await disconnected():
+                raise ClientDisconnect()
+            reader = await run_in_threadpool(self._take)
+        usable = False
+        try:
+            task = {"format": fmt, "limits": dataclasses.asdict(limits)}
+            fd = upload.fileno() if upload.size > IN_MEMORY_BYTES else None
+            if fd is None:
+                task["data"], payload = "bytes", upload.bytes()
+            else:
+                task["data"], payload = "fd", fd
+            exchange = asyncio.get_running_loop().run_in_executor(
+                reader.thread, reader.exchange, task, payload
+            )
+            if not await self._wait_for(exchange, deadline, disconnected):
+                raise IntakeDenied(
+                    f"reading the file took longer than {self.seconds:g} s (INTAKE_SECONDS); decimate the mesh, "
+                    "or send it as binary PLY, STL or GLB"
+                )
+            try:
+                header, result = exchange.result()
+            except (EOFError, OSError):
+                try:
+                    code = reader.process.wait(1)
+                except subprocess.TimeoutExpired:
+                    code = None
+                how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+                raise IntakeDenied(
+                    f"the process reading this file died ({how}), likely out of memory (INTAKE_MEMORY_BYTES); "
+                    "decimate the mesh, or send it as binary PLY, STL or GLB"
+                ) from None
+            usable = True
+        finally:
+            await run_in_threadpool(self._give_back, reader, usable)
+        if result is None:
+            raise ss.MeshError(header["error"])
+        return result
+
+    @staticmethod
+    async def _wait_for(
+        future: asyncio.Future, deadline: float, disconnected: Callable[[], Awaitable[bool]]
+    ) -> bool:
+        """Wait for ``future`` until ``deadline``; whether it finished; raises
+        :class:`ClientDisconnect` when the client goes away meanwhile."""
+        while not future.done():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            await asyncio.wait({future}, timeout=min(POLL_SECONDS, remaining))
+            if not future.done() and await disconnected():
+                raise ClientDisconnect()
+        return True
+
+    def close(self) -> None:
+        with self._lock:
+            for reader in self._idle:
+                reader.kill()
+            self._idle.clear()
+
+
+_pools: dict[tuple[int, int, float], IntakePool] = {}
+_pools_lock = threading.Lock()
+
+
+def intake_pool(processes: int, memory_bytes: int, seconds: float) -> IntakePool:
+    """The pool of this process for these settings (the apps of one process share it)."""
+    with _pools_lock:
+        key = (processes, memory_bytes, seconds)
+        if key not in _pools:
+            _pools[key] = IntakePool(processes, memory_bytes, seconds)
         return _pools[key]
 
 
-def _source(upload: Upload) -> bytes | str:
-    """What the reader opens: the upload's bytes, or a path to its (possibly unlinked) file."""
-    if upload.size <= IN_MEMORY_BYTES:
+async def read_in_thread(upload: Upload, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
+    """``INTAKE_PROCESSES=0``: the read in one of the API's threads."""
+
+    def read() -> IntakeResult:
         upload.file.seek(0)
-        return upload.file.read()
-    raw = getattr(upload.file, "_file", upload.file)  # a rolled-over SpooledTemporaryFile's file
-    raw.flush()
-    return f"/proc/{os.getpid()}/fd/{raw.fileno()}"
+        return read_upload_file(upload.file, fmt, limits)
+
+    return await run_in_threadpool(read)
 
 
-async def read_mesh(
-    upload: Upload, fmt: str, max_vertices: int, processes: int, memory_bytes: int
-) -> ss.Mesh:
-    """The upload read, checked and cleaned, as :func:`shapespectra.load_mesh` would (same errors)."""
-    if processes <= 0:
-        return await run_in_threadpool(ss.load_mesh, upload.file, fmt, max_vertices)
-    source = _source(upload)
-    try:
-        future = _pool(processes, memory_bytes).submit(_read, source, fmt, max_vertices)
-        return await asyncio.wrap_future(future)
-    except BrokenProcessPool:
-        with _lock:
-            _pools.pop((processes, memory_bytes), None)  # a reader died (killed, out of memory): start anew
-        raise ss.MeshError(
-            "the process reading this file died (out of memory?); decimate the mesh, or send it as binary "
-            "PLY, STL or GLB"
-        ) from None
+if __name__ == "__main__":
+    reader_main(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))

@@ -13,9 +13,10 @@ from shapespectra.export.normals import compile_now
 from store import Settings, get_settings
 
 from . import errors
+from .admission import Admission
 from .auth import client_id
 from .deps import Resources
-from .middleware import BodyGuard, LatencyRecorder
+from .middleware import ApiKeyGuard, BodyGuard, LatencyRecorder
 from .routes import batches, decompositions, health, meshes, methods
 
 WEB_DIR = Path(__file__).parent / "web"
@@ -42,24 +43,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Nonlinear spectral processing of 3D shapes: upload, decompose on workers, re-filter to glTF.",
     )
     app.state.settings = settings
+    app.state.admission = Admission(settings.max_concurrent_refilters)
     compile_now()  # the GLB writer's kernel, before the first re-filter rather than in it
     if settings.redis_url:
         app.state.resources = Resources.create(settings)
     errors.install(app)
     errors.document_errors(app)
-    if settings.cors_origins:
-        app.add_middleware(
-            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"]
-        )
 
-    # inside the latency recorder (added later, so outside): its 413s are counted, and raised
-    # where FastAPI reads the body, not in the recorder's task group
+    # the last added is the outermost: the latency recorder counts every answer (the guards'
+    # 401s, 408s and 413s among them); CORS headers go on those too; the key is checked before
+    # anything of a body is read; the body guard raises where FastAPI reads the body
     app.add_middleware(
         BodyGuard,
         limit=settings.max_request_bytes,
         stall_seconds=settings.request_body_timeout_seconds,
+        min_rate=settings.request_body_min_rate,
         exempt=is_upload,
     )
+    app.add_middleware(ApiKeyGuard, keys=settings.api_keys)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"]
+        )
     app.add_middleware(LatencyRecorder, metrics_of=metrics_of)
 
     protected = [Depends(client_id)]  # API keys, when configured

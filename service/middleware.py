@@ -1,4 +1,4 @@
-"""ASGI middleware of the API: guards on request bodies, and latency metrics for every answer."""
+"""ASGI middleware of the API: the API key, guards on request bodies, and latency metrics for every answer."""
 
 from __future__ import annotations
 
@@ -7,26 +7,57 @@ import time
 from collections.abc import Callable
 
 from fastapi import HTTPException
-from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from .errors import RequestTooLarge
+from .auth import identify
+from .errors import NotAuthenticated, RequestTooLarge, error_response
+
+
+class ApiKeyGuard:
+    """With API keys, a ``/v1`` request without a valid key is answered 401 before anything of
+    its body is read; the client it identifies (:func:`~service.auth.identify`) goes to
+    ``scope["state"]["client"]`` for the routes."""
+
+    def __init__(self, app: ASGIApp, keys: list[str]):
+        self.app = app
+        self.keys = keys
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            state = scope.setdefault("state", {})
+            try:
+                state["client"] = identify(scope, self.keys)
+            except NotAuthenticated as exc:
+                await error_response(exc)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
 
 
 class BodyGuard:
-    """Request bodies over ``limit`` bytes get a 413 (uploads, ``exempt``, have their own limit),
-    and a body that stalls for ``stall_seconds`` between two chunks gets a 408.
+    """Request bodies over ``limit`` bytes get a 413 (uploads, ``exempt``, have their own limit);
+    a body that stalls for ``stall_seconds`` between two chunks, or that arrives slower than
+    ``min_rate`` bytes a second once ``stall_seconds`` have passed, gets a 408.
 
     A declared ``Content-Length`` over the limit is answered before anything is read; a body that
-    streams past it, or stalls, raises an ``HTTPException`` where the app reads it (FastAPI turns
-    any other error while it reads a body into a 400). FastAPI's own ``max_body_size`` would
-    limit sizes too, but answers some of its 413s as ``text/plain``; every answer here is JSON.
+    streams past it, or is too slow, raises an ``HTTPException`` where the app reads it (FastAPI
+    turns any other error while it reads a body into a 400). Once the body is complete, reads
+    pass through as they are (a route waiting on a long read learns so that its client left).
+    FastAPI's own ``max_body_size`` would limit sizes too, but answers some of its 413s as
+    ``text/plain``; every answer here is JSON.
     """
 
-    def __init__(self, app: ASGIApp, limit: int, stall_seconds: float, exempt: Callable[[Scope], bool]):
+    def __init__(
+        self,
+        app: ASGIApp,
+        limit: int,
+        stall_seconds: float,
+        exempt: Callable[[Scope], bool],
+        min_rate: float = 0.0,
+    ):
         self.app = app
         self.limit = limit
         self.stall_seconds = stall_seconds
+        self.min_rate = min_rate
         self.exempt = exempt
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -36,27 +67,45 @@ class BodyGuard:
         limit = None if self.exempt(scope) else self.limit
         declared = dict(scope["headers"]).get(b"content-length")
         if limit is not None and declared is not None and declared.isdigit() and int(declared) > limit:
-            response = JSONResponse({"detail": str(RequestTooLarge(limit))}, status_code=413)
-            await response(scope, receive, send)
+            await error_response(RequestTooLarge(limit))(scope, receive, send)
             return
+        loop = asyncio.get_running_loop()
+        started = last = loop.time()
         received = 0
+        complete = False
 
         async def guarded() -> Message:
-            nonlocal received
+            nonlocal received, complete, last
+            if complete:
+                return await receive()
+            timeout = self.stall_seconds
+            if self.min_rate > 0:  # byte `received + 1` is due by then
+                timeout = min(timeout, started + self.stall_seconds + received / self.min_rate - loop.time())
             try:
-                message = await asyncio.wait_for(receive(), self.stall_seconds)
+                if timeout <= 0:
+                    raise TimeoutError
+                message = await asyncio.wait_for(receive(), timeout)
             except TimeoutError:
-                raise HTTPException(
-                    408,
-                    f"the request body stalled for {self.stall_seconds:g} s (REQUEST_BODY_TIMEOUT_SECONDS); send it again",
-                ) from None
+                now = loop.time()
+                stalled = now - last >= 0.9 * self.stall_seconds
+                raise HTTPException(408, self._too_slow(stalled, received, now - started)) from None
+            last = loop.time()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
+                complete = not message.get("more_body", False)
                 if limit is not None and received > limit:
                     raise HTTPException(413, str(RequestTooLarge(limit)))
             return message
 
         await self.app(scope, guarded, send)
+
+    def _too_slow(self, stalled: bool, received: int, seconds: float) -> str:
+        if stalled:
+            return f"the request body stalled for {self.stall_seconds:g} s (REQUEST_BODY_TIMEOUT_SECONDS); send it again"
+        return (
+            f"the request body arrived at {received / max(seconds, 1e-9):,.0f} bytes a second, slower than "
+            f"{self.min_rate:,.0f} (REQUEST_BODY_MIN_RATE); send it again over a faster connection"
+        )
 
 
 class LatencyRecorder:

@@ -1,10 +1,16 @@
-"""uvicorn's HTTP protocol with a deadline on request headers.
+"""uvicorn's HTTP protocol with a deadline and a size limit on request headers, and health
+probes that are always let in.
 
 uvicorn times out idle keep-alive connections (``--timeout-keep-alive``) but waits for the
-headers of a request forever: a client that sends a byte now and then holds its connection, and
-thousands of them hold the server's. Here a request's headers must be complete
-``REQUEST_HEADER_TIMEOUT_SECONDS`` after its first byte (or after the connection opens), or the
-connection is closed. Request bodies have their own deadline (:class:`~service.middleware.BodyGuard`).
+headers of a request forever, of any size: a client that sends a byte now and then holds its
+connection, and thousands of them hold the server's; one that sends megabytes of headers makes
+it hold them. Here a request's headers must be complete ``REQUEST_HEADER_TIMEOUT_SECONDS`` after
+its first byte (or after the connection opens), or the connection is closed, and within
+``MAX_HEADER_BYTES`` (request line included), or it is answered 431 and closed. When
+``LIMIT_CONCURRENCY`` connections are open (slow clients holding them, say), uvicorn answers
+every request 503: ``/healthz`` and ``/readyz`` are served anyway, so an orchestrator sees a
+busy service, not a dead one. Request bodies have their own deadlines
+(:class:`~service.middleware.BodyGuard`).
 
 Outside ``shapespectra serve``: ``uvicorn service.asgi:app --http service.protocol:HttpProtocol``.
 """
@@ -12,21 +18,40 @@ Outside ``shapespectra serve``: ``uvicorn service.asgi:app --http service.protoc
 from __future__ import annotations
 
 import asyncio
+import json
 
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from store import get_settings
 
+PROBES = (b"/healthz", b"/readyz")
+"""Paths served whatever the number of open connections."""
+
 
 class HttpProtocol(HttpToolsProtocol):
-    """httptools' protocol; a request's headers get :attr:`header_timeout` seconds."""
+    """httptools' protocol; a request's headers get :attr:`header_timeout` seconds and
+    :attr:`max_header_bytes` bytes."""
 
     header_timeout: float = float(get_settings().request_header_timeout_seconds)
+    max_header_bytes: int = int(get_settings().max_header_bytes)
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         self._header_timer: asyncio.TimerHandle | None = None
+        self._in_headers = True
+        self._header_bytes = 0
+        self._tail = b""
         super().connection_made(transport)
         self._arm()
+
+    def data_received(self, data: bytes) -> None:
+        if self._in_headers:
+            room = self.max_header_bytes - self._header_bytes
+            if len(data) > room and b"\r\n\r\n" not in (self._tail + data[: room + 4]):
+                self._headers_too_large()
+                return
+            self._header_bytes += len(data)
+            self._tail = (self._tail + data[-3:])[-3:]
+        super().data_received(data)
 
     def on_message_begin(self) -> None:
         super().on_message_begin()
@@ -35,7 +60,36 @@ class HttpProtocol(HttpToolsProtocol):
 
     def on_headers_complete(self) -> None:
         self._disarm()
+        self._in_headers = False
+        if self.limit_concurrency is not None and self.url.split(b"?", 1)[0] in PROBES:
+            limit, self.limit_concurrency = self.limit_concurrency, None
+            try:
+                super().on_headers_complete()
+            finally:
+                self.limit_concurrency = limit
+            return
         super().on_headers_complete()
+
+    def on_message_complete(self) -> None:
+        super().on_message_complete()
+        self._in_headers, self._header_bytes, self._tail = True, 0, b""
+
+    def _headers_too_large(self) -> None:
+        body = json.dumps(
+            {
+                "detail": f"the request's headers are larger than {self.max_header_bytes:,} bytes "
+                "(MAX_HEADER_BYTES); send fewer or smaller headers"
+            }
+        ).encode()
+        head = (
+            "HTTP/1.1 431 Request Header Fields Too Large\r\ncontent-type: application/json\r\n"
+            f"content-length: {len(body)}\r\nconnection: close\r\n\r\n"
+        )
+        self._in_headers = False
+        self._disarm()
+        if not self.transport.is_closing():
+            self.transport.write(head.encode() + body)
+            self.transport.close()
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._disarm()
@@ -55,6 +109,10 @@ class HttpProtocol(HttpToolsProtocol):
             self.transport.close()
 
 
-def protocol_with(header_timeout: float) -> type[HttpProtocol]:
-    """:class:`HttpProtocol` with another header deadline."""
-    return type("HttpProtocol", (HttpProtocol,), {"header_timeout": float(header_timeout)})
+def protocol_with(header_timeout: float, max_header_bytes: int) -> type[HttpProtocol]:
+    """:class:`HttpProtocol` with another header deadline and size limit."""
+    return type(
+        "HttpProtocol",
+        (HttpProtocol,),
+        {"header_timeout": float(header_timeout), "max_header_bytes": int(max_header_bytes)},
+    )

@@ -8,6 +8,7 @@ memory it holds only while it is the most recent.
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from collections import OrderedDict
 
@@ -16,9 +17,14 @@ import numpy as np
 import shapespectra as ss
 from store import Store
 
+ASSETS_PER_DECOMPOSITION = 4
+"""Kept files held ready per decomposition (clients who uploaded the same geometry each keep
+their own file; the most recently used are held)."""
+
 
 class CachedDecomposition:
-    """One finished decomposition, ready to re-filter: its synthesizer, faces and encoders."""
+    """One finished decomposition, ready to re-filter: its synthesizer, faces and encoders, and
+    the kept files of the clients who re-filter it, each read once (by its SHA-256)."""
 
     def __init__(self, store: Store, dec_id: str, meta: dict):
         self.id = dec_id
@@ -28,8 +34,7 @@ class CachedDecomposition:
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
-        self._asset = None
-        self._asset_kept: tuple[str | None, str | None] | None = None  # what self._asset was made from
+        self._assets: OrderedDict[str, ss.assets.KeptAsset] = OrderedDict()
         self._mesh_id = (store.request(dec_id) or {}).get("mesh_id", "")
 
     @property
@@ -39,40 +44,43 @@ class CachedDecomposition:
     @property
     def nbytes(self) -> int:
         """Memory held: the all-pass shape, the displacements read so far, the faces (and a copy
-        in each encoder)."""
-        kept = self._asset.nbytes if self._asset else 0
+        in each encoder), the kept files ready to write."""
+        with self._lock:
+            kept = sum(asset.nbytes for asset in self._assets.values())
         return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes + kept
 
-    def asset_format(self) -> str | None:
-        """The format of the mesh's kept upload (``glb``, ``obj``, ``ply``), or ``None``: read
-        from the mesh's record each time, since the same geometry uploaded again replaces it."""
-        return self._store.kept_asset(self._mesh_id)[0]
+    def asset_format(self, client: str) -> str | None:
+        """The format of ``client``'s kept upload of the mesh (``glb``, ``obj``, ``ply``, ``zip``),
+        or ``None``: read from the client's record each time, since its next upload replaces it."""
+        return self._store.kept_asset(self._mesh_id, client)[0]
 
-    def asset(self) -> tuple[ss.assets.KeptAsset, str] | tuple[None, None]:
-        """The kept upload ready to take filtered positions (:mod:`shapespectra.assets`) and its
-        format, or ``(None, None)`` (none kept, or evicted). Built again when the kept file
-        changed (another upload of the same geometry, seen by its SHA-256 in the mesh's record)."""
-        kept = self._store.kept_asset(self._mesh_id)
+    def asset(self, client: str) -> tuple[ss.assets.KeptAsset, str] | tuple[None, None]:
+        """``client``'s kept upload ready to take filtered positions (:mod:`shapespectra.assets`)
+        and its format, or ``(None, None)`` (none kept, or evicted)."""
+        own, sha = self._store.kept_asset(self._mesh_id, client)
+        if own is None:
+            return None, None
         with self._lock:
-            if kept != self._asset_kept:
-                own = kept[0]
-                source = None if own is None else self._store.mesh_asset(self._mesh_id)
-                self._asset = None
-                if source is not None:
-                    writer = ss.assets.ASSET_WRITERS[own]
-                    try:  # the all-pass shape is the input to rounding: each file vertex finds its own
-                        self._asset = writer(source, self.synthesizer.allpass, self.faces)
-                    except ss.assets.AssetError:
-                        self._asset = None  # checked at upload; bare geometry if it ever fails here
-                self._asset_kept = kept if source is not None else None
-            if self._asset is None:
-                return None, None
-            return self._asset, self._asset_kept[0]
+            if sha in self._assets:
+                self._assets.move_to_end(sha)
+                return self._assets[sha], own
+        source, plan = self._store.mesh_asset(self._mesh_id, client)
+        if source is None or hashlib.sha256(source).hexdigest() != sha:
+            return None, None  # evicted, or replaced between the two reads: bare geometry this time
+        try:  # read at upload, in a reader process: here only its plan is loaded
+            asset = ss.assets.asset_from_plan(source, plan, self.faces)
+        except ss.assets.AssetError:
+            return None, None  # bare geometry if it ever fails here
+        with self._lock:
+            self._assets[sha] = asset
+            while len(self._assets) > ASSETS_PER_DECOMPOSITION:
+                self._assets.popitem(last=False)
+        return asset, own
 
-    def encode_asset(self, gains: np.ndarray) -> tuple[bytes, str] | None:
-        """The kept upload with the filtered positions for ``gains`` ``(B,)`` and its format, or
-        ``None``."""
-        asset, own = self.asset()
+    def encode_asset(self, gains: np.ndarray, client: str) -> tuple[bytes, str] | None:
+        """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)`` and its
+        format, or ``None``."""
+        asset, own = self.asset(client)
         return None if asset is None else (asset.write(self.synthesizer.vertices(gains)), own)
 
     def encode(self, gains: np.ndarray, format: str, compress: str = "none") -> bytes:

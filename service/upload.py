@@ -9,7 +9,11 @@ being written when the upload fails is deleted when the parser is collected.
 
 from __future__ import annotations
 
+import io
+import mmap
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -36,6 +40,31 @@ class Upload:
     file: BinaryIO
     name: str | None
     size: int
+
+    def fileno(self) -> int | None:
+        """The descriptor of the temporary file the upload is in, or ``None`` while it is in memory."""
+        raw = getattr(self.file, "_file", self.file)  # a rolled-over SpooledTemporaryFile's file
+        try:
+            raw.flush()
+            return raw.fileno()
+        except (AttributeError, OSError, io.UnsupportedOperation):
+            return None
+
+    def bytes(self) -> bytes:
+        """The whole upload (for small ones: held in memory anyway)."""
+        self.file.seek(0)
+        return self.file.read()
+
+    @contextmanager
+    def mapped(self) -> Iterator[memoryview]:
+        """The whole upload without a copy in this process's memory: a read-only map of its file
+        (its bytes, while it is in memory), for as long as the ``with`` block lasts."""
+        fd = self.fileno()
+        if fd is None or not self.size:
+            yield memoryview(self.bytes())
+            return
+        with mmap.mmap(fd, 0, access=mmap.ACCESS_READ) as mapping, memoryview(mapping) as view:
+            yield view
 
     def __enter__(self) -> Upload:
         return self

@@ -9,14 +9,14 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
-from . import assets, compact, parts
+from . import assets, compact, intake, parts
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh
 from .filters import PRESETS, Transfer
 from .flows import Flow, FlowState
-from .mesh import FORMATS, Mesh, clean_mesh, load_mesh
+from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh
 from .methods import METHODS, FlowMethod, Method, flow, register, resolve_params
 from .parts import decompose_parts, part_labels
 
@@ -39,6 +39,7 @@ __all__ = [
     "MeshError",
     "Method",
     "ParameterError",
+    "ReadLimits",
     "ShapeSpectraError",
     "Synthesizer",
     "Transfer",
@@ -49,6 +50,7 @@ __all__ = [
     "decompose_parts",
     "export_mesh",
     "flow",
+    "intake",
     "load_mesh",
     "mesh_encoder",
     "part_labels",

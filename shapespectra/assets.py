@@ -13,6 +13,12 @@ Formats: GLB (:class:`GlbAsset`), OBJ with UVs, normals or materials (:class:`Ob
 of an OBJ with its MTL and textures (:class:`ZippedObjAsset`), PLY with vertex properties
 beyond x, y, z (:class:`PlyAsset`). STL holds nothing but geometry.
 
+Reading a file is done once, where the upload is read (:func:`examine`): what the writer learnt
+(where each file vertex goes, where its numbers are) is its :class:`Plan`, kept beside the file,
+and :func:`asset_from_plan` makes a writer of the two without reading the file's geometry again:
+the process that writes results (the API's re-filters) never parses an upload. Each writer's
+``nbytes`` is the memory it holds: the file, its parsed JSON, the plan's arrays.
+
 In a GLB a scene of several nodes is one shape, as the reader sees it
 (every primitive in world space, node transforms applied); positions are written back in each
 node's local space. A mesh used by several nodes (instancing) is written for the first node that
@@ -26,7 +32,9 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import struct
+import sys
 import zipfile
 from dataclasses import dataclass
 
@@ -43,6 +51,65 @@ FLOAT = 5126
 
 class AssetError(ShapeSpectraError):
     """An asset that cannot be written back with its own layout."""
+
+
+@dataclass
+class Plan:
+    """What a writer learnt of a file when it read it, so that it writes the file again, in
+    another process, without reading it a second time (no parsing, no vertex search).
+
+    Attributes
+    ----------
+    format : the writer's format (a key of :data:`ASSET_WRITERS`)
+    meta : JSON-able facts (offsets, accessor indices, notes)
+    arrays : named integer arrays (where each file vertex goes, line spans)
+    """
+
+    format: str
+    meta: dict
+    arrays: dict[str, np.ndarray]
+
+    def to_bytes(self) -> bytes:
+        """A JSON header (its length first, 4 bytes) and the arrays' raw little-endian bytes."""
+        header = {
+            "format": self.format,
+            "meta": self.meta,
+            "arrays": [[name, a.dtype.str, list(a.shape)] for name, a in self.arrays.items()],
+        }
+        text = json.dumps(header).encode()
+        blobs = [np.ascontiguousarray(a, a.dtype.newbyteorder("<")).tobytes() for a in self.arrays.values()]
+        return struct.pack("<I", len(text)) + text + b"".join(blobs)
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> Plan:
+        (length,) = struct.unpack_from("<I", data, 0)
+        header = json.loads(bytes(data[4 : 4 + length]))
+        arrays, offset = {}, 4 + length
+        for name, dtype, shape in header["arrays"]:
+            dtype = np.dtype(dtype).newbyteorder("<")
+            count = int(np.prod(shape))
+            arrays[name] = np.frombuffer(data, dtype, count, offset).reshape(shape)
+            offset += count * dtype.itemsize
+        return cls(header["format"], header["meta"], arrays)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.arrays.values())
+
+
+def object_nbytes(value) -> int:
+    """Memory a tree of Python objects holds (dicts, lists and tuples of strings, bytes and
+    numbers: a parsed JSON document, a table of records)."""
+    total, stack = 0, [value]
+    while stack:
+        item = stack.pop()
+        total += sys.getsizeof(item)
+        if isinstance(item, dict):
+            stack.extend(item.keys())
+            stack.extend(item.values())
+        elif isinstance(item, (list, tuple)):
+            stack.extend(item)
+    return total
 
 
 LOCATE_TOLERANCE = 1e-6
@@ -135,9 +202,14 @@ class GlbAsset:
         quantised or sparse positions, external buffers).
     """
 
+    format = "glb"
+
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         try:
-            self._parse(source, cleaned, faces)
+            self._chunks(source, faces)
+            self.cleaned_vertices = len(cleaned)
+            self.notes: list[str] = []
+            self._targets = self._primitives(VertexLocator(cleaned))
         except AssetError:
             raise
         except (KeyError, IndexError, TypeError, ValueError, struct.error) as exc:
@@ -145,7 +217,45 @@ class GlbAsset:
                 f"its glTF structure is not one this writer follows ({type(exc).__name__}: {exc})"
             ) from None
 
-    def _parse(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray) -> None:
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> GlbAsset:
+        """The asset as :attr:`plan` describes it, its file ``source`` not searched again."""
+        asset = cls.__new__(cls)
+        asset._chunks(source, faces)
+        meta = plan.meta
+        asset.cleaned_vertices = meta["cleaned_vertices"]
+        asset.notes = list(meta["notes"])
+        asset._targets = [
+            Target(
+                **{**t, "matrix": np.asarray(t["matrix"], np.float64).reshape(4, 4)},
+                where=plan.arrays[f"where{i}"],
+            )
+            for i, t in enumerate(meta["targets"])
+        ]
+        return asset
+
+    @property
+    def plan(self) -> Plan:
+        targets = [
+            {
+                "mesh": t.mesh,
+                "primitive": t.primitive,
+                "position": t.position,
+                "normal": t.normal,
+                "matrix": t.matrix.ravel().tolist(),
+                "tangent": t.tangent,
+                "uv": t.uv,
+                "indices": t.indices,
+            }
+            for t in self._targets
+        ]
+        meta = {"cleaned_vertices": self.cleaned_vertices, "notes": self.notes, "targets": targets}
+        return Plan("glb", meta, {f"where{i}": t.where.astype(np.int32) for i, t in enumerate(self._targets)})
+
+    def _chunks(self, source: bytes, faces: np.ndarray) -> None:
+        """The GLB's JSON, parsed, and its binary chunk, a view of ``source`` (held, not copied)."""
+        if len(source) < 20:
+            raise AssetError("not a complete GLB file")
         magic, _, length = struct.unpack_from("<III", source, 0)
         if magic != GLB_MAGIC or length != len(source):
             raise AssetError("not a complete GLB file")
@@ -159,7 +269,8 @@ class GlbAsset:
         bin_length, bin_type = struct.unpack_from("<II", source, offset)
         if bin_type != BIN_CHUNK:
             raise AssetError("the GLB's second chunk is not its binary chunk")
-        self.binary = bytes(source[offset + 8 : offset + 8 + bin_length])
+        self._source = source
+        self.binary = memoryview(source)[offset + 8 : offset + 8 + bin_length]
         used = set(self.gltf.get("extensionsUsed", []))
         for extension in ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_mesh_quantization"):
             if extension in used:
@@ -167,15 +278,12 @@ class GlbAsset:
                     f"its geometry is compressed or quantised ({extension}): written as bare geometry"
                 )
         self.faces = np.asarray(faces)
-        self.cleaned_vertices = len(cleaned)
-        self.notes: list[str] = []
-        locator = VertexLocator(cleaned)
-        self._targets = self._primitives(locator)
+        self._json_nbytes = object_nbytes(self.gltf)
 
     @property
     def nbytes(self) -> int:
-        """Memory held: the binary chunk and the vertex map."""
-        return len(self.binary) + sum(t.where.nbytes for t in self._targets)
+        """Memory held: the file, its parsed JSON and the vertex maps."""
+        return len(self._source) + self._json_nbytes + sum(t.where.nbytes for t in self._targets)
 
     @property
     def scene_meshes(self) -> int:
@@ -331,7 +439,7 @@ class GlbAsset:
         filtered = np.asarray(filtered, np.float64)
         normals = vertex_normals(filtered, self.faces)
         binary = bytearray(self.binary)
-        gltf = json.loads(json.dumps(self.gltf))
+        gltf = json.loads(json.dumps(self.gltf))  # a copy: min and max change
         for target in self._targets:
             position_index, normal_index, matrix, where = (
                 target.position,
@@ -391,88 +499,113 @@ def _fmt(values: np.ndarray) -> bytes:
     return b" ".join(b"%.9g" % v for v in values)
 
 
+_OBJ_LINE = re.compile(rb"(?:\A|(?<=[\r\n]))[ \t]*(v|vn|f)[ \t]")
+"""The start of a ``v``, ``vn`` or ``f`` line (lines end with LF, CRLF or CR)."""
+_THREE = re.compile(rb"[ \t]*(\S+)[ \t]+(\S+)[ \t]+([^\s]+)")
+_LINE_END = re.compile(rb"[\r\n]")
+
+
 class ObjAsset:
     """An OBJ file ready to take filtered vertices: each ``v`` line gets the filtered position of
-    the cleaned vertex at its place (colours after x y z kept), each ``vn`` the normal of the
-    cleaned vertex its first face corner uses; ``vt``, faces, groups, ``mtllib`` and ``usemtl``
-    lines and every other byte stay as they were.
+    the cleaned vertex at its place (what follows x y z, colours, kept byte for byte), each ``vn``
+    the normal of the cleaned vertex its first face corner uses; ``vt``, faces, groups,
+    ``mtllib`` and ``usemtl`` lines and every other byte stay as they were.
+
+    It holds the file and, per ``v`` and ``vn`` line, where its numbers are (arrays, not lines).
 
     Parameters
     ----------
     source : the OBJ's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
 
+    format = "obj"
     scene_meshes = 1
     """One mesh: the file is one shape."""
 
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
-        self.lines = bytes(source).splitlines(keepends=True)
-        self.faces = np.asarray(faces)
-        self.notes: list[str] = []
-        self._v: list[int] = []  # line numbers of the v lines
-        self._vn: list[int] = []
-        positions = []
+        source = bytes(source)
+        v_spans, vn_spans, positions = [], [], []
         vn_vertex: dict[int, int] = {}  # vn index -> the v index of the first corner using it
+        has_normals = b"vn" in source
         try:
-            for number, line in enumerate(self.lines):
-                words = line.split()
-                if not words:
+            for match in _OBJ_LINE.finditer(source):
+                kind, at = match.group(1), match.end()
+                if kind == b"f":
+                    if has_normals:
+                        end = _LINE_END.search(source, at)
+                        for corner in source[at : end.start() if end else len(source)].split():
+                            parts = corner.split(b"/")
+                            if len(parts) == 3 and parts[2]:
+                                v, vn = int(parts[0]), int(parts[2])
+                                v = v - 1 if v > 0 else len(v_spans) + v
+                                vn = vn - 1 if vn > 0 else len(vn_spans) + vn
+                                vn_vertex.setdefault(vn, v)
                     continue
-                if words[0] == b"v":
-                    self._v.append(number)
-                    positions.append([float(w) for w in words[1:4]])
-                elif words[0] == b"vn":
-                    self._vn.append(number)
-                elif words[0] == b"f":
-                    for corner in words[1:]:
-                        parts = corner.split(b"/")
-                        if len(parts) == 3 and parts[2]:
-                            v, vn = int(parts[0]), int(parts[2])
-                            v = v - 1 if v > 0 else len(self._v) + v
-                            vn = vn - 1 if vn > 0 else len(self._vn) + vn
-                            vn_vertex.setdefault(vn, v)
+                three = _THREE.match(source, at)
+                if three is None:
+                    raise ValueError(f"a {kind.decode()} line with fewer than 3 numbers")
+                if kind == b"v":
+                    positions.append([float(three.group(i)) for i in (1, 2, 3)])
+                    v_spans.append((match.start(1), three.end()))
+                else:
+                    vn_spans.append((match.start(1), three.end()))
         except ValueError as exc:
             raise AssetError(f"an OBJ line this writer cannot read: {exc}") from None
         if not positions:
             raise AssetError("the OBJ has no vertices")
-        self._where = VertexLocator(cleaned).locate(np.asarray(positions))
-        missing = int((self._where < 0).sum())
-        if missing:
-            self.notes.append(f"{missing} vertices no face uses: kept")
-        self._vn_vertex = np.array([vn_vertex.get(i, -1) for i in range(len(self._vn))], np.int64)
+        where = VertexLocator(cleaned).locate(np.asarray(positions))
+        vertex = np.array([vn_vertex.get(i, -1) for i in range(len(vn_spans))], np.int64)
+        arrays = {
+            "v_spans": np.asarray(v_spans, np.int64).reshape(-1, 2),
+            "where": where.astype(np.int32),
+            "vn_spans": np.asarray(vn_spans, np.int64).reshape(-1, 2),
+            "vn_vertex": vertex.astype(np.int32),
+        }
+        missing = int((where < 0).sum())
+        self._load(
+            source,
+            Plan("obj", {"notes": [f"{missing} vertices no face uses: kept"] if missing else []}, arrays),
+            faces,
+        )
+
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> ObjAsset:
+        asset = cls.__new__(cls)
+        asset._load(bytes(source), plan, faces)
+        return asset
+
+    def _load(self, source: bytes, plan: Plan, faces: np.ndarray) -> None:
+        self.source = source
+        self.plan = plan
+        self.notes = list(plan.meta["notes"])
+        self.faces = np.asarray(faces)
+        self._where = plan.arrays["where"]
 
     @property
     def nbytes(self) -> int:
-        return sum(map(len, self.lines)) + self._where.nbytes + self._vn_vertex.nbytes
+        """Memory held: the file and the spans of its v and vn lines."""
+        return len(self.source) + self.plan.nbytes
 
     def write(self, filtered: np.ndarray) -> bytes:
         """The OBJ with the filtered cleaned vertices ``filtered`` ``(n, 3)``."""
         filtered = np.asarray(filtered, np.float64)
         normals = vertex_normals(filtered, self.faces)
-        lines = list(self.lines)
-        for number, where in zip(self._v, self._where, strict=True):
-            if where < 0:
-                continue
-            line = lines[number]
-            body = line.rstrip(b"\r\n")
-            words = body.split()
-            lines[number] = (
-                b"v " + _fmt(filtered[where]) + b"".join(b" " + w for w in words[4:]) + line[len(body) :]
-            )
-        for number, vertex in zip(self._vn, self._vn_vertex, strict=True):
-            if vertex < 0 or self._where[vertex] < 0:
-                continue
-            line = lines[number]
-            body = line.rstrip(b"\r\n")
-            lines[number] = b"vn " + _fmt(normals[self._where[vertex]]) + line[len(body) :]
-        return b"".join(lines)
-
-
-PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}  # fmt: skip
+        a = self.plan.arrays
+        edits = []  # (start, stop, new bytes): "v x y z" and "vn x y z" replaced, the rest kept
+        for (start, stop), where in zip(a["v_spans"].tolist(), self._where.tolist(), strict=True):
+            if where >= 0:
+                edits.append((start, stop, b"v " + _fmt(filtered[where])))
+        for (start, stop), vertex in zip(a["vn_spans"].tolist(), a["vn_vertex"].tolist(), strict=True):
+            if vertex >= 0 and self._where[vertex] >= 0:
+                edits.append((start, stop, b"vn " + _fmt(normals[self._where[vertex]])))
+        edits.sort()
+        view = memoryview(self.source)
+        pieces, kept_from = [], 0
+        for start, stop, text in edits:
+            pieces += [view[kept_from:start], text]
+            kept_from = stop
+        pieces.append(view[kept_from:])
+        return b"".join(pieces)
 
 
 class PlyAsset:
@@ -485,61 +618,66 @@ class PlyAsset:
     source : the PLY's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
 
+    format = "ply"
     scene_meshes = 1
     """One mesh: the file is one shape."""
 
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         source = bytes(source)
-        end = source.find(b"end_header")
-        if not source.startswith(b"ply") or end < 0:
-            raise AssetError("not a PLY file")
-        self.body_start = source.index(b"\n", end) + 1
-        header = source[: self.body_start].decode("ascii", "replace").splitlines()
-        self.encoding = next((line.split()[1] for line in header if line.startswith("format")), "")
-        elements: list[tuple[str, int, list[tuple[str, str]]]] = []
-        for line in header:
-            words = line.split()
-            if words[:1] == ["element"]:
-                elements.append((words[1], int(words[2]), []))
-            elif words[:1] == ["property"] and elements:
-                if words[1] == "list":
-                    elements[-1][2].append(("list", words[-1]))
-                else:
-                    elements[-1][2].append((words[2], words[1]))
-        if not elements or elements[0][0] != "vertex":
-            raise AssetError("the PLY's first element is not its vertices")
-        _, self.count, properties = elements[0]
-        names = [name for name, _ in properties]
-        if "list" in names or any(kind not in PLY_TYPES for name, kind in properties):
-            raise AssetError("the PLY's vertex element holds lists or unknown types")
-        if not {"x", "y", "z"} <= set(names):
-            raise AssetError("the PLY's vertices have no x, y, z")
-        self.names = names
-        self.source = source
-        self.faces = np.asarray(faces)
-        self.notes: list[str] = []
+        self._load(source, Plan("ply", {"notes": []}, {}), faces)
         if self.encoding == "ascii":
             rows = source[self.body_start :].split(b"\n", self.count)[: self.count]
-            self._rows = rows
-            table = np.array([[float(w) for w in row.split()[: len(names)]] for row in rows])
-            positions = table[:, [names.index(c) for c in "xyz"]]
-        elif self.encoding in ("binary_little_endian", "binary_big_endian"):
-            order = "<" if self.encoding == "binary_little_endian" else ">"
-            self.dtype = np.dtype([(name, order + PLY_TYPES[kind]) for name, kind in properties])
-            if self.body_start + self.count * self.dtype.itemsize > len(source):
+            if len(rows) < self.count:
                 raise AssetError("the PLY is shorter than its vertex element")
+            columns = [self.names.index(c) for c in "xyz"]
+            positions = np.array([[float(row.split()[c]) for c in columns] for row in rows])
+        else:
             table = np.frombuffer(source, self.dtype, self.count, self.body_start)
             positions = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
-        else:
+        where = VertexLocator(cleaned).locate(positions)
+        missing = int((where < 0).sum())
+        self.notes = [f"{missing} vertices no face uses: kept"] if missing else []
+        self.plan = Plan("ply", {"notes": self.notes}, {"where": where.astype(np.int32)})
+        self._where = self.plan.arrays["where"]
+
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> PlyAsset:
+        asset = cls.__new__(cls)
+        asset._load(bytes(source), plan, faces)
+        return asset
+
+    def _load(self, source: bytes, plan: Plan, faces: np.ndarray) -> None:
+        from .intake.formats.ply import PLY_TYPES, parse_header
+
+        try:
+            header = parse_header(source[: source.find(b"end_header") + 64])
+        except ShapeSpectraError as exc:
+            raise AssetError(str(exc)) from None
+        if not header.elements or header.elements[0].name != "vertex":
+            raise AssetError("the PLY's first element is not its vertices")
+        vertex = header.elements[0]
+        if any(p.count_kind for p in vertex.properties):
+            raise AssetError("the PLY's vertex element holds lists")
+        self.names = [p.name for p in vertex.properties]
+        if not {"x", "y", "z"} <= set(self.names):
+            raise AssetError("the PLY's vertices have no x, y, z")
+        self.encoding, self.count, self.body_start = header.encoding, vertex.count, header.body_start
+        if self.encoding in ("binary_little_endian", "binary_big_endian"):
+            order = "<" if self.encoding == "binary_little_endian" else ">"
+            self.dtype = np.dtype([(p.name, order + PLY_TYPES[p.kind]) for p in vertex.properties])
+            if self.body_start + self.count * self.dtype.itemsize > len(source):
+                raise AssetError("the PLY is shorter than its vertex element")
+        elif self.encoding != "ascii":
             raise AssetError(f"unknown PLY encoding {self.encoding!r}")
-        self._where = VertexLocator(cleaned).locate(positions)
-        missing = int((self._where < 0).sum())
-        if missing:
-            self.notes.append(f"{missing} vertices no face uses: kept")
+        self.source = source
+        self.plan = plan
+        self.notes = list(plan.meta["notes"])
+        self.faces = np.asarray(faces)
+        self._where = plan.arrays.get("where")
 
     @property
     def nbytes(self) -> int:
-        return len(self.source) + self._where.nbytes
+        return len(self.source) + self.plan.nbytes
 
     def write(self, filtered: np.ndarray) -> bytes:
         """The PLY with the filtered cleaned vertices ``filtered`` ``(n, 3)``."""
@@ -548,7 +686,8 @@ class PlyAsset:
         found = self._where >= 0
         at = np.where(found, self._where, 0)
         if self.encoding == "ascii":
-            rows = list(self._rows)
+            body = self.source[self.body_start :].split(b"\n", self.count)
+            rows, rest = body[: self.count], body[self.count :]
             columns = {c: self.names.index(c) for c in ("x", "y", "z", "nx", "ny", "nz") if c in self.names}
             for i in np.nonzero(found)[0]:
                 words = rows[i].split()
@@ -558,7 +697,6 @@ class PlyAsset:
                     for k, c in enumerate(("nx", "ny", "nz")):
                         words[columns[c]] = b"%.9g" % normals[at[i], k]
                 rows[i] = b" ".join(words) + (b"\r" if rows[i].endswith(b"\r") else b"")
-            rest = self.source[self.body_start :].split(b"\n", self.count)[self.count :]
             return self.source[: self.body_start] + b"\n".join(rows + rest)
         out = bytearray(self.source)
         table = np.ndarray((self.count,), self.dtype, out, self.body_start)
@@ -573,39 +711,120 @@ class PlyAsset:
 
 class ZippedObjAsset:
     """A zip of one OBJ with its MTL and textures: the OBJ written back as :class:`ObjAsset` does,
-    every other member (and the members' order, names and compression) as it was.
+    every other member copied as it is, compressed bytes and all (a texture is never unpacked
+    or packed again), in the members' order, names and compression.
 
     Parameters
     ----------
     source : the zip's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
 
+    format = "zip"
     scene_meshes = 1
     """One mesh: the file is one shape."""
 
     def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
         self.source = bytes(source)
         self.member = obj_member(self.source)
+        self._layout = _ZipLayout(self.source, self.member)
         with zipfile.ZipFile(io.BytesIO(self.source)) as archive:
             self.obj = ObjAsset(archive.read(self.member), cleaned, faces)
         self.notes = self.obj.notes
+        self.plan = Plan("zip", {"member": self.member, "obj": self.obj.plan.meta}, self.obj.plan.arrays)
+
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> ZippedObjAsset:
+        asset = cls.__new__(cls)
+        asset.source = bytes(source)
+        asset.member = plan.meta["member"]
+        asset._layout = _ZipLayout(asset.source, asset.member)
+        with zipfile.ZipFile(io.BytesIO(asset.source)) as archive:
+            member = archive.read(asset.member)
+        asset.obj = ObjAsset.from_plan(member, Plan("obj", plan.meta["obj"], plan.arrays), faces)
+        asset.notes = asset.obj.notes
+        asset.plan = plan
+        return asset
 
     @property
     def nbytes(self) -> int:
-        return len(self.source) + self.obj.nbytes
+        """Memory held: the zip, its directory's records, its OBJ unpacked and the OBJ's spans."""
+        return len(self.source) + self._layout.nbytes + self.obj.nbytes
 
     def write(self, filtered: np.ndarray) -> bytes:
-        out = io.BytesIO()
-        with zipfile.ZipFile(io.BytesIO(self.source)) as archive, zipfile.ZipFile(out, "w") as written:
-            for info in archive.infolist():
-                data = self.obj.write(filtered) if info.filename == self.member else archive.read(info)
-                written.writestr(info, data, compress_type=info.compress_type)
-        return out.getvalue()
+        return self._layout.with_member(self.obj.write(filtered))
 
 
-def obj_member(source: bytes, largest: int | None = None) -> str:
-    """The name of the one OBJ in a zip; raises :class:`AssetError` for none, several, or one
-    larger than ``largest`` bytes unpacked."""
+class _ZipLayout:
+    """Where a zip's records are, so that one member is replaced and every other one copied raw.
+
+    A zip is its members' local records (header, data, descriptor) one after the other, then a
+    central directory of one record per member pointing at its local record, then an end record:
+    the replaced member gets a new local and central record, every other local record is copied
+    and its central record's pointer moved. ZIP64 archives are not written back this way.
+    """
+
+    def __init__(self, source: bytes, member: str):
+        end = source.rfind(b"PK\x05\x06")
+        if end < 0 or end + 22 > len(source):
+            raise AssetError("not a readable zip: no end-of-directory record")
+        _, _, _, entries, size, offset, _ = struct.unpack_from("<HHHHIIH", source, end + 4)
+        if 0xFFFFFFFF in (size, offset) or entries == 0xFFFF:
+            raise AssetError("a ZIP64 archive is written back as bare geometry")
+        self.source, self.end, self.directory = source, end, offset
+        with zipfile.ZipFile(io.BytesIO(source)) as archive:
+            infos = archive.infolist()
+        # (name, date and time, attributes, system, local header offset, the central record's
+        # bytes), in directory order
+        self.records: list[tuple] = []
+        at = offset
+        for info in infos:
+            if source[at : at + 4] != b"PK\x01\x02":
+                raise AssetError("not a readable zip: its central directory is broken")
+            names, extras, comments = struct.unpack_from("<HHH", source, at + 28)
+            local = struct.unpack_from("<I", source, at + 42)[0]
+            length = 46 + names + extras + comments
+            attributes = (info.filename, info.date_time, info.external_attr, info.create_system)
+            self.records.append((*attributes, local, source[at : at + length]))
+            at += length
+        if member not in {record[0] for record in self.records}:
+            raise AssetError(f"the zip has no member {member!r}")
+        self.member = member
+        self.nbytes = object_nbytes(self.records)
+
+    def with_member(self, data: bytes) -> bytes:
+        """The zip with ``data`` as the member's content (deflated, fast), the rest as it was."""
+        name, date_time, attributes, system, _, _ = next(r for r in self.records if r[0] == self.member)
+        single = io.BytesIO()
+        with zipfile.ZipFile(single, "w") as archive:
+            written = zipfile.ZipInfo(name, date_time)
+            written.external_attr, written.create_system = attributes, system
+            archive.writestr(written, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
+        single = single.getvalue()
+        end = single.rfind(b"PK\x05\x06")
+        size, offset = struct.unpack_from("<II", single, end + 12)
+        new_local, new_central = single[:offset], single[offset : offset + size]
+        starts = sorted(record[4] for record in self.records) + [self.directory]
+        extent = dict(zip(starts[:-1], starts[1:], strict=True))
+        view = memoryview(self.source)
+        pieces, moved, position = [view[: starts[0]]], {}, starts[0]
+        for name, *_, local, _ in sorted(self.records, key=lambda record: record[4]):
+            moved[name] = position
+            piece = new_local if name == self.member else view[local : extent[local]]
+            pieces.append(piece)
+            position += len(piece)
+        directory_start = position
+        for name, *_, central in self.records:
+            central = new_central if name == self.member else central
+            pieces.append(central[:42] + struct.pack("<I", moved[name]) + central[46:])
+            position += len(central)
+        record = bytearray(self.source[self.end :])
+        struct.pack_into("<II", record, 12, position - directory_start, directory_start)
+        pieces.append(record)
+        return b"".join(pieces)
+
+
+def obj_member(source: bytes) -> str:
+    """The name of the one OBJ in a zip; raises :class:`AssetError` for none or several."""
     try:
         with zipfile.ZipFile(io.BytesIO(bytes(source))) as archive:
             found = [
@@ -617,18 +836,7 @@ def obj_member(source: bytes, largest: int | None = None) -> str:
         raise AssetError(f"not a readable zip: {exc}") from None
     if len(found) != 1:
         raise AssetError(f"a zip upload must hold exactly one .obj file, this one holds {len(found)}")
-    if largest is not None and found[0].file_size > largest:
-        raise AssetError(
-            f"its OBJ unpacks to {found[0].file_size:,} bytes, more than the limit of {largest:,}"
-        )
     return found[0].filename
-
-
-def read_zipped_obj(source: bytes, largest: int | None = None) -> bytes:
-    """The OBJ of a zip upload (see :func:`obj_member`)."""
-    member = obj_member(source, largest)
-    with zipfile.ZipFile(io.BytesIO(bytes(source))) as archive:
-        return archive.read(member)
 
 
 ASSET_WRITERS = {"glb": GlbAsset, "obj": ObjAsset, "ply": PlyAsset, "zip": ZippedObjAsset}
@@ -636,6 +844,16 @@ ASSET_WRITERS = {"glb": GlbAsset, "obj": ObjAsset, "ply": PlyAsset, "zip": Zippe
 
 KeptAsset = GlbAsset | ObjAsset | PlyAsset | ZippedObjAsset
 """An upload read by its writer, ready to take filtered positions (``write``)."""
+
+
+def asset_from_plan(source: bytes, plan: Plan | bytes, faces: np.ndarray) -> KeptAsset:
+    """The writer of a kept file from the :class:`Plan` made when it was read (no parsing of the
+    file's geometry, no vertex search): what a process that did not read the upload uses."""
+    plan = Plan.from_bytes(plan) if not isinstance(plan, Plan) else plan
+    try:
+        return ASSET_WRITERS[plan.format].from_plan(source, plan, faces)
+    except (KeyError, IndexError, TypeError, ValueError, struct.error) as exc:
+        raise AssetError(f"the kept file does not match its plan ({type(exc).__name__}: {exc})") from None
 
 
 def carries_more_than_geometry(source: bytes, format: str) -> bool:
@@ -661,3 +879,45 @@ def carries_more_than_geometry(source: bytes, format: str) -> bool:
                 extra |= words[-1] not in ("x", "y", "z")
         return extra or any(e not in ("vertex", "face") for e in elements)
     return False
+
+
+ONLY_GEOMETRY = "the file holds only geometry"
+NOT_KEPT = {
+    "gltf": "a glTF (JSON) file is written back as bare geometry; send it as GLB to keep its materials, "
+    "textures and nodes",
+    "off": "an OFF file's colours, if any, are not kept: results are bare geometry",
+    "stl": ONLY_GEOMETRY,
+}
+"""Why the files of these formats are not kept."""
+
+
+def examine(
+    source: bytes, report: dict, cleaned: np.ndarray, faces: np.ndarray
+) -> tuple[dict, np.ndarray | None]:
+    """Whether an upload can be kept and written back with its results (what the mesh's report
+    says of it as ``asset``), and, for a GLB of several meshes, the mesh each cleaned vertex came
+    from (``(n,)``, for :func:`shapespectra.part_labels`; ``None`` otherwise).
+
+    Parameters
+    ----------
+    source : the file as uploaded; report : its mesh's report (its ``format`` and ``zip_member``)
+    cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+    fmt = report.get("format")
+    member = (report.get("zip_member") or {}).get("format")
+    if fmt == "zip" and member != "obj":
+        why = NOT_KEPT.get(member, f"a zipped {str(member).upper()} is written back as bare geometry")
+        return {"format": fmt, "kept": False, "reason": why}, None, None
+    if fmt in NOT_KEPT or fmt not in ASSET_WRITERS:
+        return {"format": fmt, "kept": False, "reason": NOT_KEPT.get(fmt, ONLY_GEOMETRY)}, None, None
+    if not carries_more_than_geometry(source, fmt):
+        return {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}, None, None
+    try:
+        kept = ASSET_WRITERS[fmt](source, cleaned, faces)
+    except AssetError as exc:
+        return {"format": fmt, "kept": False, "reason": f"{exc}: results are bare geometry"}, None, None
+    entry = {"format": fmt, "kept": True, "notes": kept.notes}
+    if kept.scene_meshes > 1:  # what parts=each decomposes apart
+        entry["meshes"] = kept.scene_meshes
+        return entry, kept.plan, kept.mesh_of_vertices()
+    return entry, kept.plan, None

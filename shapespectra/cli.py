@@ -18,7 +18,7 @@ from typing import Literal, get_args, get_origin
 from .decomposition import Decomposition, decompose
 from .errors import ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, write_mesh
-from .mesh import load_mesh
+from .intake import load_mesh
 from .methods import METHODS
 from .parts import check_method, decompose_parts, glb_parts
 from .solver import BACKENDS

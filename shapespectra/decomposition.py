@@ -17,7 +17,7 @@ import numpy as np
 from .bands import BandTable, Synthesizer
 from .errors import DecompositionFileError
 from .filters import Transfer
-from .mesh import as_mesh
+from .intake import as_mesh
 from .methods import METHODS, Progress
 from .operators import Geometry
 
@@ -40,7 +40,7 @@ class Decomposition:
     residual : (n, C)
     faces : (m, 3) faces of the output mesh
     base, direction : (n, 3) ``S_hat`` and ``d_hat`` of ``m3`` (normalised), else ``None``
-    mesh_hash : the mesh's hash, when decomposed from a :class:`~shapespectra.mesh.Mesh`
+    mesh_hash : the mesh's hash, when decomposed from a :class:`~shapespectra.intake.Mesh`
     """
 
     table: BandTable
@@ -192,7 +192,7 @@ def decompose(
 
     Parameters
     ----------
-    vertices : (n, 3) array, or a :class:`~shapespectra.mesh.Mesh` (then ``faces`` is ``None``)
+    vertices : (n, 3) array, or a :class:`~shapespectra.intake.Mesh` (then ``faces`` is ``None``)
     faces : (m, 3) int array
     method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``)
     progress : ``progress(step, total)``, called as the flow advances

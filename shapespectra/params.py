@@ -35,13 +35,16 @@ MAX_BANDS = 256
 DEFAULT_MAX_BANDS = 32
 """Bands when none are asked for: one per spectral component, at most this many."""
 
+MAX_T_END = 100.0
+"""The latest time a flow may reach (normalised units: a unit-area sphere vanishes by 0.06)."""
+
 
 def t_end_field(default: float):
     """The ``t_end`` field of a flow's model, with that flow's default."""
     return Field(
         default,
         gt=0,
-        le=100,
+        le=MAX_T_END,
         description="the last time, the coarsest scale the flow reaches (T; geometric schedule)",
     )
 
@@ -116,6 +119,12 @@ def finish_schedule(values: dict, given: dict) -> dict:
         if given.get("t_end") is not None and not np.isclose(given["t_end"], steps * values["dt"]):
             raise ParameterError("t_end", "with schedule 'uniform' give dt (t_end is steps * dt), not both")
         values["t_end"] = steps * values["dt"]
+        if values["t_end"] > MAX_T_END:
+            raise ParameterError(
+                "dt",
+                f"with schedule 'uniform' the flow ends at steps * dt = {values['t_end']:g}, past the latest "
+                f"time {MAX_T_END:g}; ask for a smaller dt or fewer steps",
+            )
     elif values["t_end"] <= values["dt"]:
         raise ParameterError("t_end", f"must be greater than dt = {values['dt']}, got {values['t_end']}")
     values["bands"] = values["bands"] or min(steps - 1, DEFAULT_MAX_BANDS)

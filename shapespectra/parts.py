@@ -25,7 +25,7 @@ from scipy.sparse.csgraph import connected_components
 from .bands import BandTable
 from .decomposition import Decomposition
 from .errors import ParameterError
-from .mesh import Mesh
+from .intake import Mesh
 from .methods import METHODS, FlowMethod, Method, Progress
 from .operators import Geometry, normalization
 
@@ -90,7 +90,7 @@ def decompose_parts(
 
     Parameters
     ----------
-    mesh : a cleaned :class:`~shapespectra.mesh.Mesh`
+    mesh : a cleaned :class:`~shapespectra.intake.Mesh`
     parts : (n,) int, the part of each vertex (:func:`part_labels`); every face within one part
     method : a flow of :data:`shapespectra.METHODS` (not ``lb``)
     progress : ``progress(step, total)`` over all the parts' steps

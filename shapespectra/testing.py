@@ -80,7 +80,7 @@ def scanned(mesh, seed: int = 0):
     """``mesh`` (a :class:`~shapespectra.Mesh`) as a scan makes it, cleaned: one edge in 20 split
     1e-6 of its length from an end (vertices of a millionth of the usual mass) and one in 50
     closed by a near-collinear cap (lifted 1e-3 of its edge)."""
-    from .mesh import clean_mesh
+    from .intake import clean_mesh
 
     V, F = with_slivers(mesh.vertices, mesh.faces, len(mesh.faces) // 20, seed=seed, at=1e-6)
     V, F = with_t_junctions(V, F, len(mesh.faces) // 50, seed=seed + 1, lift=1e-3)

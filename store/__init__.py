@@ -10,9 +10,10 @@ from .config import Settings, get_settings
 from .errors import MeshEvicted, NotFinished, NotFound, QuotaExceeded, ResultExpired, StoreError
 from .jobs import Jobs
 from .keys import Keys
-from .store import Store
+from .store import ANONYMOUS, Store
 
 __all__ = [
+    "ANONYMOUS",
     "Jobs",
     "Keys",
     "MeshEvicted",

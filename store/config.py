@@ -8,6 +8,8 @@ import os
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from shapespectra.intake import ReadLimits
+
 
 def quarter_of_memory() -> int:
     """A quarter of this machine's physical memory, bytes (1 GiB where it cannot be read)."""
@@ -47,16 +49,54 @@ class Settings(BaseSettings):
         description="a request's headers must be complete this long after its first byte, or the connection closes",
     )
     request_body_timeout_seconds: float = Field(
-        30, description="a request body that sends nothing for this long is answered 408"
+        30,
+        description="a request body that sends nothing for this long is answered 408; after this long, one that "
+        "arrives slower than REQUEST_BODY_MIN_RATE is too",
+    )
+    request_body_min_rate: float = Field(
+        16 * 1024, ge=0, description="bytes a second a request body must average (0: no minimum)"
+    )
+    max_header_bytes: int = Field(
+        64 * 1024, ge=1024, description="a request's line and headers, together; larger ones are answered 431"
     )
     limit_concurrency: int = Field(
-        1000, description="connections and requests an API process serves at once; more get a 503"
+        1000,
+        description="connections and requests an API process serves at once; more get a 503 (/healthz and /readyz "
+        "are served anyway)",
+    )
+    max_concurrent_refilters: int = Field(
+        64,
+        ge=1,
+        description="re-filters, band and file downloads an API process takes on at once (as many run as it has "
+        "cores, the rest wait); more are shed with 503 and Retry-After",
     )
     intake_processes: int = Field(
-        1, description="processes that read uploads, beside the API (0: read in the API's threads)"
+        2,
+        ge=0,
+        description="processes that read uploads, beside the API, each one upload at a time (0: read in the API's "
+        "threads, for tests and embedding)",
     )
     intake_memory_bytes: int = Field(8 * 1024**3, description="address space each upload reader may use")
+    intake_seconds: float = Field(
+        120, gt=0, description="longest an upload may take to be read (waiting for a free reader included)"
+    )
     max_vertices: int = Field(2_000_000, description="largest accepted mesh")
+    max_gltf_nodes: int = Field(ReadLimits.max_gltf_nodes, description="nodes of an uploaded glTF scene")
+    max_gltf_primitives: int = Field(
+        ReadLimits.max_gltf_primitives, description="mesh primitives an uploaded glTF declares"
+    )
+    max_gltf_instances: int = Field(
+        ReadLimits.max_gltf_instances,
+        description="mesh primitives an uploaded glTF's scene places (each node placing a mesh counts)",
+    )
+    max_gltf_accessors: int = Field(
+        ReadLimits.max_gltf_accessors, description="accessors an uploaded glTF declares"
+    )
+    max_zip_members: int = Field(ReadLimits.max_zip_members, description="members of an uploaded zip")
+    max_image_pixels: int = Field(
+        ReadLimits.max_image_pixels,
+        description="pixels of any image an upload carries (width x height, from its header)",
+    )
     result_ttl_seconds: int = Field(7 * 24 * 3600, description="lifetime of cached bands and meshes")
     job_timeout_seconds: int = Field(3600, description="a decomposition running longer is failed, for good")
     job_retries: int = Field(2, description="re-runs of a job whose worker died")
@@ -84,6 +124,12 @@ class Settings(BaseSettings):
     api_keys: list[str] = Field(
         default_factory=list, description="keys accepted as `Authorization: Bearer <key>` on /v1 (none: open)"
     )
+    isolate_tenants: bool = Field(
+        False,
+        description="with API keys, each key's decompositions are its own, computed for it alone; off: the same "
+        "request on the same geometry is computed once and shared (a key can tell from an instant finish that "
+        "another asked for it before, and nothing else)",
+    )
     max_steps: int = Field(2000, description="largest `steps` (and `base_steps`) a request may ask for")
     max_bands: int = Field(64, description="largest `bands`")
     max_k: int = Field(2000, description="largest `k` of the lb baseline")
@@ -98,6 +144,19 @@ class Settings(BaseSettings):
     max_active_jobs_per_client: int = Field(
         20, description="queued or running decompositions one API key (or, without keys, everyone) may have"
     )
+
+    def read_limits(self) -> ReadLimits:
+        """The limits of reading one upload (a zip counts unpacked against MAX_UPLOAD_BYTES)."""
+        return ReadLimits(
+            max_vertices=self.max_vertices,
+            max_gltf_nodes=self.max_gltf_nodes,
+            max_gltf_primitives=self.max_gltf_primitives,
+            max_gltf_instances=self.max_gltf_instances,
+            max_gltf_accessors=self.max_gltf_accessors,
+            max_zip_members=self.max_zip_members,
+            max_inflated_bytes=self.max_upload_bytes,
+            max_image_pixels=self.max_image_pixels,
+        )
 
     @field_validator("api_keys")
     @classmethod

@@ -37,7 +37,7 @@ import shapespectra as ss
 from .config import Settings
 from .errors import NotFinished, QuotaExceeded
 from .limits import check_request
-from .store import Store, decomposition_id
+from .store import ANONYMOUS, Store, decomposition_id
 
 DECOMPOSE_JOB = "worker.jobs.decompose_job"
 """The job function, by import path (the queue never imports the worker)."""
@@ -120,32 +120,44 @@ class Jobs:
     # -- submission ----------------------------------------------------------------------------
 
     def prepare(
-        self, mesh_id: str, method: str, params: dict, band_dtype: str = "float32", parts: str = "together"
+        self,
+        mesh_id: str,
+        method: str,
+        params: dict,
+        band_dtype: str = "float32",
+        parts: str = "together",
+        client: str = ANONYMOUS,
     ) -> dict:
-        """The request record of a decomposition, checked against the limits; nothing is stored yet.
+        """The request record of ``client``'s decomposition, checked against the limits; nothing
+        is stored yet.
 
-        ``parts="each"`` decomposes each mesh of a scene on its own (:mod:`shapespectra.parts`);
-        for a mesh of one scene mesh it is the same decomposition as ``"together"``, and is asked
-        for as that (one id, computed once). Raises :class:`~store.errors.NotFound` or
-        :class:`~store.errors.MeshEvicted` for the mesh, :class:`~shapespectra.ParameterError`
-        for the parameters.
+        ``parts="each"`` decomposes each mesh of a scene on its own (:mod:`shapespectra.parts`),
+        the scene of the client's own upload; for a mesh of one scene mesh it is the same
+        decomposition as ``"together"``, and is asked for as that (one id, computed once).
+        Raises :class:`~store.errors.NotFound` or :class:`~store.errors.MeshEvicted` for the
+        mesh, :class:`~shapespectra.ParameterError` for the parameters.
         """
-        mesh = self.store.require_mesh_meta(mesh_id)
+        mesh = self.store.require_mesh_view(mesh_id, client)
         resolved = ss.resolve_params(method, **params)
+        parts_id = None
         if parts == "each":
             ss.parts.check_method(method)
-            if self.store.scene_meshes(mesh) < 2:
+            parts_id = mesh.get("parts") if self.store.scene_meshes(mesh) > 1 else None
+            if parts_id is None:
                 parts = "together"
         check_request(self.settings, mesh, method, resolved, band_dtype)
+        scope = client if self.settings.isolate_tenants else None
         request = {
-            "id": decomposition_id(mesh_id, method, resolved, band_dtype, parts),
+            "id": decomposition_id(
+                mesh_id, method, resolved, band_dtype, f"each:{parts_id}" if parts_id else parts, scope
+            ),
             "mesh_id": mesh_id,
             "method": method,
             "params": resolved,
             "band_dtype": band_dtype,
         }
-        if parts != "together":  # the records (and ids) of a whole-shape decomposition stay as they were
-            request["parts"] = parts
+        if parts_id is not None:  # the records (and ids) of a whole-shape decomposition stay as they were
+            request.update(parts="each", parts_id=parts_id)
         return request
 
     def submit(
@@ -153,12 +165,12 @@ class Jobs:
         mesh_id: str,
         method: str,
         params: dict,
-        client: str = "anonymous",
+        client: str = ANONYMOUS,
         band_dtype: str = "float32",
         parts: str = "together",
     ) -> tuple[dict, bool]:
         """Create (or find) a decomposition; returns its state and whether it was already finished."""
-        request = self.prepare(mesh_id, method, params, band_dtype, parts)
+        request = self.prepare(mesh_id, method, params, band_dtype, parts, client)
         dec_id = request["id"]
         self.store.put_request(dec_id, {**request, "created": time.time()})
         state = self.state(dec_id)

@@ -3,11 +3,15 @@
 Keys, under the deployment's ``key_prefix`` (``P``):
 
 =====================================  ====================================================
-``P mesh:{id}:meta``                   JSON: counts, area, bbox, cleaning report
+``P mesh:{id}:meta``                   JSON: the geometry's counts, area, bbox
 ``P mesh:{id}:vertices``               float64 ``(n, 3)``, raw little-endian bytes
 ``P mesh:{id}:faces``                  int32 ``(m, 3)``
-``P mesh:{id}:asset``                  the uploaded file, when its layout is kept (GLB: shapespectra.assets)
+``P mesh:{id}:upload:{client}``        JSON: what one client uploaded of it: file name, cleaning
+                                       report, what is kept, the SHA-256 of the kept file, parts
+``P mesh:{id}:asset:{client}``         that client's file, when its layout is kept (shapespectra.assets)
+``P mesh:{id}:plan:{client}``          what its writer learnt reading it (shapespectra.assets.Plan)
 ``P mesh:{id}:seen``                   a marker that outlives the mesh: evicted, not unknown
+``P parts:{id}``                       int32 ``(n,)``: the scene mesh of each vertex (a content hash)
 ``P dec:{id}:request``                 JSON: mesh id, method, params (defaults filled)
 ``P dec:{id}:band:{b}``                float32 (or float16 on request) ``(n, C)``, one key per band
 ``P dec:{id}:f0``, ``:residual``       float32 ``(n, C)``: ``f0 = R + sum_b band_b``
@@ -39,6 +43,18 @@ class Keys:
 
     def mesh(self, mesh_id: str, part: str) -> str:
         return f"{self.prefix}mesh:{mesh_id}:{part}"
+
+    def upload(self, mesh_id: str, client: str) -> str:
+        return self.mesh(mesh_id, f"upload:{client}")
+
+    def asset(self, mesh_id: str, client: str) -> str:
+        return self.mesh(mesh_id, f"asset:{client}")
+
+    def plan(self, mesh_id: str, client: str) -> str:
+        return self.mesh(mesh_id, f"plan:{client}")
+
+    def parts(self, parts_id: str) -> str:
+        return f"{self.prefix}parts:{parts_id}"
 
     def dec(self, dec_id: str, part: str) -> str:
         return f"{self.prefix}dec:{dec_id}:{part}"

@@ -27,8 +27,11 @@ from .config import Settings
 from .errors import MeshEvicted, NotFound, ResultExpired
 from .keys import Keys
 
-STORE_VERSION = 3
+STORE_VERSION = 4
 """Changes whenever this layout changes; part of every decomposition id, so old entries are never misread."""
+
+ANONYMOUS = "anonymous"
+"""The one client of a service without API keys."""
 
 REQUEST_TTL_FACTOR = 4
 """Requests and markers outlive their results, so an evicted result reports ``expired``, not unknown."""
@@ -38,9 +41,19 @@ BAND_DTYPES = {"float32": "<f4", "float16": "<f2"}
 
 
 def decomposition_id(
-    mesh_id: str, method: str, params: dict, band_dtype: str = "float32", parts: str = "together"
+    mesh_id: str,
+    method: str,
+    params: dict,
+    band_dtype: str = "float32",
+    parts: str = "together",
+    scope: str | None = None,
 ) -> str:
-    """Content hash of a decomposition request (32 hex digits)."""
+    """Content hash of a decomposition request (32 hex digits).
+
+    ``parts`` is ``"together"`` or ``"each:<parts id>"`` (the partition of the vertices the
+    parts are, :meth:`Store.put_mesh`); ``scope`` a client whose results are its own
+    (``ISOLATE_TENANTS``), ``None`` for results shared by everyone who asks for the same.
+    """
     fields = {
         "mesh": mesh_id,
         "method": method,
@@ -51,6 +64,8 @@ def decomposition_id(
     }
     if parts != "together":  # the whole shape's ids stay what they were
         fields["parts"] = parts
+    if scope is not None:
+        fields["scope"] = scope
     key = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(key.encode()).hexdigest()[:32]
 
@@ -91,42 +106,60 @@ class Store:
         """What a worker needs to find this store's data: ``Store(connection, **layout)``."""
         return {"key_prefix": self.keys.prefix, "queue": self.keys.queue, "ttl_seconds": self.ttl}
 
-    # -- meshes --------------------------------------------------------------------------------
+    # -- meshes ------------------------------------------------------------------------------
+    # A mesh's geometry is shared by everyone who uploads it (its id is its hash); what a client
+    # uploaded (the file's name, its report, the file kept whole, the parts of its scene) is that
+    # client's alone, under a key of its own: another client's upload of the same geometry
+    # neither sees nor replaces it.
 
     def put_mesh(
-        self, mesh: ss.Mesh, filename: str | None = None, asset: bytes | None = None
+        self,
+        mesh: ss.Mesh,
+        filename: str | None = None,
+        client: str = ANONYMOUS,
+        asset: dict | None = None,
+        source: bytes | memoryview | None = None,
+        plan: bytes | None = None,
+        parts: np.ndarray | None = None,
     ) -> tuple[dict, bool]:
-        """Store a cleaned mesh and, when given, the asset it came from (the file as uploaded,
-        :mod:`shapespectra.assets`); returns its public record and whether it was new.
+        """Store a cleaned mesh as ``client``'s upload; returns the client's view of it
+        (:meth:`mesh_view`) and whether the client had no upload of this geometry before.
 
-        The same geometry uploaded again with an asset replaces the stored asset (the latest
-        upload's textures and materials are the ones written back); the record's
-        ``asset_sha256`` tells which file is kept, so a process holding an older one sees it
-        changed (:meth:`kept_asset`)."""
+        Parameters
+        ----------
+        mesh : the cleaned mesh; filename : the upload's name
+        client : who uploaded it (:func:`service.auth.client_id`)
+        asset : what of the file is kept (:func:`shapespectra.assets.examine`); ``source`` its
+            bytes, and ``plan`` its writer's :class:`~shapespectra.assets.Plan`, when it is kept
+        parts : (n,) the scene mesh of each vertex, for a scene of several (``parts="each"``)
+
+        The client's latest upload of a geometry replaces its earlier one (its name, report, kept
+        file and parts); the geometry itself is written again every time, whoever uploaded it
+        before, so that an upload's work and answer do not depend on other clients.
+        """
         k = self.keys
-        existing = self.mesh_meta(mesh.hash)
-        if existing is not None and self.cache.exists(k.mesh(mesh.hash, "vertices")):
-            if asset is not None:
-                existing["report"]["asset"] = mesh.report.get("asset")
-                existing["asset_sha256"] = hashlib.sha256(asset).hexdigest()
-                with self.cache.pipeline() as pipe:
-                    pipe.set(k.mesh(mesh.hash, "asset"), asset, ex=self.ttl)
-                    pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(existing), ex=self.ttl)
-                    pipe.execute()
-            self.touch_mesh(mesh.hash)
-            return existing, False
-        meta = {
+        # new for this client: it had no upload of it, or lost it (evicted); never another's
+        new = self.cache.exists(k.upload(mesh.hash, client), k.mesh(mesh.hash, "meta")) < 2
+        geometry = {
             "id": mesh.hash,
             "vertices": len(mesh.vertices),
             "faces": len(mesh.faces),
             "components": mesh.components,
-            "up_axis": mesh.up_axis,
             "area": mesh.area,
             "bbox": mesh.bbox,
-            "report": mesh.report,
+        }
+        kept = source is not None and plan is not None and bool(asset and asset.get("kept"))
+        parts_id = None
+        if parts is not None:
+            labels = np.ascontiguousarray(parts, dtype="<i4").tobytes()
+            parts_id = hashlib.sha256(labels).hexdigest()[:32]
+        record = {
             "filename": filename,
+            "report": {**mesh.report, **({"asset": asset} if asset else {})},
+            "up_axis": mesh.up_axis,
+            "asset_sha256": hashlib.sha256(source).hexdigest() if kept else None,
+            "parts": parts_id,
             "created": time.time(),
-            "asset_sha256": None if asset is None else hashlib.sha256(asset).hexdigest(),
         }
         # the marker first, with the bookkeeping: it outlives the mesh, so an evicted mesh is told
         # apart from one never uploaded
@@ -134,66 +167,110 @@ class Store:
         with self.cache.pipeline() as pipe:
             pipe.set(k.mesh(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
-            pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(meta), ex=self.ttl)
-            if asset is not None:
-                pipe.set(k.mesh(mesh.hash, "asset"), asset, ex=self.ttl)
+            pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(geometry), ex=self.ttl)
+            if parts_id is not None:
+                pipe.set(k.parts(parts_id), labels, ex=self.ttl)
+            if kept:
+                pipe.set(k.asset(mesh.hash, client), source, ex=self.ttl)
+                pipe.set(k.plan(mesh.hash, client), plan, ex=self.ttl)
+            else:
+                pipe.delete(k.asset(mesh.hash, client), k.plan(mesh.hash, client))
+            pipe.set(k.upload(mesh.hash, client), json.dumps(record), ex=self.ttl)
             pipe.execute()
-        return meta, True
+        return {**geometry, **record}, new
 
     @staticmethod
-    def kept_format(meta: dict) -> str | None:
-        """The format of the asset a mesh's record ``meta`` says is kept, or ``None``."""
-        asset = meta.get("report", {}).get("asset") or {}
+    def kept_format(view: dict) -> str | None:
+        """The format of the file a client's view of a mesh (:meth:`mesh_view`) says is kept, or ``None``."""
+        asset = view.get("report", {}).get("asset") or {}
         return asset.get("format") if asset.get("kept") else None
 
     @staticmethod
-    def scene_meshes(meta: dict) -> int:
-        """How many meshes the scene a mesh's record ``meta`` came from has (1 but for a kept GLB
-        of several)."""
-        asset = meta.get("report", {}).get("asset") or {}
+    def scene_meshes(view: dict) -> int:
+        """How many meshes the scene a client's view of a mesh came from has (1 but for a kept
+        GLB of several)."""
+        asset = view.get("report", {}).get("asset") or {}
         return int(asset.get("meshes", 1)) if asset.get("kept") else 1
 
-    def kept_asset(self, mesh_id: str) -> tuple[str | None, str | None]:
-        """The format and SHA-256 of the asset a mesh keeps now, ``(None, None)`` for none (or
-        the mesh evicted): one read of its record."""
-        meta = self.mesh_meta(mesh_id) or {}
-        own = self.kept_format(meta)
-        return own, meta.get("asset_sha256") if own else None
+    def kept_asset(self, mesh_id: str, client: str) -> tuple[str | None, str | None]:
+        """The format and SHA-256 of the file ``client`` keeps of a mesh, ``(None, None)`` for
+        none (or its upload evicted): one read of the client's record."""
+        record = self.upload_record(mesh_id, client) or {}
+        own = self.kept_format(record)
+        return own, record.get("asset_sha256") if own else None
 
-    def mesh_asset(self, mesh_id: str) -> bytes | None:
-        """The asset a mesh came from, as uploaded, or ``None`` (none kept, or evicted)."""
-        return self.cache.get(self.keys.mesh(mesh_id, "asset"))
+    def mesh_asset(self, mesh_id: str, client: str) -> tuple[bytes | None, bytes | None]:
+        """The file ``client`` uploaded of a mesh, as uploaded, and its writer's plan, or ``(None,
+        None)`` (none kept, or evicted)."""
+        source, plan = self.cache.mget(self.keys.asset(mesh_id, client), self.keys.plan(mesh_id, client))
+        return (source, plan) if source is not None and plan is not None else (None, None)
 
-    def touch_mesh(self, mesh_id: str) -> None:
+    def parts(self, parts_id: str) -> np.ndarray | None:
+        """``(n,)`` the part of each vertex stored under ``parts_id`` (:meth:`put_mesh`), or ``None``."""
+        raw = self.cache.get(self.keys.parts(parts_id))
+        return None if raw is None else np.frombuffer(raw, dtype="<i4").astype(np.int64)
+
+    def touch_mesh(self, mesh_id: str, client: str | None = None) -> None:
+        """Renew a mesh's lifetime (and ``client``'s upload of it)."""
+        keys = [self.keys.mesh(mesh_id, part) for part in ("meta", "vertices", "faces")]
+        if client is not None:
+            keys += [
+                self.keys.upload(mesh_id, client),
+                self.keys.asset(mesh_id, client),
+                self.keys.plan(mesh_id, client),
+            ]
         with self.cache.pipeline() as pipe:
-            for part in ("meta", "vertices", "faces", "asset"):
-                pipe.expire(self.keys.mesh(mesh_id, part), self.ttl)
+            for key in keys:
+                pipe.expire(key, self.ttl)
             pipe.execute()
 
     def mesh_meta(self, mesh_id: str) -> dict | None:
-        """The mesh's public record, or ``None``."""
+        """The mesh's geometry record (counts, area, bbox), or ``None``."""
         raw = self.cache.get(self.keys.mesh(mesh_id, "meta"))
         return None if raw is None else json.loads(raw)
 
+    def upload_record(self, mesh_id: str, client: str) -> dict | None:
+        """What ``client`` uploaded of a mesh (its name, report, kept file and parts), or ``None``."""
+        raw = self.cache.get(self.keys.upload(mesh_id, client))
+        return None if raw is None else json.loads(raw)
+
+    def mesh_view(self, mesh_id: str, client: str) -> dict | None:
+        """The mesh as ``client`` sees it: its geometry record and the client's upload record in
+        one, or ``None`` when either is gone."""
+        geometry, record = self.cache.mget(self.keys.mesh(mesh_id, "meta"), self.keys.upload(mesh_id, client))
+        if geometry is None or record is None:
+            return None
+        return {**json.loads(geometry), **json.loads(record)}
+
+    def require_mesh_view(self, mesh_id: str, client: str) -> dict:
+        """:meth:`mesh_view`; raises :class:`NotFound` or :class:`MeshEvicted`."""
+        view = self.mesh_view(mesh_id, client)
+        if view is None:
+            raise self.mesh_missing(mesh_id)
+        return view
+
     def require_mesh_meta(self, mesh_id: str) -> dict:
-        """The mesh's public record; raises :class:`NotFound` or :class:`MeshEvicted`."""
+        """The mesh's geometry record; raises :class:`NotFound` or :class:`MeshEvicted`."""
         meta = self.mesh_meta(mesh_id)
         if meta is None:
             raise self.mesh_missing(mesh_id)
         return meta
 
     def mesh(self, mesh_id: str) -> ss.Mesh | None:
-        """The stored mesh, or ``None`` if any part of it is gone."""
-        meta = self.mesh_meta(mesh_id)
-        V, F = self.cache.mget(self.keys.mesh(mesh_id, "vertices"), self.keys.mesh(mesh_id, "faces"))
+        """The stored geometry, or ``None`` if any part of it is gone."""
+        meta, V, F = self.cache.mget(
+            self.keys.mesh(mesh_id, "meta"),
+            self.keys.mesh(mesh_id, "vertices"),
+            self.keys.mesh(mesh_id, "faces"),
+        )
         if meta is None or V is None or F is None:
             return None
         vertices = np.frombuffer(V, dtype="<f8").reshape(-1, 3).copy()
         faces = np.frombuffer(F, dtype="<i4").reshape(-1, 3).astype(np.int64)
-        return ss.Mesh(vertices=vertices, faces=faces, report=meta["report"], hash=mesh_id)
+        return ss.Mesh(vertices=vertices, faces=faces, report={}, hash=mesh_id)
 
     def require_mesh(self, mesh_id: str) -> ss.Mesh:
-        """The stored mesh; raises :class:`NotFound` or :class:`MeshEvicted`."""
+        """The stored geometry; raises :class:`NotFound` or :class:`MeshEvicted`."""
         mesh = self.mesh(mesh_id)
         if mesh is None:
             raise self.mesh_missing(mesh_id)
@@ -205,10 +282,23 @@ class Store:
             return MeshEvicted(mesh_id)
         return NotFound("mesh", mesh_id)
 
-    def delete_mesh(self, mesh_id: str) -> None:
-        """Delete a mesh and its marker (an evicted one too); raises :class:`NotFound` if neither is here."""
+    def delete_upload(self, mesh_id: str, client: str) -> None:
+        """Delete ``client``'s upload of a mesh (its record and kept file) and nothing else."""
+        self.cache.delete(
+            self.keys.upload(mesh_id, client),
+            self.keys.asset(mesh_id, client),
+            self.keys.plan(mesh_id, client),
+        )
+
+    def delete_mesh(self, mesh_id: str, client: str = ANONYMOUS) -> None:
+        """Delete a mesh (its geometry, its marker and ``client``'s upload of it; an evicted one
+        too); raises :class:`NotFound` if none of it is here. With API keys, the caller deletes
+        the geometry only once no other client claims it (:mod:`service.access`)."""
         stored = self.cache.delete(
-            *(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces", "asset"))
+            *(self.keys.mesh(mesh_id, p) for p in ("meta", "vertices", "faces")),
+            self.keys.upload(mesh_id, client),
+            self.keys.asset(mesh_id, client),
+            self.keys.plan(mesh_id, client),
         )
         if not stored + self.redis.delete(self.keys.mesh(mesh_id, "seen")):
             raise NotFound("mesh", mesh_id)

@@ -87,7 +87,7 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
                     pass  # Redis is away for a moment: the job goes on, the next step tells
 
         if request.get("parts") == "each":
-            parts = scene_parts(store, request["mesh_id"], mesh)
+            parts = scene_parts(store, request)
             dec = ss.decompose_parts(mesh, parts, request["method"], progress, **request["params"])
         else:
             dec = ss.decompose(mesh, method=request["method"], progress=progress, **request["params"])
@@ -106,15 +106,15 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
     return {"bands": dec.n_bands, "bytes": meta["bytes"]}
 
 
-def scene_parts(store: Store, mesh_id: str, mesh: ss.Mesh) -> np.ndarray:
-    """``(n,)`` the part of each vertex of ``mesh``: each mesh of the kept GLB it came from
-    (:func:`shapespectra.parts.glb_parts`)."""
-    source = store.mesh_asset(mesh_id)
-    if source is None:
+def scene_parts(store: Store, request: dict) -> np.ndarray:
+    """``(n,)`` the part of each vertex of a request's mesh: each mesh of the scene it was
+    uploaded in (stored at upload, :meth:`store.Store.put_mesh`)."""
+    parts = store.parts(request["parts_id"])
+    if parts is None:
         raise JobInputError(
-            f"the GLB of mesh {mesh_id}, which tells its scene's meshes apart, is no longer stored; upload it again"
+            f"the parts of mesh {request['mesh_id']}'s scene are no longer stored; upload it again"
         )
-    return ss.parts.glb_parts(source, mesh)
+    return parts
 
 
 def failure(exc: Exception, timeout: int | None) -> tuple[str, str]:

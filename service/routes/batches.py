@@ -11,6 +11,7 @@ import shapespectra as ss
 from store import NotFound
 
 from .. import access
+from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
@@ -40,7 +41,7 @@ def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
     for mesh_id in body.mesh_ids:
         access.check(resources, "mesh", mesh_id, client)
     requests = [
-        resources.jobs.prepare(mesh_id, body.method, body.params, parts=body.parts)
+        resources.jobs.prepare(mesh_id, body.method, body.params, parts=body.parts, client=client)
         for mesh_id in body.mesh_ids
     ]
     planned = requests[0]["params"]["bands"]
@@ -112,7 +113,7 @@ def get_batch(batch_id: str, resources: ResourcesDep, client: ClientDep):
     response_class=Response,
     responses={200: MESH_FILE_RESPONSE, 409: {"description": "the item is not finished"}},
 )
-def batch_result(batch_id: str, index: int, resources: ResourcesDep, client: ClientDep):
+def batch_result(batch_id: str, index: int, resources: ResourcesDep, client: ClientDep, _: HeavyDep):
     access.check(resources, "batch", batch_id, client)
     record = resources.store.batch(batch_id)
     if not 0 <= index < len(record["items"]):

@@ -13,6 +13,7 @@ from shapespectra.plot import figure_png, spectrum_figure
 from store import Store
 
 from .. import access
+from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
@@ -127,10 +128,8 @@ def cancel_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep
     access.check(resources, "decomposition", dec_id, client)
     if access.release(resources, "decomposition", dec_id, client):
         state = resources.jobs.state(dec_id)
-        if state["status"] in ("queued", "running"):
-            return public(
-                {**state, "status": "canceled", "error": "withdrawn; other clients still wait for it"}
-            )
+        if state["status"] in ("queued", "running"):  # answered as a cancel is, whoever else waits for it
+            return public({**state, "status": "canceled", "error": "canceled; POST it again to run it"})
         return public(state)
     return public(resources.jobs.cancel(dec_id))
 
@@ -149,19 +148,20 @@ def filter_decomposition(
     body: FilterRequest,
     resources: ResourcesDep,
     client: ClientDep,
+    _: HeavyDep,
     format: str | None = OUTPUT_FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
     cached = finished(resources, dec_id, client)
-    own = cached.asset_format()
+    own = cached.asset_format(client)
     wanted, as_kept = choose_output(format, own, asset, compress)
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
     chosen.check_compress(compress)
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     if as_kept:
-        kept = cached.encode_asset(gains)
+        kept = cached.encode_asset(gains, client)
         if kept is not None:  # in its own format (read again: another upload may have replaced it)
             content, own = kept
             return mesh_file(content, own, headers={**headers, "X-Asset": "kept"})
@@ -205,6 +205,7 @@ def get_bands(
     dec_id: str,
     resources: ResourcesDep,
     client: ClientDep,
+    _: HeavyDep,
     encoding: BandEncoding = ENCODING_QUERY,
 ):
     cached = finished(resources, dec_id, client)
@@ -227,7 +228,7 @@ def get_bands(
     response_class=Response,
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-def spectrum_plot(dec_id: str, resources: ResourcesDep, client: ClientDep):
+def spectrum_plot(dec_id: str, resources: ResourcesDep, client: ClientDep, _: HeavyDep):
     access.check(resources, "decomposition", dec_id, client)
     table = Store.table(resources.jobs.finished_meta(dec_id))
     return Response(figure_png(spectrum_figure(table)), media_type="image/png")

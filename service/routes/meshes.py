@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import PurePath
 
 from fastapi import APIRouter, Query, Request, Response
@@ -10,15 +9,16 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
-from shapespectra.mesh import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
+from shapespectra.intake import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
 from store import Store
 from store.errors import NotFound
 
 from .. import access
+from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import UnsupportedFormat
-from ..intake import read_mesh
+from ..intake import read_in_thread
 from ..schemas import DEFAULT_FORMAT, MeshPublic
 from ..upload import Upload, read_upload
 
@@ -55,6 +55,7 @@ COMPRESS_QUERY = Query(
 def _format_of(explicit: str | None, upload: Upload) -> str:
     fmt = explicit or (PurePath(upload.name).suffix.lstrip(".").lower() if upload.name else None)
     if not fmt:
+        upload.file.seek(0)
         fmt = sniff_format(upload.file.read(HEAD_BYTES), upload.size)
         upload.file.seek(0)
     if not fmt:
@@ -78,9 +79,10 @@ def mesh_file(
     return Response(content, media_type=media, headers=headers)
 
 
-def public(meta: dict) -> MeshPublic:
-    fields = {k: meta[k] for k in MeshPublic.model_fields if k in meta}
-    return MeshPublic(**fields, cleaned=cleaned_counts(meta["report"]), scene_meshes=Store.scene_meshes(meta))
+def public(view: dict) -> MeshPublic:
+    """A client's view of a mesh (:meth:`store.Store.mesh_view`) as the API shows it."""
+    fields = {k: view[k] for k in MeshPublic.model_fields if k in view}
+    return MeshPublic(**fields, cleaned=cleaned_counts(view["report"]), scene_meshes=Store.scene_meshes(view))
 
 
 @router.post(
@@ -117,81 +119,35 @@ async def upload_mesh(
         None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"
     ),
 ):
-    limit = resources.settings.max_upload_bytes
-    with await read_upload(request, limit) as upload:
+    """Read the upload in a reader process (:mod:`service.intake`), keep the file when its layout
+    can be written back, and store the mesh as this client's. 201 when the client had no upload
+    of this geometry, 200 when it replaces the client's own: whether anyone else uploaded it
+    changes nothing of the answer."""
+    s = resources.settings
+    with await read_upload(request, s.max_upload_bytes) as upload:
         if not upload.size:
             raise ss.MeshError("the upload is empty")
-        s = resources.settings
-        if _is_zip(format, upload):
-            # an OBJ with its MTL and textures: the geometry from the OBJ, the zip kept whole
-            source = await run_in_threadpool(upload.file.read)
-            try:
-                obj = await run_in_threadpool(ss.assets.read_zipped_obj, source, limit)
-            except ss.assets.AssetError as exc:
-                raise ss.MeshError(f"cannot use the zip: {exc}") from None
-            inner = Upload(io.BytesIO(obj), upload.name, len(obj))
-            mesh = await read_mesh(inner, "obj", s.max_vertices, s.intake_processes, s.intake_memory_bytes)
-            asset = await run_in_threadpool(keep_asset, source, "zip", mesh)
+        fmt = _format_of(format, upload)
+        if resources.intake is None:
+            result = await read_in_thread(upload, fmt, s.read_limits())
         else:
-            fmt = _format_of(format, upload)
-            mesh = await read_mesh(upload, fmt, s.max_vertices, s.intake_processes, s.intake_memory_bytes)
-            asset = await run_in_threadpool(keep_asset, upload, fmt, mesh)
-    meta, created = await run_in_threadpool(resources.store.put_mesh, mesh, upload.name, asset)
-    access.claim(resources, "mesh", mesh.hash, client)
+            result = await resources.intake.read(upload, fmt, s.read_limits(), request.is_disconnected)
+        kept = bool(result.asset and result.asset.get("kept"))
+
+        def store() -> tuple[dict, bool]:
+            put = resources.store.put_mesh
+            if not kept:
+                return put(result.mesh, upload.name, client, result.asset, parts=result.parts)
+            with upload.mapped() as source:  # the file as uploaded, mapped, not copied into this process
+                return put(result.mesh, upload.name, client, result.asset, source, result.plan, result.parts)
+
+        view, created = await run_in_threadpool(store)
+    access.claim(resources, "mesh", result.mesh.hash, client)
     return JSONResponse(
-        public(meta).model_dump(),
+        public(view).model_dump(),
         status_code=201 if created else 200,
-        headers={"Location": f"/v1/meshes/{mesh.hash}"},
+        headers={"Location": f"/v1/meshes/{result.mesh.hash}"},
     )
-
-
-ONLY_GEOMETRY = "the file holds only geometry"
-NOT_KEPT = {
-    "gltf": "a glTF (JSON) file is written back as bare geometry; send it as GLB to keep its materials, "
-    "textures and nodes",
-    "off": "an OFF file's colours, if any, are not kept: results are bare geometry",
-}
-
-
-def _is_zip(explicit: str | None, upload: Upload) -> bool:
-    if explicit is not None:
-        return explicit.lower() == "zip"
-    if upload.name and PurePath(upload.name).suffix.lower() == ".zip":
-        return True
-    head = upload.file.read(4)
-    upload.file.seek(0)
-    return head == b"PK\x03\x04"
-
-
-def keep_asset(source: Upload | bytes, fmt: str, mesh: ss.Mesh) -> bytes | None:
-    """The uploaded file's bytes when it holds more than the geometry and its own layout can be
-    written back (GLB, OBJ, PLY: :mod:`shapespectra.assets`), else ``None``; what is or is not
-    kept goes to the mesh's report."""
-    if fmt in NOT_KEPT:
-        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": NOT_KEPT[fmt]}
-        return None
-    if fmt not in ss.assets.ASSET_WRITERS:
-        return None
-    if isinstance(source, Upload):
-        source.file.seek(0)
-        head = source.file.read(HEAD_BYTES)
-        # a PLY's header tells whether it holds more than geometry: one that does not is not read whole
-        whole = fmt != "ply" or ss.assets.carries_more_than_geometry(head, fmt)
-        if whole:
-            source.file.seek(0)
-        source = source.file.read() if whole else head
-    if not ss.assets.carries_more_than_geometry(source, fmt):
-        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}
-        return None
-    try:
-        kept = ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces)
-    except ss.assets.AssetError as exc:
-        mesh.report["asset"] = {"format": fmt, "kept": False, "reason": f"{exc}: results are bare geometry"}
-        return None
-    mesh.report["asset"] = {"format": fmt, "kept": True, "notes": kept.notes}
-    if kept.scene_meshes > 1:  # what parts=each decomposes apart (Store.scene_meshes)
-        mesh.report["asset"]["meshes"] = kept.scene_meshes
-    return source
 
 
 def choose_output(format: str | None, own: str | None, asset: bool, compress: str) -> tuple[str, bool]:
@@ -211,7 +167,7 @@ def bare_format(wanted: str) -> str:
 @router.get("/{mesh_id}", response_model=MeshPublic)
 def get_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
     access.check(resources, "mesh", mesh_id, client)
-    return public(resources.store.require_mesh_meta(mesh_id))
+    return public(resources.store.require_mesh_view(mesh_id, client))
 
 
 @router.get("/{mesh_id}/file", response_class=Response, responses={200: MESH_FILE_RESPONSE})
@@ -219,15 +175,16 @@ def get_mesh_file(
     mesh_id: str,
     resources: ResourcesDep,
     client: ClientDep,
+    _: HeavyDep,
     format: str | None = OUTPUT_FORMAT_QUERY,
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
     access.check(resources, "mesh", mesh_id, client)
-    own = resources.store.kept_format(resources.store.require_mesh_meta(mesh_id))
+    own = resources.store.kept_format(resources.store.require_mesh_view(mesh_id, client))
     wanted, as_kept = choose_output(format, own, asset, compress)
     if as_kept:
-        source = resources.store.mesh_asset(mesh_id)
+        source, _ = resources.store.mesh_asset(mesh_id, client)
         if source is not None:
             return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers={"X-Asset": "kept"})
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
@@ -241,22 +198,25 @@ def get_mesh_file(
     "/{mesh_id}/asset-map",
     responses={404: {"description": "unknown mesh, or none of its asset is kept"}},
 )
-def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep) -> dict:
-    """For a mesh whose uploaded GLB is kept: per primitive of it (mesh and primitive index), the
-    cleaned vertex each of its vertices takes its position from (-1: none, kept as it was). A
-    client that recombines the bands itself moves a textured copy of the asset with it."""
+def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep, _: HeavyDep) -> dict:
+    """For a mesh whose uploaded GLB this client keeps: per primitive of it (mesh and primitive
+    index), the cleaned vertex each of its vertices takes its position from (-1: none, kept as it
+    was). A client that recombines the bands itself moves a textured copy of the asset with it."""
     access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
-    source = resources.store.mesh_asset(mesh_id)
-    if source is None or resources.store.kept_format(resources.store.require_mesh_meta(mesh_id)) != "glb":
+    source, plan = resources.store.mesh_asset(mesh_id, client)
+    if source is None or resources.store.kept_asset(mesh_id, client)[0] != "glb":
         raise NotFound("kept GLB of mesh", mesh_id)
-    return {"primitives": ss.assets.GlbAsset(source, mesh.vertices, mesh.faces).vertex_map}
+    return {"primitives": ss.assets.asset_from_plan(source, plan, mesh.faces).vertex_map}
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)
 def delete_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
-    """Delete a mesh; with API keys, this key's claim on it (the data goes with the last claim)."""
+    """Delete this client's upload of a mesh (its record and kept file); the geometry goes with
+    the last client that claims it."""
     access.check(resources, "mesh", mesh_id, client)
-    if not access.release(resources, "mesh", mesh_id, client):
-        resources.store.delete_mesh(mesh_id)
+    if access.release(resources, "mesh", mesh_id, client):
+        resources.store.delete_upload(mesh_id, client)
+    else:
+        resources.store.delete_mesh(mesh_id, client)
     return Response(status_code=204)

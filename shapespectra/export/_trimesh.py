@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import trimesh
 
-from ..mesh import TRIMESH_LOCK
+from ..intake.formats._trimesh import TRIMESH_LOCK
 from . import MeshEncoder
 
 

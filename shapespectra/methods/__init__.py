@@ -27,7 +27,7 @@ from pydantic import BaseModel
 
 from ..errors import ParameterError
 from ..flows import Flow
-from ..mesh import as_mesh
+from ..intake import as_mesh
 from ..operators import Geometry
 from ..params import finish_schedule, flow_times, validated
 from ..registry import Registry
@@ -67,7 +67,11 @@ class Method:
 
     def resolve(self, params: dict) -> dict:
         """Every parameter checked, defaults filled in; raises :class:`ParameterError`."""
-        return self.finish_params(validated(self.Params, self.name, params), params)
+        values = self.finish_params(validated(self.Params, self.name, params), params)
+        # what is derived (a uniform schedule's t_end, ...) obeys the model too: the resolved
+        # parameters are resolved again where the work is done, and must pass there
+        validated(self.Params, self.name, values)
+        return values
 
     def finish_params(self, values: dict, given: dict) -> dict:
         """Cross-field rules and derived defaults, after the model's own checks."""
@@ -223,7 +227,7 @@ def flow(vertices, faces=None, method: str = "m1", solver: str | None = None, **
 
     Parameters
     ----------
-    vertices : (n, 3) array, or a :class:`~shapespectra.mesh.Mesh` (then ``faces`` is ``None``)
+    vertices : (n, 3) array, or a :class:`~shapespectra.intake.Mesh` (then ``faces`` is ``None``)
     faces : (m, 3) int array
     method : a :class:`FlowMethod`'s name (every method but the linear ``lb``)
     **params : the method's parameters (see its module)

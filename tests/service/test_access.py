@@ -109,11 +109,11 @@ def test_each_key_sees_its_own_data_only(guarded, run_jobs):
         response = guarded.request(method, path, json=body, headers=b)
         assert response.status_code == 404, (method, path, response.text)
     assert guarded.get(f"/v1/decompositions/{dec_id}", headers=a).json()["status"] == "finished"
-    # the same mesh uploaded by b is b's too; a's DELETE then removes only a's claim
-    assert (
-        guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=b).status_code
-        == 200
-    )
+    # the same mesh uploaded by b is b's too, answered as a fresh upload (201: nothing tells b that a
+    # has it); b's second upload is b's own again (200); a's DELETE then removes only a's claim
+    for status in (201, 200):
+        upload = guarded.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=b)
+        assert upload.status_code == status
     assert guarded.delete(f"/v1/meshes/{mesh_id}", headers=a).status_code == 204
     assert guarded.get(f"/v1/meshes/{mesh_id}", headers=a).status_code == 404
     assert guarded.get(f"/v1/meshes/{mesh_id}", headers=b).status_code == 200

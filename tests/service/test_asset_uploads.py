@@ -188,7 +188,7 @@ def test_an_obj_zip_with_its_mtl_and_texture_is_answered_as_a_zip(client, run_jo
     assert written != obj and ss.load_mesh(written, format="obj").vertices.shape == (mesh["vertices"], 3)
     as_obj = client.post(f"/v1/decompositions/{body['id']}/filter?format=obj", json={"gains": gains})
     assert as_obj.headers["x-format"] == "obj" and "x-asset" not in as_obj.headers
-    # a zip without an OBJ, or with two, is refused clearly
+    # a zip without a mesh file, or with two, is refused clearly
     for members in ([], ["a.obj", "b.obj"]):
         bad = io.BytesIO()
         with zipfile.ZipFile(bad, "w") as archive:
@@ -196,7 +196,7 @@ def test_an_obj_zip_with_its_mtl_and_texture_is_answered_as_a_zip(client, run_jo
             for name in members:
                 archive.writestr(name, obj)
         answer = client.post("/v1/meshes", files={"file": ("bad.zip", bad.getvalue())})
-        assert answer.status_code == 422 and "exactly one .obj" in answer.json()["detail"], answer.text
+        assert answer.status_code == 422 and "exactly one mesh file" in answer.json()["detail"], answer.text
 
 
 @pytest.mark.parametrize("binary", [True, False])

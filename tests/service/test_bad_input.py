@@ -13,7 +13,16 @@ import pytest
 import trimesh
 
 from tests.conftest import COW
-from tests.samples import TETRA_F, TETRA_V, gltf_with_buffer_uri
+from tests.samples import (
+    CUBE_QUADS,
+    CUBE_STRIPS,
+    CUBE_V,
+    TETRA_F,
+    TETRA_V,
+    gltf_with_buffer_uri,
+    polygon_file,
+    strips_ply,
+)
 
 RNG = np.random.default_rng(42)
 COW_MESH = trimesh.load(COW, process=False)
@@ -72,12 +81,6 @@ REJECTED = [
         ),
         "ply",
     ),
-    (
-        "ply-tristrips",
-        b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-        b"element tristrips 1\nproperty list int int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n",
-        "ply",
-    ),
     ("only-zero-area-faces", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\nf 1 2 4\n", "obj"),
     ("gltf-relative-path", gltf_with_buffer_uri("../../etc/passwd"), "gltf"),
     ("gltf-absolute-path", gltf_with_buffer_uri("/etc/passwd"), "gltf"),
@@ -112,6 +115,11 @@ ACCEPTED = [
     ("latin1-comment", b"# Cr\xe9\xe9\n" + (TETRA_V + TETRA_F).encode(), "obj"),
     ("negative-relative-indices", (TETRA_V + "f -1 -2 -3\n" + TETRA_F).encode(), "obj"),
     ("tabs-and-crlf", (TETRA_V + TETRA_F).replace(" ", "\t").replace("\n", "\r\n").encode(), "obj"),
+    ("ply-tristrips", strips_ply(CUBE_V, CUBE_STRIPS), "ply"),
+    *[
+        (f"all-quads-{fmt}", polygon_file(fmt, CUBE_V, CUBE_QUADS.tolist()), fmt)
+        for fmt in ("obj", "off", "ply")
+    ],
 ]
 
 

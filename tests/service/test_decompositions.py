@@ -216,9 +216,14 @@ def test_submission_errors(client, cow_id):
         ),
         ({"mesh_id": cow_id, "method": "m1", "extra": 1}, 422, "extra: Extra inputs are not permitted"),
         (
-            {"mesh_id": cow_id, "method": "m2", "params": {"schedule": "uniform", "dt": 5}},
+            {"mesh_id": cow_id, "method": "m2", "params": {"schedule": "uniform", "dt": 3}},
             422,
             "dt: the first step",
+        ),
+        (  # a derived limit: 32 uniform steps of 5 end at 160, past the latest time a flow may reach
+            {"mesh_id": cow_id, "method": "m1", "params": {"schedule": "uniform", "dt": 5}},
+            422,
+            "steps * dt = 160, past the latest time 100",
         ),
         (
             {"mesh_id": cow_id, "method": "lb", "params": {"k": 20, "bands": 20}},

@@ -60,10 +60,10 @@ def test_an_unhandled_error_is_a_json_500_and_counted(settings, monkeypatch):
 
     app = create_app(settings)
 
-    def broken(mesh_id):
+    def broken(mesh_id, client):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(app.state.resources.store, "require_mesh_meta", broken)
+    monkeypatch.setattr(app.state.resources.store, "require_mesh_view", broken)
     with TestClient(app, raise_server_exceptions=False) as client:
         response = client.get("/v1/meshes/x")
         assert response.status_code == 500 and response.headers["content-type"] == "application/json"

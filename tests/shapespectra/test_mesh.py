@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from shapespectra.mesh import geometry_hash, read_arrays
+from shapespectra.intake import geometry_hash, read_arrays
 from tests.conftest import COW, DATA, REAL_MESHES
 from tests.samples import TETRA_F, TETRA_V, gltf_with_buffer_uri
 
@@ -121,7 +121,7 @@ def test_inconsistent_winding_is_reoriented():
         (
             b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 9\n",
             "off",
-            "outside the range",
+            "must lie in",
         ),
         (obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), "obj", "at least 4"),
         (obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\n"), "obj", "zero area"),
@@ -131,13 +131,6 @@ def test_inconsistent_winding_is_reoriented():
             b"property float y\nproperty float z\nend_header\n",
             "ply",
             "declares 1,000,000,000,000 vertices",
-        ),
-        (
-            b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-            b"element tristrips 1\nproperty list int int vertex_indices\nend_header\n"
-            b"0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n",
-            "ply",
-            "triangle strips",
         ),
         (b"solid x\nendsolid x\n", "stl", "no faces"),
         (obj(TETRA_V + TETRA_F), "xyz", "unknown mesh format"),
@@ -153,7 +146,6 @@ def test_inconsistent_winding_is_reoriented():
         "only-zero-area",
         "random-bytes",
         "huge-ply-header",
-        "tristrips",
         "empty-stl",
         "unknown-format",
     ],
@@ -378,7 +370,7 @@ def test_the_up_axis_is_guessed_from_a_flat_base_and_glTF_is_y_up():
 
     cone = trimesh.creation.cone(radius=1.0, height=2.0, sections=48)  # its flat base faces -z
     V, F = np.asarray(cone.vertices), np.asarray(cone.faces)
-    assert ss.mesh.guess_up_axis(V, F) == "z"
-    assert ss.mesh.guess_up_axis(V[:, [0, 2, 1]] * [1, -1, 1], F[:, [0, 2, 1]]) == "y"  # base facing -y
-    assert ss.mesh.guess_up_axis(V, F, "glb") == "y"
-    assert ss.mesh.guess_up_axis(*(lambda s: (s.vertices, s.faces))(trimesh.creation.icosphere(3))) == "y"
+    assert ss.intake.guess_up_axis(V, F) == "z"
+    assert ss.intake.guess_up_axis(V[:, [0, 2, 1]] * [1, -1, 1], F[:, [0, 2, 1]]) == "y"  # base facing -y
+    assert ss.intake.guess_up_axis(V, F, "glb") == "y"
+    assert ss.intake.guess_up_axis(*(lambda s: (s.vertices, s.faces))(trimesh.creation.icosphere(3))) == "y"

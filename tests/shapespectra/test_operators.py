@@ -7,7 +7,7 @@ import scipy.sparse as sp
 
 import shapespectra as ss
 from shapespectra.face_kernels import hat_gradients, squared_gradient_norms
-from shapespectra.mesh import triangle_areas
+from shapespectra.intake import triangle_areas
 from shapespectra.operators import Geometry, StiffnessAssembler, face_areas, face_gradient_norms2
 from shapespectra.solver import BACKENDS, SPDSolver
 from tests.conftest import REAL_MESHES

@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from shapespectra.mesh import Mesh
+from shapespectra.intake import Mesh
 
 
 def bumpy_sphere(radius: float, offset, seed: int) -> Mesh:

@@ -47,7 +47,8 @@ def test_refusals_before_queueing(store, jobs, cow):
 
 def test_quota_counts_queued_jobs(store, jobs, run_jobs, cow, settings):
     jobs.settings = settings.model_copy(update={"max_active_jobs_per_client": 1})
-    store.put_mesh(cow)
+    for client in ("a", "b"):
+        store.put_mesh(cow, client=client)
     jobs.submit(cow.hash, "m1", {"steps": 4}, client="a")
     with pytest.raises(QuotaExceeded, match="1 decompositions of yours"):
         jobs.submit(cow.hash, "m1", {"steps": 5}, client="a")
@@ -89,7 +90,7 @@ def test_quota_is_atomic_under_concurrent_submissions(store, jobs, cow, settings
     import concurrent.futures
 
     jobs.settings = settings.model_copy(update={"max_active_jobs_per_client": 20})
-    store.put_mesh(cow)
+    store.put_mesh(cow, client="c")
 
     def submit(steps):
         try:

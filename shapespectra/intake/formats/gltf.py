@@ -1,0 +1,237 @@
+"""glTF 2.0: GLB (binary, read from the stream) and glTF JSON (its buffers as ``data:`` URIs, or
+files of the zip it came in); the scene flattened into one mesh in world space.
+
+Before any buffer is decoded, the document is checked against the read's limits: its nodes,
+primitives, accessors, the primitives as the scene places them (instancing counts each
+placement) and the vertices and faces they come to, the node hierarchy (a forest of at most
+:data:`~..limits.MAX_SCENE_DEPTH` levels, no node with two parents, no cycle) and the pixels
+each embedded image declares.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import struct
+
+from ...errors import MeshError
+from ..files import Files
+from ..images import check_image
+from ..limits import MAX_SCENE_DEPTH, ReadLimits
+from . import READERS, RawMesh, Reader, Source
+from ._trimesh import scene_arrays
+
+GLB_MAGIC = b"glTF"
+JSON_CHUNK = 0x4E4F534A
+BIN_CHUNK = 0x004E4942
+IMAGE_HEAD_BYTES = 1 << 18
+"""Bytes of an image read to learn its size (a JPEG's header may follow tens of KB of metadata)."""
+
+
+def parse_json(text: bytes) -> dict:
+    """A glTF's JSON document; raises :class:`MeshError` for one that does not parse or nests too deep."""
+    try:
+        doc = json.loads(text)
+    except ValueError as exc:
+        raise MeshError(f"not a glTF file: its JSON does not parse ({exc})") from None
+    except RecursionError:
+        raise MeshError("not a usable glTF file: its JSON nests deeper than a reader can follow") from None
+    if not isinstance(doc, dict):
+        raise MeshError("not a glTF file: its JSON is not an object")
+    return doc
+
+
+def glb_chunks(source: Source) -> tuple[dict, int, int]:
+    """A GLB's JSON document and where its binary chunk starts and how long it is (0, 0 without one)."""
+    head = source.head
+    if len(head) < 20 or not head.startswith(GLB_MAGIC):
+        raise MeshError("not a GLB file: it does not start with glTF")
+    _, length = struct.unpack_from("<II", head, 4)
+    json_length, json_type = struct.unpack_from("<II", head, 12)
+    if length > source.size or json_type != JSON_CHUNK or 20 + json_length > source.size:
+        raise MeshError(
+            f"not a complete GLB file: it declares {length:,} bytes and a JSON chunk of {json_length:,}, "
+            f"it has {source.size:,}"
+        )
+    source.stream.seek(20)
+    doc = parse_json(source.stream.read(json_length))
+    offset = 20 + json_length + (-json_length % 4)
+    if offset + 8 > source.size:
+        return doc, 0, 0
+    source.stream.seek(offset)
+    bin_length, bin_type = struct.unpack("<II", source.stream.read(8))
+    if bin_type != BIN_CHUNK:
+        return doc, 0, 0
+    return doc, offset + 8, min(bin_length, source.size - offset - 8)
+
+
+def check_document(doc: dict, limits: ReadLimits) -> None:
+    """Refuse a document past the limits (the module docstring), before anything is expanded."""
+    nodes = _list(doc, "nodes")
+    meshes = _list(doc, "meshes")
+    accessors = _list(doc, "accessors")
+    limits.check_count("nodes", len(nodes), "max_gltf_nodes")
+    limits.check_count("accessors", len(accessors), "max_gltf_accessors")
+    primitives = [_list(mesh, "primitives") for mesh in meshes]
+    limits.check_count("mesh primitives", sum(map(len, primitives)), "max_gltf_primitives")
+    parent: dict[int, int] = {}
+    for index, node in enumerate(nodes):
+        for child in _list(node, "children"):
+            if not isinstance(child, int) or not 0 <= child < len(nodes) or child == index:
+                raise MeshError(f"node {index} of the glTF has a child {child!r} that is no other node")
+            if child in parent:
+                raise MeshError(
+                    f"node {child} of the glTF has two parents (nodes {parent[child]} and {index})"
+                )
+            parent[child] = index
+    _check_depth(parent, len(nodes))
+    scenes = _list(doc, "scenes")
+    roots = [i for scene in scenes for i in _list(scene, "nodes")]
+    for root in roots:
+        if not isinstance(root, int) or not 0 <= root < len(nodes):
+            raise MeshError(f"a scene of the glTF names a node {root!r} that does not exist")
+        if root in parent:
+            raise MeshError(
+                f"a scene of the glTF places node {root}, which is a child of node {parent[root]}"
+            )
+    if not scenes:
+        roots = [i for i in range(len(nodes)) if i not in parent]
+    instances = corners = faces = 0
+    stack = list(dict.fromkeys(roots))
+    while stack:
+        node = nodes[stack.pop()]
+        mesh = node.get("mesh") if isinstance(node, dict) else None
+        if isinstance(mesh, int) and 0 <= mesh < len(meshes):
+            for primitive in primitives[mesh]:
+                instances += 1
+                count = _count(accessors, _get(_get(primitive, "attributes"), "POSITION"))
+                corners += count
+                indices = _get(primitive, "indices")
+                faces += (_count(accessors, indices) if indices is not None else count) // 3
+        stack += _list(node, "children")
+    limits.check_count("mesh primitives as its scene places them", instances, "max_gltf_instances")
+    limits.check_declared("the glTF's scene places", corners, faces=faces)
+
+
+def _check_depth(parent: dict[int, int], count: int) -> None:
+    """Refuse a hierarchy deeper than :data:`MAX_SCENE_DEPTH`, or with a cycle (a chain of parents
+    that never ends)."""
+    depth: dict[int, int] = {}
+    for start in range(count):
+        chain = []
+        node = start
+        while node not in depth and node in parent and len(chain) <= MAX_SCENE_DEPTH:
+            chain.append(node)
+            node = parent[node]
+        below = depth.get(node, 0 if node not in parent else MAX_SCENE_DEPTH + 1)
+        for level, member in enumerate(reversed(chain), start=1):
+            depth[member] = below + level
+        if depth.get(start, 0) > MAX_SCENE_DEPTH:
+            raise MeshError(
+                f"the glTF's node hierarchy is more than {MAX_SCENE_DEPTH} levels deep, or has a cycle "
+                f"(node {start})"
+            )
+
+
+def check_images(doc: dict, limits: ReadLimits, binary_at, files: Files) -> None:
+    """Refuse images past ``limits.max_image_pixels``; ``binary_at(offset, length)`` reads the
+    GLB's binary chunk (``None`` for a glTF JSON)."""
+    views = _list(doc, "bufferViews")
+    for index, image in enumerate(_list(doc, "images")):
+        data = _image_head(image, views, binary_at, files)
+        if data is not None:
+            check_image(f"{index} of the glTF", data, limits.max_image_pixels)
+
+
+def _image_head(image, views: list, binary_at, files: Files) -> bytes | None:
+    if not isinstance(image, dict):
+        return None
+    uri = image.get("uri")
+    if isinstance(uri, str):
+        if uri.startswith("data:"):
+            payload = uri.split(",", 1)[-1]
+            cut = IMAGE_HEAD_BYTES // 3 * 4
+            try:
+                return base64.b64decode(payload[:cut] + "=" * (-len(payload[:cut]) % 4))
+            except ValueError:
+                return None
+        return files.get(uri)[:IMAGE_HEAD_BYTES]
+    view = image.get("bufferView")
+    if (
+        binary_at is not None
+        and isinstance(view, int)
+        and 0 <= view < len(views)
+        and isinstance(views[view], dict)
+    ):
+        if views[view].get("buffer", 0) == 0:
+            offset = int(views[view].get("byteOffset", 0))
+            return binary_at(offset, min(int(views[view].get("byteLength", 0)), IMAGE_HEAD_BYTES))
+    return None
+
+
+def _list(owner, key: str) -> list:
+    value = owner.get(key, []) if isinstance(owner, dict) else []
+    if not isinstance(value, list):
+        raise MeshError(f"the glTF's {key!r} is not a list")
+    return value
+
+
+def _get(owner, key: str):
+    return owner.get(key) if isinstance(owner, dict) else None
+
+
+def _count(accessors: list, index) -> int:
+    if (
+        not isinstance(index, int)
+        or not 0 <= index < len(accessors)
+        or not isinstance(accessors[index], dict)
+    ):
+        return 0
+    count = accessors[index].get("count", 0)
+    return count if isinstance(count, int) and count > 0 else 0
+
+
+def read_glb(source: Source, limits: ReadLimits) -> RawMesh:
+    doc, bin_start, bin_length = glb_chunks(source)
+    check_document(doc, limits)
+
+    def binary_at(offset: int, length: int) -> bytes:
+        if offset < 0 or offset >= bin_length:
+            return b""
+        source.stream.seek(bin_start + offset)
+        return source.stream.read(min(length, bin_length - offset))
+
+    check_images(doc, limits, binary_at, source.files)
+    source.stream.seek(0)
+    return RawMesh(*scene_arrays(source.stream, "glb", source.files))
+
+
+def read_gltf(source: Source, limits: ReadLimits) -> RawMesh:
+    data = source.data()
+    doc = parse_json(data)
+    check_document(doc, limits)
+    check_images(doc, limits, None, source.files)
+    return RawMesh(*scene_arrays(io.BytesIO(data), "gltf", source.files))
+
+
+READERS.register(
+    Reader(
+        "glb",
+        "glTF 2.0 binary (GLB)",
+        read_glb,
+        lambda head, size: head.startswith(GLB_MAGIC),
+        rank=4,
+        sniff_order=0,
+    )
+)
+READERS.register(
+    Reader(
+        "gltf",
+        "glTF 2.0 JSON (buffers as data: URIs, or files of its zip)",
+        read_gltf,
+        lambda head, size: head[:512].lstrip().startswith(b"{"),
+        rank=5,
+        sniff_order=10,
+    )
+)

@@ -1,0 +1,97 @@
+"""OFF (Object File Format): text; faces of any size, the COFF, NOFF and STOFF variants (their
+extra vertex columns ignored), per-face colours ignored, ``#`` comments."""
+
+from __future__ import annotations
+
+import re
+import warnings
+
+import numpy as np
+
+from ...errors import MeshError
+from ..limits import ReadLimits
+from ..polygons import Ragged
+from . import READERS, RawMesh, Reader, Source
+
+_KEYWORD = re.compile(rb"\s*(ST)?C?N?(?P<dim>4|n)?OFF(?![A-Za-z])")
+_COMMENT = re.compile(rb"#[^\n]*")
+_SPACE = np.zeros(256, dtype=bool)
+_SPACE[[9, 10, 11, 12, 13, 32]] = True
+
+
+def read(source: Source, limits: ReadLimits) -> RawMesh:
+    text = _COMMENT.sub(b"", source.data())
+    keyword = _KEYWORD.match(text)
+    if keyword is None:
+        raise MeshError("not an OFF file: it does not start with OFF")
+    if keyword.group("dim"):
+        raise MeshError("a 4D or nD OFF file: only 3D surfaces are read")
+    body = text[keyword.end() :]
+    if body.lstrip().startswith(b"BINARY"):
+        raise MeshError("a binary OFF file: only ASCII OFF is read; convert it to PLY or OBJ")
+    values, first, count = _lines(body)
+    if len(first) == 0 or count[0] < 2:
+        raise MeshError("the OFF file has no vertex and face counts after OFF")
+    nv, nf = (_whole(values[first[0] + i], "the vertex and face counts") for i in (0, 1))
+    limits.check_declared("the OFF header declares", nv, faces=nf)
+    if len(first) < 1 + nv + nf:
+        raise MeshError(
+            f"the file is truncated: its header declares {nv:,} vertices and {nf:,} faces, "
+            f"it holds {max(len(first) - 1, 0):,} lines of them"
+        )
+    vertex_first, vertex_count = first[1 : 1 + nv], count[1 : 1 + nv]
+    if np.any(vertex_count < 3):
+        line = int(np.argmax(vertex_count < 3))
+        raise MeshError(f"vertex {line} of the OFF file has fewer than 3 coordinates")
+    vertices = values[vertex_first[:, None] + np.arange(3)]
+    face_first, face_count = first[1 + nv : 1 + nv + nf], count[1 + nv : 1 + nv + nf]
+    sizes = values[face_first]
+    if np.any(sizes != np.round(sizes)) or np.any(sizes < 0) or np.any(sizes + 1 > face_count):
+        bad = int(np.argmax((sizes != np.round(sizes)) | (sizes < 0) | (sizes + 1 > face_count)))
+        raise MeshError(f"face {bad} of the OFF file does not list as many vertices as it says it has")
+    sizes = sizes.astype(np.int64)
+    starts = np.repeat(face_first + 1, sizes)
+    within = np.arange(len(starts)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    return RawMesh(vertices, Ragged(values[starts + within], sizes))
+
+
+def _lines(body: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every number of ``body`` ``(N,)``, and for each line holding any: the index of its first
+    number and how many it holds."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy warns, and stops, at a token that is no number
+        try:
+            values = np.fromstring(body, sep=" ") if body.strip() else np.zeros(0)
+        except (DeprecationWarning, ValueError):
+            values = None
+    buffer = np.frombuffer(body, np.uint8)
+    space = _SPACE[buffer]
+    starts = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))
+    if values is None or len(values) != len(starts):
+        raise MeshError("the OFF file holds something that is not a number after its header")
+    lines = np.searchsorted(np.flatnonzero(buffer == 10), starts)
+    _, first, count = np.unique(lines, return_index=True, return_counts=True)
+    return values, first, count
+
+
+def _whole(value: float, what: str) -> int:
+    if value != round(value) or value < 0:
+        raise MeshError(f"{what} of the OFF file must be whole numbers, got {value:g}")
+    return int(value)
+
+
+def declared(source: Source) -> tuple[int, int] | None:
+    """(vertices, faces) the header declares."""
+    head = _COMMENT.sub(b"", source.head[:4096])
+    keyword = _KEYWORD.match(head)
+    numbers = re.match(rb"\s*(\d+)\s+(\d+)", head[keyword.end() :]) if keyword else None
+    return (int(numbers[1]), int(numbers[2])) if numbers else None
+
+
+def sniff(head: bytes, size: int) -> bool:
+    return _KEYWORD.match(head[:512]) is not None
+
+
+READERS.register(
+    Reader("off", "OFF (Object File Format), ASCII", read, sniff, rank=3, sniff_order=10, declared=declared)
+)

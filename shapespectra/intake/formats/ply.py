@@ -1,0 +1,284 @@
+"""PLY: ASCII or binary; faces of any size, mixed in one file, and triangle strips (``element
+tristrips``, ``-1`` restarting a strip).
+
+Binary files are read here, from the stream straight into arrays: the vertex element's rows as
+a record array (only x, y, z taken), each list element in one pass over its bytes (at once when
+every list has the same length, as in a file of triangles or of quads; record by record when
+they differ, as in a file of triangles, quads and n-gons, which trimesh's binary reader cannot
+read). ASCII files go through trimesh's reader.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import MeshError
+from ..limits import ReadLimits
+from ..polygons import Ragged, strip_triangles, triangulate
+from . import READERS, RawMesh, Reader, Source
+from ._trimesh import arrays_of, loader_kwargs
+
+PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+"""PLY's scalar types as NumPy's (without byte order)."""
+
+_ELEMENT = re.compile(rb"^element\s+(\w+)\s+(\d+)", re.MULTILINE)
+INDEX_LISTS = ("vertex_indices", "vertex_index")
+"""The names files give the list of a face's (or strip's) vertices."""
+
+
+@dataclass(frozen=True)
+class Property:
+    """A property of an element: its name, its type, and for a list the type of its count."""
+
+    name: str
+    kind: str
+    count_kind: str | None = None
+
+
+@dataclass(frozen=True)
+class Element:
+    name: str
+    count: int
+    properties: tuple[Property, ...]
+
+
+@dataclass(frozen=True)
+class Header:
+    """A PLY header: its encoding (``ascii``, ``binary_little_endian``, ``binary_big_endian``),
+    its elements in order, and where the body starts."""
+
+    encoding: str
+    elements: tuple[Element, ...]
+    body_start: int
+
+    def element(self, name: str) -> Element | None:
+        return next((e for e in self.elements if e.name == name), None)
+
+
+def header(head: bytes) -> bytes | None:
+    """A PLY file's header, up to ``end_header``; ``None`` without one."""
+    end = head.find(b"end_header")
+    return None if end < 0 else head[:end]
+
+
+def elements(head: bytes) -> dict[str, int]:
+    """Element counts a PLY header declares: ``{"vertex": n, "face": m, ...}``."""
+    return {name.decode(): int(count) for name, count in _ELEMENT.findall(header(head) or b"")}
+
+
+def parse_header(head: bytes) -> Header:
+    """The header of a PLY file starting ``head``; raises :class:`MeshError` for none or a malformed one."""
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        raise MeshError("not a PLY file: no end_header line")
+    newline = head.find(b"\n", end)
+    body_start = len(head) if newline < 0 else newline + 1
+    encoding, found = "", []
+    for line in head[:end].decode("ascii", "replace").splitlines():
+        words = line.split()
+        if words[:1] == ["format"] and len(words) >= 2:
+            encoding = words[1]
+        elif words[:1] == ["element"] and len(words) >= 3 and words[2].isdigit():
+            found.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"] and found:
+            if len(words) >= 5 and words[1] == "list":
+                found[-1][2].append(Property(words[4], words[3], words[2]))
+            elif len(words) >= 3:
+                found[-1][2].append(Property(words[2], words[1]))
+    for name, _, properties in found:
+        for p in properties:
+            if p.kind not in PLY_TYPES or (p.count_kind is not None and p.count_kind not in PLY_TYPES):
+                raise MeshError(f"the PLY's {name} element has a property {p.name!r} of an unknown type")
+    return Header(encoding, tuple(Element(n, c, tuple(p)) for n, c, p in found), body_start)
+
+
+def is_binary(head: bytes) -> bool:
+    return b"format binary" in (header(head) or b"")
+
+
+def read(source: Source, limits: ReadLimits) -> RawMesh:
+    if header(source.head) is None:
+        raise MeshError("not a PLY file: no end_header line")
+    counts = elements(source.head)
+    faces, strips = counts.get("face", 0), counts.get("tristrips", 0)
+    limits.check_declared("the PLY header declares", counts.get("vertex", 0), faces=faces + strips)
+    if is_binary(source.head):
+        vertices, polygons, strip_lists = _read_binary(source, parse_header(source.head))
+    else:
+        kwargs = loader_kwargs(io.BytesIO(source.data()), "ply", source.files)
+        vertices, polygons = arrays_of(kwargs)
+        raw = (kwargs.get("metadata") or {}).get("_ply_raw", {}).get("tristrips", {}).get("data")
+        strip_lists = _ascii_strips(raw) if strips else None
+    if strip_lists is not None:
+        triangles = strip_triangles(strip_lists)
+        limits.check_declared("the PLY's triangle strips hold", 0, faces=len(triangles))
+        if len(polygons):
+            triangles = np.concatenate([triangulate(polygons)[0], triangles])
+        polygons = triangles
+    return RawMesh(vertices, polygons)
+
+
+def _read_binary(source: Source, head: Header) -> tuple[np.ndarray, np.ndarray | Ragged, np.ndarray | None]:
+    """Vertices, faces and the strips (one after the other, ``-1`` between) of a binary PLY."""
+    order = "<" if head.encoding == "binary_little_endian" else ">"
+    if head.encoding not in ("binary_little_endian", "binary_big_endian"):
+        raise MeshError(f"unknown PLY encoding {head.encoding!r}")
+    stream = source.stream
+    stream.seek(head.body_start)
+    vertices = np.zeros((0, 3))
+    faces: np.ndarray | Ragged = np.zeros((0, 3), np.int64)
+    strips = None
+    rest, offset = None, 0  # once a list element is met: the rest of the body, and where in it
+    for element in head.elements:
+        if any(p.count_kind for p in element.properties):
+            if rest is None:
+                rest = stream.read()
+            lists, offset = _list_element(rest, offset, element, order)
+            if element.name == "face" and lists is not None:
+                faces = lists
+            elif element.name == "tristrips" and lists is not None:
+                strips = _restarted(lists)
+            continue
+        dtype = np.dtype([(p.name, order + PLY_TYPES[p.kind]) for p in element.properties])
+        size = element.count * dtype.itemsize
+        if rest is None:
+            if element.name != "vertex":
+                stream.seek(size, io.SEEK_CUR)
+                continue
+            data = stream.read(size)
+        else:
+            data, offset = rest[offset : offset + size], offset + size
+        if len(data) < size:
+            raise _truncated(element)
+        if element.name == "vertex":
+            if not {"x", "y", "z"} <= set(dtype.names or ()):
+                raise MeshError("the PLY's vertices have no x, y, z")
+            table = np.frombuffer(data, dtype, element.count)
+            vertices = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+    return vertices, faces, strips
+
+
+def _truncated(element: Element) -> MeshError:
+    return MeshError(f"the file is truncated: it ends inside its {element.count:,} {element.name} records")
+
+
+def _list_element(
+    buffer: bytes, offset: int, element: Element, order: str
+) -> tuple[np.ndarray | Ragged | None, int]:
+    """The vertex lists of a list element of ``buffer`` at ``offset`` (``(m, k)`` when all have
+    ``k`` entries, :class:`Ragged` when they differ; ``None`` for an element without one) and
+    where the element ends."""
+    sizes = [np.dtype(PLY_TYPES[p.kind]).itemsize for p in element.properties]
+    count_sizes = [
+        np.dtype(PLY_TYPES[p.count_kind]).itemsize if p.count_kind else 0 for p in element.properties
+    ]
+    wanted = next(
+        (i for i, p in enumerate(element.properties) if p.name in INDEX_LISTS and p.count_kind), None
+    )
+    lists = [i for i, p in enumerate(element.properties) if p.count_kind]
+    m = element.count
+    if m == 0:
+        return None, offset
+    # at once: one list property, every record with the length of the first
+    if len(lists) == 1:
+        i = lists[0]
+        before = sum(sizes[:i])
+        p = element.properties[i]
+        count_dtype = np.dtype(order + PLY_TYPES[p.count_kind])
+        if offset + before + count_sizes[i] > len(buffer):
+            raise _truncated(element)
+        k = int(np.frombuffer(buffer, count_dtype, 1, offset + before)[0])
+        record = before + count_sizes[i] + k * sizes[i] + sum(sizes[i + 1 :])
+        if k >= 0 and offset + m * record <= len(buffer):
+            counts = np.ndarray((m,), count_dtype, buffer, offset + before, (record,))
+            if np.all(counts == k):
+                if wanted is None:
+                    return None, offset + m * record
+                item = np.dtype(order + PLY_TYPES[p.kind])
+                table = np.ndarray(
+                    (m, k), item, buffer, offset + before + count_sizes[i], (record, item.itemsize)
+                )
+                return table.astype(np.int64), offset + m * record
+    # record by record: lists of differing lengths
+    corners, lengths = [], np.empty(m, np.int64)
+    unpack = [
+        struct.Struct(order + np.dtype(PLY_TYPES[p.count_kind]).char).unpack_from if p.count_kind else None
+        for p in element.properties
+    ]
+    for r in range(m):
+        for i, p in enumerate(element.properties):
+            if p.count_kind is None:
+                offset += sizes[i]
+                continue
+            if offset + count_sizes[i] > len(buffer):
+                raise _truncated(element)
+            k = int(unpack[i](buffer, offset)[0])
+            if k < 0:
+                raise MeshError(f"a list of the PLY's {element.name} element has a negative length")
+            offset += count_sizes[i]
+            if i == wanted:
+                corners.append((offset, k))
+                lengths[r] = k
+            offset += k * sizes[i]
+        if offset > len(buffer):
+            raise _truncated(element)
+    if wanted is None:
+        return None, offset
+    item = np.dtype(order + PLY_TYPES[element.properties[wanted].kind])
+    flat = np.concatenate(
+        [np.frombuffer(buffer, item, k, start) for start, k in corners] or [np.zeros(0, item)]
+    ).astype(np.int64)
+    return Ragged(flat, lengths), offset
+
+
+def _restarted(lists: np.ndarray | Ragged) -> np.ndarray:
+    """Strips ``(m, k)`` or :class:`Ragged`, one after the other with ``-1`` between them."""
+    if isinstance(lists, Ragged):
+        ends = np.cumsum(lists.sizes)
+        return np.insert(lists.corners, ends, -1)
+    return np.concatenate([lists, -np.ones((len(lists), 1), lists.dtype)], axis=1).ravel()
+
+
+def _ascii_strips(data) -> np.ndarray:
+    """The strips of an ASCII ``tristrips`` element as trimesh's parser leaves them (a dict of
+    a list property), one after the other with ``-1`` between them."""
+    column = next(iter(data.values()), None) if isinstance(data, dict) else None
+    if column is None:
+        raise MeshError("the PLY declares triangle strips but holds no list of their vertex indices")
+    if isinstance(column, np.ndarray) and column.dtype != object and column.ndim == 2:
+        return _restarted(column.astype(np.int64))
+    return _restarted(Ragged.of([np.asarray(row).ravel() for row in column]))
+
+
+def declared(source: Source) -> tuple[int, int] | None:
+    """(vertices, faces) an ASCII PLY header declares (binary ones are read by their counts)."""
+    if header(source.head) is None or b"format ascii" not in header(source.head):
+        return None
+    counts = elements(source.head)
+    return counts.get("vertex", 0), counts.get("face", 0)
+
+
+def sniff(head: bytes, size: int) -> bool:
+    return head.startswith(b"ply")
+
+
+READERS.register(
+    Reader(
+        "ply",
+        "PLY, ASCII or binary (faces of any size, triangle strips)",
+        read,
+        sniff,
+        rank=1,
+        sniff_order=0,
+        declared=declared,
+    )
+)
