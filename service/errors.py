@@ -70,8 +70,8 @@ STATUS: dict[type[Exception], tuple[int, dict[str, str]]] = {
     NotFinished: (409, {}),
     ResultExpired: (409, {}),
     QuotaExceeded: (429, {"Retry-After": str(QuotaExceeded.retry_after_seconds)}),
-    UploadTooLarge: (413, {}),
-    RequestTooLarge: (413, {}),
+    UploadTooLarge: (413, {"Connection": "close"}),  # answered before the body's end
+    RequestTooLarge: (413, {"Connection": "close"}),
     UnsupportedFormat: (415, {}),
     MalformedBody: (400, {}),
     NotAuthenticated: (401, {"WWW-Authenticate": "Bearer"}),

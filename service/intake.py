@@ -20,6 +20,7 @@ API facing the open network).
 from __future__ import annotations
 
 import asyncio
+import atexit
 import dataclasses
 import json
 import os
@@ -194,9 +195,9 @@ class _Reader:
             str(os.getpid()),
             str(memory_bytes),
         ]
-        with theirs:
+        with theirs:  # a process group of its own: a Ctrl-C reaches the API, which ends the readers
             self.process = subprocess.Popen(
-                argv, pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL
+                argv, pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL, process_group=0
             )
         self.conn = Connection(ours.detach())
         self.thread = ThreadPoolExecutor(1, thread_name_prefix="intake-pipe")
@@ -248,6 +249,7 @@ class IntakePool:
         self._lock = threading.Lock()
         self.replaced = 0
         """Readers killed or lost and started again."""
+        atexit.register(self.close)  # (and each reader exits by itself within a second of the API)
 
     def start(self) -> None:
         """Start the readers now (each takes a second to import the readers' libraries)."""

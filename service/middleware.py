@@ -13,6 +13,10 @@ from .auth import identify
 from .errors import NotAuthenticated, RequestTooLarge, error_response
 
 
+CLOSE = {"Connection": "close"}
+"""The header of an answer given before the request's body was read to its end."""
+
+
 class ApiKeyGuard:
     """With API keys, a ``/v1`` request without a valid key is answered 401 before anything of
     its body is read; the client it identifies (:func:`~service.auth.identify`) goes to
@@ -88,13 +92,14 @@ class BodyGuard:
             except TimeoutError:
                 now = loop.time()
                 stalled = now - last >= 0.9 * self.stall_seconds
-                raise HTTPException(408, self._too_slow(stalled, received, now - started)) from None
+                # the rest of the body is not read: the connection closes after the answer
+                raise HTTPException(408, self._too_slow(stalled, received, now - started), CLOSE) from None
             last = loop.time()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 complete = not message.get("more_body", False)
                 if limit is not None and received > limit:
-                    raise HTTPException(413, str(RequestTooLarge(limit)))
+                    raise HTTPException(413, str(RequestTooLarge(limit)), CLOSE)
             return message
 
         await self.app(scope, guarded, send)

@@ -27,6 +27,9 @@ from store import get_settings
 PROBES = (b"/healthz", b"/readyz")
 """Paths served whatever the number of open connections."""
 
+LINGER_SECONDS = 1.0
+"""How long a connection answered 431 is read (and what it sends dropped) before it is closed."""
+
 
 class HttpProtocol(HttpToolsProtocol):
     """httptools' protocol; a request's headers get :attr:`header_timeout` seconds and
@@ -38,12 +41,15 @@ class HttpProtocol(HttpToolsProtocol):
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         self._header_timer: asyncio.TimerHandle | None = None
         self._in_headers = True
+        self._discarding = False
         self._header_bytes = 0
         self._tail = b""
         super().connection_made(transport)
         self._arm()
 
     def data_received(self, data: bytes) -> None:
+        if self._discarding:
+            return
         if self._in_headers:
             room = self.max_header_bytes - self._header_bytes
             if len(data) > room and b"\r\n\r\n" not in (self._tail + data[: room + 4]):
@@ -75,6 +81,8 @@ class HttpProtocol(HttpToolsProtocol):
         self._in_headers, self._header_bytes, self._tail = True, 0, b""
 
     def _headers_too_large(self) -> None:
+        """Answer 431, then read and drop what the client still sends for :data:`LINGER_SECONDS`
+        before closing (closing on unread bytes would reset the connection and lose the answer)."""
         body = json.dumps(
             {
                 "detail": f"the request's headers are larger than {self.max_header_bytes:,} bytes "
@@ -86,10 +94,13 @@ class HttpProtocol(HttpToolsProtocol):
             f"content-length: {len(body)}\r\nconnection: close\r\n\r\n"
         )
         self._in_headers = False
+        self._discarding = True
         self._disarm()
         if not self.transport.is_closing():
             self.transport.write(head.encode() + body)
-            self.transport.close()
+            if self.transport.can_write_eof():
+                self.transport.write_eof()
+            self.loop.call_later(LINGER_SECONDS, self.transport.close)
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._disarm()

@@ -443,3 +443,70 @@ def strips_ply(vertices: np.ndarray, strips: list[list[int]], binary: bool = Fal
 
 CUBE_STRIPS = [[1, 0, 2, 3, 6, 7, 5, 4, 1, 0], [3, 0, 7, 4], [2, 6, 1, 5]]
 """The unit cube as three triangle strips (a band of four faces around it, then the two ends)."""
+
+
+def instanced_gltf(nodes: int, subdivisions: int = 0, padding: int = 0) -> bytes:
+    """A glTF (JSON, its buffer a data: URI) placing one icosphere (12 vertices, or more with
+    ``subdivisions``) at ``nodes`` nodes side by side; ``padding`` bytes of ``extras`` make it larger."""
+    import base64
+
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    buffers = GlbBuffers()
+    primitive = {
+        "attributes": {
+            "POSITION": buffers.add(np.asarray(sphere.vertices, "<f4"), "VEC3", 5126, bounds=True)
+        },
+        "indices": buffers.add(np.asarray(sphere.faces, "<u4").ravel(), "SCALAR", 5125),
+    }
+    binary = b"".join(buffers.blobs)
+    gltf = {
+        "asset": {"version": "2.0", "extras": {"padding": "x" * padding}},
+        "buffers": [
+            {
+                "byteLength": len(binary),
+                "uri": "data:application/octet-stream;base64," + base64.b64encode(binary).decode(),
+            }
+        ],
+        "bufferViews": buffers.views,
+        "accessors": buffers.accessors,
+        "meshes": [{"primitives": [primitive]}],
+        "nodes": [{"mesh": 0, "translation": [3.0 * i, 0.0, 0.0]} for i in range(nodes)],
+        "scenes": [{"nodes": list(range(nodes))}],
+        "scene": 0,
+    }
+    return json.dumps(gltf).encode()
+
+
+def gltf_naming(uri: str, binary: bool = False, padding: int = 0) -> bytes:
+    """A glTF (or GLB) of one triangle whose 36 bytes of positions are in the buffer ``uri``: a
+    file beside the upload, if a reader ever looked; ``padding`` bytes of ``extras`` make it larger."""
+    doc = {
+        "asset": {"version": "2.0", "extras": {"padding": "x" * padding}},
+        "buffers": [{"uri": uri, "byteLength": 36}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 3,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 1],
+            }
+        ],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
+    if not binary:
+        return json.dumps(doc).encode()
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    import struct
+
+    return (
+        struct.pack("<III", 0x46546C67, 2, 20 + len(text)) + struct.pack("<II", len(text), 0x4E4F534A) + text
+    )

@@ -1,6 +1,16 @@
-"""/healthz, /readyz, /metrics."""
+"""/healthz, /readyz, /metrics.
+
+The probes answer within a second whatever the API is doing: ``/healthz`` in the event loop
+itself, ``/readyz`` with its Redis calls in a thread of its own and a deadline of
+:data:`READY_SECONDS` (a Redis that does not answer by then is not ready), neither waiting for the
+threads that serve re-filters; the HTTP protocol lets both in past ``LIMIT_CONCURRENCY``
+(:mod:`service.protocol`).
+"""
 
 from __future__ import annotations
+
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
 
 import redis
 from fastapi import APIRouter, Response
@@ -12,21 +22,38 @@ from ..deps import ResourcesDep
 router = APIRouter(tags=["health"])
 
 
+READY_SECONDS = 0.8
+"""The longest ``/readyz`` waits for Redis."""
+
+_probe_threads = ThreadPoolExecutor(2, thread_name_prefix="readyz")
+"""Threads of the readiness checks alone (the request threads may all be busy re-filtering)."""
+
+
 @router.get("/healthz")
-def healthz():
+async def healthz():
     """The process is alive."""
     return {"status": "ok"}
 
 
 @router.get("/readyz", responses={503: {"description": "not ready; the body says why"}})
-def readyz(resources: ResourcesDep):
+async def readyz(resources: ResourcesDep):
     """Both Redis answer and at least one worker listens on the queue; ``warnings`` name what may
     break later (a queue Redis that may evict its bookkeeping)."""
     store = resources.store
-    try:
+
+    def check() -> tuple[list, list[str]]:
         store.redis.ping()
         store.cache.ping()
-        workers = resources.jobs.workers()
+        return resources.jobs.workers(), eviction_warnings(store)
+
+    try:
+        future = asyncio.get_running_loop().run_in_executor(_probe_threads, check)
+        workers, warnings = await asyncio.wait_for(future, READY_SECONDS)
+    except TimeoutError:
+        return JSONResponse(
+            {"status": "unavailable", "detail": f"Redis did not answer within {READY_SECONDS:g} s"},
+            status_code=503,
+        )
     except redis.RedisError as exc:
         return JSONResponse(
             {"status": "unavailable", "detail": f"Redis is unreachable: {exc}"}, status_code=503
@@ -40,7 +67,6 @@ def readyz(resources: ResourcesDep):
             status_code=503,
         )
     body = {"status": "ready", "workers": len(workers)}
-    warnings = eviction_warnings(store)
     if warnings:
         body["warnings"] = warnings
     return body

@@ -1,0 +1,455 @@
+"""Each attack of the "safe on the open network" issue, against a real ``shapespectra serve``
+(its upload readers, its uvicorn, its embedded Redis) on loopback: what it gets now, and the
+service's memory while it runs. Marked slow and faults (they run in CI)."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import os
+import signal
+import socket
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.conftest import COW
+from tests.samples import (
+    CUBE_QUADS,
+    CUBE_STRIPS,
+    CUBE_V,
+    gltf_naming,
+    instanced_gltf,
+    polygon_file,
+    strips_ply,
+    textured_glb,
+)
+from tests.service.conftest import ServeProcess, descendants
+
+pytestmark = [pytest.mark.slow, pytest.mark.faults]
+
+KEYS = ["tenant-a-key", "tenant-b-key"]
+A = {"Authorization": f"Bearer {KEYS[0]}"}
+B = {"Authorization": f"Bearer {KEYS[1]}"}
+SECRET = np.array([[7.25, 7.5, 7.75], [8.25, 7.5, 7.75], [7.25, 8.5, 7.75]], "<f4").tobytes()
+"""What the planted files hold: 36 bytes, a triangle if read as positions."""
+
+
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory):
+    """serve with two API keys, its temporary files in a folder of the test's (where files are
+    planted beside them), short body deadlines and a short read deadline."""
+    root = tmp_path_factory.mktemp("attacks")
+    temp = root / "tmp"
+    temp.mkdir()
+    for name in ("secret.bin", "tmp.bin"):
+        (temp / name).write_bytes(SECRET)
+    (root / "secret.bin").write_bytes(SECRET)
+    running = ServeProcess(
+        root / "data",
+        workers=1,
+        API_KEYS='["' + '","'.join(KEYS) + '"]',
+        TMPDIR=str(temp),
+        REQUEST_BODY_TIMEOUT_SECONDS="3",
+        INTAKE_SECONDS="4",
+    ).start()
+    running.temp = temp
+    yield running
+    running.stop()
+
+
+def rss_mb(pids: list[int]) -> float:
+    total = 0
+    for pid in pids:
+        try:
+            total += int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+        except OSError:
+            pass
+    return total / 2**20
+
+
+def api_rss_mb(serve) -> float:
+    """The API's memory: serve's own process (the API runs in it)."""
+    return rss_mb([serve.proc.pid])
+
+
+def readers(serve) -> list[int]:
+    return [
+        pid
+        for pid in descendants(serve.proc.pid)
+        if b"service.intake" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    ]
+
+
+def upload(
+    url: str, data: bytes, name: str, key: dict, raw: bool = False, timeout: float = 60
+) -> httpx.Response:
+    with httpx.Client(base_url=url, timeout=timeout) as client:
+        if raw:
+            fmt = name.rsplit(".", 1)[-1]
+            return client.post(
+                f"/v1/meshes?format={fmt}",
+                content=data,
+                headers={**key, "content-type": "application/octet-stream"},
+            )
+        return client.post("/v1/meshes", files={"file": (name, data)}, headers=key)
+
+
+def test_no_upload_reads_a_file_beside_it(serve):
+    """glTF and GLB naming a file planted beside the service's temporary files (and one folder
+    up), small and past the 8 MB spool, by multipart and raw body: a 422 each, no byte back."""
+    planted = [p.name for p in serve.temp.iterdir()]
+    assert "secret.bin" in planted and "tmp.bin" in planted
+    answers = []
+    for uri in (
+        "secret.bin",
+        "tmp.bin",
+        "../secret.bin",
+        str(serve.temp / "secret.bin"),
+        "file://" + str(serve.temp / "secret.bin"),
+    ):
+        for binary in (False, True):
+            for padding in (0, 9 << 20):
+                for raw in (False, True):
+                    data = gltf_naming(uri, binary, padding)
+                    answer = upload(serve.url, data, "scene.glb" if binary else "scene.gltf", A, raw)
+                    answers.append((uri, binary, padding, raw, answer.status_code))
+                    assert answer.status_code == 422, (uri, binary, padding, raw, answer.text[:300])
+                    assert "external resource" in answer.json()["detail"]
+                    assert b"7.25" not in answer.content and SECRET not in answer.content
+    assert len(answers) == 40
+    print(f"\n{len(answers)} uploads naming planted files: all 422, none read")
+
+
+def test_two_tenants_keep_their_own_files(serve):
+    red = textured_glb(np.full((8, 8, 3), (200, 0, 0), np.uint8))
+    blue = textured_glb(np.full((8, 8, 3), (0, 0, 200), np.uint8))
+    first, second = upload(serve.url, red, "red.glb", A), upload(serve.url, blue, "blue.glb", B)
+    assert first.status_code == second.status_code == 201 and first.json() == second.json()
+    mesh_id = first.json()["id"]
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        assert api.get(f"/v1/meshes/{mesh_id}/file", headers=A).content == red
+        assert api.get(f"/v1/meshes/{mesh_id}/file", headers=B).content == blue
+        assert api.delete(f"/v1/meshes/{mesh_id}", headers=B).status_code == 204
+        assert api.get(f"/v1/meshes/{mesh_id}/file", headers=A).content == red
+        assert api.get(f"/v1/meshes/{mesh_id}/file", headers=B).status_code == 404
+
+
+POLYGON_FILES = [
+    ("cube.obj", polygon_file("obj", CUBE_V, CUBE_QUADS.tolist()), 12, 6.0),
+    ("cube.ply", polygon_file("ply", CUBE_V, CUBE_QUADS.tolist()), 12, 6.0),
+    ("cube-binary.ply", polygon_file("ply", CUBE_V, CUBE_QUADS.tolist(), binary=True), 12, 6.0),
+    ("cube.off", polygon_file("off", CUBE_V, CUBE_QUADS.tolist()), 12, 6.0),
+    ("strips.ply", strips_ply(CUBE_V, CUBE_STRIPS), 12, 6.0),
+    ("strips-binary.ply", strips_ply(CUBE_V, CUBE_STRIPS, binary=True), 12, 6.0),
+    (
+        "corners.obj",
+        (
+            "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in CUBE_V)
+            + "vt 0 0\nvn 0 0 1\n"
+            + "".join("f " + " ".join(f"{i - 8}/-1/-1" for i in q) + "\n" for q in CUBE_QUADS)
+        ).encode(),
+        12,
+        6.0,
+    ),
+    (
+        "pyramid.obj",
+        polygon_file(
+            "obj",
+            np.vstack(
+                [
+                    np.c_[
+                        np.cos(np.linspace(0, 2 * np.pi, 6)[:-1]),
+                        np.sin(np.linspace(0, 2 * np.pi, 6)[:-1]),
+                        np.zeros(5),
+                    ],
+                    [[0, 0, 1]],
+                ]
+            ),
+            [[4, 3, 2, 1, 0]] + [[i, (i + 1) % 5, 5] for i in range(5)],
+        ),
+        8,
+        None,
+    ),
+]
+
+
+@pytest.mark.parametrize("name, data, faces, area", POLYGON_FILES, ids=[f[0] for f in POLYGON_FILES])
+def test_polygons_of_every_kind_read_right(serve, name, data, faces, area):
+    answer = upload(serve.url, data, name, A)
+    assert answer.status_code in (200, 201), answer.text
+    assert answer.json()["faces"] == faces and answer.json()["components"] == 1
+    if area is not None:
+        assert answer.json()["area"] == pytest.approx(area, rel=1e-6)
+
+
+def test_a_zip_bomb_is_refused_at_upload(serve):
+    cube = polygon_file("obj", CUBE_V, CUBE_QUADS.tolist())
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("cube.obj", cube)
+        archive.writestr("texture.png", b"\0" * (1 << 30))  # 1 GiB of zeros, in about 1 MB
+    bomb = buffer.getvalue()
+    assert len(bomb) < 2 << 20
+    before = api_rss_mb(serve)
+    started = time.monotonic()
+    answer = upload(serve.url, bomb, "bomb.zip", A)
+    assert answer.status_code == 422 and "MAX_UPLOAD_BYTES" in answer.json()["detail"], answer.text
+    assert time.monotonic() - started < 5
+    assert api_rss_mb(serve) < before + 50
+    print(f"\na {len(bomb) / 1e6:.1f} MB zip inflating to 1 GiB: 422 in {time.monotonic() - started:.2f} s")
+
+
+def test_a_small_upload_is_served_beside_a_node_bomb_and_a_slow_scene(serve):
+    """A 100,000-node glTF is refused by its node count at once; a scene within the limits whose
+    reading takes longer than INTAKE_SECONDS (10,000 nodes of a 162-vertex mesh) is cut at the
+    deadline and its reader replaced; a small upload beside each answers within 3 s."""
+    bomb = instanced_gltf(100_000)
+    slow = instanced_gltf(10_000, subdivisions=2)
+    results = {}
+
+    def send(name, data):
+        started = time.monotonic()
+        answer = upload(serve.url, data, f"{name}.gltf", A, timeout=60)
+        results[name] = (
+            answer.status_code,
+            answer.json()["detail"] if answer.status_code >= 400 else "",
+            time.monotonic() - started,
+        )
+
+    before = readers(serve)
+    peak = [0.0]
+    threads = [threading.Thread(target=send, args=args) for args in (("bomb", bomb), ("slow", slow))]
+    for thread in threads:
+        thread.start()
+    time.sleep(0.3)
+    small_started = time.monotonic()
+    small = upload(serve.url, COW.read_bytes(), "cow.obj", B)
+    small_seconds = time.monotonic() - small_started
+    while any(thread.is_alive() for thread in threads):
+        peak[0] = max(peak[0], rss_mb([serve.proc.pid, *readers(serve)]))
+        time.sleep(0.1)
+    assert small.status_code in (200, 201) and small_seconds < 3, small_seconds
+    status, detail, seconds = results["bomb"]
+    assert status == 422 and "MAX_GLTF_NODES" in detail and seconds < 30, results["bomb"]
+    status, detail, seconds = results["slow"]
+    assert status == 422 and "INTAKE_SECONDS" in detail and seconds < 10, results["slow"]
+    deadline = time.monotonic() + 10
+    while len(readers(serve)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    after = readers(serve)
+    assert len(after) == 2 and set(after) != set(before)  # the slow scene's reader was replaced
+    assert upload(serve.url, COW.read_bytes(), "cow.obj", A).status_code in (200, 201)
+    print(
+        f"\ncow beside a 100k-node glTF ({len(bomb) / 1e6:.1f} MB, 422 in {results['bomb'][2]:.2f} s) and a "
+        f"slow 10k-node scene (422 at the deadline, {results['slow'][2]:.1f} s): cow in {small_seconds:.2f} s; "
+        f"API and readers at most {peak[0]:.0f} MB"
+    )
+
+
+def test_a_reader_that_dies_is_replaced_and_the_next_upload_is_answered_on_its_merits(serve):
+    slow = instanced_gltf(10_000, subdivisions=2)
+    answer = {}
+    thread = threading.Thread(target=lambda: answer.update(r=upload(serve.url, slow, "slow.gltf", A)))
+    before = {pid: cpu_seconds(pid) for pid in readers(serve)}
+    thread.start()
+    busy = []
+    deadline = time.monotonic() + 5
+    while not busy and time.monotonic() < deadline:  # the reader whose CPU time grows
+        time.sleep(0.3)
+        busy = [pid for pid, seconds in before.items() if cpu_seconds(pid) > seconds + 0.2]
+    assert busy, "no reader took the upload"
+    os.kill(busy[0], signal.SIGKILL)
+    thread.join(30)
+    died = answer["r"]
+    assert died.status_code == 422 and "died (signal 9)" in died.json()["detail"], died.text
+    good = upload(serve.url, COW.read_bytes(), "cow.obj", A)
+    assert good.status_code in (200, 201), good.text  # not told it ran out of memory
+
+
+def cpu_seconds(pid: int) -> float:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_a_client_that_hangs_up_frees_its_reader(serve):
+    slow = instanced_gltf(10_000, subdivisions=2)
+    before = set(readers(serve))
+    body = (
+        b'--B\r\nContent-Disposition: form-data; name="file"; filename="slow.gltf"\r\n\r\n'
+        + slow
+        + b"\r\n--B--\r\n"
+    )
+    with socket.create_connection(("127.0.0.1", serve.port)) as s:
+        s.sendall(
+            b"POST /v1/meshes HTTP/1.1\r\nHost: x\r\nAuthorization: "
+            + A["Authorization"].encode()
+            + b"\r\nContent-Type: multipart/form-data; boundary=B\r\nContent-Length: "
+            + str(len(body)).encode()
+            + b"\r\n\r\n"
+            + body
+        )
+        time.sleep(1.0)  # the reader is at work
+    hung_up = time.monotonic()
+    deadline = hung_up + 3
+    while set(readers(serve)) & before == before and time.monotonic() < deadline:
+        time.sleep(0.05)
+    gone = before - set(readers(serve))
+    assert gone, "the reader of an upload whose client left was not stopped"
+    print(
+        f"\nthe reader of a hung-up upload was stopped {time.monotonic() - hung_up:.2f} s after the client left"
+    )
+
+
+def test_an_obj_padded_with_comments_does_not_grow_the_api(serve):
+    textured = (
+        "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in CUBE_V)
+        + "vt 0 0\n"
+        + "".join("f " + " ".join(f"{i + 1}/1" for i in q) + "\n" for q in CUBE_QUADS)
+    ).encode()
+    padded = textured + (b"# padding padding padding padding padding padding padding\n" * 1_000_000)
+    assert len(padded) > 50e6
+    before = api_rss_mb(serve)
+    answer = upload(serve.url, padded, "padded.obj", A)
+    assert answer.status_code in (200, 201) and answer.json()["report"]["asset"]["kept"], answer.text
+    grown = api_rss_mb(serve) - before
+    assert grown < 40, grown
+    print(f"\na {len(padded) / 1e6:.0f} MB OBJ of comments (its file kept): the API grew by {grown:.0f} MB")
+
+
+def test_megabytes_of_headers_are_refused_and_cost_nothing(serve):
+    before = api_rss_mb(serve)
+    answers, peak = [], [before]
+
+    def send() -> None:
+        with socket.create_connection(("127.0.0.1", serve.port)) as s:
+            s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+            try:
+                for _ in range(64):  # 2 MB of headers, 32 KB at a time
+                    s.sendall(b"X-Padding: " + b"a" * 32_000 + b"\r\n")
+            except OSError:
+                pass  # closed by the server
+            s.settimeout(5)
+            try:
+                answers.append(s.recv(200))
+            except OSError:
+                answers.append(b"")
+
+    threads = [threading.Thread(target=send) for _ in range(20)]
+    for thread in threads:
+        thread.start()
+    while any(thread.is_alive() for thread in threads):
+        peak[0] = max(peak[0], api_rss_mb(serve))
+        time.sleep(0.05)
+    assert sum(a.startswith(b"HTTP/1.1 431") for a in answers) >= 18, answers
+    assert peak[0] - before < 100, (before, peak)
+    assert httpx.get(f"{serve.url}/healthz").status_code == 200
+    print(
+        f"\n20 connections of 2 MB of headers: {sum(a.startswith(b'HTTP/1.1 431') for a in answers)} answered 431; the API grew by {peak[0] - before:.0f} MB at most"
+    )
+
+
+def test_a_thousand_trickling_bodies_leave_the_probes_answering(serve):
+    sockets = []
+    for _ in range(1000):
+        s = socket.create_connection(("127.0.0.1", serve.port))
+        s.sendall(
+            b"POST /v1/meshes?format=obj HTTP/1.1\r\nHost: x\r\nAuthorization: "
+            + A["Authorization"].encode()
+            + b"\r\nContent-Type: application/octet-stream\r\nContent-Length: 1000000\r\n\r\nv"
+        )
+        sockets.append(s)
+    latencies, others = [], []
+    started = time.monotonic()
+    with httpx.Client(base_url=serve.url, timeout=5) as probe:
+        while time.monotonic() - started < 6:
+            t = time.perf_counter()
+            assert probe.get("/healthz").status_code == 200
+            latencies.append(time.perf_counter() - t)
+            assert probe.get("/readyz").status_code == 200
+            others.append(probe.get("/v1/methods", headers=A).status_code)
+            for s in sockets:
+                try:
+                    s.send(b" ")
+                except OSError:
+                    pass
+            time.sleep(0.5)
+    cut = 0
+    for s in sockets:
+        s.settimeout(2)
+        try:
+            cut += s.recv(64).startswith(b"HTTP/1.1 408")
+        except OSError:
+            pass
+        s.close()
+    assert max(latencies) < 1.0, latencies
+    assert cut > 900, cut  # cut off once slower than REQUEST_BODY_MIN_RATE past the 3 s deadline
+    assert httpx.get(f"{serve.url}/v1/methods", headers=A).status_code == 200  # their slots are free
+    print(
+        f"\n1000 trickling bodies: /healthz at most {1e3 * max(latencies):.0f} ms; {cut} cut off with 408; other routes {others}"
+    )
+
+
+def test_the_key_is_checked_before_a_body_is_read(serve):
+    with socket.create_connection(("127.0.0.1", serve.port)) as s:
+        s.sendall(b"POST /v1/meshes?format=obj HTTP/1.1\r\nHost: x\r\nContent-Length: 100000000\r\n\r\n")
+        s.settimeout(5)
+        answer = s.recv(300)
+    assert answer.startswith(b"HTTP/1.1 401"), answer
+
+
+def test_two_hundred_concurrent_refilters_are_served_or_shed(serve):
+    with httpx.Client(base_url=serve.url, timeout=60) as api:
+        mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}, headers=A).json()[
+            "id"
+        ]
+        dec = api.post(
+            "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m1", "params": {"steps": 8}}, headers=A
+        ).json()
+        deadline = time.monotonic() + 60
+        while api.get(f"/v1/decompositions/{dec['id']}", headers=A).json()["status"] != "finished":
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+    statuses, latencies = [], []
+
+    async def flood() -> None:
+        limits = httpx.Limits(max_connections=250, max_keepalive_connections=250)
+        async with httpx.AsyncClient(base_url=serve.url, timeout=60, limits=limits) as client:
+
+            async def one(i: int) -> None:
+                answer = await client.post(
+                    f"/v1/decompositions/{dec['id']}/filter?format=obj",
+                    json={"gains": [1 + i % 3] * 7},
+                    headers=A,
+                )
+                statuses.append((answer.status_code, answer.headers.get("retry-after")))
+
+            await asyncio.gather(*(one(i) for i in range(200)))
+
+    def probe() -> None:
+        with httpx.Client(base_url=serve.url, timeout=10) as client:
+            while len(statuses) < 200:
+                t = time.perf_counter()
+                assert client.get("/healthz").status_code == 200
+                latencies.append(time.perf_counter() - t)
+                time.sleep(0.02)
+
+    prober = threading.Thread(target=probe)
+    prober.start()
+    asyncio.run(flood())
+    prober.join()
+    served = sum(s == 200 for s, _ in statuses)
+    shed = sum(s == 503 and r == "1" for s, r in statuses)
+    assert served + shed == 200 and served > 0, statuses
+    assert max(latencies) < 1.0, latencies
+    print(
+        f"\n200 concurrent re-filters: {served} served, {shed} shed with 503; /healthz at most {1e3 * max(latencies):.0f} ms"
+    )
