@@ -100,9 +100,10 @@ def strip_triangles(strips: np.ndarray) -> np.ndarray:
 
 
 def _integers(values: np.ndarray) -> np.ndarray:
-    """``values`` as int64; raises :class:`MeshError` for indices that are not whole numbers."""
+    """``values`` as integers (as they are when they are: the cleaning makes them int64 once);
+    raises :class:`MeshError` for indices that are not whole numbers."""
     if np.issubdtype(values.dtype, np.integer):
-        return values.astype(np.int64, copy=False)
+        return values
     if values.dtype.kind not in "fb" or not np.all(np.isfinite(values)) or np.any(values != np.round(values)):
         raise MeshError("face indices must be integers")
     return values.astype(np.int64)

@@ -191,7 +191,7 @@ def test_polygons_of_every_kind_read_right(serve, name, data, faces, area):
 def test_a_zip_bomb_is_refused_at_upload(serve):
     cube = polygon_file("obj", CUBE_V, CUBE_QUADS.tolist())
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
         archive.writestr("cube.obj", cube)
         archive.writestr("texture.png", b"\0" * (1 << 30))  # 1 GiB of zeros, in about 1 MB
     bomb = buffer.getvalue()

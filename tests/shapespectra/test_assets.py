@@ -251,3 +251,51 @@ def test_a_ply_keeps_its_colours_and_other_properties(binary):
         assert old_rows[n:] == new_rows[n:]
     again = ss.load_mesh(out, format="ply")
     assert np.abs(again.vertices - filtered).max() < 1e-6 * np.ptp(filtered)
+
+
+def kept_files() -> dict[str, tuple[bytes, str]]:
+    """A kept file of every writer, and an OBJ padded with comments (a few lines of geometry in
+    megabytes of text, which a writer that kept the file's lines held many times over)."""
+    import io
+    import zipfile
+
+    from tests.samples import coloured_ply, textured_obj
+
+    obj, mtl, png = textured_obj()
+    zipped = io.BytesIO()
+    with zipfile.ZipFile(zipped, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("a.obj", obj)
+        archive.writestr("a.mtl", mtl)
+        archive.writestr("a.png", png)
+    return {
+        "glb": (textured_glb(), "glb"),
+        "obj": (obj, "obj"),
+        "obj-padded": (obj + b"# a comment of a padded file\n" * 200_000, "obj"),
+        "zip": (zipped.getvalue(), "zip"),
+        "ply-binary": (coloured_ply(True), "ply"),
+        "ply-ascii": (coloured_ply(False), "ply"),
+    }
+
+
+@pytest.mark.parametrize("kind", list(kept_files()))
+def test_a_writer_made_from_its_plan_counts_what_it_holds(kind):
+    """What the re-filter cache counts of a kept file (``nbytes``) is what it holds: the file and
+    the plan it keeps a reference to, and what it allocates, measured by tracemalloc."""
+    import tracemalloc
+
+    source, fmt = kept_files()[kind]
+    mesh = ss.load_mesh(source, fmt)
+    entry, plan, _ = ss.assets.examine(source, mesh.report, mesh.vertices, mesh.faces)
+    assert entry["kept"], entry
+    plan = plan.to_bytes()
+    tracemalloc.start()
+    writer = ss.assets.asset_from_plan(source, plan, mesh.faces)
+    allocated = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    held = allocated + len(source) + len(plan)
+    assert 0.85 * held - 8192 <= writer.nbytes <= 1.2 * held + 8192, (writer.nbytes, held)  # (a few KB of header objects aside)
+    # and it writes what a writer that read the file writes
+    filtered = mesh.vertices * 1.01
+    assert writer.write(filtered) == ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).write(
+        filtered
+    )

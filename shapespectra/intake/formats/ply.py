@@ -140,9 +140,11 @@ def _read_binary(source: Source, head: Header) -> tuple[np.ndarray, np.ndarray |
     rest, offset = None, 0  # once a list element is met: the rest of the body, and where in it
     for element in head.elements:
         if any(p.count_kind for p in element.properties):
-            if rest is None:
-                rest = stream.read()
-            lists, offset = _list_element(rest, offset, element, order)
+            lists = _uniform_lists(stream, element, order) if rest is None else UNREAD
+            if lists is UNREAD:  # lists of differing lengths: the rest of the body, record by record
+                if rest is None:
+                    rest, offset = stream.read(), 0
+                lists, offset = _list_element(rest, offset, element, order)
             if element.name == "face" and lists is not None:
                 faces = lists
             elif element.name == "tristrips" and lists is not None:
@@ -163,7 +165,9 @@ def _read_binary(source: Source, head: Header) -> tuple[np.ndarray, np.ndarray |
             if not {"x", "y", "z"} <= set(dtype.names or ()):
                 raise MeshError("the PLY's vertices have no x, y, z")
             table = np.frombuffer(data, dtype, element.count)
-            vertices = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+            vertices = np.empty((element.count, 3))
+            for k, c in enumerate("xyz"):
+                vertices[:, k] = table[c]
     return vertices, faces, strips
 
 
@@ -171,12 +175,46 @@ def _truncated(element: Element) -> MeshError:
     return MeshError(f"the file is truncated: it ends inside its {element.count:,} {element.name} records")
 
 
-def _list_element(
-    buffer: bytes, offset: int, element: Element, order: str
-) -> tuple[np.ndarray | Ragged | None, int]:
-    """The vertex lists of a list element of ``buffer`` at ``offset`` (``(m, k)`` when all have
-    ``k`` entries, :class:`Ragged` when they differ; ``None`` for an element without one) and
-    where the element ends."""
+UNREAD = object()
+"""What :func:`_uniform_lists` answers for an element whose lists are not all of one length."""
+
+
+def _uniform_lists(stream, element: Element, order: str):
+    """The vertex lists of a list element at the stream's position when it has one list property
+    and every record has the length of the first: its records read at once, the lists ``(m, k)``
+    a view of their bytes (``None`` for an element without vertex lists); else :data:`UNREAD`,
+    the stream back where it was."""
+    start = stream.tell()
+    lists = [i for i, p in enumerate(element.properties) if p.count_kind]
+    if len(lists) != 1 or element.count == 0:
+        return UNREAD
+    i = lists[0]
+    p = element.properties[i]
+    sizes = [np.dtype(PLY_TYPES[q.kind]).itemsize for q in element.properties]
+    count_dtype = np.dtype(order + PLY_TYPES[p.count_kind])
+    before = sum(sizes[:i])
+    first = stream.read(before + count_dtype.itemsize)
+    if len(first) == before + count_dtype.itemsize:
+        k = int(np.frombuffer(first, count_dtype, 1, before)[0])
+        record = before + count_dtype.itemsize + k * sizes[i] + sum(sizes[i + 1 :])
+        stream.seek(start)
+        data = stream.read(element.count * record) if k >= 0 else b""
+        if len(data) == element.count * record:
+            counts = np.ndarray((element.count,), count_dtype, data, before, (record,))
+            if np.all(counts == k):
+                if p.name not in INDEX_LISTS:
+                    return None
+                item = np.dtype(order + PLY_TYPES[p.kind])
+                offset = before + count_dtype.itemsize
+                return np.ndarray((element.count, k), item, data, offset, (record, item.itemsize))
+    stream.seek(start)
+    return UNREAD
+
+
+def _list_element(buffer: bytes, offset: int, element: Element, order: str) -> tuple[Ragged | None, int]:
+    """The vertex lists of a list element of ``buffer`` at ``offset``, record by record (lists of
+    differing lengths, as in a file of triangles, quads and n-gons; ``None`` for an element
+    without vertex lists), and where the element ends."""
     sizes = [np.dtype(PLY_TYPES[p.kind]).itemsize for p in element.properties]
     count_sizes = [
         np.dtype(PLY_TYPES[p.count_kind]).itemsize if p.count_kind else 0 for p in element.properties
@@ -184,31 +222,7 @@ def _list_element(
     wanted = next(
         (i for i, p in enumerate(element.properties) if p.name in INDEX_LISTS and p.count_kind), None
     )
-    lists = [i for i, p in enumerate(element.properties) if p.count_kind]
     m = element.count
-    if m == 0:
-        return None, offset
-    # at once: one list property, every record with the length of the first
-    if len(lists) == 1:
-        i = lists[0]
-        before = sum(sizes[:i])
-        p = element.properties[i]
-        count_dtype = np.dtype(order + PLY_TYPES[p.count_kind])
-        if offset + before + count_sizes[i] > len(buffer):
-            raise _truncated(element)
-        k = int(np.frombuffer(buffer, count_dtype, 1, offset + before)[0])
-        record = before + count_sizes[i] + k * sizes[i] + sum(sizes[i + 1 :])
-        if k >= 0 and offset + m * record <= len(buffer):
-            counts = np.ndarray((m,), count_dtype, buffer, offset + before, (record,))
-            if np.all(counts == k):
-                if wanted is None:
-                    return None, offset + m * record
-                item = np.dtype(order + PLY_TYPES[p.kind])
-                table = np.ndarray(
-                    (m, k), item, buffer, offset + before + count_sizes[i], (record, item.itemsize)
-                )
-                return table.astype(np.int64), offset + m * record
-    # record by record: lists of differing lengths
     corners, lengths = [], np.empty(m, np.int64)
     unpack = [
         struct.Struct(order + np.dtype(PLY_TYPES[p.count_kind]).char).unpack_from if p.count_kind else None
