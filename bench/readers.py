@@ -10,7 +10,8 @@ with its peak traced memory (tracemalloc, which sees NumPy's buffers) and its ti
 * ``read_raw``: the readers' table (``shapespectra.intake``), polygons then triangulated alike;
 * the replaced path: trimesh's loader for the format called directly and its faces taken as
   triangles (``reshape(-1, 3)``), as ``load_mesh`` did before the table (what it read wrong);
-* ``trimesh.load``: the reference for the triangle count and the area.
+* ``trimesh.load``: the reference for the triangle count and the area (of the same polygons in
+  an OBJ for the files it cannot read: binary PLY of mixed lists, triangle strips).
 
 A row says whether each path's triangles and area agree with the reference.
 """
@@ -95,10 +96,24 @@ def measured(fn) -> tuple[object, float, float]:
 
 
 def replaced_path(path: Path, fmt: str):
-    """What ``load_mesh`` read before the readers' table: trimesh's loader, faces as triangles."""
+    """What ``load_mesh`` read before the readers' table: trimesh's loader for the format called
+    directly (a text file read whole first, an OBJ's tabs and CRs made spaces and LFs), its faces
+    taken as triangles."""
     import trimesh
 
     with path.open("rb") as stream:
+        head = stream.read(1 << 20)
+        stream.seek(0)
+        binary = (
+            fmt == "glb"
+            or (fmt == "ply" and b"format binary" in head)
+            or (fmt == "stl" and not head.startswith(b"solid"))
+        )
+        if not binary:
+            data = stream.read()
+            if fmt == "obj":
+                data = data.replace(b"\t", b" ").replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+            stream = io.BytesIO(data)
         kwargs = trimesh.exchange.load.mesh_loaders[fmt](stream, skip_materials=True)
     if "geometry" in kwargs:
         kwargs = list(kwargs["geometry"].values())[0]
@@ -127,21 +142,23 @@ def area(result) -> float | None:
     V, F = result
     if F.size == 0 or F.max() >= len(V):
         return None
-    return float(0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
+    return float(
+        0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+    )
 
 
-def verdict(result, truth: tuple[int, float] | None) -> str:
+def verdict(result, truth: tuple[int, float]) -> str:
     if isinstance(result, Exception):
         return f"fails ({type(result).__name__})"
     faces, a = len(result[1]), area(result)
-    if truth is None:
-        return f"{faces:,} triangles"
     right = faces == truth[0] and a is not None and abs(a - truth[1]) <= 1e-6 * truth[1]
     return "right" if right else f"wrong: {faces:,} triangles, area {a if a is None else round(a, 4)}"
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--size", default="500k")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
@@ -150,18 +167,28 @@ def main() -> None:
     data = np.load(build_mesh(args.meshes, args.size, args.out))
     V, F = data["V"], data["F"]
     rows = []
-    for name, (path, fmt) in files(V, F, args.out).items():
-        truth_result, _, _ = measured(lambda path=path, fmt=fmt: reference(path, fmt))
+    made = files(V, F, args.out)
+    # the file of the same polygons trimesh.load can read, for those it cannot
+    same_as = {"ply binary mixed": "obj mixed", "ply binary strips": "obj triangles"}
+    for name, (path, fmt) in made.items():
+        source = made[same_as.get(name, name)]
+        truth_result, _, _ = measured(lambda source=source: reference(*source))
         truth = None if isinstance(truth_result, Exception) else (len(truth_result[1]), area(truth_result))
         new, new_mb, new_s = measured(lambda path=path, fmt=fmt: ours(path, fmt))
         old, old_mb, old_s = measured(lambda path=path, fmt=fmt: replaced_path(path, fmt))
-        if truth is None and not isinstance(new, Exception):
-            truth = (len(new[1]), area(new))  # trimesh.load cannot read it: the analytic count (every polygon fanned)
-            reference_note = "trimesh.load fails"
-        else:
-            reference_note = f"{truth[0]:,}"
+        note = f"{truth[0]:,}" + (f" (of the {same_as[name]})" if name in same_as else "")
         rows.append(
-            (name, path.stat().st_size / 2**20, reference_note, verdict(new, truth), new_mb, new_s, verdict(old, truth), old_mb, old_s)
+            (
+                name,
+                path.stat().st_size / 2**20,
+                note,
+                verdict(new, truth),
+                new_mb,
+                new_s,
+                verdict(old, truth),
+                old_mb,
+                old_s,
+            )
         )
         print(f"  {name}: done", flush=True)
     print(f"\nmachine: {machine_line()}; nefertiti at {len(V):,} vertices, {len(F):,} triangles\n")
@@ -170,7 +197,9 @@ def main() -> None:
     )
     print("|---|---:|---:|---|---:|---:|---|---:|---:|")
     for name, mb, ref, new, new_mb, new_s, old, old_mb, old_s in rows:
-        print(f"| {name} | {mb:.0f} | {ref} | {new} | {new_mb:.0f} | {new_s:.2f} | {old} | {old_mb:.0f} | {old_s:.2f} |")
+        print(
+            f"| {name} | {mb:.0f} | {ref} | {new} | {new_mb:.0f} | {new_s:.2f} | {old} | {old_mb:.0f} | {old_s:.2f} |"
+        )
 
 
 if __name__ == "__main__":

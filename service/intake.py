@@ -2,13 +2,13 @@
 
 Parsing an upload takes memory and time and holds the GIL: done in the API process, one file
 would stall every other request (``/healthz`` included) and leave its memory behind. Here a pool
-of ``INTAKE_PROCESSES`` reader processes (spawned, each exiting with the API, its address space
+of ``INTAKE_PROCESSES`` reader processes (``python -m service.intake``, each exiting with the API, its address space
 capped at ``INTAKE_MEMORY_BYTES``) reads, triangulates and cleans each upload, and judges what of
 it can be kept (:func:`shapespectra.assets.examine`); the API only receives the cleaned arrays
 and the verdict. A read is one reader's for at most ``INTAKE_SECONDS``, and for no longer than
 its client waits: past the deadline, or when the client hangs up, the reader is killed and
 another started in its place, as it is after a reader dies or grows past
-:data:`RECYCLE_BYTES`. Uploads wait for a free reader in order of arrival, within the same deadline.
+:data:`RECYCLE_BYTES`. An upload waits for a free reader within the same deadline.
 
 The reader gets the upload's bytes (small ones) or the descriptor of its temporary file (passed
 over the pipe, never a path: nothing is resolved against any folder), and answers with JSON and
@@ -85,8 +85,7 @@ class IntakeDenied(ss.MeshError):
 def read_upload_file(stream, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
     """Read, clean and examine one upload from a binary ``stream`` (what a reader process does)."""
     mesh = ss.load_mesh(stream, fmt, limits=limits)
-    stream.seek(0)
-    asset, plan, groups = ss.assets.examine(stream.read(), mesh.report, mesh.vertices, mesh.faces)
+    asset, plan, groups = ss.assets.examine(stream, mesh.report, mesh.vertices, mesh.faces)
     parts = None if groups is None else ss.part_labels(mesh.faces, len(mesh.vertices), groups)
     return IntakeResult(mesh, asset, None if plan is None else plan.to_bytes(), parts)
 

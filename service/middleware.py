@@ -12,7 +12,6 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from .auth import identify
 from .errors import NotAuthenticated, RequestTooLarge, error_response
 
-
 CLOSE = {"Connection": "close"}
 """The header of an answer given before the request's body was read to its end."""
 

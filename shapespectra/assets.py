@@ -37,6 +37,7 @@ import struct
 import sys
 import zipfile
 from dataclasses import dataclass
+from typing import BinaryIO
 
 import numpy as np
 
@@ -499,13 +500,29 @@ def _fmt(values: np.ndarray) -> bytes:
     return b" ".join(b"%.9g" % v for v in values)
 
 
+class _FromPlan:
+    """A writer that its plan and the file make again: ``_load(source, plan, faces)`` is all it needs."""
+
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray):
+        asset = cls.__new__(cls)
+        asset._load(bytes(source), plan, faces)
+        return asset
+
+
+def unused_notes(where: np.ndarray) -> list[str]:
+    """The note on a file's vertices no face uses (``where`` ``-1``: dropped at intake, kept as they are)."""
+    missing = int((where < 0).sum())
+    return [f"{missing} vertices no face uses: kept"] if missing else []
+
+
 _OBJ_LINE = re.compile(rb"(?:\A|(?<=[\r\n]))[ \t]*(v|vn|f)[ \t]")
 """The start of a ``v``, ``vn`` or ``f`` line (lines end with LF, CRLF or CR)."""
 _THREE = re.compile(rb"[ \t]*(\S+)[ \t]+(\S+)[ \t]+([^\s]+)")
 _LINE_END = re.compile(rb"[\r\n]")
 
 
-class ObjAsset:
+class ObjAsset(_FromPlan):
     """An OBJ file ready to take filtered vertices: each ``v`` line gets the filtered position of
     the cleaned vertex at its place (what follows x y z, colours, kept byte for byte), each ``vn``
     the normal of the cleaned vertex its first face corner uses; ``vt``, faces, groups,
@@ -561,18 +578,7 @@ class ObjAsset:
             "vn_spans": np.asarray(vn_spans, np.int64).reshape(-1, 2),
             "vn_vertex": vertex.astype(np.int32),
         }
-        missing = int((where < 0).sum())
-        self._load(
-            source,
-            Plan("obj", {"notes": [f"{missing} vertices no face uses: kept"] if missing else []}, arrays),
-            faces,
-        )
-
-    @classmethod
-    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> ObjAsset:
-        asset = cls.__new__(cls)
-        asset._load(bytes(source), plan, faces)
-        return asset
+        self._load(source, Plan("obj", {"notes": unused_notes(where)}, arrays), faces)
 
     def _load(self, source: bytes, plan: Plan, faces: np.ndarray) -> None:
         self.source = source
@@ -608,7 +614,7 @@ class ObjAsset:
         return b"".join(pieces)
 
 
-class PlyAsset:
+class PlyAsset(_FromPlan):
     """A PLY file ready to take filtered vertices: ``x y z`` (and ``nx ny nz``, recomputed) of its
     vertex element rewritten in place; colours, other vertex properties, faces and other elements
     stay as they were, byte for byte. The vertex element must come first and hold no lists.
@@ -635,16 +641,9 @@ class PlyAsset:
             table = np.frombuffer(source, self.dtype, self.count, self.body_start)
             positions = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
         where = VertexLocator(cleaned).locate(positions)
-        missing = int((where < 0).sum())
-        self.notes = [f"{missing} vertices no face uses: kept"] if missing else []
+        self.notes = unused_notes(where)
         self.plan = Plan("ply", {"notes": self.notes}, {"where": where.astype(np.int32)})
         self._where = self.plan.arrays["where"]
-
-    @classmethod
-    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> PlyAsset:
-        asset = cls.__new__(cls)
-        asset._load(bytes(source), plan, faces)
-        return asset
 
     def _load(self, source: bytes, plan: Plan, faces: np.ndarray) -> None:
         from .intake.formats.ply import PLY_TYPES, parse_header
@@ -856,17 +855,17 @@ def asset_from_plan(source: bytes, plan: Plan | bytes, faces: np.ndarray) -> Kep
         raise AssetError(f"the kept file does not match its plan ({type(exc).__name__}: {exc})") from None
 
 
+_OBJ_MORE = re.compile(rb"(?:\A|[\r\n])[ \t]*(vt|vn|mtllib|usemtl)[ \t]")
+
+
 def carries_more_than_geometry(source: bytes, format: str) -> bool:
     """Whether a file holds anything the bare geometry loses: a GLB always (materials, nodes);
     an OBJ with UVs, normals or materials; a PLY with vertex properties beyond x, y, z or
-    elements beyond vertices and faces."""
+    elements beyond vertices and faces (its header tells: ``source`` may be only its head)."""
     if format in ("glb", "zip"):
         return True
     if format == "obj":
-        return any(
-            line.split()[:1] in ([b"vt"], [b"vn"], [b"mtllib"], [b"usemtl"])
-            for line in bytes(source).splitlines()
-        )
+        return _OBJ_MORE.search(source) is not None
     if format == "ply":
         end = source.find(b"end_header")
         header = bytes(source[: max(end, 0)]).decode("ascii", "replace").splitlines()
@@ -892,15 +891,18 @@ NOT_KEPT = {
 
 
 def examine(
-    source: bytes, report: dict, cleaned: np.ndarray, faces: np.ndarray
-) -> tuple[dict, np.ndarray | None]:
+    stream: BinaryIO, report: dict, cleaned: np.ndarray, faces: np.ndarray
+) -> tuple[dict, Plan | None, np.ndarray | None]:
     """Whether an upload can be kept and written back with its results (what the mesh's report
-    says of it as ``asset``), and, for a GLB of several meshes, the mesh each cleaned vertex came
-    from (``(n,)``, for :func:`shapespectra.part_labels`; ``None`` otherwise).
+    says of it as ``asset``), the :class:`Plan` its writer made of it (``None`` when it is not
+    kept), and, for a GLB of several meshes, the mesh each cleaned vertex came from (``(n,)``,
+    for :func:`shapespectra.part_labels`; ``None`` otherwise).
 
     Parameters
     ----------
-    source : the file as uploaded; report : its mesh's report (its ``format`` and ``zip_member``)
+    stream : the file as uploaded, a seekable binary stream (read whole only when it may be kept:
+        a PLY's header tells first)
+    report : its mesh's report (its ``format`` and ``zip_member``)
     cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
     """
     fmt = report.get("format")
@@ -910,6 +912,11 @@ def examine(
         return {"format": fmt, "kept": False, "reason": why}, None, None
     if fmt in NOT_KEPT or fmt not in ASSET_WRITERS:
         return {"format": fmt, "kept": False, "reason": NOT_KEPT.get(fmt, ONLY_GEOMETRY)}, None, None
+    stream.seek(0)
+    if fmt == "ply" and not carries_more_than_geometry(stream.read(1 << 20), fmt):
+        return {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}, None, None
+    stream.seek(0)
+    source = stream.read()
     if not carries_more_than_geometry(source, fmt):
         return {"format": fmt, "kept": False, "reason": ONLY_GEOMETRY}, None, None
     try:

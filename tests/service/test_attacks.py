@@ -453,3 +453,22 @@ def test_two_hundred_concurrent_refilters_are_served_or_shed(serve):
     print(
         f"\n200 concurrent re-filters: {served} served, {shed} shed with 503; /healthz at most {1e3 * max(latencies):.0f} ms"
     )
+
+
+def test_a_zipped_obj_past_the_in_memory_size_is_read(serve):
+    """Was a 500: the zip read in the API, past the 8 MB the upload is held in memory."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=6)
+    lines = [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in sphere.vertices] + ["vt 0 0", "usemtl skin"]
+    lines += [f"f {a + 1}/1 {b + 1}/1 {c + 1}/1" for a, b, c in sphere.faces]
+    obj = ("mtllib ball.mtl\n" + "\n".join(lines) + "\n").encode()
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as archive:
+        archive.writestr("ball/ball.obj", obj)
+        archive.writestr("ball/ball.mtl", b"newmtl skin\nKd 0.8 0.6 0.5\n")
+    data = buffer.getvalue()
+    assert len(data) > 8 << 20
+    answer = upload(serve.url, data, "ball.zip", A)
+    assert answer.status_code in (200, 201), answer.text
+    assert answer.json()["vertices"] == len(sphere.vertices) and answer.json()["report"]["asset"]["kept"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import struct
 
@@ -285,7 +286,7 @@ def test_a_writer_made_from_its_plan_counts_what_it_holds(kind):
 
     source, fmt = kept_files()[kind]
     mesh = ss.load_mesh(source, fmt)
-    entry, plan, _ = ss.assets.examine(source, mesh.report, mesh.vertices, mesh.faces)
+    entry, plan, _ = ss.assets.examine(io.BytesIO(source), mesh.report, mesh.vertices, mesh.faces)
     assert entry["kept"], entry
     plan = plan.to_bytes()
     tracemalloc.start()
@@ -293,7 +294,10 @@ def test_a_writer_made_from_its_plan_counts_what_it_holds(kind):
     allocated = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     held = allocated + len(source) + len(plan)
-    assert 0.85 * held - 8192 <= writer.nbytes <= 1.2 * held + 8192, (writer.nbytes, held)  # (a few KB of header objects aside)
+    assert 0.85 * held - 8192 <= writer.nbytes <= 1.2 * held + 8192, (
+        writer.nbytes,
+        held,
+    )  # (a few KB of header objects aside)
     # and it writes what a writer that read the file writes
     filtered = mesh.vertices * 1.01
     assert writer.write(filtered) == ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).write(

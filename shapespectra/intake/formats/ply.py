@@ -223,7 +223,7 @@ def _list_element(buffer: bytes, offset: int, element: Element, order: str) -> t
         (i for i, p in enumerate(element.properties) if p.name in INDEX_LISTS and p.count_kind), None
     )
     m = element.count
-    corners, lengths = [], np.empty(m, np.int64)
+    starts, lengths = np.zeros(m, np.int64), np.zeros(m, np.int64)  # where each list's items are
     unpack = [
         struct.Struct(order + np.dtype(PLY_TYPES[p.count_kind]).char).unpack_from if p.count_kind else None
         for p in element.properties
@@ -240,18 +240,19 @@ def _list_element(buffer: bytes, offset: int, element: Element, order: str) -> t
                 raise MeshError(f"a list of the PLY's {element.name} element has a negative length")
             offset += count_sizes[i]
             if i == wanted:
-                corners.append((offset, k))
-                lengths[r] = k
+                starts[r], lengths[r] = offset, k
             offset += k * sizes[i]
         if offset > len(buffer):
             raise _truncated(element)
     if wanted is None:
         return None, offset
     item = np.dtype(order + PLY_TYPES[element.properties[wanted].kind])
-    flat = np.concatenate(
-        [np.frombuffer(buffer, item, k, start) for start, k in corners] or [np.zeros(0, item)]
-    ).astype(np.int64)
-    return Ragged(flat, lengths), offset
+    # every item's bytes gathered at once (the lists' starts are not aligned to the item size)
+    within = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    positions = np.repeat(starts, lengths) + within * item.itemsize
+    raw = np.frombuffer(buffer, np.uint8)
+    corners = raw[positions[:, None] + np.arange(item.itemsize)].view(item).ravel().astype(np.int64)
+    return Ragged(corners, lengths), offset
 
 
 def _restarted(lists: np.ndarray | Ragged) -> np.ndarray:
