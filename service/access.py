@@ -3,8 +3,9 @@
 A mesh, a decomposition or a batch belongs to the keys that uploaded, asked for or created it
 (:meth:`store.Store.add_owner`); to any other key it is not there (404), and a key's DELETE
 removes only its own claim (the data goes when no key claims it). Ids are content hashes, so
-two keys that upload the same mesh both own it. Without API keys there is one tenant and no
-check.
+two keys that upload the same geometry both claim it; what each uploaded (its file, its report,
+its scene's parts) is each one's own (:meth:`store.Store.put_mesh`). Without API keys there is
+one tenant and no check.
 """
 
 from __future__ import annotations

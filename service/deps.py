@@ -11,7 +11,7 @@ from fastapi import Depends, Request
 from store import Jobs, Settings, Store
 
 from .errors import NotConfigured
-from .intake import IntakePool, intake_pool
+from .intake import IntakePool, ThreadIntake, intake_pool
 from .metrics import Metrics
 from .refilter import RefilterCache
 
@@ -24,8 +24,8 @@ class Resources:
     jobs: Jobs
     refilter: RefilterCache
     metrics: Metrics
-    intake: IntakePool | None
-    """The upload readers (``None``: uploads are read in the API's threads, ``INTAKE_PROCESSES=0``)."""
+    intake: IntakePool | ThreadIntake
+    """The upload readers (:class:`ThreadIntake` with ``INTAKE_PROCESSES=0``)."""
 
     @classmethod
     def create(cls, settings: Settings) -> Resources:
@@ -34,7 +34,7 @@ class Resources:
         connection = connect(settings.redis_url)
         cache = connect(settings.cache_redis_url) if settings.cache_redis_url else None
         store = Store.from_settings(connection, settings, cache)
-        intake = None
+        intake = ThreadIntake()
         if settings.intake_processes > 0:
             intake = intake_pool(
                 settings.intake_processes, settings.intake_memory_bytes, settings.intake_seconds

@@ -5,10 +5,11 @@ would stall every other request (``/healthz`` included) and leave its memory beh
 of ``INTAKE_PROCESSES`` reader processes (``python -m service.intake``, each exiting with the API, its address space
 capped at ``INTAKE_MEMORY_BYTES``) reads, triangulates and cleans each upload, and judges what of
 it can be kept (:func:`shapespectra.assets.examine`); the API only receives the cleaned arrays
-and the verdict. A read is one reader's for at most ``INTAKE_SECONDS``, and for no longer than
-its client waits: past the deadline, or when the client hangs up, the reader is killed and
-another started in its place, as it is after a reader dies or grows past
-:data:`RECYCLE_BYTES`. An upload waits for a free reader within the same deadline.
+and the verdict. An upload waits up to ``INTAKE_SECONDS`` for a free reader (with API keys, one
+key holds at most all readers but one, so another key always finds one), and its read is then
+the reader's for at most ``INTAKE_SECONDS`` more, and for no longer than its client waits: past
+the deadline, or when the client hangs up, the reader is killed and another started in its
+place, as it is after a reader dies or grows past :data:`RECYCLE_BYTES`.
 
 The reader gets the upload's bytes (small ones) or the descriptor of its temporary file (passed
 over the pipe, never a path: nothing is resolved against any folder), and answers with JSON and
@@ -29,6 +30,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Awaitable, Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -167,6 +169,11 @@ def _receive_result(conn: Connection) -> tuple[dict, IntakeResult | None]:
     return header, IntakeResult(mesh, header["asset"], plan, parts)
 
 
+def _retrieved(future: asyncio.Future) -> None:
+    if not future.cancelled():
+        future.exception()
+
+
 def _rss() -> int:
     """This process's resident memory, bytes."""
     try:
@@ -185,18 +192,16 @@ class _Reader:
 
     def __init__(self, memory_bytes: int):
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
+        # only the project's folder and absolute entries on its path, nothing of the working folder
+        # (-P: `-m` would put it first, and an import of a plugin would find what lies there)
+        inherited = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if os.path.isabs(p)]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, *inherited])}
         argv = [
-            sys.executable,
-            "-m",
-            "service.intake",
-            str(theirs.fileno()),
-            str(os.getpid()),
-            str(memory_bytes),
-        ]
+            sys.executable, "-P", "-m", "service.intake", str(theirs.fileno()), str(os.getpid()), str(memory_bytes)
+        ]  # fmt: skip
         with theirs:  # a process group of its own: a Ctrl-C reaches the API, which ends the readers
             self.process = subprocess.Popen(
-                argv, pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL, process_group=0
+                argv, pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL, process_group=0, cwd=ROOT
             )
         self.conn = Connection(ours.detach())
         self.thread = ThreadPoolExecutor(1, thread_name_prefix="intake-pipe")
@@ -245,6 +250,9 @@ class IntakePool:
         self.seconds = seconds
         self._idle: list[_Reader] = []
         self._busy = 0
+        self._reading: Counter[str] = Counter()  # reads in flight by client
+        self.per_client = max(1, processes - 1)
+        """Readers one client may hold at once: with two or more, one is always left for the others."""
         self._lock = threading.Lock()
         self.replaced = 0
         """Readers killed or lost and started again."""
@@ -256,12 +264,17 @@ class IntakePool:
             while len(self._idle) + self._busy < self.processes:
                 self._idle.append(_Reader(self.memory_bytes))
 
-    def _take(self) -> _Reader | None:
-        """A reader for one read, or ``None`` while all are busy."""
+    def _take(self, client: str | None) -> _Reader | None:
+        """A reader for one read of ``client``'s, or ``None`` while all are busy, or while the
+        client holds :attr:`per_client` of them."""
         with self._lock:
-            if self._busy >= self.processes:
+            if self._busy >= self.processes or (
+                client is not None and self._reading[client] >= self.per_client
+            ):
                 return None
             self._busy += 1
+            if client is not None:
+                self._reading[client] += 1
             while self._idle:
                 reader = self._idle.pop()
                 if reader.alive():
@@ -270,7 +283,7 @@ class IntakePool:
                 self.replaced += 1
         return _Reader(self.memory_bytes)
 
-    def _give_back(self, reader: _Reader, usable: bool) -> None:
+    def _give_back(self, reader: _Reader, usable: bool, client: str | None) -> None:
         """A read ended: the reader is idle again, or replaced when it died, was killed or grew
         past :data:`RECYCLE_BYTES`."""
         if not usable or not reader.alive() or reader.rss > RECYCLE_BYTES:
@@ -280,6 +293,8 @@ class IntakePool:
         with self._lock:
             self._idle.append(reader)
             self._busy -= 1
+            if client is not None:
+                self._reading[client] -= 1
 
     async def read(
         self,
@@ -287,33 +302,45 @@ class IntakePool:
         fmt: str,
         limits: ss.ReadLimits,
         disconnected: Callable[[], Awaitable[bool]],
+        client: str | None = None,
     ) -> IntakeResult:
-        """The upload read, checked, cleaned and examined (:func:`read_upload_file`); raises
-        :class:`~shapespectra.MeshError` for the file, :class:`IntakeDenied` past the deadline
-        or when the reader dies, :class:`~.errors.Overloaded` when no reader was free before the
-        deadline, :class:`ClientDisconnect` when the client hangs up meanwhile."""
-        deadline = time.monotonic() + self.seconds
-        reader = await run_in_threadpool(self._take)
-        while reader is None:  # every reader busy: wait
-            if time.monotonic() >= deadline:
-                raise Overloaded(
-                    f"every upload reader was busy for {self.seconds:g} s (INTAKE_SECONDS); send it again shortly"
-                )
+        """The upload read, checked, cleaned and examined (:func:`read_upload_file`).
+
+        It waits up to ``seconds`` for a free reader (one of ``client``'s at most
+        :attr:`per_client`; ``None``: no tenants), then gives the read ``seconds`` of its own.
+        Raises :class:`~shapespectra.MeshError` for the file, :class:`IntakeDenied` past the
+        read's deadline or when its reader dies, :class:`~.errors.Overloaded` when no reader was
+        free in time, :class:`ClientDisconnect` when the client hangs up meanwhile.
+        """
+        waited = time.monotonic() + self.seconds
+        busy = Overloaded(
+            f"every upload reader this client may use was busy for {self.seconds:g} s (INTAKE_SECONDS); "
+            "send it again shortly"
+        )
+        reader = await run_in_threadpool(self._take, client)
+        while reader is None:
+            if time.monotonic() >= waited:
+                raise busy
             await asyncio.sleep(POLL_SECONDS)
             if await disconnected():
                 raise ClientDisconnect()
-            reader = await run_in_threadpool(self._take)
+            reader = await run_in_threadpool(self._take, client)
         usable = False
         try:
+            # a reader just started imports its libraries first: that is not the file's time
+            if not await self._wait_for(asyncio.wrap_future(reader.ready), waited, disconnected):
+                raise busy
             task = {"format": fmt, "limits": dataclasses.asdict(limits)}
             fd = upload.fileno() if upload.size > IN_MEMORY_BYTES else None
             if fd is None:
                 task["data"], payload = "bytes", upload.bytes()
             else:
                 task["data"], payload = "fd", fd
+            deadline = time.monotonic() + self.seconds
             exchange = asyncio.get_running_loop().run_in_executor(
                 reader.thread, reader.exchange, task, payload
             )
+            exchange.add_done_callback(_retrieved)  # (an abandoned read ends in an EOFError nobody awaits)
             if not await self._wait_for(exchange, deadline, disconnected):
                 raise IntakeDenied(
                     f"reading the file took longer than {self.seconds:g} s (INTAKE_SECONDS); decimate the mesh, "
@@ -333,7 +360,7 @@ class IntakePool:
                 ) from None
             usable = True
         finally:
-            await run_in_threadpool(self._give_back, reader, usable)
+            await run_in_threadpool(self._give_back, reader, usable, client)
         if result is None:
             raise ss.MeshError(header["error"])
         return result
@@ -373,14 +400,23 @@ def intake_pool(processes: int, memory_bytes: int, seconds: float) -> IntakePool
         return _pools[key]
 
 
-async def read_in_thread(upload: Upload, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
-    """``INTAKE_PROCESSES=0``: the read in one of the API's threads."""
+class ThreadIntake:
+    """``INTAKE_PROCESSES=0``: uploads read in the API's own threads (for tests and embedding; no
+    deadline, no memory cap, not for an API facing the open network)."""
 
-    def read() -> IntakeResult:
-        upload.file.seek(0)
-        return read_upload_file(upload.file, fmt, limits)
+    async def read(
+        self,
+        upload: Upload,
+        fmt: str,
+        limits: ss.ReadLimits,
+        disconnected: Callable[[], Awaitable[bool]],
+        client: str | None = None,
+    ) -> IntakeResult:
+        def read() -> IntakeResult:
+            upload.file.seek(0)
+            return read_upload_file(upload.file, fmt, limits)
 
-    return await run_in_threadpool(read)
+        return await run_in_threadpool(read)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """Reading an upload into a temporary file, with a byte limit checked while it streams in.
 
 The body is never held in memory whole: a raw body goes to a spooled temporary file, and a
-multipart body is parsed as it arrives, its ``file`` part written straight to a temporary file
-(python-multipart keeps parts up to :data:`SPOOL_BYTES` in memory, larger ones on disk). The
-library then reads binary PLY, STL and GLB from that file straight into arrays. A part still
-being written when the upload fails is deleted when the parser is collected.
+multipart body is parsed as it arrives (python-multipart's parser), its ``file`` part written
+straight to a spooled temporary file (in memory up to :data:`SPOOL_BYTES`, on disk past it) and
+every other part dropped as it arrives; a body of more than :data:`MAX_PARTS` parts is refused.
+A file still being written when the upload fails is deleted there and then.
 """
 
 from __future__ import annotations
@@ -18,8 +18,7 @@ from dataclasses import dataclass
 from typing import BinaryIO
 
 from fastapi import Request
-from python_multipart import create_form_parser
-from python_multipart.multipart import File
+from python_multipart.multipart import MultipartParser, parse_options_header
 from starlette.requests import ClientDisconnect
 
 from shapespectra import ParameterError
@@ -101,24 +100,84 @@ async def read_upload(request: Request, limit: int) -> Upload:
     return Upload(spool, None, size)
 
 
+MAX_PARTS = 16
+"""Parts a multipart upload may hold (the file, and a few form fields a browser adds)."""
+
+
+class _Parts:
+    """The parts of a multipart body as python-multipart's parser finds them: the first named
+    ``file`` is written to a spooled temporary file of its own, every other part is counted and
+    dropped. Whatever happens, :meth:`close` deletes what it holds."""
+
+    def __init__(self):
+        self.count = 0
+        self.headers: list[tuple[bytes, bytes]] = []
+        self.field, self.value = b"", b""
+        self.writing: tempfile.SpooledTemporaryFile | None = None
+        self.name: str | None = None
+        self.size = 0
+        self.found: Upload | None = None
+
+    def callbacks(self) -> dict:
+        return {
+            "on_part_begin": self.begin,
+            "on_header_field": lambda data, start, end: self._add("field", data[start:end]),
+            "on_header_value": lambda data, start, end: self._add("value", data[start:end]),
+            "on_header_end": self.header_end,
+            "on_headers_finished": self.headers_finished,
+            "on_part_data": self.data,
+            "on_part_end": self.end,
+        }
+
+    def begin(self) -> None:
+        self.count += 1
+        if self.count > MAX_PARTS:
+            raise MalformedBody(
+                f"the multipart body holds more than {MAX_PARTS} parts; send the mesh as its field 'file' alone"
+            )
+        self.headers, self.field, self.value = [], b"", b""
+
+    def _add(self, which: str, data: bytes) -> None:
+        setattr(self, which, getattr(self, which) + data)  # (python-multipart bounds a part's headers)
+
+    def header_end(self) -> None:
+        self.headers.append((self.field.lower(), self.value))
+        self.field, self.value = b"", b""
+
+    def headers_finished(self) -> None:
+        disposition = dict(self.headers).get(b"content-disposition", b"")
+        _, options = parse_options_header(disposition)
+        if options.get(b"name") == b"file" and self.found is None:
+            self.writing = tempfile.SpooledTemporaryFile(max_size=SPOOL_BYTES)
+            filename = options.get(b"filename")
+            self.name = filename.decode(errors="replace") if filename else None
+            self.size = 0
+
+    def data(self, data: bytes, start: int, end: int) -> None:
+        if self.writing is not None:
+            self.writing.write(data[start:end])
+            self.size += end - start
+
+    def end(self) -> None:
+        if self.writing is not None:
+            self.writing.seek(0)
+            self.found, self.writing = Upload(self.writing, self.name, self.size), None
+
+    def close(self) -> None:
+        for file in (self.writing, self.found.file if self.found else None):
+            if file is not None:
+                file.close()
+        self.writing = self.found = None
+
+
 async def _read_multipart(request: Request, content_type: str, limit: int) -> Upload:
-    found: list[Upload] = []
-
-    def on_file(part: File) -> None:
-        if part.field_name == b"file" and not found:
-            part.file_object.seek(0)
-            name = part.file_name.decode(errors="replace") if part.file_name else None
-            found.append(Upload(part.file_object, name, part.size))
-        else:
-            part.close()
-
+    _, options = parse_options_header(content_type)
+    boundary = options.get(b"boundary")
+    if not boundary:
+        raise MalformedBody("the multipart body could not be parsed: its Content-Type names no boundary")
+    parts = _Parts()
     try:
-        parser = create_form_parser(
-            {"Content-Type": content_type.encode()},
-            on_field=None,
-            on_file=on_file,
-            config={"MAX_MEMORY_FILE_SIZE": SPOOL_BYTES},
-        )
+        parser = MultipartParser(boundary, parts.callbacks())
         received = 0
         async for chunk in request.stream():
             received += len(chunk)
@@ -126,23 +185,16 @@ async def _read_multipart(request: Request, content_type: str, limit: int) -> Up
                 raise UploadTooLarge(limit)
             parser.write(chunk)
         parser.finalize()
-    except UploadTooLarge:
-        _close(found)
-        raise
-    except ClientDisconnect:  # answered by the app's handler (service.errors)
-        _close(found)
+    except (UploadTooLarge, MalformedBody, ClientDisconnect):  # (a disconnect: answered by the app's handler)
+        parts.close()
         raise
     except Exception as exc:  # python-multipart raises its own parse errors
-        _close(found)
+        parts.close()
         raise MalformedBody(f"the multipart body could not be parsed: {exc}") from None
-    if not found:
+    if parts.found is None:
+        parts.close()
         raise ParameterError("file", "the multipart body has no field named 'file'")
-    if found[0].size > limit:
-        _close(found)
+    if parts.found.size > limit:
+        parts.close()
         raise UploadTooLarge(limit)
-    return found[0]
-
-
-def _close(uploads: list[Upload]) -> None:
-    for upload in uploads:
-        upload.file.close()
+    return parts.found

@@ -42,6 +42,7 @@ from typing import BinaryIO
 import numpy as np
 
 from .errors import ShapeSpectraError
+from .intake.files import read_member
 from .operators import vertex_normals
 
 GLB_MAGIC = 0x46546C67
@@ -727,7 +728,7 @@ class ZippedObjAsset:
         self.member = obj_member(self.source)
         self._layout = _ZipLayout(self.source, self.member)
         with zipfile.ZipFile(io.BytesIO(self.source)) as archive:
-            self.obj = ObjAsset(archive.read(self.member), cleaned, faces)
+            self.obj = ObjAsset(read_member(archive, archive.getinfo(self.member)), cleaned, faces)
         self.notes = self.obj.notes
         self.plan = Plan("zip", {"member": self.member, "obj": self.obj.plan.meta}, self.obj.plan.arrays)
 
@@ -737,8 +738,8 @@ class ZippedObjAsset:
         asset.source = bytes(source)
         asset.member = plan.meta["member"]
         asset._layout = _ZipLayout(asset.source, asset.member)
-        with zipfile.ZipFile(io.BytesIO(asset.source)) as archive:
-            member = archive.read(asset.member)
+        with zipfile.ZipFile(io.BytesIO(asset.source)) as archive:  # unpacked a bounded chunk at a time
+            member = read_member(archive, archive.getinfo(asset.member))
         asset.obj = ObjAsset.from_plan(member, Plan("obj", plan.meta["obj"], plan.arrays), faces)
         asset.notes = asset.obj.notes
         asset.plan = plan

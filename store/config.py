@@ -92,6 +92,7 @@ class Settings(BaseSettings):
     max_gltf_accessors: int = Field(
         ReadLimits.max_gltf_accessors, description="accessors an uploaded glTF declares"
     )
+    max_gltf_images: int = Field(ReadLimits.max_gltf_images, description="images an uploaded glTF declares")
     max_zip_members: int = Field(ReadLimits.max_zip_members, description="members of an uploaded zip")
     max_image_pixels: int = Field(
         ReadLimits.max_image_pixels,
@@ -146,13 +147,15 @@ class Settings(BaseSettings):
     )
 
     def read_limits(self) -> ReadLimits:
-        """The limits of reading one upload (a zip counts unpacked against MAX_UPLOAD_BYTES)."""
+        """The limits of reading one upload (a zip unpacked, a glTF's accessors decoded, count
+        against MAX_UPLOAD_BYTES)."""
         return ReadLimits(
             max_vertices=self.max_vertices,
             max_gltf_nodes=self.max_gltf_nodes,
             max_gltf_primitives=self.max_gltf_primitives,
             max_gltf_instances=self.max_gltf_instances,
             max_gltf_accessors=self.max_gltf_accessors,
+            max_gltf_images=self.max_gltf_images,
             max_zip_members=self.max_zip_members,
             max_inflated_bytes=self.max_upload_bytes,
             max_image_pixels=self.max_image_pixels,

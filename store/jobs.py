@@ -146,7 +146,7 @@ class Jobs:
             if parts_id is None:
                 parts = "together"
         check_request(self.settings, mesh, method, resolved, band_dtype)
-        scope = client if self.settings.isolate_tenants else None
+        scope = client if self.settings.isolate_tenants and self.settings.api_keys else None
         request = {
             "id": decomposition_id(
                 mesh_id, method, resolved, band_dtype, f"each:{parts_id}" if parts_id else parts, scope

@@ -510,3 +510,49 @@ def gltf_naming(uri: str, binary: bool = False, padding: int = 0) -> bytes:
     return (
         struct.pack("<III", 0x46546C67, 2, 20 + len(text)) + struct.pack("<II", len(text), 0x4E4F534A) + text
     )
+
+
+def lying_zip(name: str, payload: bytes, extra: int, method: str = "deflate") -> bytes:
+    """A zip of one member that declares ``payload``'s size and CRC, and whose compressed stream
+    carries ``extra`` bytes more (newlines) after it: a bomb that hides behind the declared size."""
+    import binascii
+    import bz2
+    import struct
+    import zlib
+
+    compressor, code = (
+        (zlib.compressobj(9, zlib.DEFLATED, -15), 8) if method == "deflate" else (bz2.BZ2Compressor(9), 12)
+    )
+    pieces, chunk = [compressor.compress(payload)], b"\n" * (1 << 24)
+    while extra > 0:
+        pieces.append(compressor.compress(chunk[: min(extra, len(chunk))]))
+        extra -= len(chunk)
+    pieces.append(compressor.flush())
+    packed, crc, encoded = b"".join(pieces), binascii.crc32(payload), name.encode()
+    version = 46 if code == 12 else 20
+    local = struct.pack(
+        "<IHHHHHIIIHH", 0x04034B50, version, 0, code, 0, 0x21, crc, len(packed), len(payload), len(encoded), 0
+    )
+    central = struct.pack(
+        "<IHHHHHHIIIHHHHHII",
+        0x02014B50,
+        version,
+        version,
+        0,
+        code,
+        0,
+        0x21,
+        crc,
+        len(packed),
+        len(payload),
+        len(encoded),
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
+    body = local + encoded + packed
+    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, 1, 1, len(central) + len(encoded), len(body), 0)
+    return body + central + encoded + end

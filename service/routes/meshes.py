@@ -18,7 +18,6 @@ from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import UnsupportedFormat
-from ..intake import read_in_thread
 from ..schemas import DEFAULT_FORMAT, MeshPublic
 from ..upload import Upload, read_upload
 
@@ -128,10 +127,8 @@ async def upload_mesh(
         if not upload.size:
             raise ss.MeshError("the upload is empty")
         fmt = _format_of(format, upload)
-        if resources.intake is None:
-            result = await read_in_thread(upload, fmt, s.read_limits())
-        else:
-            result = await resources.intake.read(upload, fmt, s.read_limits(), request.is_disconnected)
+        tenant = client if s.api_keys else None  # with keys, no one key may hold every reader
+        result = await resources.intake.read(upload, fmt, s.read_limits(), request.is_disconnected, tenant)
         kept = bool(result.asset and result.asset.get("kept"))
 
         def store() -> tuple[dict, bool]:

@@ -191,7 +191,7 @@ def _repair_degenerate_faces(V: np.ndarray, F: np.ndarray, report: dict) -> np.n
         )
         raise MeshError(f"every face has zero area{why}: nothing is left to process")
     flat = np.nonzero((areas <= zero) | _caps(V, F, areas))[0]
-    F, flipped, dropped = _flip_flat_faces(V, F, flat, zero) if len(flat) else (F, 0, 0)
+    F, flipped, dropped = _flip_flat_faces(V, F, flat, zero, areas) if len(flat) else (F, 0, 0)
     report["degenerate_faces_flipped"] = flipped
     report["degenerate_faces_removed"] = int(repeated.sum()) + dropped
     return F
@@ -222,7 +222,16 @@ def _is_cap(p: np.ndarray, q: np.ndarray, r: np.ndarray, area):
 
 
 class _EdgeFaces:
-    """Faces around each undirected edge of a mesh under edits: a sorted table plus the edited edges."""
+    """Faces around each undirected edge of a mesh under edits: a sorted table plus the edited edges.
+
+    An edge of more than two faces (non-manifold: a flip never crosses it) is answered as
+    :data:`CROWDED` and never edited: with thousands of faces on one edge (copies of one flat
+    face, a fan of slivers), sets of all of them built and copied at every edit made the repair
+    quadratic in them.
+    """
+
+    CROWDED = frozenset({-1, -2, -3})
+    """The faces of an edge of more than two: three that are no faces."""
 
     def __init__(self, F: np.ndarray, n: int):
         self.n = n
@@ -237,31 +246,54 @@ class _EdgeFaces:
     def key(self, a: int, b: int) -> int:
         return min(a, b) * self.n + max(a, b)
 
-    def faces(self, a: int, b: int) -> set[int]:
+    def sharing(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """How many faces of the unedited mesh share each edge ``a[i] - b[i]``."""
+        keys = self._keys(np.stack([a, b], axis=1))
+        return np.searchsorted(self._sorted, keys + 1) - np.searchsorted(self._sorted, keys)
+
+    def faces(self, a: int, b: int) -> set[int] | frozenset[int]:
         k = self.key(a, b)
         if k in self._edited:
             return self._edited[k]
         lo, hi = np.searchsorted(self._sorted, [k, k + 1])
+        if hi - lo > 2:
+            return self.CROWDED
         return set((self._order[lo:hi] // 3).tolist())
 
     def replace(self, face: int, old: np.ndarray, new: np.ndarray | None) -> None:
         """Face ``face`` changes from the triangle ``old`` to ``new`` (``None``: it goes)."""
         for a, b in ((old[0], old[1]), (old[1], old[2]), (old[2], old[0])):
-            self._edited[self.key(a, b)] = self.faces(a, b) - {face}
+            around = self.faces(a, b)
+            if around is not self.CROWDED:
+                self._edited[self.key(a, b)] = around - {face}
         for a, b in () if new is None else ((new[0], new[1]), (new[1], new[2]), (new[2], new[0])):
-            self._edited[self.key(a, b)] = self.faces(a, b) | {face}
+            around = self.faces(a, b)
+            if around is not self.CROWDED:
+                self._edited[self.key(a, b)] = around | {face}
 
 
 def _flip_flat_faces(
-    V: np.ndarray, F: np.ndarray, flat: np.ndarray, zero: float
+    V: np.ndarray, F: np.ndarray, flat: np.ndarray, zero: float, areas: np.ndarray
 ) -> tuple[np.ndarray, int, int]:
-    """Flip away the flat faces ``flat`` of ``F`` (see :func:`_repair_degenerate_faces`).
+    """Flip away the flat faces ``flat`` of ``F`` (see :func:`_repair_degenerate_faces`; ``areas``
+    ``(m,)`` those of ``F``).
 
     Returns the new faces and how many were flipped and dropped.
     """
     F = F.copy()
     edges = _EdgeFaces(F, len(V))
     alive = np.ones(len(F), dtype=bool)
+    # a face of zero area whose longest edge is not shared by exactly two faces can never be
+    # flipped: such faces go at once, without a step of the loop each (thousands of copies of one
+    # flat face, a fan of slivers on one edge)
+    corners = V[F[flat]]
+    longest = np.argmax(np.sum((np.roll(corners, -1, axis=1) - corners) ** 2, axis=2), axis=1)
+    p, q = F[flat, longest], F[flat, (longest + 1) % 3]
+    hopeless = (areas[flat] <= zero) & (edges.sharing(p, q) != 2)
+    for f in flat[hopeless].tolist():
+        alive[f] = False
+        edges.replace(f, F[f], None)
+    flat = flat[~hopeless]
 
     def area_and_longest(k: int) -> tuple[float, int]:
         corners = V[F[k]]

@@ -70,7 +70,41 @@ class ZipFiles:
         info = self._members.get(wanted)
         if info is None:
             raise external(name, ", which is not in the zip")
-        return self.archive.read(info)
+        return read_member(self.archive, info)
+
+
+READ_CHUNK = 1 << 20
+"""Bytes of a zip member unpacked at a time."""
+
+UNPACKED = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate"}
+"""The compressions a zip member may have (what zip tools write; bzip2 and LZMA cannot be
+unpacked a bounded piece at a time)."""
+
+
+def read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int | None = None) -> bytes:
+    """A zip member's content (its first ``limit`` bytes), unpacked a chunk at a time and never
+    past the size its directory declares.
+
+    ``ZipFile.read`` unpacks a member's whole deflate stream in one call, up to 2 GiB, before it
+    cuts it to the declared size: a member that declares a small size and carries a bomb would
+    cost all of that. Here each call unpacks at most :data:`READ_CHUNK` bytes. Raises
+    :class:`MeshError` for a compression other than stored and deflate.
+    """
+    if info.compress_type not in UNPACKED:
+        raise MeshError(
+            f"the zip member {info.filename} is compressed in a way this reader does not unpack "
+            f"(method {info.compress_type}); zip it again with deflate"
+        )
+    wanted = info.file_size if limit is None else min(info.file_size, limit)
+    parts, size = [], 0
+    with archive.open(info) as member:
+        while size < wanted:
+            chunk = member.read(min(READ_CHUNK, wanted - size))
+            if not chunk:
+                break
+            parts.append(chunk)
+            size += len(chunk)
+    return b"".join(parts)
 
 
 class DirectoryFiles:

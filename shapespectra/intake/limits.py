@@ -46,8 +46,9 @@ class ReadLimits:
     max_gltf_primitives : primitives its meshes declare
     max_gltf_instances : primitives as the scene places them (a mesh under k nodes counts k times)
     max_gltf_accessors : accessors it declares (its reader decodes every one)
+    max_gltf_images : images it declares (each one's header is read)
     max_zip_members : members of a zip
-    max_inflated_bytes : the members of a zip unpacked, all together
+    max_inflated_bytes : the members of a zip unpacked, all together; a glTF's accessors decoded
     max_image_pixels : width times height of any image a file carries (read from its header)
     """
 
@@ -56,6 +57,7 @@ class ReadLimits:
     max_gltf_primitives: int = 10_000
     max_gltf_instances: int = 10_000
     max_gltf_accessors: int = 50_000
+    max_gltf_images: int = 1_000
     max_zip_members: int = 1_000
     max_inflated_bytes: int = 1 << 30
     max_image_pixels: int = 16384 * 16384

@@ -33,9 +33,8 @@ from tests.service.conftest import ServeProcess, descendants
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
-KEYS = ["tenant-a-key", "tenant-b-key"]
-A = {"Authorization": f"Bearer {KEYS[0]}"}
-B = {"Authorization": f"Bearer {KEYS[1]}"}
+KEYS = ["tenant-a-key", "tenant-b-key", "tenant-c-key"]
+A, B, C = ({"Authorization": f"Bearer {key}"} for key in KEYS)
 SECRET = np.array([[7.25, 7.5, 7.75], [8.25, 7.5, 7.75], [7.25, 8.5, 7.75]], "<f4").tobytes()
 """What the planted files hold: 36 bytes, a triangle if read as positions."""
 
@@ -50,6 +49,8 @@ def serve(tmp_path_factory):
     for name in ("secret.bin", "tmp.bin"):
         (temp / name).write_bytes(SECRET)
     (root / "secret.bin").write_bytes(SECRET)
+    # code planted where serve runs: a reader that imported from its working folder would run it
+    (root / "olefile.py").write_text(f"open({str(root / 'planted-code-ran')!r}, 'w').close()\n")
     running = ServeProcess(
         root / "data",
         workers=1,
@@ -58,7 +59,7 @@ def serve(tmp_path_factory):
         REQUEST_BODY_TIMEOUT_SECONDS="3",
         INTAKE_SECONDS="4",
     ).start()
-    running.temp = temp
+    running.temp, running.root = temp, root
     yield running
     running.stop()
 
@@ -195,7 +196,7 @@ def test_a_zip_bomb_is_refused_at_upload(serve):
         archive.writestr("cube.obj", cube)
         archive.writestr("texture.png", b"\0" * (1 << 30))  # 1 GiB of zeros, in about 1 MB
     bomb = buffer.getvalue()
-    assert len(bomb) < 2 << 20
+    assert len(bomb) < 8 << 20  # (4.7 MB at the fastest compression, which the test can afford)
     before = api_rss_mb(serve)
     started = time.monotonic()
     answer = upload(serve.url, bomb, "bomb.zip", A)
@@ -206,16 +207,17 @@ def test_a_zip_bomb_is_refused_at_upload(serve):
 
 
 def test_a_small_upload_is_served_beside_a_node_bomb_and_a_slow_scene(serve):
-    """A 100,000-node glTF is refused by its node count at once; a scene within the limits whose
-    reading takes longer than INTAKE_SECONDS (10,000 nodes of a 162-vertex mesh) is cut at the
-    deadline and its reader replaced; a small upload beside each answers within 3 s."""
+    """A 100,000-node glTF (tenant B's) is refused by its node count at once; a scene within the
+    limits whose reading takes longer than INTAKE_SECONDS (10,000 nodes of a 162-vertex mesh,
+    tenant A's) is cut at the deadline and its reader replaced; a small upload beside them
+    (tenant C's) answers within 3 s."""
     bomb = instanced_gltf(100_000)
     slow = instanced_gltf(10_000, subdivisions=2)
     results = {}
 
-    def send(name, data):
+    def send(name, data, key):
         started = time.monotonic()
-        answer = upload(serve.url, data, f"{name}.gltf", A, timeout=60)
+        answer = upload(serve.url, data, f"{name}.gltf", key, timeout=60)
         results[name] = (
             answer.status_code,
             answer.json()["detail"] if answer.status_code >= 400 else "",
@@ -224,12 +226,12 @@ def test_a_small_upload_is_served_beside_a_node_bomb_and_a_slow_scene(serve):
 
     before = readers(serve)
     peak = [0.0]
-    threads = [threading.Thread(target=send, args=args) for args in (("bomb", bomb), ("slow", slow))]
+    threads = [threading.Thread(target=send, args=args) for args in (("bomb", bomb, B), ("slow", slow, A))]
     for thread in threads:
         thread.start()
     time.sleep(0.3)
     small_started = time.monotonic()
-    small = upload(serve.url, COW.read_bytes(), "cow.obj", B)
+    small = upload(serve.url, COW.read_bytes(), "cow.obj", C)
     small_seconds = time.monotonic() - small_started
     while any(thread.is_alive() for thread in threads):
         peak[0] = max(peak[0], rss_mb([serve.proc.pid, *readers(serve)]))
@@ -459,7 +461,7 @@ def test_a_zipped_obj_past_the_in_memory_size_is_read(serve):
     """Was a 500: the zip read in the API, past the 8 MB the upload is held in memory."""
     import trimesh
 
-    sphere = trimesh.creation.icosphere(subdivisions=6)
+    sphere = trimesh.creation.icosphere(subdivisions=7)
     lines = [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in sphere.vertices] + ["vt 0 0", "usemtl skin"]
     lines += [f"f {a + 1}/1 {b + 1}/1 {c + 1}/1" for a, b, c in sphere.faces]
     obj = ("mtllib ball.mtl\n" + "\n".join(lines) + "\n").encode()
@@ -472,3 +474,80 @@ def test_a_zipped_obj_past_the_in_memory_size_is_read(serve):
     answer = upload(serve.url, data, "ball.zip", A)
     assert answer.status_code in (200, 201), answer.text
     assert answer.json()["vertices"] == len(sphere.vertices) and answer.json()["report"]["asset"]["kept"]
+
+
+def test_a_zip_member_lying_about_its_size_costs_neither_reader_nor_api(serve):
+    """A 1 MB zip whose OBJ declares the cube's size and carries a gigabyte more in its stream:
+    unpacked no further than declared, at upload and at every re-filter of the kept zip; and
+    the readers import nothing from the folder serve runs in (a module planted there)."""
+    from tests.samples import lying_zip
+
+    cube = polygon_file("obj", CUBE_V, CUBE_QUADS.tolist()).replace(b"\nf ", b"\nvt 0 0\nf ", 1)
+    bomb = lying_zip("cube.obj", cube, 1 << 30)
+    padded = io.BytesIO()
+    with zipfile.ZipFile(padded, "w") as archive:  # an image, so that the readers' image plugins load
+        archive.writestr("cube.obj", cube)
+        archive.writestr("tex.png", png_of(8, 8))
+    before = api_rss_mb(serve)
+    peak = [before]
+    ids = {}
+    for name, data in (("bomb.zip", bomb), ("textured.zip", padded.getvalue())):
+        answer = upload(serve.url, data, name, A)
+        assert answer.status_code in (200, 201) and answer.json()["report"]["asset"]["kept"], answer.text
+        ids[name] = answer.json()["id"]
+        peak[0] = max(peak[0], api_rss_mb(serve))
+    with httpx.Client(base_url=serve.url, timeout=60) as api:
+        request = {"mesh_id": ids["bomb.zip"], "method": "m1", "params": {"steps": 4}}
+        dec = api.post("/v1/decompositions", json=request, headers=A).json()
+        deadline = time.monotonic() + 60
+        while api.get(f"/v1/decompositions/{dec['id']}", headers=A).json()["status"] != "finished":
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        for _ in range(3):
+            out = api.post(f"/v1/decompositions/{dec['id']}/filter", json={"gains": [0.5] * 3}, headers=A)
+            assert out.status_code == 200 and out.headers["x-asset"] == "kept"
+            peak[0] = max(peak[0], api_rss_mb(serve))
+    assert peak[0] < before + 150, (before, peak)
+    assert not (serve.root / "planted-code-ran").exists()
+    print(
+        f"\na 1 MB zip hiding 1 GB behind its declared size, kept, re-filtered 3 times: the API at most {peak[0] - before:.0f} MB above {before:.0f}"
+    )
+
+
+def png_of(width: int, height: int) -> bytes:
+    from PIL import Image
+
+    out = io.BytesIO()
+    Image.new("RGB", (width, height)).save(out, "PNG")
+    return out.getvalue()
+
+
+def test_multipart_bodies_of_many_parts_or_cut_off_midway_hold_nothing(serve):
+    many = (
+        b"".join(b'--B\r\nContent-Disposition: form-data; name="f%d"\r\n\r\nx\r\n' % i for i in range(1000))
+        + b"--B--\r\n"
+    )
+    with httpx.Client(base_url=serve.url, timeout=30) as api:
+        answer = api.post(
+            "/v1/meshes", content=many, headers={**A, "content-type": "multipart/form-data; boundary=B"}
+        )
+    assert answer.status_code == 400 and "more than 16 parts" in answer.json()["detail"], answer.text
+    # 20 uploads hung up in the middle of their file part, past the 8 MB kept in memory
+    head = b'--B\r\nContent-Disposition: form-data; name="file"; filename="big.obj"\r\n\r\n'
+    for _ in range(20):
+        with socket.create_connection(("127.0.0.1", serve.port)) as s:
+            s.sendall(
+                b"POST /v1/meshes HTTP/1.1\r\nHost: x\r\nAuthorization: "
+                + A["Authorization"].encode()
+                + b"\r\nContent-Type: multipart/form-data; boundary=B\r\nContent-Length: 50000000\r\n\r\n"
+                + head
+                + b"v 0 0 0\n" * (9 << 17)
+            )
+    deadline = time.monotonic() + 5
+    left = None
+    while time.monotonic() < deadline:
+        left = [p.name for p in serve.temp.iterdir() if p.name not in ("secret.bin", "tmp.bin")]
+        if not left:
+            break
+        time.sleep(0.2)
+    assert not left, left

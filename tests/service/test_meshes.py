@@ -138,3 +138,20 @@ def test_upload_past_the_byte_limit_is_413(settings):
 
         response = small.post("/v1/meshes?format=obj", content=chunks())
         assert response.status_code == 413
+
+
+def test_uploads_read_in_the_api_threads_answer_as_in_readers(settings, client):
+    """INTAKE_PROCESSES=0 (tests, embedding): the same reading, the same answers as the readers'."""
+    from tests.samples import CUBE_QUADS, CUBE_V, gltf_naming, polygon_file
+    from tests.service.conftest import client_for
+
+    cube = polygon_file("ply", CUBE_V, CUBE_QUADS.tolist(), binary=True)
+    with client_for(settings, intake_processes=0) as threads:
+        for data, name in (
+            (cube, "cube.ply"),
+            (COW.read_bytes(), "cow.obj"),
+            (gltf_naming("secret.bin"), "x.gltf"),
+        ):
+            here = threads.post("/v1/meshes", files={"file": (name, data)})
+            there = client.post("/v1/meshes", files={"file": (name, data)})
+            assert here.status_code in (201, 422) and here.json() == there.json(), name

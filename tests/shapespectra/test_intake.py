@@ -8,6 +8,7 @@ import json
 import os
 import struct
 import time
+import tracemalloc
 import zipfile
 import zlib
 
@@ -361,3 +362,100 @@ def test_a_glb_image_past_the_pixel_limit_is_refused():
     doc["images"] = [{"bufferView": 1, "mimeType": "image/png"}]
     with pytest.raises(ss.MeshError, match="image 0 of the glTF declares 50,000 x 50,000 pixels"):
         ss.load_mesh(glb_container(doc, positions + image), "glb")
+
+
+def test_a_zip_member_that_lies_about_its_size_is_unpacked_no_further():
+    """A member declaring the cube's size and CRC whose deflate stream carries 1 GB more: zipfile's
+    own read unpacks it all before it cuts (2 GB and seconds); the readers stop at the declared size."""
+    from tests.samples import lying_zip
+
+    cube = polygon_file("obj", CUBE_V, CUBE_QUADS.tolist()).replace(b"\nf ", b"\nvt 0 0\nf ", 1)
+    bomb = lying_zip("cube.obj", cube, 1 << 30)
+    assert len(bomb) < 2 << 20
+    tracemalloc.start()
+    started = time.perf_counter()
+    mesh = ss.load_mesh(bomb)
+    seconds, peak = time.perf_counter() - started, tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert mesh.faces.shape == (12, 3) and peak < 50e6 and seconds < 2, (peak, seconds)
+    entry, plan, _ = ss.assets.examine(io.BytesIO(bomb), mesh.report, mesh.vertices, mesh.faces)
+    assert entry["kept"]
+    tracemalloc.start()
+    writer = ss.assets.asset_from_plan(bomb, plan, mesh.faces)  # as the API makes it
+    written = writer.write(mesh.vertices)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 50e6, peak
+    assert zipfile.ZipFile(io.BytesIO(written)).read("cube.obj").count(b"\nv ") == 7  # (and the first line)
+    with pytest.raises(ss.MeshError, match="compressed with other than deflate"):
+        ss.load_mesh(lying_zip("cube.obj", cube, 1 << 20, "bzip2"))
+
+
+def test_copies_of_one_flat_face_cost_no_more_than_other_faces():
+    """Was quadratic in the faces on one edge: 100,000 copies of a zero-area face (an 800 KB
+    OBJ) held a reader past any deadline. A tetrahedron beside them is what is left."""
+    head = (
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 0 0 5\nv 2 0 5\nv 1 0 5\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    )
+    started = time.perf_counter()
+    mesh = ss.load_mesh(head + b"f 5 6 7\n" * 100_000, "obj")
+    assert time.perf_counter() - started < 20
+    assert (
+        mesh.faces.shape == (4, 3)
+        and mesh.report["degenerate_faces_removed"] + mesh.report["duplicate_faces_removed"] == 100_000
+    )
+
+
+def stride_bomb(view_bytes: int, accessors: int, stride: int = 1) -> bytes:
+    """A GLB of a tetrahedron with ``accessors`` more MAT4 float accessors that no mesh uses, all
+    on one view of ``view_bytes`` with a byte stride of ``stride``: each would decode to 64 bytes
+    per byte of the view at a stride of one."""
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "<f4").tobytes()
+    indices = np.array([0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3], "<u2").tobytes()
+    binary = positions + indices + b"\0" * view_bytes
+    doc = {
+        "asset": {"version": "2.0"},
+        "buffers": [{"byteLength": len(binary)}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 48, "byteLength": 24},
+            {"buffer": 0, "byteOffset": 72, "byteLength": view_bytes, "byteStride": stride},
+        ],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 4,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 1],
+            },
+            {"bufferView": 1, "componentType": 5123, "count": 12, "type": "SCALAR"},
+        ]
+        + [{"bufferView": 2, "componentType": 5126, "count": (view_bytes - 64) // stride + 1, "type": "MAT4"}]
+        * accessors,
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
+    return glb_container(doc, binary)
+
+
+def test_glb_accessors_decode_to_no_more_than_the_upload_limit():
+    """A byte stride of 1 (the specification's least is 4) made a 1 MB view decode to 64 MB per
+    accessor, used or not: 25 of them took a reader to 1.7 GB."""
+    with pytest.raises(ss.MeshError, match="byte stride of 1 for elements of 64 bytes"):
+        ss.load_mesh(stride_bomb(1 << 20, 25), "glb")
+    # within the specification, many accessors over one view: what they decode to is counted
+    with pytest.raises(
+        ss.MeshError, match=r"accessors decode to [\d,]+ bytes, more than the limit of 10,000,000"
+    ):
+        ss.load_mesh(
+            stride_bomb(1 << 20, 25, stride=64), "glb", limits=ReadLimits(max_inflated_bytes=10_000_000)
+        )
+    assert ss.load_mesh(stride_bomb(1 << 12, 2, stride=64), "glb").faces.shape == (4, 3)
+    doc = json.loads(gltf_with_buffer_uri("data:,"))
+    doc["images"] = [{"uri": "data:,"}] * 1001
+    with pytest.raises(ss.MeshError, match="1,001 images, more than this reader's limit of 1,000"):
+        ss.load_mesh(json.dumps(doc).encode(), "gltf")

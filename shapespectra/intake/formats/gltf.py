@@ -2,10 +2,11 @@
 files of the zip it came in); the scene flattened into one mesh in world space.
 
 Before any buffer is decoded, the document is checked against the read's limits: its nodes,
-primitives, accessors, the primitives as the scene places them (instancing counts each
-placement) and the vertices and faces they come to, the node hierarchy (a forest of at most
-:data:`~..limits.MAX_SCENE_DEPTH` levels, no node with two parents, no cycle) and the pixels
-each embedded image declares.
+primitives, accessors and images, the primitives as the scene places them (instancing counts
+each placement) and the vertices and faces they come to, every accessor within its buffer view
+and all of them decoding to no more than the upload limit, the node hierarchy (a forest of at
+most :data:`~..limits.MAX_SCENE_DEPTH` levels, no node with two parents, no cycle) and the
+pixels each embedded image declares.
 """
 
 from __future__ import annotations
@@ -75,6 +76,8 @@ def check_document(doc: dict, limits: ReadLimits) -> None:
     limits.check_count("accessors", len(accessors), "max_gltf_accessors")
     primitives = [_list(mesh, "primitives") for mesh in meshes]
     limits.check_count("mesh primitives", sum(map(len, primitives)), "max_gltf_primitives")
+    limits.check_count("images", len(_list(doc, "images")), "max_gltf_images")
+    _check_accessors(accessors, _list(doc, "bufferViews"), limits)
     parent: dict[int, int] = {}
     for index, node in enumerate(nodes):
         for child in _list(node, "children"):
@@ -112,6 +115,52 @@ def check_document(doc: dict, limits: ReadLimits) -> None:
         stack += _list(node, "children")
     limits.check_count("mesh primitives as its scene places them", instances, "max_gltf_instances")
     limits.check_declared("the glTF's scene places", corners, faces=faces)
+
+
+COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+TYPE_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+def _check_accessors(accessors: list, views: list, limits: ReadLimits) -> None:
+    """Every accessor as the specification bounds it (its elements within its buffer view, a
+    byte stride of 4 to 252 bytes and at least one element), and all of them together decoding
+    to no more than ``limits.max_inflated_bytes``: the reader decodes every accessor, used or
+    not, and a stride of one byte would make a view of a megabyte decode to 64 of them."""
+    decoded = 0
+    for index, accessor in enumerate(accessors):
+        if not isinstance(accessor, dict):
+            raise MeshError(f"accessor {index} of the glTF is not an object")
+        count = accessor.get("count", 0)
+        size = COMPONENT_BYTES.get(accessor.get("componentType"), 0) * TYPE_COMPONENTS.get(
+            accessor.get("type"), 0
+        )
+        if not isinstance(count, int) or count < 0 or not size:
+            raise MeshError(f"accessor {index} of the glTF has no valid count, component type and type")
+        decoded += count * size
+        view = accessor.get("bufferView")
+        if view is None or count == 0:
+            continue
+        if not isinstance(view, int) or not 0 <= view < len(views) or not isinstance(views[view], dict):
+            raise MeshError(f"accessor {index} of the glTF names a buffer view {view!r} that does not exist")
+        stride = views[view].get("byteStride", size)
+        offset, length = accessor.get("byteOffset", 0), views[view].get("byteLength", 0)
+        if not all(isinstance(v, int) for v in (stride, offset, length)):
+            raise MeshError(
+                f"accessor {index} of the glTF or its buffer view has an offset or length that is no integer"
+            )
+        explicit = "byteStride" in views[view]
+        if stride < size or explicit and not (4 <= stride <= 252 and stride % 4 == 0):
+            raise MeshError(
+                f"accessor {index} of the glTF has a byte stride of {stride} for elements of {size} bytes "
+                "(the specification allows multiples of 4 from 4 to 252, and no less than an element)"
+            )
+        if offset < 0 or offset + stride * (count - 1) + size > length:
+            raise MeshError(f"accessor {index} of the glTF runs past the end of its buffer view {view}")
+    if decoded > limits.max_inflated_bytes:
+        raise MeshError(
+            f"the glTF's accessors decode to {decoded:,} bytes, more than the limit of "
+            f"{limits.max_inflated_bytes:,} (MAX_UPLOAD_BYTES counts what a file decodes to)"
+        )
 
 
 def _check_depth(parent: dict[int, int], count: int) -> None:

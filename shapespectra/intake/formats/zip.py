@@ -4,7 +4,10 @@ with its buffers and images, or any one mesh file alone.
 Before anything is unpacked, the zip is checked against the read's limits: its members, counted
 from its end record before the directory is parsed, and their unpacked sizes all together (the
 service counts them against its upload limit); each image's pixels, from its header. Members
-are read from the zip only, through :class:`~..files.ZipFiles`; nothing is written anywhere.
+are stored or deflated (what zip tools write), and are unpacked a chunk at a time, never past
+the size they declare (:func:`~..files.read_member`): a member that lies about its size gets no
+further. They are read from the zip only, through :class:`~..files.ZipFiles`; nothing is written
+anywhere.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import zipfile
 from pathlib import PurePosixPath
 
 from ...errors import MeshError
-from ..files import ZipFiles
+from ..files import UNPACKED, ZipFiles, read_member
 from ..images import check_image
 from ..limits import ReadLimits
 from . import READERS, RawMesh, Reader, Source, read_source
@@ -75,6 +78,12 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
         )
     if any(info.flag_bits & 0x1 for info in members):
         raise MeshError("the zip is encrypted; send it without a password")
+    packed = [info.filename for info in members if info.compress_type not in UNPACKED]
+    if packed:
+        raise MeshError(
+            f"the zip's member {packed[0]} is compressed with other than deflate (bzip2, LZMA, ...), which "
+            "this reader does not unpack; zip it again with deflate"
+        )
     meshes = mesh_members(archive)
     if len(meshes) != 1:
         names = ", ".join(info.filename for info in meshes[:5])
@@ -84,12 +93,11 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
         )
     for info in members:
         if PurePosixPath(info.filename).suffix.lower() in IMAGE_SUFFIXES:
-            with archive.open(info) as image:
-                check_image(info.filename, image.read(IMAGE_HEAD_BYTES), limits.max_image_pixels)
+            check_image(info.filename, read_member(archive, info, IMAGE_HEAD_BYTES), limits.max_image_pixels)
     member = meshes[0]
     member_format = PurePosixPath(member.filename).suffix.lower().lstrip(".")
     files = ZipFiles(archive, str(PurePosixPath(member.filename).parent))
-    inner = Source.of_bytes(archive.read(member), files)
+    inner = Source.of_bytes(read_member(archive, member), files)
     raw = read_source(inner, member_format, limits)
     raw.report = {"format": "zip", "zip_member": {"name": member.filename, "format": member_format}}
     return raw
