@@ -68,13 +68,16 @@ class IntakeResult:
 
     Attributes
     ----------
-    mesh : the cleaned mesh (its report says what was cleaned)
+    mesh : the cleaned mesh (its report says what was cleaned; from a reader, its arrays are what
+        the store keeps: float64 vertices, int32 faces)
+    summary : :meth:`shapespectra.Mesh.summary`, computed where the mesh was read
     asset : what of the file is kept (:func:`shapespectra.assets.examine`), or ``None``
     plan : the kept file's writer's plan (:class:`shapespectra.assets.Plan`, as bytes), or ``None``
     parts : (n,) the scene mesh each vertex came from, for a scene of several, else ``None``
     """
 
     mesh: ss.Mesh
+    summary: dict
     asset: dict | None
     plan: bytes | None
     parts: np.ndarray | None
@@ -89,7 +92,7 @@ def read_upload_file(stream, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
     mesh = ss.load_mesh(stream, fmt, limits=limits)
     asset, plan, groups = ss.assets.examine(stream, mesh.report, mesh.vertices, mesh.faces)
     parts = None if groups is None else ss.part_labels(mesh.faces, len(mesh.vertices), groups)
-    return IntakeResult(mesh, asset, None if plan is None else plan.to_bytes(), parts)
+    return IntakeResult(mesh, mesh.summary(), asset, None if plan is None else plan.to_bytes(), parts)
 
 
 # -- the reader process ----------------------------------------------------------------------
@@ -140,6 +143,7 @@ def _send_result(conn: Connection, result: IntakeResult) -> None:
     header = {
         "report": mesh.report,
         "hash": mesh.hash,
+        "summary": result.summary,
         "vertices": len(mesh.vertices),
         "faces": len(mesh.faces),
         "asset": result.asset,
@@ -149,7 +153,7 @@ def _send_result(conn: Connection, result: IntakeResult) -> None:
     }
     conn.send_bytes(json.dumps(header).encode())
     conn.send_bytes(np.ascontiguousarray(mesh.vertices, "<f8"))
-    conn.send_bytes(np.ascontiguousarray(mesh.faces, "<i8"))
+    conn.send_bytes(np.ascontiguousarray(mesh.faces, "<i4"))  # (vertex indices below the limit, 2^31)
     if result.plan is not None:
         conn.send_bytes(result.plan)
     if result.parts is not None:
@@ -162,11 +166,11 @@ def _receive_result(conn: Connection) -> tuple[dict, IntakeResult | None]:
         return header, None
     n, m = header["vertices"], header["faces"]
     vertices = np.frombuffer(conn.recv_bytes(), "<f8").reshape(n, 3)
-    faces = np.frombuffer(conn.recv_bytes(), "<i8").reshape(m, 3)
+    faces = np.frombuffer(conn.recv_bytes(), "<i4").reshape(m, 3)
     plan = conn.recv_bytes() if header["plan"] else None
     parts = np.frombuffer(conn.recv_bytes(), "<i8") if header["parts"] else None
     mesh = ss.Mesh(vertices=vertices, faces=faces, report=header["report"], hash=header["hash"])
-    return header, IntakeResult(mesh, header["asset"], plan, parts)
+    return header, IntakeResult(mesh, header["summary"], header["asset"], plan, parts)
 
 
 def _retrieved(future: asyncio.Future) -> None:

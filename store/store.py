@@ -70,6 +70,11 @@ def decomposition_id(
     return hashlib.sha256(key.encode()).hexdigest()[:32]
 
 
+def _raw(array: np.ndarray, dtype: str) -> memoryview:
+    """The bytes of ``array`` as ``dtype`` (a view when it already is)."""
+    return memoryview(np.ascontiguousarray(array, dtype=dtype)).cast("B")
+
+
 class Store:
     """Meshes, decompositions and batches in Redis.
 
@@ -121,6 +126,7 @@ class Store:
         source: bytes | memoryview | None = None,
         plan: bytes | None = None,
         parts: np.ndarray | None = None,
+        summary: dict | None = None,
     ) -> tuple[dict, bool]:
         """Store a cleaned mesh as ``client``'s upload; returns the client's view of it
         (:meth:`mesh_view`) and whether the client had no upload of this geometry before.
@@ -132,6 +138,7 @@ class Store:
         asset : what of the file is kept (:func:`shapespectra.assets.examine`); ``source`` its
             bytes, and ``plan`` its writer's :class:`~shapespectra.assets.Plan`, when it is kept
         parts : (n,) the scene mesh of each vertex, for a scene of several (``parts="each"``)
+        summary : :meth:`shapespectra.Mesh.summary` when it is known (the upload reader computed it)
 
         The client's latest upload of a geometry replaces its earlier one (its name, report, kept
         file and parts); the geometry itself is written again every time, whoever uploaded it
@@ -140,13 +147,10 @@ class Store:
         k = self.keys
         # new for this client: it had no upload of it, or lost it (evicted); never another's
         new = self.cache.exists(k.upload(mesh.hash, client), k.mesh(mesh.hash, "meta")) < 2
+        summary = mesh.summary() if summary is None else summary
         geometry = {
             "id": mesh.hash,
-            "vertices": len(mesh.vertices),
-            "faces": len(mesh.faces),
-            "components": mesh.components,
-            "area": mesh.area,
-            "bbox": mesh.bbox,
+            **{k: summary[k] for k in ("vertices", "faces", "components", "area", "bbox")},
         }
         kept = source is not None and plan is not None and bool(asset and asset.get("kept"))
         parts_id = None
@@ -156,7 +160,7 @@ class Store:
         record = {
             "filename": filename,
             "report": {**mesh.report, **({"asset": asset} if asset else {})},
-            "up_axis": mesh.up_axis,
+            "up_axis": summary["up_axis"],
             "asset_sha256": hashlib.sha256(source).hexdigest() if kept else None,
             "parts": parts_id,
             "created": time.time(),
@@ -165,8 +169,9 @@ class Store:
         # apart from one never uploaded
         self.redis.set(k.mesh(mesh.hash, "seen"), b"1", ex=self.ttl * REQUEST_TTL_FACTOR)
         with self.cache.pipeline() as pipe:
-            pipe.set(k.mesh(mesh.hash, "vertices"), mesh.vertices.astype("<f8").tobytes(), ex=self.ttl)
-            pipe.set(k.mesh(mesh.hash, "faces"), mesh.faces.astype("<i4").tobytes(), ex=self.ttl)
+            # (views of arrays already in their stored types are written without a copy)
+            pipe.set(k.mesh(mesh.hash, "vertices"), _raw(mesh.vertices, "<f8"), ex=self.ttl)
+            pipe.set(k.mesh(mesh.hash, "faces"), _raw(mesh.faces, "<i4"), ex=self.ttl)
             pipe.set(k.mesh(mesh.hash, "meta"), json.dumps(geometry), ex=self.ttl)
             if parts_id is not None:
                 pipe.set(k.parts(parts_id), labels, ex=self.ttl)

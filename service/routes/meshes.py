@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import PurePath
 
 from fastapi import APIRouter, Query, Request, Response
@@ -132,11 +133,11 @@ async def upload_mesh(
         kept = bool(result.asset and result.asset.get("kept"))
 
         def store() -> tuple[dict, bool]:
-            put = resources.store.put_mesh
+            put = functools.partial(resources.store.put_mesh, parts=result.parts, summary=result.summary)
             if not kept:
-                return put(result.mesh, upload.name, client, result.asset, parts=result.parts)
+                return put(result.mesh, upload.name, client, result.asset)
             with upload.mapped() as source:  # the file as uploaded, mapped, not copied into this process
-                return put(result.mesh, upload.name, client, result.asset, source, result.plan, result.parts)
+                return put(result.mesh, upload.name, client, result.asset, source, result.plan)
 
         view, created = await run_in_threadpool(store)
     access.claim(resources, "mesh", result.mesh.hash, client)

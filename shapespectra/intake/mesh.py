@@ -52,6 +52,17 @@ class Mesh:
         """What cleaning changed: the non-zero counts of :data:`CLEANING_STEPS`."""
         return cleaned_counts(self.report)
 
+    def summary(self) -> dict:
+        """Its counts, components, area, bounding box and up axis, as JSON (what a record of it shows)."""
+        return {
+            "vertices": len(self.vertices),
+            "faces": len(self.faces),
+            "components": self.components,
+            "area": self.area,
+            "bbox": self.bbox,
+            "up_axis": self.up_axis,
+        }
+
 
 CLEANING_STEPS = (
     "merged_vertices",
