@@ -21,6 +21,7 @@ from fastapi.testclient import TestClient
 
 from service.main import create_app
 from store import Settings
+from store.processes import die_with_parent
 from tests.conftest import COW, cleanup, own_settings
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -70,6 +71,13 @@ def live_settings(redis_url):
     cleanup(redis.Redis.from_url(redis_url), settings)
 
 
+def child(argv: list[str], **kwargs) -> subprocess.Popen:
+    """A process of the tests' own that ends with them (SIGTERM when this process goes, however
+    it goes: a killed pytest leaves no serve, worker or Redis behind)."""
+    parent = os.getpid()
+    return subprocess.Popen(argv, preexec_fn=lambda: die_with_parent(parent, signal.SIGTERM), **kwargs)
+
+
 def worker_env(settings: Settings) -> dict:
     env = dict(os.environ)
     env.update(REDIS_URL=settings.redis_url, KEY_PREFIX=settings.key_prefix, QUEUE_NAME=settings.queue_name)
@@ -82,7 +90,7 @@ def workers(live_settings):
     """Two real rq worker processes (``python -m worker``) on the live stack's queue."""
     settings = live_settings
     procs = [
-        subprocess.Popen(
+        child(
             [sys.executable, "-m", "worker", "--name", f"{settings.queue_name}-w{i}"],
             cwd=ROOT,
             env=worker_env(settings),
@@ -185,8 +193,10 @@ class ServeProcess:
         self.proc: subprocess.Popen | None = None
 
     def start(self, *extra: str, wait: bool = True) -> ServeProcess:
+        """Start serve (it ends with the test process, SIGTERM); wait until ready unless told not to
+        (a serve that does not become ready is stopped before the error is raised)."""
         with open(self.log_path, "ab") as log:
-            self.proc = subprocess.Popen(
+            self.proc = child(
                 [sys.executable, "-m", "shapespectra", "serve", *self.args, *extra],
                 cwd=self.data_dir.parent,
                 env=self.env,
@@ -194,7 +204,11 @@ class ServeProcess:
                 stderr=subprocess.STDOUT,
             )
         if wait:
-            self.wait_ready(60)
+            try:
+                self.wait_ready(60)
+            except BaseException:
+                self.stop()
+                raise
         return self
 
     @property

@@ -13,7 +13,7 @@ import redis
 from service.main import create_app
 from store import Keys, Settings
 from tests.conftest import COW
-from tests.service.conftest import ROOT, LiveServer, free_port, stop_worker, wait_finished, worker_env
+from tests.service.conftest import ROOT, LiveServer, child, free_port, stop_worker, wait_finished, worker_env
 
 pytestmark = pytest.mark.slow
 
@@ -45,7 +45,7 @@ class PrivateRedis:
         return f"redis://127.0.0.1:{self.port}/0"
 
     def start(self) -> None:
-        self.proc = subprocess.Popen(self.command, stdout=subprocess.DEVNULL)
+        self.proc = child(self.command, stdout=subprocess.DEVNULL)
         for _ in range(100):
             try:
                 redis.Redis.from_url(self.url).ping()
@@ -64,7 +64,7 @@ def stack(tmp_path):
     server = PrivateRedis(tmp_path)
     server.start()
     settings = Settings(redis_url=server.url, key_prefix="faults:", queue_name="faults", job_retries=0)
-    worker = subprocess.Popen([sys.executable, "-m", "worker"], cwd=ROOT, env=worker_env(settings))
+    worker = child([sys.executable, "-m", "worker"], cwd=ROOT, env=worker_env(settings))
     try:
         with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
             deadline = time.time() + 30
@@ -124,8 +124,8 @@ def kill_tree(pid: int) -> None:
     children = []
     for task in Path(f"/proc/{pid}/task").glob("*"):
         children += [int(c) for c in (task / "children").read_text().split()]
-    for child in children:
-        kill_tree(child)
+    for kid in children:
+        kill_tree(kid)
     os.kill(pid, signal.SIGKILL)
 
 
@@ -149,7 +149,7 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
     env = worker_env(settings)
     env.update(JOB_HEARTBEAT_SECONDS="1", MAINTENANCE_SECONDS="3", JOB_RETRIES="2")
     workers = {
-        name: subprocess.Popen([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
+        name: child([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
         for name in ("kill-a", "kill-b")
     }
     try:

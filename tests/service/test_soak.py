@@ -7,7 +7,6 @@ import collections
 import io
 import os
 import random
-import subprocess
 import sys
 import threading
 import time
@@ -18,7 +17,7 @@ import pytest
 import trimesh
 
 from tests.conftest import COW
-from tests.service.conftest import ROOT, free_port, wait_finished, worker_env
+from tests.service.conftest import ROOT, child, free_port, wait_finished, worker_env
 
 pytestmark = pytest.mark.slow
 SECONDS = float(os.environ.get("SOAK_SECONDS", 30))
@@ -42,7 +41,7 @@ def perturbed_cow(seed: int) -> bytes:
 def test_fifty_clients_at_once(live_settings, workers):
     port = free_port()
     env = worker_env(live_settings)
-    api_proc = subprocess.Popen(
+    api_proc = child(
         [sys.executable, "-m", "uvicorn", "service.asgi:app", "--port", str(port), "--log-level", "warning"],
         cwd=ROOT,
         env=env,
