@@ -11,12 +11,19 @@ single-threaded ``csr_matvecs`` gathering ``u`` through 18M index entries) to 51
 ``G`` (240 MB) is built.
 
 Each kernel is compiled the first time it is used (or loaded from numba's cache, beside this
-file); :func:`shapespectra.warm_up` does it before a worker takes jobs.
+file); :func:`shapespectra.warm_up` does it before a worker takes jobs. A process that has not
+loaded numba yet (a command line, a notebook, a batch script of one small mesh a process) works
+on meshes of fewer than :data:`COMPILED_FROM_FACES` faces with the same loops written in NumPy
+instead: importing numba and loading the kernels from its cache costs a fresh process more than
+NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"). Both give the same numbers
+(tested to the last bit where the sums run in the same order).
 """
 
 from __future__ import annotations
 
 import functools
+import os
+import sys
 
 import numpy as np
 
@@ -147,13 +154,132 @@ def _scatter_py(slots, local, w, out):
     return out
 
 
+COMPILED_FROM_FACES = 50_000
+"""Meshes of this many faces or more use the compiled kernels even in a process that has not
+loaded numba yet; smaller ones, there, the NumPy ones (measured in bench/README.md, "Cold start")."""
+
+
+def compiled_for(faces: int) -> bool:
+    """Whether a mesh of ``faces`` faces takes the compiled kernels here: a large one, or any once
+    this process has loaded numba (a worker after :func:`shapespectra.warm_up`);
+    ``SHAPESPECTRA_KERNELS=numpy`` or ``compiled`` decides for every mesh."""
+    chosen = os.environ.get("SHAPESPECTRA_KERNELS", "auto")
+    if chosen in ("numpy", "compiled"):
+        return chosen == "compiled"
+    return faces >= COMPILED_FROM_FACES or "numba" in sys.modules
+
+
 @functools.cache
 def _compiled(name: str):
     """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): importing numba costs
-    about half a second, so it happens on the first use, not at import."""
+    about half a second, so it happens on the first use, not at import; when numba's cache holds
+    no compiled kernel yet (a fresh install), a line on stderr says that it compiles."""
     import numba
 
+    announce_compiling(globals()[f"_{name}_py"])
     return numba.njit(cache=True, nogil=True)(globals()[f"_{name}_py"])
+
+
+_announced = False
+
+
+def announce_compiling(function) -> None:
+    """Say on stderr, once a process, that numba is about to compile (seconds, on a fresh install)
+    when its cache has nothing for ``function``."""
+    global _announced
+    if _announced:
+        return
+    try:
+        from numba.core.caching import FunctionCache
+
+        cached = os.path.exists(FunctionCache(function)._cache_file._index_path)
+    except Exception:  # numba's cache layout is its own: when it cannot be read, say nothing
+        return
+    if not cached:
+        _announced = True
+        print(
+            "shapespectra: compiling its kernels for this machine (numba; once, a few seconds: the next "
+            "runs load them from its cache)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+# -- the same loops in NumPy, for small meshes in a process without numba ----------------------
+
+
+def _areas_np(V, F, out):
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    nx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    ny = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    nz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    out[:] = 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+    return out
+
+
+def _mass_np(F, areas, out):
+    out[:] = np.bincount(F.ravel(), weights=np.repeat(areas / 3.0, 3), minlength=len(out))
+    return out
+
+
+def _hat_np(V, F, out):
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    u, v = b - a, c - a
+    n = np.stack(
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
+        axis=1,
+    )
+    twice_area2 = np.sum(n * n, axis=1)
+    s = np.divide(1.0, twice_area2, out=np.zeros_like(twice_area2), where=twice_area2 != 0)
+    for i in range(3):
+        e = V[F[:, (i + 2) % 3]] - V[F[:, (i + 1) % 3]]
+        out[:, i, 0] = (n[:, 1] * e[:, 2] - n[:, 2] * e[:, 1]) * s
+        out[:, i, 1] = (n[:, 2] * e[:, 0] - n[:, 0] * e[:, 2]) * s
+        out[:, i, 2] = (n[:, 0] * e[:, 1] - n[:, 1] * e[:, 0]) * s
+    return out
+
+
+def _norms2_np(hat, F, u, out):
+    ui, uj, uk = u[F[:, 0]], u[F[:, 1]], u[F[:, 2]]
+    out[:] = 0.0
+    for d in range(3):
+        g = hat[:, 0, d, None] * ui + hat[:, 1, d, None] * uj + hat[:, 2, d, None] * uk
+        out += g * g
+    return out
+
+
+def _pattern_np(F, n, pairs):
+    m = len(F)
+    p, q = F[:, pairs[:, 0]], F[:, pairs[:, 1]]  # (m, 6)
+    rows, cols = np.minimum(p, q), np.maximum(p, q)
+    keys = np.concatenate([np.arange(n, dtype=np.int64) * (n + 1), (rows * n + cols).ravel()])
+    unique = np.unique(keys)
+    indices = (unique % n).astype(np.int32)
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(unique // n, minlength=n))]).astype(np.int32)
+    slots = np.searchsorted(unique, (rows * n + cols).ravel()).reshape(m, 6)
+    return indptr, indices, slots, indptr[:-1].astype(np.int64)
+
+
+def _local_stiffness_np(hat, areas, pairs, out):
+    for e, (i, j) in enumerate(pairs):
+        out[:, e] = areas * (
+            hat[:, i, 0] * hat[:, j, 0] + hat[:, i, 1] * hat[:, j, 1] + hat[:, i, 2] * hat[:, j, 2]
+        )
+    return out
+
+
+def _scatter_np(slots, local, w, out):
+    out[:] = np.bincount(slots.ravel(), weights=(local * w[:, None]).ravel(), minlength=len(out))
+    return out
+
+
+def _kernel(name: str, faces: int):
+    """The kernel ``name`` for a mesh of ``faces`` faces: compiled or NumPy (:func:`compiled_for`)."""
+    return _compiled(name) if compiled_for(faces) else globals()[f"_{name}_np"]
 
 
 def _pairs() -> np.ndarray:
@@ -167,12 +293,12 @@ def _vf(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Triangle areas ``(m,)`` of vertices ``V`` ``(n, 3)`` and faces ``F`` ``(m, 3)``."""
     V, F = _vf(V, F)
-    return _compiled("areas")(V, F, np.empty(len(F)))
+    return _kernel("areas", len(F))(V, F, np.empty(len(F)))
 
 
 def lumped_mass(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Diagonal of the lumped barycentric mass matrix ``(n,)``: a third of each incident area."""
-    return _compiled("mass")(_vf(V, F)[1], face_areas(V, F), np.empty(len(V)))
+    return _kernel("mass", len(F))(_vf(V, F)[1], face_areas(V, F), np.empty(len(V)))
 
 
 def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -180,7 +306,7 @@ def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     component ``d`` of the gradient of vertex ``F[f, i]``'s hat function on face ``f``
     (``n x e_i / 2A``, ``e_i`` the edge opposite corner ``i``; zero on a face without area)."""
     V, F = _vf(V, F)
-    return _compiled("hat")(V, F, np.empty((len(F), 3, 3)))
+    return _kernel("hat", len(F))(V, F, np.empty((len(F), 3, 3)))
 
 
 def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -188,7 +314,8 @@ def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray) -> np.
     ``(m, 3, 3)`` (:func:`hat_gradients`) and faces ``F`` ``(m, 3)``."""
     u = np.ascontiguousarray(u, dtype=np.float64)
     out = np.empty((len(F), u.shape[1]))
-    return _compiled("norms2")(np.ascontiguousarray(hat), np.ascontiguousarray(F, dtype=np.int64), u, out)
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    return _kernel("norms2", len(F))(np.ascontiguousarray(hat), F, u, out)
 
 
 def upper_pattern(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -201,23 +328,28 @@ def upper_pattern(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.nda
     slots : (m, 6) int64, where each face's entries :data:`UPPER_PAIRS` go in the data array
     diagonal : (n,) int64, where each row's diagonal is
     """
-    return _compiled("pattern")(np.ascontiguousarray(F, dtype=np.int64), int(n), _pairs())
+    return _kernel("pattern", len(F))(np.ascontiguousarray(F, dtype=np.int64), int(n), _pairs())
 
 
 def local_stiffness(hat: np.ndarray, areas: np.ndarray) -> np.ndarray:
     """``a_f grad_i . grad_j`` for each face's :data:`UPPER_PAIRS`, ``(m, 6)``."""
-    return _compiled("local_stiffness")(
+    return _kernel("local_stiffness", len(hat))(
         np.ascontiguousarray(hat), np.ascontiguousarray(areas), _pairs(), np.empty((len(hat), 6))
     )
 
 
 def scatter(slots: np.ndarray, local: np.ndarray, w: np.ndarray, nnz: int) -> np.ndarray:
     """The data array ``(nnz,)`` of ``sum_f w_f local_f`` in the pattern of :func:`upper_pattern`."""
-    return _compiled("scatter")(slots, local, np.ascontiguousarray(w, dtype=np.float64), np.empty(nnz))
+    return _kernel("scatter", len(slots))(
+        slots, local, np.ascontiguousarray(w, dtype=np.float64), np.empty(nnz)
+    )
 
 
 def warm_up() -> None:
-    """Compile every kernel (or load it from numba's cache) on a two-face mesh."""
+    """Compile every kernel (or load it from numba's cache) on a two-face mesh: from then on this
+    process takes the compiled kernels for every mesh."""
+    import numba  # noqa: F401  (loaded: compiled_for says yes from now on)
+
     V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
     F = np.array([[0, 1, 2], [1, 3, 2]])
     areas, hat = face_areas(V, F), hat_gradients(V, F)

@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
-import igl
 import numpy as np
 import scipy.sparse as sp
 
@@ -47,12 +46,16 @@ def normalization(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
 
 def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals, ``(n, 3)`` (libigl)."""
+    import igl  # (libigl is imported where it is used: `import shapespectra` stays quick)
+
     N = igl.per_vertex_normals(V, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
     return np.nan_to_num(N)
 
 
 def gradient(V: np.ndarray, F: np.ndarray) -> sp.csr_matrix:
     """libigl's gradient ``G``, ``(3m, n)``, as CSR for fast products ``G @ u``."""
+    import igl
+
     return igl.grad(V, F).tocsr()
 
 
@@ -170,6 +173,8 @@ class Geometry:
     def cotangent_stiffness(self) -> sp.csc_matrix:
         """``K(1)`` ``(n, n)``, the cotangent Laplacian (libigl's, negated: positive semi-definite),
         equal to the assembler's ``K(1)`` to rounding but without building the pattern."""
+        import igl
+
         return (-igl.cotmatrix(self.V, self.F)).tocsc()
 
     @property

@@ -24,7 +24,9 @@ the matrix :class:`NotPositiveDefinite`.
 from __future__ import annotations
 
 import functools
+import glob
 import os
+import sys
 
 import numpy as np
 import scipy.sparse as sp
@@ -39,17 +41,28 @@ class NotPositiveDefinite(FlowError, ArithmeticError):
     """Every backend found the matrix singular or indefinite."""
 
 
+MKL_PLACES = ("lib", "lib64", "Library/bin")
+"""Where the mkl wheel puts libmkl_rt, under the environment's prefix."""
+
+
 @functools.cache
 def _pardiso_available() -> bool:
+    # pypardiso asks ctypes for libmkl_rt (an ldconfig and a compiler run), then searches the
+    # whole environment for it, on every construction: half a second of a cold start. The mkl
+    # wheel puts it in the prefix's lib folder; pointed at it, pypardiso loads it at once.
+    if "PYPARDISO_MKL_RT" not in os.environ:
+        for place in MKL_PLACES:
+            found = sorted(glob.glob(os.path.join(sys.prefix, place, "*mkl_rt*")), key=len)
+            if found:
+                os.environ["PYPARDISO_MKL_RT"] = found[0]
+                break
     try:
         import pypardiso
 
         solver = pypardiso.PyPardisoSolver()
     except Exception:
         return False
-    # pypardiso searches the whole environment for libmkl_rt on every construction (a noticeable
-    # fraction of a second); point it at the library once found.
-    os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)
+    os.environ.setdefault("PYPARDISO_MKL_RT", solver.libmkl._name)  # (found by its own search)
     return True
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import trimesh
 
 from ..intake.formats._trimesh import TRIMESH_LOCK
 from . import MeshEncoder
@@ -21,6 +20,8 @@ def trimesh_encoder(file_type: str, **options) -> Callable[[np.ndarray], MeshEnc
         F = np.asarray(faces)
 
         def encode(V: np.ndarray) -> bytes:
+            import trimesh  # (imported when a file is written: `import shapespectra` stays quick)
+
             V = np.asarray(V, dtype=np.float64)
             mesh = trimesh.Trimesh(V, F, process=False)
             given = {k: (v(V) if callable(v) else v) for k, v in options.items()}

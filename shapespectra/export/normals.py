@@ -42,22 +42,53 @@ def _normals_and_bounds_py(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np
     return N, low, high
 
 
+def _normals_and_bounds_np(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same in NumPy, the sums in the same order (face by face, corner by corner), in float32."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    u, v = b - a, c - a
+    n = np.stack(
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
+        axis=1,
+    )
+    N = np.zeros((V.shape[0], 3), np.float32)
+    np.add.at(N, F.ravel(), np.repeat(n, 3, axis=0))
+    length = np.sqrt(N[:, 0] * N[:, 0] + N[:, 1] * N[:, 1] + N[:, 2] * N[:, 2])
+    flat = length < 1e-30
+    N[~flat] /= length[~flat, None]
+    N[flat] = (0.0, 0.0, 1.0)
+    empty = np.full(3, np.inf, np.float32)
+    low = V.min(axis=0) if len(V) else empty
+    high = V.max(axis=0) if len(V) else -empty
+    return N, low.astype(np.float32), high.astype(np.float32)
+
+
 @functools.cache
 def _kernel():
     """The compiled kernel, built (or loaded from numba's cache) on first use: importing numba
     costs a process 0.3 s and 80 MB, which only the writers need."""
     import numba
 
+    from ..face_kernels import announce_compiling
+
+    announce_compiling(_normals_and_bounds_py)
     return numba.njit(cache=True, nogil=True)(_normals_and_bounds_py)
 
 
 def normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Of float32 vertices ``V`` ``(n, 3)`` and int32 faces ``F`` ``(m, 3)`` (both C-contiguous):
     the area-weighted unit normals ``(n, 3)`` float32, ``(0, 0, 1)`` at a vertex whose faces have
-    no area (or that has none), and the per-axis minimum and maximum ``(3,)`` of ``V``."""
-    return _kernel()(V, F)
+    no area (or that has none), and the per-axis minimum and maximum ``(3,)`` of ``V``; compiled,
+    or in NumPy for a small mesh in a process without numba (:func:`..face_kernels.compiled_for`)."""
+    from ..face_kernels import compiled_for
+
+    return _kernel()(V, F) if compiled_for(len(F)) else _normals_and_bounds_np(V, F)
 
 
 def compile_now() -> None:
-    """Compile the kernel (or load it from numba's cache) now rather than in the first request."""
-    normals_and_bounds(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]], np.int32))
+    """Compile the kernel (or load it from numba's cache) now rather than in the first request
+    (from then on this process takes it for every mesh)."""
+    _kernel()(np.eye(3, dtype=np.float32), np.array([[0, 1, 2]], np.int32))

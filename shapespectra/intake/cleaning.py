@@ -14,7 +14,6 @@ The readers (:mod:`.formats`) have triangulated every polygon before this (:mod:
 
 from __future__ import annotations
 
-import igl
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -364,6 +363,8 @@ def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
     keys += heads
     keys.sort()
     if np.any(keys[1:] == keys[:-1]):
+        import igl  # (only for a mesh that needs faces flipped)
+
         oriented, component = igl.bfs_orient(F)
         return oriented, int(component.max()) + 1 if len(component) else 0
     # the same buffer, now undirected: min * n + max (each computed in place, one temporary)

@@ -11,6 +11,7 @@ import trimesh
 
 import shapespectra as ss
 from shapespectra.export.normals import normals_and_bounds
+from tests.conftest import REAL_MESHES
 from tests.gltf_validator import assert_clean, validate_glb
 
 
@@ -173,3 +174,16 @@ def test_compression_is_glbs_only():
         ss.export_mesh(np.eye(3), [[0, 1, 2]], "obj", "meshopt")
     with pytest.raises(ss.ParameterError, match="not 'zip'"):
         ss.mesh_encoder([[0, 1, 2]], "glb", "zip")
+
+
+@pytest.mark.parametrize("mesh_path", REAL_MESHES, ids=lambda p: p.name)
+def test_the_writers_normals_in_numpy_are_the_compiled_ones_to_the_last_bit(mesh_path):
+    """Small meshes in a process without numba take the NumPy normals: the same float32 sums in
+    the same order, so the same GLB; a face without area and a vertex no face uses among them."""
+    from shapespectra.export import normals
+
+    mesh = ss.load_mesh(mesh_path)
+    V = np.vstack([mesh.vertices, mesh.vertices[:1] * 2]).astype(np.float32)
+    F = np.vstack([mesh.faces, [[0, 1, 1]]]).astype(np.int32)
+    for a, b in zip(normals._normals_and_bounds_np(V, F), normals._kernel()(V, F), strict=True):
+        assert a.dtype == b.dtype == np.float32 and np.array_equal(a, b)

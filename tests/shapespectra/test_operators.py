@@ -140,3 +140,80 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
     )
     ours = ss.decompose(cow, method="m1", steps=8)
     assert np.abs(ours.bands - reference.bands).max() < 1e-8 * np.abs(reference.bands).max()
+
+
+@pytest.mark.parametrize("mesh_path", REAL_MESHES, ids=lambda p: p.name)
+def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path):
+    """A process without numba takes the NumPy kernels on small meshes (face_kernels.compiled_for):
+    the same loops, the same sums in the same order, the same numbers, bit for bit; a face
+    without area and a vertex no face uses among them."""
+    from shapespectra import face_kernels as fk
+
+    mesh = ss.load_mesh(mesh_path)
+    V = np.vstack([mesh.vertices, mesh.vertices[:1] * 2])  # a vertex no face uses
+    F = np.vstack([mesh.faces, [[0, 1, 1]]])  # and a face without area
+    V, F = fk._vf(V, F)
+    pairs, n, rng = fk._pairs(), len(V), np.random.default_rng(0)
+
+    def same(name, *args, out=None):
+        fresh = (lambda: ()) if out is None else (lambda: (out.copy(),))
+        numpy_result = getattr(fk, f"_{name}_np")(*args, *fresh())
+        compiled_result = fk._compiled(name)(*args, *fresh())
+        for a, b in zip(
+            numpy_result if out is None else [numpy_result],
+            compiled_result if out is None else [compiled_result],
+            strict=True,
+        ):
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        return numpy_result
+
+    areas = same("areas", V, F, out=np.empty(len(F)))
+    same("mass", F, areas, out=np.empty(n))
+    hat = same("hat", V, F, out=np.empty((len(F), 3, 3)))
+    same("norms2", hat, F, rng.random((n, 3)), out=np.empty((len(F), 3)))
+    _, indices, slots, _ = same("pattern", F, n, pairs)
+    local = same("local_stiffness", hat, areas, pairs, out=np.empty((len(F), 6)))
+    same("scatter", slots, local, rng.random(len(F)), out=np.empty(len(indices)))
+
+
+def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
+    """``import shapespectra`` imports neither trimesh, libigl nor numba, and a first decomposition
+    of the cow takes the NumPy kernels (numba unloaded); a mesh past COMPILED_FROM_FACES loads it."""
+    import subprocess
+    import sys
+
+    from tests.conftest import COW
+
+    script = (
+        "import sys, shapespectra as ss, numpy as np\n"
+        "print(sorted(m for m in ('trimesh', 'igl', 'numba', 'matplotlib') if m in sys.modules))\n"
+        f"ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)\n"
+        "print('numba' in sys.modules)\n"
+        "import trimesh\n"
+        "s = trimesh.creation.icosphere(subdivisions=7)\n"
+        "ss.decompose(ss.clean_mesh(s.vertices, s.faces), method='m1', steps=3)\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "SHAPESPECTRA_KERNELS"}
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.split("\n")[:3] == ["[]", "False", "True"], out.stdout
+
+
+@pytest.mark.slow
+def test_a_fresh_install_says_that_it_compiles_and_then_loads_quietly(tmp_path):
+    """numba compiling for seconds, on a fresh install (an empty cache), is announced on stderr,
+    once; the next process loads the kernels from the cache and says nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import COW
+
+    script = f"import shapespectra as ss; ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "SHAPESPECTRA_KERNELS": "compiled"}
+    first, second = (
+        subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+        for _ in range(2)
+    )
+    assert first.stderr.count("compiling its kernels") == 1, first.stderr
+    assert "compiling" not in second.stderr, second.stderr

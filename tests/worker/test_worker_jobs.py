@@ -40,15 +40,21 @@ def test_a_mesh_gone_before_the_job_runs_fails_until_it_is_uploaded_again(store,
 
 
 def test_a_job_past_its_timeout_fails_for_good_and_says_what_to_change(store, jobs, run_jobs, cow, settings):
+    import trimesh
+
     jobs.settings = settings.model_copy(update={"job_timeout_seconds": 1})
-    store.put_mesh(cow)
+    # 2000 steps on the cow subdivided twice (46k vertices): far past a second whichever kernels
+    # run (2000 steps on the cow alone took 0.8 to 1.2 s, and the test passed or not)
+    V, F = trimesh.remesh.subdivide(*trimesh.remesh.subdivide(cow.vertices, cow.faces))
+    mesh = ss.clean_mesh(V, F)
+    store.put_mesh(mesh)
     params = {"steps": 2000, "bands": 4}
-    dec_id = jobs.submit(cow.hash, "naive", params)[0]["request"]["id"]
+    dec_id = jobs.submit(mesh.hash, "naive", params)[0]["request"]["id"]
     run_jobs()
     state = jobs.state(dec_id)
     assert state["status"] == "failed" and state["error_kind"] == "timeout", state
     assert "longer than this service's limit of 1 s (JOB_TIMEOUT_SECONDS)" in state["error"]
-    again, _ = jobs.submit(cow.hash, "naive", params)
+    again, _ = jobs.submit(mesh.hash, "naive", params)
     assert again["status"] == "failed" and jobs.queue.count == 0  # final: not queued again
 
 
