@@ -11,12 +11,15 @@ caches: numba's, the page cache):
 * the first decomposition of a fresh process (m1, 20 steps; the import not counted, numba's
   import and cache load counted where it is used), on meshes from the cow's 5,804 faces to
   nefertiti decimated to 100,000, with ``SHAPESPECTRA_KERNELS=numpy`` against ``compiled``:
-  where the two cross is what :data:`shapespectra.face_kernels.COMPILED_FROM_FACES` is set by.
+  where the two cross is what :data:`shapespectra.face_kernels.COMPILED_FROM_FACES` is set by;
+* every method's first call on nefertiti at 18k vertices in a fresh process, against its steady
+  time in a process that goes on (after ``warm_up``, the median of three more calls).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -30,6 +33,27 @@ import numpy as np
 from bench import MESH_DIR, ROOT
 from bench.machine import machine_line
 from bench.scaling import build_mesh
+
+METHOD_PARAMS = {"naive": {"steps": 20}, "m1": {"steps": 20}, "m2": {"steps": 20}, "m3": {}, "lb": {"k": 200}}
+"""Each method's request in the first-call table: m1 and m3 as the speed targets ask them."""
+
+FIRST_AND_STEADY = """
+import json, sys, time, numpy as np
+import shapespectra as ss
+data = np.load(sys.argv[1])
+mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+params = json.loads(sys.argv[3])
+started = time.perf_counter()
+ss.decompose(mesh, method=sys.argv[2], **params)
+first = time.perf_counter() - started
+ss.warm_up()  # a process that goes on: numba and the compiled kernels loaded
+times = []
+for _ in range(3):
+    started = time.perf_counter()
+    ss.decompose(mesh, method=sys.argv[2], **params)
+    times.append(time.perf_counter() - started)
+print(first, sorted(times)[1])
+"""
 
 FIRST_CALL = """
 import sys, time, numpy as np
@@ -110,6 +134,22 @@ def main() -> None:
         compiled_s = first_call(path, "compiled", args.runs)
         rows.append((label, faces, numpy_s, compiled_s))
         print(f"  {label}: {faces:,} faces", flush=True)
+    steady_rows = []
+    nefertiti = build_mesh(args.meshes, "18k", args.out)
+    for method, params in METHOD_PARAMS.items():
+        runs = []
+        for _ in range(args.runs):
+            out = subprocess.run(
+                [sys.executable, "-c", FIRST_AND_STEADY, str(nefertiti), method, json.dumps(params)],
+                check=True,
+                capture_output=True,
+                cwd=ROOT,
+                text=True,
+            )
+            runs.append([float(v) for v in out.stdout.split()[-2:]])
+        first, steady = (statistics.median(r[i] for r in runs) for i in (0, 1))
+        steady_rows.append((method, params, first, steady))
+        print(f"  {method}: first {first:.3f} s, steady {steady:.3f} s", flush=True)
     print(
         f"\nmachine: {machine_line()}; medians of {args.runs} fresh processes after one that fills the caches\n"
     )
@@ -123,6 +163,12 @@ def main() -> None:
     print("|---|---:|---:|---:|")
     for label, faces, numpy_s, compiled_s in rows:
         print(f"| {label} | {faces:,} | {numpy_s:.3f} | {compiled_s:.3f} |")
+    print(
+        "\n| nefertiti 18k, first call of a fresh process against steady (a warmed process) | first s | steady s | ratio |"
+    )
+    print("|---|---:|---:|---:|")
+    for method, params, first, steady in steady_rows:
+        print(f"| {method} {json.dumps(params)} | {first:.3f} | {steady:.3f} | {first / steady:.2f} |")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import face_kernels
 from .bands import BandTable, Synthesizer
 from .errors import DecompositionFileError
 from .filters import Transfer
@@ -223,6 +224,7 @@ def decompose(
         steps_run=result.steps_run,
         solver=result.solver,
     )
+    face_kernels.load_compiled_later()  # (for a process that goes on: the next flows compiled)
     return Decomposition(
         table=table,
         bands=result.bands,

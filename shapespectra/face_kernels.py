@@ -15,15 +15,16 @@ file); :func:`shapespectra.warm_up` does it before a worker takes jobs. A proces
 loaded numba yet (a command line, a notebook, a batch script of one small mesh a process) works
 on meshes of fewer than :data:`COMPILED_FROM_FACES` faces with the same loops written in NumPy
 instead: importing numba and loading the kernels from its cache costs a fresh process more than
-NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"). Both give the same numbers
-(tested to the last bit where the sums run in the same order).
+NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"); a second after such a flow
+the compiled kernels load in the background (:func:`load_compiled_later`), for the next ones.
+Both give the same numbers (tested to the last bit: the sums run in the same order).
 """
 
 from __future__ import annotations
 
-import functools
 import os
 import sys
+import threading
 
 import numpy as np
 
@@ -154,7 +155,7 @@ def _scatter_py(slots, local, w, out):
     return out
 
 
-COMPILED_FROM_FACES = 50_000
+COMPILED_FROM_FACES = 100_000
 """Meshes of this many faces or more use the compiled kernels even in a process that has not
 loaded numba yet; smaller ones, there, the NumPy ones (measured in bench/README.md, "Cold start")."""
 
@@ -169,15 +170,48 @@ def compiled_for(faces: int) -> bool:
     return faces >= COMPILED_FROM_FACES or "numba" in sys.modules
 
 
-@functools.cache
+_kernels: dict[str, object] = {}
+_kernels_lock = threading.Lock()
+
+
 def _compiled(name: str):
     """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): importing numba costs
     about half a second, so it happens on the first use, not at import; when numba's cache holds
-    no compiled kernel yet (a fresh install), a line on stderr says that it compiles."""
-    import numba
+    no compiled kernel yet (a fresh install), a line on stderr says that it compiles. Safe to
+    call from several threads (the background load of :func:`load_compiled_later`)."""
+    kernel = _kernels.get(name)
+    if kernel is None:
+        with _kernels_lock:
+            kernel = _kernels.get(name)
+            if kernel is None:
+                import numba
 
-    announce_compiling(globals()[f"_{name}_py"])
-    return numba.njit(cache=True, nogil=True)(globals()[f"_{name}_py"])
+                announce_compiling(globals()[f"_{name}_py"])
+                kernel = _kernels[name] = numba.njit(cache=True, nogil=True)(globals()[f"_{name}_py"])
+    return kernel
+
+
+LOAD_LATER_SECONDS = 1.0
+"""How long after a flow on the NumPy kernels the compiled ones start loading in the background."""
+
+_state = {"numpy used": False, "load scheduled": False}
+
+
+def load_compiled_later() -> None:
+    """After a flow ran on the NumPy kernels: load numba and the compiled kernels in a daemon
+    thread :data:`LOAD_LATER_SECONDS` from now, once a process. A process that goes on (a
+    notebook, a script decomposing mesh after mesh) takes the compiled kernels, 1.6 times as fast
+    at every size, from then on; one that ends sooner (a command on one mesh) never pays for
+    them. Nothing with ``SHAPESPECTRA_KERNELS`` set."""
+    with _kernels_lock:
+        if _state["load scheduled"] or not _state["numpy used"] or "numba" in sys.modules:
+            return
+        if os.environ.get("SHAPESPECTRA_KERNELS", "auto") != "auto":
+            return
+        _state["load scheduled"] = True
+    timer = threading.Timer(LOAD_LATER_SECONDS, warm_up)
+    timer.daemon = True
+    timer.start()
 
 
 _announced = False
@@ -243,25 +277,35 @@ def _hat_np(V, F, out):
     return out
 
 
-def _norms2_np(hat, F, u, out):
-    ui, uj, uk = u[F[:, 0]], u[F[:, 1]], u[F[:, 2]]
-    out[:] = 0.0
-    for d in range(3):
-        g = hat[:, 0, d, None] * ui + hat[:, 1, d, None] * uj + hat[:, 2, d, None] * uk
-        out += g * g
+def hat_matrix(hat: np.ndarray, F: np.ndarray, n: int):
+    """The hat gradients ``(m, 3, 3)`` as the sparse gradient ``(3m, n)``: row ``3f + d`` holds
+    component ``d`` of face ``f``'s three hat gradients at its three vertices, in corner order (so
+    that ``G @ u`` sums them in the compiled loop's order)."""
+    import scipy.sparse as sp
+
+    m = len(F)
+    indices = np.repeat(F[:, None, :], 3, axis=1).ravel()
+    data = np.ascontiguousarray(hat.transpose(0, 2, 1)).ravel()
+    return sp.csr_matrix((data, indices, np.arange(0, 9 * m + 1, 3)), shape=(3 * m, n))
+
+
+def _norms2_np(hat, F, u, out, matrix=None):
+    g = ((hat_matrix(hat, F, len(u)) if matrix is None else matrix) @ u).reshape(len(F), 3, u.shape[1])
+    g *= g
+    np.add(g[:, 0], g[:, 1], out=out)
+    out += g[:, 2]
     return out
 
 
 def _pattern_np(F, n, pairs):
     m = len(F)
     p, q = F[:, pairs[:, 0]], F[:, pairs[:, 1]]  # (m, 6)
-    rows, cols = np.minimum(p, q), np.maximum(p, q)
-    keys = np.concatenate([np.arange(n, dtype=np.int64) * (n + 1), (rows * n + cols).ravel()])
-    unique = np.unique(keys)
+    face_keys = (np.minimum(p, q) * n + np.maximum(p, q)).ravel()
+    keys = np.concatenate([np.arange(n, dtype=np.int64) * (n + 1), face_keys])  # every diagonal, then the faces'
+    unique, inverse = np.unique(keys, return_inverse=True)
     indices = (unique % n).astype(np.int32)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(unique // n, minlength=n))]).astype(np.int32)
-    slots = np.searchsorted(unique, (rows * n + cols).ravel()).reshape(m, 6)
-    return indptr, indices, slots, indptr[:-1].astype(np.int64)
+    return indptr, indices, inverse[n:].reshape(m, 6), indptr[:-1].astype(np.int64)
 
 
 def _local_stiffness_np(hat, areas, pairs, out):
@@ -279,7 +323,10 @@ def _scatter_np(slots, local, w, out):
 
 def _kernel(name: str, faces: int):
     """The kernel ``name`` for a mesh of ``faces`` faces: compiled or NumPy (:func:`compiled_for`)."""
-    return _compiled(name) if compiled_for(faces) else globals()[f"_{name}_np"]
+    if compiled_for(faces):
+        return _compiled(name)
+    _state["numpy used"] = True
+    return globals()[f"_{name}_np"]
 
 
 def _pairs() -> np.ndarray:
@@ -309,13 +356,17 @@ def hat_gradients(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return _kernel("hat", len(F))(V, F, np.empty((len(F), 3, 3)))
 
 
-def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray) -> np.ndarray:
+def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray, matrix=None) -> np.ndarray:
     """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` from ``hat``
-    ``(m, 3, 3)`` (:func:`hat_gradients`) and faces ``F`` ``(m, 3)``."""
+    ``(m, 3, 3)`` (:func:`hat_gradients`) and faces ``F`` ``(m, 3)``; ``matrix``, the NumPy path's
+    :func:`hat_matrix` of them, when the caller keeps it across steps."""
     u = np.ascontiguousarray(u, dtype=np.float64)
     out = np.empty((len(F), u.shape[1]))
     F = np.ascontiguousarray(F, dtype=np.int64)
-    return _kernel("norms2", len(F))(np.ascontiguousarray(hat), F, u, out)
+    if compiled_for(len(F)):
+        return _compiled("norms2")(np.ascontiguousarray(hat), F, u, out)
+    _state["numpy used"] = True
+    return _norms2_np(hat, F, u, out, matrix)
 
 
 def upper_pattern(F: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -19,8 +19,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from .face_kernels import (
+    compiled_for,
     face_areas,
     hat_gradients,
+    hat_matrix,
     local_stiffness,
     lumped_mass,
     scatter,
@@ -168,7 +170,14 @@ class Geometry:
     def face_gradient_norms2(self, u: np.ndarray) -> np.ndarray:
         """``|grad u_c|^2`` per face and channel ``(m, C)`` of ``u`` ``(n, C)`` on the fixed metric
         (:func:`.face_kernels.squared_gradient_norms`)."""
-        return squared_gradient_norms(self.hat, self.F, u)
+        if compiled_for(len(self.F)):
+            return squared_gradient_norms(self.hat, self.F, u)
+        return squared_gradient_norms(self.hat, self.F, u, self.hat_matrix)
+
+    @cached_property
+    def hat_matrix(self) -> sp.csr_matrix:
+        """:attr:`hat` as a sparse gradient ``(3m, n)``, for the NumPy kernels (:mod:`.face_kernels`)."""
+        return hat_matrix(self.hat, self.F, self.n)
 
     def cotangent_stiffness(self) -> sp.csc_matrix:
         """``K(1)`` ``(n, n)``, the cotangent Laplacian (libigl's, negated: positive semi-definite),

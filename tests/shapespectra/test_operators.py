@@ -170,7 +170,10 @@ def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path):
     areas = same("areas", V, F, out=np.empty(len(F)))
     same("mass", F, areas, out=np.empty(n))
     hat = same("hat", V, F, out=np.empty((len(F), 3, 3)))
-    same("norms2", hat, F, rng.random((n, 3)), out=np.empty((len(F), 3)))
+    u = rng.random((n, 3))
+    same("norms2", hat, F, u, out=np.empty((len(F), 3)))
+    kept = fk._norms2_np(hat, F, u, np.empty((len(F), 3)), fk.hat_matrix(hat, F, n))  # (the flows keep G)
+    assert np.array_equal(kept, fk._compiled("norms2")(hat, F, u, np.empty((len(F), 3))))
     _, indices, slots, _ = same("pattern", F, n, pairs)
     local = same("local_stiffness", hat, areas, pairs, out=np.empty((len(F), 6)))
     same("scatter", slots, local, rng.random(len(F)), out=np.empty(len(indices)))
@@ -217,3 +220,32 @@ def test_a_fresh_install_says_that_it_compiles_and_then_loads_quietly(tmp_path):
     )
     assert first.stderr.count("compiling its kernels") == 1, first.stderr
     assert "compiling" not in second.stderr, second.stderr
+
+
+@pytest.mark.slow
+def test_a_process_that_goes_on_takes_the_compiled_kernels_after_its_first_flow():
+    """A second after a flow on the NumPy kernels, numba and the compiled kernels load in the
+    background: the next flows take them. A process that ends sooner ends at once."""
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import COW
+
+    script = (
+        "import sys, time, shapespectra as ss\n"
+        "from shapespectra import face_kernels as fk\n"
+        f"mesh = ss.load_mesh({str(COW)!r})\n"
+        "ss.decompose(mesh, method='m1', steps=4)\n"
+        "print(fk.compiled_for(len(mesh.faces)))\n"
+        "time.sleep(fk.LOAD_LATER_SECONDS + 2.5)\n"
+        "print(fk.compiled_for(len(mesh.faces)), sorted(fk._kernels))\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "SHAPESPECTRA_KERNELS"}
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    before, after = out.stdout.splitlines()
+    assert before == "False" and after.startswith("True") and "scatter" in after, out.stdout
+    started = time.perf_counter()
+    quick = f"import shapespectra as ss; ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)"
+    subprocess.run([sys.executable, "-c", quick], check=True, env=env)
+    assert time.perf_counter() - started < 5  # the background load a second later does not hold it
