@@ -242,12 +242,24 @@ def announce_compiling(function) -> None:
 # -- the same loops in NumPy, for small meshes in a process without numba ----------------------
 
 
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m, 3)`` each face's ``(b - a) x (c - a)``, unnormalised (its length twice the area), in
+    ``V``'s type, computed as the compiled loops do."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    u, v = b - a, c - a
+    return np.stack(
+        [
+            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
+        ],
+        axis=1,
+    )
+
+
 def _areas_np(V, F, out):
-    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
-    nx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-    ny = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-    nz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    out[:] = 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+    n = face_normals(V, F)
+    out[:] = 0.5 * np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
     return out
 
 
@@ -257,16 +269,7 @@ def _mass_np(F, areas, out):
 
 
 def _hat_np(V, F, out):
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    u, v = b - a, c - a
-    n = np.stack(
-        [
-            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-        ],
-        axis=1,
-    )
+    n = face_normals(V, F)
     twice_area2 = np.sum(n * n, axis=1)
     s = np.divide(1.0, twice_area2, out=np.zeros_like(twice_area2), where=twice_area2 != 0)
     for i in range(3):
@@ -301,7 +304,9 @@ def _pattern_np(F, n, pairs):
     m = len(F)
     p, q = F[:, pairs[:, 0]], F[:, pairs[:, 1]]  # (m, 6)
     face_keys = (np.minimum(p, q) * n + np.maximum(p, q)).ravel()
-    keys = np.concatenate([np.arange(n, dtype=np.int64) * (n + 1), face_keys])  # every diagonal, then the faces'
+    keys = np.concatenate(
+        [np.arange(n, dtype=np.int64) * (n + 1), face_keys]
+    )  # every diagonal, then the faces'
     unique, inverse = np.unique(keys, return_inverse=True)
     indices = (unique % n).astype(np.int32)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(unique // n, minlength=n))]).astype(np.int32)

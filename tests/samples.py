@@ -501,15 +501,7 @@ def gltf_naming(uri: str, binary: bool = False, padding: int = 0) -> bytes:
         "scenes": [{"nodes": [0]}],
         "scene": 0,
     }
-    if not binary:
-        return json.dumps(doc).encode()
-    text = json.dumps(doc).encode()
-    text += b" " * (-len(text) % 4)
-    import struct
-
-    return (
-        struct.pack("<III", 0x46546C67, 2, 20 + len(text)) + struct.pack("<II", len(text), 0x4E4F534A) + text
-    )
+    return glb_container(doc, b"") if binary else json.dumps(doc).encode()
 
 
 def lying_zip(name: str, payload: bytes, extra: int, method: str = "deflate") -> bytes:

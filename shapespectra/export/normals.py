@@ -44,16 +44,9 @@ def _normals_and_bounds_py(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np
 
 def _normals_and_bounds_np(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The same in NumPy, the sums in the same order (face by face, corner by corner), in float32."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    u, v = b - a, c - a
-    n = np.stack(
-        [
-            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-        ],
-        axis=1,
-    )
+    from ..face_kernels import face_normals
+
+    n = face_normals(V, F)
     N = np.zeros((V.shape[0], 3), np.float32)
     np.add.at(N, F.ravel(), np.repeat(n, 3, axis=0))
     length = np.sqrt(N[:, 0] * N[:, 0] + N[:, 1] * N[:, 1] + N[:, 2] * N[:, 2])
