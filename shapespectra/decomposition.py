@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -208,8 +209,12 @@ def decompose(
     mesh = as_mesh(vertices, faces)
     resolved = chosen.resolve(params)
     chosen.check_mesh(resolved, len(mesh.vertices), mesh.components)
+    numpy_kernels = not face_kernels.compiled_for(len(mesh.faces))
+    started = time.perf_counter()
     geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
     result = chosen.decompose(geom, resolved, progress, solver)
+    if numpy_kernels:  # (a process that goes on loads the compiled kernels once these took as long)
+        face_kernels.count_numpy_flow(time.perf_counter() - started)
     table = BandTable(
         method=method,
         params=resolved,
@@ -224,7 +229,6 @@ def decompose(
         steps_run=result.steps_run,
         solver=result.solver,
     )
-    face_kernels.load_compiled_later()  # (for a process that goes on: the next flows compiled)
     return Decomposition(
         table=table,
         bands=result.bands,
@@ -242,13 +246,12 @@ def warm_up() -> float:
     (:mod:`.face_kernels`), the first symbolic analysis, the GLB encoder. A worker calls it before it takes jobs, so each job's forked work
     horse starts warm. Returns the seconds it took.
     """
-    import time
-
     import trimesh
 
     from .export import export_mesh
 
     started = time.perf_counter()
+    face_kernels.warm_up()  # numba and the compiled kernels first: every flow of this process takes them
     # 41k vertices, so that MKL's memory pools grow here to a common mesh's size and not in the
     # first job: on 18k vertices, the first m1 after a warm-up on 162 vertices took 0.40 s against
     # 0.32 s for the next, the first m3 after one on 10k 0.18-0.22 s, after one on 41k 0.15-0.19 s

@@ -15,8 +15,8 @@ file); :func:`shapespectra.warm_up` does it before a worker takes jobs. A proces
 loaded numba yet (a command line, a notebook, a batch script of one small mesh a process) works
 on meshes of fewer than :data:`COMPILED_FROM_FACES` faces with the same loops written in NumPy
 instead: importing numba and loading the kernels from its cache costs a fresh process more than
-NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"); a second after such a flow
-the compiled kernels load in the background (:func:`load_compiled_later`), for the next ones.
+NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"); once such flows have taken
+as long as that load, the next one loads the compiled kernels (:func:`count_numpy_flow`).
 Both give the same numbers (tested to the last bit: the sums run in the same order).
 """
 
@@ -162,12 +162,13 @@ loaded numba yet; smaller ones, there, the NumPy ones (measured in bench/README.
 
 def compiled_for(faces: int) -> bool:
     """Whether a mesh of ``faces`` faces takes the compiled kernels here: a large one, or any once
-    this process has loaded numba (a worker after :func:`shapespectra.warm_up`);
+    this process has loaded numba (a worker after :func:`shapespectra.warm_up`), or has spent
+    :data:`NUMBA_LOAD_SECONDS` on the NumPy ones (:func:`count_numpy_flow`);
     ``SHAPESPECTRA_KERNELS=numpy`` or ``compiled`` decides for every mesh."""
     chosen = os.environ.get("SHAPESPECTRA_KERNELS", "auto")
     if chosen in ("numpy", "compiled"):
         return chosen == "compiled"
-    return faces >= COMPILED_FROM_FACES or "numba" in sys.modules
+    return faces >= COMPILED_FROM_FACES or "numba" in sys.modules or _numpy_seconds[0] >= NUMBA_LOAD_SECONDS
 
 
 _kernels: dict[str, object] = {}
@@ -178,7 +179,7 @@ def _compiled(name: str):
     """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): importing numba costs
     about half a second, so it happens on the first use, not at import; when numba's cache holds
     no compiled kernel yet (a fresh install), a line on stderr says that it compiles. Safe to
-    call from several threads (the background load of :func:`load_compiled_later`)."""
+    call from several threads."""
     kernel = _kernels.get(name)
     if kernel is None:
         with _kernels_lock:
@@ -191,27 +192,19 @@ def _compiled(name: str):
     return kernel
 
 
-LOAD_LATER_SECONDS = 1.0
-"""How long after a flow on the NumPy kernels the compiled ones start loading in the background."""
+NUMBA_LOAD_SECONDS = 0.3
+"""About what importing numba and loading the kernels from its cache costs a process."""
 
-_state = {"numpy used": False, "load scheduled": False}
+_numpy_seconds = [0.0]
 
 
-def load_compiled_later() -> None:
-    """After a flow ran on the NumPy kernels: load numba and the compiled kernels in a daemon
-    thread :data:`LOAD_LATER_SECONDS` from now, once a process. A process that goes on (a
-    notebook, a script decomposing mesh after mesh) takes the compiled kernels, 1.6 times as fast
-    at every size, from then on; one that ends sooner (a command on one mesh) never pays for
-    them. Nothing with ``SHAPESPECTRA_KERNELS`` set."""
-    with _kernels_lock:
-        if _state["load scheduled"] or not _state["numpy used"] or "numba" in sys.modules:
-            return
-        if os.environ.get("SHAPESPECTRA_KERNELS", "auto") != "auto":
-            return
-        _state["load scheduled"] = True
-    timer = threading.Timer(LOAD_LATER_SECONDS, warm_up)
-    timer.daemon = True
-    timer.start()
+def count_numpy_flow(seconds: float) -> None:
+    """A flow of ``seconds`` ran on the NumPy kernels. Once such flows have taken
+    :data:`NUMBA_LOAD_SECONDS` in all, the next kernel a process needs loads the compiled ones (in
+    the caller's thread, no thread of its own: a process may fork): it has spent on the slower
+    kernels what loading the faster ones costs, and goes on. A process of one short flow (a
+    command on one mesh) never pays for them."""
+    _numpy_seconds[0] += seconds
 
 
 _announced = False
@@ -328,10 +321,7 @@ def _scatter_np(slots, local, w, out):
 
 def _kernel(name: str, faces: int):
     """The kernel ``name`` for a mesh of ``faces`` faces: compiled or NumPy (:func:`compiled_for`)."""
-    if compiled_for(faces):
-        return _compiled(name)
-    _state["numpy used"] = True
-    return globals()[f"_{name}_np"]
+    return _compiled(name) if compiled_for(faces) else globals()[f"_{name}_np"]
 
 
 def _pairs() -> np.ndarray:
@@ -370,7 +360,6 @@ def squared_gradient_norms(hat: np.ndarray, F: np.ndarray, u: np.ndarray, matrix
     F = np.ascontiguousarray(F, dtype=np.int64)
     if compiled_for(len(F)):
         return _compiled("norms2")(np.ascontiguousarray(hat), F, u, out)
-    _state["numpy used"] = True
     return _norms2_np(hat, F, u, out, matrix)
 
 

@@ -223,29 +223,28 @@ def test_a_fresh_install_says_that_it_compiles_and_then_loads_quietly(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_process_that_goes_on_takes_the_compiled_kernels_after_its_first_flow():
-    """A second after a flow on the NumPy kernels, numba and the compiled kernels load in the
-    background: the next flows take them. A process that ends sooner ends at once."""
+def test_a_process_that_goes_on_takes_the_compiled_kernels_once_the_numpy_ones_cost_their_load():
+    """Flows on the NumPy kernels add up; once they have taken NUMBA_LOAD_SECONDS, the next flow
+    loads the compiled kernels, in its own thread (no thread of the library's: a process may fork
+    a worker after it, as rq does, and a thread holding a lock at the fork hung the forked child)."""
     import subprocess
     import sys
-    import time
 
     from tests.conftest import COW
 
     script = (
-        "import sys, time, shapespectra as ss\n"
+        "import sys, threading, time, shapespectra as ss\n"
         "from shapespectra import face_kernels as fk\n"
         f"mesh = ss.load_mesh({str(COW)!r})\n"
-        "ss.decompose(mesh, method='m1', steps=4)\n"
-        "print(fk.compiled_for(len(mesh.faces)))\n"
-        "time.sleep(fk.LOAD_LATER_SECONDS + 2.5)\n"
-        "print(fk.compiled_for(len(mesh.faces)), sorted(fk._kernels))\n"
+        "seen, spent = [], 0.0\n"
+        "for _ in range(40):\n"
+        "    seen.append(fk.compiled_for(len(mesh.faces)))\n"
+        "    started = time.perf_counter(); ss.decompose(mesh, method='m1', steps=8)\n"
+        "    spent += (time.perf_counter() - started) * (not seen[-1])\n"
+        "print(seen.index(True), round(spent, 3), threading.active_count(), 'numba' in sys.modules)\n"
     )
     env = {k: v for k, v in __import__("os").environ.items() if k != "SHAPESPECTRA_KERNELS"}
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
-    before, after = out.stdout.splitlines()
-    assert before == "False" and after.startswith("True") and "scatter" in after, out.stdout
-    started = time.perf_counter()
-    quick = f"import shapespectra as ss; ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)"
-    subprocess.run([sys.executable, "-c", quick], check=True, env=env)
-    assert time.perf_counter() - started < 5  # the background load a second later does not hold it
+    first_compiled, spent, threads, loaded = out.stdout.split()
+    assert int(first_compiled) >= 2 and float(spent) >= 0.3 and loaded == "True", out.stdout
+    assert threads == "1"  # only the main thread, then and ever
