@@ -10,7 +10,7 @@ Sections (all by default; about 30 minutes on 2 cores, most of it lb with k = 20
 * ``refilter``: re-filter latency (p50, p95) and throughput over HTTP with 1, 4 and 16 concurrent
   clients on nefertiti (``shapespectra serve`` in a subprocess); medians of ``--repeats`` rounds;
 * ``lb``: the paper's comparison, m3 against lb with k = 200 and 2000 on 18k vertices (``--lb-k``);
-* ``targets``: issue 13's speed targets, each with its peer and the ratio (:mod:`bench.targets`,
+* ``targets``: the speed targets (issues 13 and 23), each with a peer run beside it and the ratio (:mod:`bench.targets`,
   about 8 minutes).
 
 The solver comparison (solvers.py), the scaling curve to 1M vertices (scaling.py) and large
@@ -99,7 +99,7 @@ def main() -> None:
         print("\n## m3 against Laplace-Beltrami filtering (the paper's Fig. 6)\n")
         lb_vs_m3.print_table(report["lb_vs_m3"])
     if "targets" in report:
-        print("\n## Speed targets (issue 13), each with its peer\n")
+        print("\n## Speed targets (issues 13 and 23), each with a peer run beside it\n")
         targets.print_table(report["targets"])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))

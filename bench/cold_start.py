@@ -94,6 +94,37 @@ def first_call(path: Path, kernels: str, runs: int) -> float:
     return median_of(runs, once)
 
 
+def import_seconds(runs: int) -> float:
+    """``import shapespectra`` in a fresh process, the median of ``runs``."""
+    return median_of(runs, lambda: wall([sys.executable, "-c", "import shapespectra"]))
+
+
+def command_line_seconds(runs: int) -> float:
+    """``shapespectra decompose cow.obj -m m3``, read to written, the median of ``runs``."""
+    cli = str(Path(sys.executable).with_name("shapespectra"))
+    with tempfile.TemporaryDirectory() as folder:
+        cow = str(ROOT / "shapespectra" / "data" / "cow.obj")
+        command = [cli, "decompose", cow, "-m", "m3", "-o", f"{folder}/cow.npz"]
+        return median_of(runs, lambda: wall(command))
+
+
+def first_and_steady(path: Path, method: str, params: dict, runs: int) -> tuple[float, float]:
+    """A fresh process's first decomposition of the mesh at ``path`` and the steady time of a
+    process that goes on (after ``warm_up``), each the median of ``runs`` processes."""
+    measured = []
+    for _ in range(runs):
+        out = subprocess.run(
+            [sys.executable, "-c", FIRST_AND_STEADY, str(path), method, json.dumps(params)],
+            check=True,
+            capture_output=True,
+            cwd=ROOT,
+            text=True,
+        )
+        measured.append([float(v) for v in out.stdout.split()[-2:]])
+    first, steady = (statistics.median(r[i] for r in measured) for i in (0, 1))
+    return first, steady
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -106,20 +137,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    python = sys.executable
-    cli = str(Path(python).with_name("shapespectra"))
-    imported = median_of(args.runs, lambda: wall([python, "-c", "import shapespectra"]))
-    with tempfile.TemporaryDirectory() as folder:
-        command = [
-            cli,
-            "decompose",
-            str(ROOT / "shapespectra" / "data" / "cow.obj"),
-            "-m",
-            "m3",
-            "-o",
-            f"{folder}/cow.npz",
-        ]
-        decomposed = median_of(args.runs, lambda: wall(command))
+    imported = import_seconds(args.runs)
+    decomposed = command_line_seconds(args.runs)
     rows = []
     import shapespectra as ss
 
@@ -137,17 +156,7 @@ def main() -> None:
     steady_rows = []
     nefertiti = build_mesh(args.meshes, "18k", args.out)
     for method, params in METHOD_PARAMS.items():
-        runs = []
-        for _ in range(args.runs):
-            out = subprocess.run(
-                [sys.executable, "-c", FIRST_AND_STEADY, str(nefertiti), method, json.dumps(params)],
-                check=True,
-                capture_output=True,
-                cwd=ROOT,
-                text=True,
-            )
-            runs.append([float(v) for v in out.stdout.split()[-2:]])
-        first, steady = (statistics.median(r[i] for r in runs) for i in (0, 1))
+        first, steady = first_and_steady(nefertiti, method, params, args.runs)
         steady_rows.append((method, params, first, steady))
         print(f"  {method}: first {first:.3f} s, steady {steady:.3f} s", flush=True)
     print(

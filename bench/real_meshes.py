@@ -13,6 +13,11 @@ magnitude (:func:`shapespectra.testing.dust`). For each:
   authors' regularisation) and m1;
 * the solver backends m3 and m2 used (a hand-over after a failed factorisation is shown);
 * m2's steps used of its default 32, and why it ended;
+* folds (:func:`shapespectra.diagnostics.fold_counts`) under the page's Smooth and Exaggerate
+  presets, for every method, as recombined and as the service returns them (untangled,
+  :mod:`shapespectra.untangle`): faces turned more than 90 degrees from the input's, sharp folds
+  (neighbours more than 120 degrees apart) against the input's own, spikes, and what untangling
+  cost beside the re-filter's synthesis (``--folds-only``: this table alone);
 * lb's ``--lb-k`` eigenpairs (operators included) against libigl's ``cotmatrix`` and ``massmatrix``
   and ``scipy.sparse.linalg.eigsh(K, k, M=M, sigma=-1e-6)``, alternating, medians of
   ``--repeats`` each in this process.
@@ -34,7 +39,7 @@ import scipy.sparse.linalg as spla
 import shapespectra as ss
 from bench import MESH_DIR, MESHES, ROOT
 from bench.machine import machine, machine_line
-from shapespectra.diagnostics import count_spikes
+from shapespectra.diagnostics import count_spikes, fold_counts
 from shapespectra.harmonics import manifold_harmonics
 from shapespectra.operators import Geometry, normalization
 from shapespectra.testing import dust, scanned
@@ -106,6 +111,70 @@ def measure(mesh_dir: Path, names: list[str], k: int, repeats: int) -> list[dict
     return rows
 
 
+FOLD_METHODS = ("naive", "m1", "m2", "m3", "lb")
+FOLD_PRESETS = ("smooth", "exaggerate")
+
+
+def _median_ms(fn, *args, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        fn(*args)
+        times.append(time.perf_counter() - started)
+    return 1e3 * statistics.median(times)
+
+
+def fold_rows(mesh_dir: Path, names: list[str]) -> list[dict]:
+    """Per published mesh, method and preset: folds and spikes recombined and untangled."""
+    rows = []
+    for name in names:
+        mesh = ss.load_mesh(mesh_dir / name)
+        for method in FOLD_METHODS:
+            dec = ss.decompose(mesh, method=method)
+            synthesizer = dec.synthesizer()  # as the service re-filters: float32 bands
+            for preset in FOLD_PRESETS:
+                gains = dec.table.presets()[preset]
+                raw = synthesizer.vertices(gains, np.float32)
+                untangled = synthesizer.filtered(gains, np.float32)
+                before = fold_counts(mesh.vertices, raw, mesh.faces)
+                after = fold_counts(mesh.vertices, untangled.vertices, mesh.faces)
+                rows.append(
+                    {
+                        "mesh": name,
+                        "faces": len(mesh.faces),
+                        "method": method,
+                        "preset": preset,
+                        "flipped": (before["flipped"], after["flipped"]),
+                        "sharp": (before["sharp"], after["sharp"]),
+                        "sharp_input": before["sharp_before"],
+                        "spikes": (
+                            count_spikes(mesh.vertices, raw, mesh.faces),
+                            count_spikes(mesh.vertices, untangled.vertices, mesh.faces),
+                        ),
+                        **untangled.summary(),
+                        "synthesis_ms": _median_ms(synthesizer.vertices, gains, np.float32),
+                        "untangle_ms": _median_ms(synthesizer.filtered, gains, np.float32),
+                    }
+                )
+        print(f"  folds: {name}", file=sys.stderr, flush=True)
+    return rows
+
+
+def print_fold_table(rows: list[dict]) -> None:
+    print(
+        "| mesh | method | preset | flipped (of faces) | sharp folds (input's) | spikes | tangled faces found, left "
+        "| vertices moved | synthesis ms | synthesis + untangling ms |"
+    )
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['mesh']} | {r['method']} | {r['preset']} | {r['flipped'][0]} -> {r['flipped'][1]} ({r['faces']:,}) "
+            f"| {r['sharp'][0]} -> {r['sharp'][1]} ({r['sharp_input']}) | {r['spikes'][0]} -> {r['spikes'][1]} "
+            f"| {r['faces_found']}, {r['faces_left']} | {r['vertices_moved']:,} | {r['synthesis_ms']:.1f} "
+            f"| {r['untangle_ms']:.1f} |"
+        )
+
+
 def _solver(description: str) -> str:
     """A solver description shortened for the table: the backends, and the step of a hand-over."""
     parts = description.split(", then ")
@@ -138,13 +207,28 @@ def main() -> None:
     parser.add_argument("--lb-k", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "real_meshes.json")
+    parser.add_argument("--folds-only", action="store_true", help="only the folds table")
     args = parser.parse_args()
+    folds = fold_rows(args.meshes, args.only)
+    if args.folds_only:
+        print(f"machine: {machine_line()}\n")
+        print("Folds, recombined -> untangled (as /filter returns them):\n")
+        print_fold_table(folds)
+        return
     rows = measure(args.meshes, args.only, args.lb_k, args.repeats)
     print(f"machine: {machine_line()}; lb and eigsh medians of {args.repeats} alternating runs\n")
     print("Spikes: gains 2 on the finest third / exaggerate preset.\n")
     print_table(rows, args.lb_k, ss.resolve_params("m2")["steps"])
+    print("\nFolds, recombined -> untangled (as /filter returns them):\n")
+    print_fold_table(folds)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    report = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "lb_k": args.lb_k, "rows": rows}
+    report = {
+        "machine": machine(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "lb_k": args.lb_k,
+        "rows": rows,
+        "folds": folds,
+    }
     args.out.write_text(json.dumps(report, indent=2))
     print(f"\n(JSON in {args.out})")
 

@@ -1,16 +1,19 @@
-"""Issue 13's speed targets, each beside its peer and their ratio, measured in one run.
+"""The speed targets (issues 13 and 23), each beside a peer measured in the same run, and their ratio.
 
     .venv/bin/python -m bench.targets [--meshes ../shared/meshes] [--repeats 5] [--skip-large]
 
+* cold start (:mod:`bench.cold_start`): ``import shapespectra`` and ``shapespectra decompose
+  cow.obj -m m3``, medians of three fresh processes after one that fills the caches; every
+  method's first call on nefertiti at 18k vertices in a fresh process against its steady time in
+  a process that goes on;
 * flows on nefertiti decimated to 18k vertices: m1 with 20 steps and m3 with its defaults (3 cMCF
-  + 10 TV steps, the paper's ``direction="offset"``), each method in processes of its own (with
-  both in one process, m3's steady state came out 0.21-0.27 s against 0.16-0.18 s): steady
-  state (median of ``--repeats`` after the first call), first call, a fresh process's first
-  decomposition after :func:`shapespectra.warm_up`, as a worker's first job (median of three
-  processes), and without it, as a library user's first call (one process). Peers:
-  the spsolve loop of :mod:`bench.solvers`, run here, and the authors' MATLAB code under Octave
-  7.3, whose times (3.3-3.5 s and 1.8-1.9 s on this machine) were measured by issue 13's reporter
-  and are not rerun (Octave and their code are not part of the project);
+  + 10 TV steps, the paper's ``direction="offset"``), each method in processes of its own: steady
+  state (median of ``--repeats`` after the first call) and a worker's first job (a fresh process's
+  first decomposition after :func:`shapespectra.warm_up`, median of three processes), against the
+  spsolve loop of :mod:`bench.solvers` run here on the same mesh (the authors' MATLAB code is not
+  part of the project: their times are not rerun, and no ratio here is to them);
+* reusing a factorisation: CG preconditioned by the previous step's factor, against the exact
+  step, on the same matrices (:mod:`bench.factor_reuse`);
 * jobs: POST to ``finished`` against the library's time on the cow (:mod:`bench.jobs`);
 * re-filters: nefertiti, 4 gains, with 1 and 2 API processes (:mod:`bench.refilter`);
 * response size: each ``?compress=`` against ``none`` (:func:`bench.refilter.encoding_ms`);
@@ -21,21 +24,23 @@
 from __future__ import annotations
 
 import argparse
-import statistics
+import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT, jobs, refilter
+from bench import MESH_DIR, ROOT, cold_start, factor_reuse, jobs, refilter
 from bench.machine import machine_line
 from bench.scaling import build_mesh, run_case_in_fresh_process
 from bench.solvers import baseline, load_cases
 
-AUTHORS_SECONDS = {"m1": 3.3, "m3": 1.8}
-"""The faster end of the authors' times under Octave 7.3 on an 18.5k-vertex scan (issue 13)."""
 FLOWS = {"m1": {"steps": 20}, "m3": {"direction": "offset"}}
+LOOP_RATIO = {"m1": 12.0, "m3": 10.0}
+"""How many times the spsolve loop's time each flow is to take at most (issue 23: m1 12x)."""
+FIRST_OVER_STEADY = 1.5
+"""A fresh process's first call, at most this many times the steady time (issue 23)."""
 
 
 def row(
@@ -51,6 +56,36 @@ def row(
     }
 
 
+def cold_start_rows(mesh_dir: Path, runs: int = 3) -> list[dict]:
+    imported = cold_start.import_seconds(runs)
+    command = cold_start.command_line_seconds(runs)
+    rows = [
+        row("`import shapespectra`, fresh process", "< 0.5 s", f"{imported:.2f} s", met=imported < 0.5),
+        row(
+            "`shapespectra decompose cow.obj -m m3`, wall time",
+            "< 1.0 s",
+            f"{command:.2f} s",
+            met=command < 1.0,
+        ),
+    ]
+    out = ROOT / "bench" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    nefertiti = build_mesh(mesh_dir, "18k", out)
+    for method, params in cold_start.METHOD_PARAMS.items():
+        first, steady = cold_start.first_and_steady(nefertiti, method, params, runs)
+        rows.append(
+            row(
+                f"{method} {json.dumps(params)}, 18k v, first call of a fresh process",
+                f"<= {FIRST_OVER_STEADY}x steady",
+                f"{first:.3f} s",
+                f"steady {steady:.3f} s (a process that goes on)",
+                f"{first / steady:.2f}x",
+                first <= FIRST_OVER_STEADY * steady,
+            )
+        )
+    return rows
+
+
 def flow_rows(mesh_dir: Path, repeats: int) -> list[dict]:
     mesh = load_cases(mesh_dir)[0][1]
     rows = []
@@ -62,29 +97,38 @@ def flow_rows(mesh_dir: Path, repeats: int) -> list[dict]:
             runs = [run_case_in_fresh_process(path, method, params, warm=True, repeats=repeats)]
             runs += [run_case_in_fresh_process(path, method, params, warm=True) for _ in range(2)]
             steady = runs[0]["steady_s"]
-            first = statistics.median(r["seconds"] for r in runs)
-            cold = run_case_in_fresh_process(path, method, params)["seconds"]
+            first = sorted(r["seconds"] for r in runs)[1]
             started = time.perf_counter()
             baseline(mesh.vertices, mesh.faces, method, **params)
             loop = time.perf_counter() - started
-            goal = AUTHORS_SECONDS[method] / 10
             label = f"{method} {'20 steps' if method == 'm1' else '3 cMCF + 10 TV steps'}, {len(mesh.vertices):,} v"
-            for when, seconds in (
-                ("steady", steady),
-                ("first call after warm_up (a worker's first job)", first),
-                ("first call in a cold process (no warm_up)", cold),
-            ):
+            goal = LOOP_RATIO[method]
+            for when, seconds in (("steady", steady), ("a worker's first job (after warm_up)", first)):
                 rows.append(
                     row(
                         f"{label}, {when}",
-                        f"< {goal:.2f} s (authors / 10)",
+                        f">= {goal:g}x the spsolve loop",
                         f"{seconds:.3f} s",
-                        f"authors {AUTHORS_SECONDS[method]:.1f} s (reported); spsolve loop {loop:.2f} s (here)",
-                        f"{AUTHORS_SECONDS[method] / seconds:.1f}x; {loop / seconds:.1f}x",
-                        seconds < goal,
+                        f"spsolve loop {loop:.2f} s (same run)",
+                        f"{loop / seconds:.1f}x",
+                        loop / seconds >= goal,
                     )
                 )
     return rows
+
+
+def factor_reuse_rows(mesh_dir: Path) -> list[dict]:
+    return [
+        row(
+            f"{r['method']} 18k v, CG on the previous step's factor (rtol 1e-10)",
+            "faster than the exact step",
+            f"{r['cg_ms']:.1f} ms a step, {r['iterations_median']:g} iterations",
+            f"exact step {r['exact_ms']:.1f} ms (same matrices)",
+            f"{r['cg_over_exact']:.1f}x",
+            r["cg_over_exact"] < 1,
+        )
+        for r in factor_reuse.measure(mesh_dir, 1e-10)
+    ]
 
 
 def job_rows(mesh_dir: Path, repeats: int) -> list[dict]:
@@ -180,11 +224,11 @@ def scaling_rows(mesh_dir: Path) -> list[dict]:
     return [
         row(
             f"m1 32 steps, {large['n']:,} v",
-            "< 60 s and < 3 GB",
+            "< 30 s and < 3 GB",
             f"{large['seconds']:.1f} s, {large['peak_rss_gb']:.2f} GB",
             f"{small['n']:,} v: {small['seconds']:.1f} s",
             f"n^{growth:.2f}",
-            large["seconds"] < 60 and large["peak_rss_gb"] < 3,
+            large["seconds"] < 30 and large["peak_rss_gb"] < 3,
         ),
         row(
             f"m1 growth {small['n']:,} to {large['n']:,} v",
@@ -196,7 +240,9 @@ def scaling_rows(mesh_dir: Path) -> list[dict]:
 
 
 def measure(mesh_dir: Path, repeats: int, large: bool = True) -> list[dict]:
-    rows = flow_rows(mesh_dir, repeats)
+    rows = cold_start_rows(mesh_dir)
+    rows += flow_rows(mesh_dir, repeats)
+    rows += factor_reuse_rows(mesh_dir)
     rows += job_rows(mesh_dir, max(repeats, 5))
     rows += refilter_rows(mesh_dir, 3)
     rows += compress_rows(mesh_dir)

@@ -47,7 +47,13 @@ def run_batch(args: argparse.Namespace) -> int:
     from .batch_client import run_batch
 
     written = run_batch(
-        args.server, args.meshes, args.method, method_params(args), filter_spec(args), args.out, args.format
+        args.server,
+        args.meshes,
+        args.method,
+        method_params(args),
+        {**filter_spec(args), "untangle": not args.no_untangle},
+        args.out,
+        args.format,
     )
     for path in written:
         print(path)

@@ -10,6 +10,7 @@ from fastapi.staticfiles import StaticFiles
 
 import shapespectra as ss
 from shapespectra.export.normals import compile_now
+from shapespectra.untangle import compile_now as compile_untangling
 from store import Settings, get_settings
 
 from . import errors
@@ -45,6 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.admission = Admission(settings.max_concurrent_refilters)
     compile_now()  # the GLB writer's kernel, before the first re-filter rather than in it
+    compile_untangling()
     if settings.redis_url:
         app.state.resources = Resources.create(settings)
     errors.install(app)

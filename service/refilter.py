@@ -30,7 +30,7 @@ class CachedDecomposition:
         self.id = dec_id
         self.meta = meta
         self.synthesizer = store.synthesizer(dec_id, meta)
-        self.faces = store.result_faces(dec_id)
+        self.faces = self.synthesizer.faces
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
@@ -77,21 +77,29 @@ class CachedDecomposition:
                 self._assets.popitem(last=False)
         return asset, own
 
-    def encode_asset(self, gains: np.ndarray, client: str) -> tuple[bytes, str] | None:
-        """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)`` and its
-        format, or ``None``."""
+    def encode_asset(
+        self, gains: np.ndarray, client: str, untangle: bool = ss.DEFAULT_UNTANGLE
+    ) -> tuple[bytes, str, ss.Untangled] | None:
+        """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)``, its
+        format and what untangling did, or ``None``."""
         asset, own = self.asset(client)
-        return None if asset is None else (asset.write(self.synthesizer.vertices(gains)), own)
+        if asset is None:
+            return None
+        filtered = self.synthesizer.filtered(gains, untangle=untangle)
+        return asset.write(filtered.vertices), own, filtered
 
-    def encode(self, gains: np.ndarray, format: str, compress: str = "none") -> bytes:
+    def encode(
+        self, gains: np.ndarray, format: str, compress: str = "none", untangle: bool = ss.DEFAULT_UNTANGLE
+    ) -> tuple[bytes, ss.Untangled]:
         """The filtered mesh for per-band ``gains`` ``(B,)`` as file bytes of ``format``, encoded
-        as ``compress``."""
+        as ``compress``, and what untangling did."""
         chosen = ss.EXPORT_FORMATS.lookup(format)
         with self._lock:
             encoder = self._encoders.get((format, compress))
             if encoder is None:
                 encoder = self._encoders[format, compress] = chosen.make_encoder(self.faces, compress)
-        return encoder(self.synthesizer.vertices(gains, np.dtype(chosen.vertex_dtype).type))
+        filtered = self.synthesizer.filtered(gains, np.dtype(chosen.vertex_dtype).type, untangle)
+        return encoder(filtered.vertices), filtered
 
 
 class RefilterCache:

@@ -157,12 +157,24 @@ class FilterRequest(BaseModel):
 
     gains: list[float] | None = Field(None, description="one gain per band, finest first; 1 keeps a band")
     transfer: Transfer | None = Field(None, description="a transfer function H(t) instead of gains")
+    untangle: bool = Field(
+        ss.DEFAULT_UNTANGLE,
+        description="fade the filter out where it would turn the surface over (flipped faces, new sharp "
+        "folds); the response's X-Untangled header says what it did. Never changes an all-pass filter",
+    )
 
     @model_validator(mode="after")
     def _one_of(self) -> FilterRequest:
         if self.gains is not None and self.transfer is not None:
             raise ValueError("give gains or transfer, not both")
         return self
+
+
+class UntangleResult(BaseModel):
+    faces_found: int = Field(description="tangled faces in the filtered mesh")
+    faces_left: int = Field(description="faces still tangled after untangling")
+    vertices: list[int] = Field(description="the vertices untangling moved")
+    positions: list[tuple[float, float, float]] = Field(description="where they are in the filtered mesh")
 
 
 class Gains(BaseModel):

@@ -19,11 +19,13 @@ from .flows import Flow, FlowState
 from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh
 from .methods import METHODS, FlowMethod, Method, flow, register, resolve_params
 from .parts import decompose_parts, part_labels
+from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler
 
 __version__ = "0.1.0"
 
 __all__ = [
     "ALGORITHM_VERSION",
+    "DEFAULT_UNTANGLE",
     "EXPORT_FORMATS",
     "FORMATS",
     "METHODS",
@@ -43,6 +45,8 @@ __all__ = [
     "ShapeSpectraError",
     "Synthesizer",
     "Transfer",
+    "Untangled",
+    "Untangler",
     "assets",
     "clean_mesh",
     "compact",

@@ -27,6 +27,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .filters import PRESETS, Transfer, check_gains, gains_from_transfer
+from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler, untangled
 
 
 @dataclass
@@ -160,6 +161,7 @@ class Synthesizer:
     f0 : (n, C) ``R + sum_b band_b``, the all-pass state
     band : ``band(b)`` -> (n, C), band ``b`` as stored
     base, direction : (n, 3), for offsets from a base shape
+    faces : (m, 3), for :meth:`filtered` (untangling needs them)
     """
 
     table: BandTable
@@ -167,6 +169,7 @@ class Synthesizer:
     band: Callable[[int], np.ndarray]
     base: np.ndarray | None = None
     direction: np.ndarray | None = None
+    faces: np.ndarray | None = None
     allpass: np.ndarray = field(init=False)
     """(n, 3) float64: the all-pass shape in input coordinates."""
 
@@ -174,11 +177,26 @@ class Synthesizer:
         self.allpass = self.table.to_vertices(np.asarray(self.f0, np.float64), self.base, self.direction)
         self._displacements: dict[int, np.ndarray] = {}
         self._lock = threading.Lock()
+        self._untangler: Untangler | None = None
 
     @property
     def nbytes(self) -> int:
-        """Memory held: the all-pass shape and the displacements read so far."""
-        return self.allpass.nbytes + sum(d.nbytes for d in self._displacements.values())
+        """Memory held: the all-pass shape, the displacements read so far, the untangler once built."""
+        untangler = 0 if self._untangler is None else self._untangler.nbytes
+        return self.allpass.nbytes + sum(d.nbytes for d in self._displacements.values()) + untangler
+
+    def untangler(self) -> Untangler:
+        """The :class:`~shapespectra.untangle.Untangler` of the all-pass shape, built on first use."""
+        with self._lock:
+            if self._untangler is None:
+                if self.faces is None:
+                    raise ParameterError("untangle", "this synthesizer was made without the faces")
+                self._untangler = Untangler(self.allpass, self.faces)
+            return self._untangler
+
+    def filtered(self, gains: np.ndarray, dtype=np.float64, untangle: bool = DEFAULT_UNTANGLE) -> Untangled:
+        """:meth:`vertices` for ``gains`` ``(B,)``, untangled (:func:`~shapespectra.untangle.untangled`)."""
+        return untangled(self.vertices(gains, dtype), gains, self.untangler, untangle)
 
     def displacement(self, b: int) -> np.ndarray:
         """``D_b`` ``(n, 3)`` float32."""

@@ -108,8 +108,14 @@ def filter_spec(args: argparse.Namespace) -> dict:
 def cmd_filter(args: argparse.Namespace) -> int:
     dec = Decomposition.load(args.decomposition)
     gains = dec.gains(**filter_spec(args))
-    write_mesh(args.output, dec.synthesize(gains), dec.faces)
-    print(f"wrote {args.output} (gains {', '.join(f'{g:.3g}' for g in gains)})")
+    filtered = dec.filtered(gains, untangle=not args.no_untangle)
+    write_mesh(args.output, filtered.vertices, dec.faces)
+    untangled = (
+        f"; untangled {filtered.faces_found:,} tangled faces by moving {filtered.vertices_moved:,} vertices"
+        if filtered.faces_found
+        else ""
+    )
+    print(f"wrote {args.output} (gains {', '.join(f'{g:.3g}' for g in gains)}{untangled})")
     return 0
 
 
@@ -154,9 +160,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     written = {
         "cow.m3.npz": lambda path: dec.save(path),
         "cow-original.glb": lambda path: write_mesh(path, mesh.vertices, mesh.faces),
-        "cow-smooth.glb": lambda path: write_mesh(path, dec.synthesize(presets["smooth"]), dec.faces),
+        "cow-smooth.glb": lambda path: write_mesh(path, dec.filtered(presets["smooth"]).vertices, dec.faces),
         "cow-exaggerated.glb": lambda path: write_mesh(
-            path, dec.synthesize(presets["exaggerate"]), dec.faces
+            path, dec.filtered(presets["exaggerate"]).vertices, dec.faces
         ),
         "cow-spectrum.png": lambda path: save_spectrum(dec.table, path),
     }
@@ -186,6 +192,11 @@ def add_filter_flags(p: argparse.ArgumentParser) -> None:
         help='a transfer function as JSON, e.g. \'{"kind": "piecewise", "points": [[0, 2], [0.01, 1]]}\'',
     )
     group.add_argument("--allpass", action="store_true", help="no filter: every gain 1 (the input back)")
+    p.add_argument(
+        "--no-untangle",
+        action="store_true",
+        help="keep the faces the filter turns over (default: the filter is faded out where it would)",
+    )
 
 
 def parameter_flags() -> dict[str, dict]:

@@ -22,6 +22,7 @@ from .filters import Transfer
 from .intake import as_mesh
 from .methods import METHODS, Progress
 from .operators import Geometry
+from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler, untangled
 
 ALGORITHM_VERSION = "2"
 """Changes whenever a decomposition's numbers would change; part of every cache key."""
@@ -99,9 +100,23 @@ class Decomposition:
             self.residual + np.tensordot(g, self.bands, axes=1), self.base, self.direction
         )
 
+    def filtered(
+        self,
+        gains: Sequence[float] | None = None,
+        transfer: Transfer | dict | None = None,
+        untangle: bool = DEFAULT_UNTANGLE,
+    ) -> Untangled:
+        """What a user downloads: :meth:`synthesize`, untangled where the filter folds the surface
+        (:mod:`shapespectra.untangle`); ``.vertices`` ``(n, 3)`` and what was done."""
+        g = self.gains(gains, transfer)
+        reference = lambda: Untangler(self.synthesize(), self.faces)  # noqa: E731
+        return untangled(self.synthesize(g), g, reference, untangle)
+
     def synthesizer(self) -> Synthesizer:
         """A :class:`~shapespectra.bands.Synthesizer` over these bands (the re-filter's form)."""
-        return Synthesizer(self.table, self.f0, lambda b: self.bands[b], self.base, self.direction)
+        return Synthesizer(
+            self.table, self.f0, lambda b: self.bands[b], self.base, self.direction, self.faces
+        )
 
     # -- files ---------------------------------------------------------------------------------
 

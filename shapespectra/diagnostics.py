@@ -1,10 +1,15 @@
-"""How a filtered shape moved: spikes, the failure a filter must not have.
+"""How a filtered shape moved: spikes and folds, the failures a filter must not have.
 
 A filter that exaggerates detail moves neighbouring vertices by similar amounts: a vertex that
 moves far more than the vertices around it is a needle, grown by the operators and not by the
 shape. :func:`ring_excess` measures that, in mean edge lengths of the input, and
 :func:`count_spikes` counts the vertices past a limit (the tests and the bench's "real meshes"
 table use 5).
+
+A filter that smooths moves the surface, not the way it is cut into triangles: a face whose
+normal turned more than 90 degrees from the input's (:func:`flipped_faces`) or two neighbouring
+faces more than 120 degrees apart (:func:`sharp_edges`, a fold shown as a dark crease) are
+tangles of the triangulation.
 """
 
 from __future__ import annotations
@@ -50,3 +55,63 @@ def ring_excess(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> np.
 def count_spikes(before: np.ndarray, after: np.ndarray, faces: np.ndarray, limit: float = SPIKE_LIMIT) -> int:
     """How many vertices move more than ``limit`` mean edge lengths beyond their 1-ring's median."""
     return int((ring_excess(before, after, faces) > limit).sum())
+
+
+FOLD_DEGREES = 120.0
+"""Two faces sharing an edge are a sharp fold when their normals are more than this far apart."""
+
+
+def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    a = V[F[:, 0]]
+    return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+
+
+def flipped_faces(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """``(m,)`` bool: faces whose normal in ``after`` turned more than 90 degrees from ``before``'s
+    (or lost its area), among those with an area in ``before``.
+
+    Parameters
+    ----------
+    before, after : (n, 3) float arrays, the same vertices before and after a filter
+    faces : (m, 3) int array
+    """
+    n0, n1 = _face_normals(before, faces), _face_normals(after, faces)
+    had_area = np.einsum("ij,ij->i", n0, n0) > 0
+    return had_area & (np.einsum("ij,ij->i", n0, n1) <= 0)
+
+
+def face_pairs(faces: np.ndarray) -> np.ndarray:
+    """``(e, 2)`` int: the two faces of each edge that has exactly two (boundary and non-manifold
+    edges have no pair)."""
+    m = len(faces)
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
+    keys = edges[:, 0] * (int(faces.max(initial=0)) + 1) + edges[:, 1]
+    order = np.argsort(keys, kind="stable")
+    keys = keys[order]
+    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    counts = np.diff(np.r_[starts, len(keys)])
+    two = starts[counts == 2]
+    return (order[np.stack([two, two + 1], axis=1)] // 3).reshape(-1, 2) if m else np.zeros((0, 2), np.int64)
+
+
+def sharp_edges(
+    V: np.ndarray, faces: np.ndarray, pairs: np.ndarray | None = None, degrees: float = FOLD_DEGREES
+) -> np.ndarray:
+    """``(e,)`` bool over :func:`face_pairs`: the edges whose two faces' normals are more than
+    ``degrees`` apart (faces without area count as apart from nothing)."""
+    pairs = face_pairs(faces) if pairs is None else pairs
+    n = _face_normals(V, faces)
+    length = np.linalg.norm(n, axis=1)
+    a, b = pairs[:, 0], pairs[:, 1]
+    return np.einsum("ij,ij->i", n[a], n[b]) < np.cos(np.radians(degrees)) * length[a] * length[b]
+
+
+def fold_counts(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> dict[str, int]:
+    """``{"flipped": ..., "sharp": ..., "sharp_before": ...}``: the faces of ``after`` flipped from
+    ``before``, and the sharp folds (:func:`sharp_edges`) of each."""
+    pairs = face_pairs(faces)
+    return {
+        "flipped": int(flipped_faces(before, after, faces).sum()),
+        "sharp": int(sharp_edges(after, faces, pairs).sum()),
+        "sharp_before": int(sharp_edges(before, faces, pairs).sum()),
+    }

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from .bands import BandTable
 from .decomposition import Decomposition
@@ -47,6 +46,8 @@ def part_labels(faces: np.ndarray, n: int, groups: np.ndarray | None = None) -> 
             cols.append(members[1:])
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    from scipy.sparse.csgraph import connected_components
+
     return connected_components(graph, directed=False)[1]
 
 

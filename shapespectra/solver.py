@@ -30,7 +30,6 @@ import sys
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import FlowError, ParameterError
 
@@ -172,6 +171,8 @@ class SPDSolver:
         elif self.backend == "qdldl":
             self._factor_qdldl(upper.tocsc())
         else:
+            import scipy.sparse.linalg as spla
+
             full = (upper + sp.triu(upper, 1).T).tocsc()
             try:
                 self._impl = spla.splu(full)

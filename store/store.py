@@ -405,6 +405,7 @@ class Store:
             lambda b: self._array(dec_id, f"band:{b}", meta),
             base,
             direction,
+            self.result_faces(dec_id),
         )
 
     def result_faces(self, dec_id: str) -> np.ndarray:

@@ -15,7 +15,7 @@ from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
 from ..schemas import BatchCreate, BatchItem, BatchPublic, FilterRequest
-from .decompositions import finished
+from .decompositions import finished, untangled_header
 from .meshes import MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
@@ -121,4 +121,5 @@ def batch_result(batch_id: str, index: int, resources: ResourcesDep, client: Cli
     cached = finished(resources, record["items"][index]["decomposition_id"], client)
     spec = FilterRequest(**record["filter"])
     gains = cached.table.gains(batch_gains(spec, cached.table), spec.transfer)
-    return mesh_file(cached.encode(gains, record["format"]), record["format"])
+    content, filtered = cached.encode(gains, record["format"], untangle=spec.untangle)
+    return mesh_file(content, record["format"], headers=untangled_header(filtered))

@@ -16,7 +16,7 @@ from .. import access
 from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
-from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains
+from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains, UntangleResult
 from .meshes import (
     ASSET_QUERY,
     COMPRESS_QUERY,
@@ -161,11 +161,46 @@ def filter_decomposition(
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     if as_kept:
-        kept = cached.encode_asset(gains, client)
+        kept = cached.encode_asset(gains, client, body.untangle)
         if kept is not None:  # in its own format (read again: another upload may have replaced it)
-            content, own = kept
-            return mesh_file(content, own, headers={**headers, "X-Asset": "kept"})
-    return mesh_file(cached.encode(gains, chosen.name, compress), chosen.name, headers=headers)
+            content, own, filtered = kept
+            return mesh_file(
+                content, own, headers={**headers, **untangled_header(filtered), "X-Asset": "kept"}
+            )
+    content, filtered = cached.encode(gains, chosen.name, compress, body.untangle)
+    return mesh_file(content, chosen.name, headers={**headers, **untangled_header(filtered)})
+
+
+def untangled_header(filtered: ss.Untangled) -> dict[str, str]:
+    """``X-Untangled``: what untangling did to a filtered mesh (``faces=398; left=0; vertices=5396``:
+    tangled faces found, still tangled afterwards, vertices moved)."""
+    return {
+        "X-Untangled": f"faces={filtered.faces_found}; left={filtered.faces_left}; vertices={filtered.vertices_moved}"
+    }
+
+
+@router.post(
+    "/{dec_id}/untangle",
+    response_model=UntangleResult,
+    responses={409: {"description": "not finished"}, 422: {"description": "a bad filter"}},
+)
+def untangle_filter(
+    dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep, _: HeavyDep
+) -> UntangleResult:
+    """What untangling moves in the filtered mesh: the vertices it moved and where to (input
+    units), for a client that recombines the bands itself (the page) to show what
+    ``/filter`` returns."""
+    cached = finished(resources, dec_id, client)
+    gains = cached.table.gains(body.gains, body.transfer)
+    filtered = cached.synthesizer.filtered(gains, np.float32, body.untangle)
+    raw = cached.synthesizer.vertices(gains, np.float32) if filtered.vertices_moved else filtered.vertices
+    moved = np.flatnonzero(np.any(filtered.vertices != raw, axis=1))
+    return UntangleResult(
+        faces_found=filtered.faces_found,
+        faces_left=filtered.faces_left,
+        vertices=moved.tolist(),
+        positions=np.round(filtered.vertices[moved].astype(np.float64), 6).tolist(),
+    )
 
 
 @router.post(

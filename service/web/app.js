@@ -39,6 +39,8 @@ const state = {
   mode: "sliders",
   serverSeq: 0,
   curveSeq: 0,
+  recombined: null, // allpass + sum (g_b - 1) D_b here, Float32Array; what is shown is this untangled
+  untangleSeq: 0,
 };
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
 window.shapespectra = {
@@ -47,6 +49,7 @@ window.shapespectra = {
   state,
   latencies: [],
   ready: false,
+  untangled: null, // the last untangling shown: {faces_found, faces_left, vertices} (what /filter does)
   positions: null, // set below: the filtered vertices
   assetPositions: () => { // the textured copy's world positions, per primitive (tests)
     if (!assetCopy) return null;
@@ -569,6 +572,7 @@ async function loadBands(dec) {
     const buffer = await (await api(`/v1/decompositions/${dec.id}/bands?encoding=int16`)).arrayBuffer();
     const { allpass, displacements, faces } = decodeBands(buffer, L);
     state.allpass = allpass;
+    state.recombined = Float32Array.from(allpass);
     state.displacements = displacements;
     state.meanEdge = meanEdge(allpass, faces);
     const geometry = new THREE.BufferGeometry();
@@ -627,8 +631,10 @@ async function fetchFiltered(gains) {
   const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt`, {
     method: "POST",
     headers: { "content-type": "application/json" },
-    body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000) }),
+    body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000), untangle: $("untangle").checked }),
   });
+  const [found, left, moved] = (response.headers.get("x-untangled") || "").match(/\d+/g) || [0, 0, 0];
+  showUntangled({ faces_found: +found, faces_left: +left, vertices: { length: +moved } });
   const gltf = await loader().parseAsync(await response.arrayBuffer(), "");
   gltf.scene.updateMatrixWorld(true);
   const mesh = gltf.scene.getObjectByProperty("isMesh", true);
@@ -763,7 +769,7 @@ async function setGains(gains, source = "program", record = "program") {
       remoteBusy = false;
     }
   } else {
-    const V = filteredMesh.geometry.attributes.position.array;
+    const V = state.recombined;
     gains.forEach((g, b) => {
       const delta = g - state.gains[b];
       if (delta === 0) return;
@@ -771,7 +777,9 @@ async function setGains(gains, source = "program", record = "program") {
       for (let i = 0; i < V.length; i++) V[i] += delta * D[i];
       state.gains[b] = g;
     });
+    filteredMesh.geometry.attributes.position.array.set(V);
     positionsChanged();
+    scheduleUntangle();
     syncSliders();
     drawSpectrum();
     updateCurl();
@@ -784,6 +792,59 @@ async function setGains(gains, source = "program", record = "program") {
     $("latency").textContent = `slider to frame: ${latency.toFixed(1)} ms (${state.dec.layout.vertices.toLocaleString()} vertices${state.remote ? ", filtered by the service" : ""})`;
   }
 }
+
+// Untangling (shapespectra/untangle.py, in the service: one rule for the view and the download):
+// where the filter turns the surface over, the service fades it out. The page recombines the bands
+// itself, then asks POST .../untangle which vertices that moves and shows them where /filter puts
+// them; a newer change while it is asked wins.
+const UNTANGLE_WAIT_MS = 80;
+let untangleTimer = null;
+function scheduleUntangle() {
+  clearTimeout(untangleTimer);
+  const seq = ++state.untangleSeq;
+  if (!$("untangle").checked || state.gains.every((g) => g === 1)) {
+    showUntangled(null);
+    return;
+  }
+  untangleTimer = setTimeout(async () => {
+    try {
+      const response = await api(`/v1/decompositions/${state.dec.id}/untangle`, {
+        method: "POST",
+        headers: { "content-type": "application/json" },
+        body: filterBody(),
+      });
+      const body = await response.json();
+      if (seq !== state.untangleSeq || !filteredMesh || state.remote) return;
+      const V = filteredMesh.geometry.attributes.position.array;
+      body.vertices.forEach((v, k) => V.set(body.positions[k], 3 * v));
+      positionsChanged();
+      showUntangled(body);
+    } catch (err) {
+      if (seq === state.untangleSeq) showError(`Untangling failed: ${err.message}`);
+    }
+  }, UNTANGLE_WAIT_MS);
+}
+
+function showUntangled(body) {
+  window.shapespectra.untangled = body && { faces_found: body.faces_found, faces_left: body.faces_left, vertices: body.vertices.length };
+  $("untangle-status").textContent = !body || !body.faces_found ? ""
+    : `untangled ${body.faces_found.toLocaleString()} faces the filter turned over (${body.vertices.length.toLocaleString()} vertices moved`
+      + `${body.faces_left ? `, ${body.faces_left.toLocaleString()} left` : ""})`;
+  window.shapespectra.untangleShown = state.untangleSeq;
+}
+
+$("untangle").onchange = () => {
+  updateCurl();
+  if (!filteredMesh || !state.dec) return;
+  if (state.remote) {
+    const dec = state.dec;
+    fetchFiltered(state.gains).then((filtered) => dec === state.dec && showFiltered(filtered));
+    return;
+  }
+  filteredMesh.geometry.attributes.position.array.set(state.recombined);
+  positionsChanged();
+  scheduleUntangle();
+};
 
 // Undo and redo of gain edits (sliders, presets, the curve); solo is a view, not an edit.
 function updateHistoryButtons() {
@@ -1139,7 +1200,9 @@ window.shapespectra.curvePoint = (i) => {
 // ---------------------------------------------------------------- 4. download and curl -------
 
 function filterBody() {
-  return JSON.stringify({ gains: state.gains.map((g) => Math.round(g * 1000) / 1000) });
+  const body = { gains: state.gains.map((g) => Math.round(g * 1000) / 1000) };
+  if (!$("untangle").checked) body.untangle = false;
+  return JSON.stringify(body);
 }
 
 function updateCurl() {

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import MeshError
 from .limits import check_unmerged_count, max_vertices_default
@@ -379,6 +378,8 @@ def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
     order //= 3  # half-edge h belongs to face h // 3
     m = len(F)
     graph = sp.coo_matrix((np.ones(len(shared), np.int8), (order[shared], order[shared + 1])), shape=(m, m))
+    from scipy.sparse.csgraph import connected_components  # (with scipy.linalg: a fifth of the import)
+
     count, _ = connected_components(graph, directed=False)
     return F, int(count)
 

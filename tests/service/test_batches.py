@@ -30,7 +30,7 @@ def test_a_batch_filters_every_item(client, run_jobs, cow_id, cow):
     for item, mesh in zip(batch["items"], (cow, bob), strict=True):
         result = client.get(item["result"])
         assert result.status_code == 200 and result.headers["content-type"] == "application/x-ply"
-        expected = ss.decompose(mesh, method="m1", steps=5).synthesize([0, 1, 2, 1])
+        expected = ss.decompose(mesh, method="m1", steps=5).filtered([0, 1, 2, 1]).vertices
         got = ss.load_mesh(result.content, format="ply")
         assert np.abs(got.vertices - expected).max() < 1e-5 * np.ptp(expected)
     assert client.get(f"/v1/batches/{batch['id']}/items/2/result").status_code == 404

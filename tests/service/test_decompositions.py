@@ -47,7 +47,7 @@ def test_submit_poll_and_filter_match_the_library(client, run_jobs, cow_id, cow,
     assert glb.headers["x-gains"] == "0,0.5,1,1,2,1,3"
     filtered = ss.load_mesh(glb.content, format="glb")
     np.testing.assert_array_equal(filtered.faces, local.faces)
-    assert np.abs(filtered.vertices - local.synthesize(gains)).max() < 1e-5 * size
+    assert np.abs(filtered.vertices - local.filtered(gains).vertices).max() < 1e-5 * size
     (tmp_path / "f.glb").write_bytes(glb.content)
     assert_clean(validate_glb([tmp_path / "f.glb"]))
 
@@ -56,7 +56,7 @@ def test_submit_poll_and_filter_match_the_library(client, run_jobs, cow_id, cow,
     transfer = {"kind": "lowpass", "cutoff": body["bands"][3]["t_start"]}
     low = client.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"transfer": transfer})
     assert low.headers["x-gains"] == "0,0,0,1,1,1,1"
-    assert np.abs(vertices_of(low) - local.synthesize(transfer=transfer)).max() < 1e-5 * size
+    assert np.abs(vertices_of(low) - local.filtered(transfer=transfer).vertices).max() < 1e-5 * size
     for fmt in ("obj", "ply", "stl"):
         response = client.post(
             f"/v1/decompositions/{dec_id}/filter", params={"format": fmt}, json={"gains": gains}
@@ -97,7 +97,7 @@ def test_bands_recombine_on_a_client_with_no_knowledge_of_the_method(client, run
     V = floats[0] + np.tensordot(gains - 1, floats[1:], axes=1)
     local = ss.decompose(cow, method=method, steps=6)
     np.testing.assert_array_equal(faces, local.faces)
-    assert np.abs(V - local.synthesize(gains)).max() < 1e-5 * np.ptp(cow.vertices)
+    assert np.abs(V - local.filtered(gains).vertices).max() < 1e-5 * np.ptp(cow.vertices)
 
 
 @pytest.mark.parametrize("method", ["m1", "m3", "lb"])
@@ -309,3 +309,38 @@ def test_the_refilter_cache_is_bounded_in_bytes(settings, run_jobs, cow):
             ).status_code in (200, 422)
         cache = client.app.state.resources.refilter
         assert len(cache._items) == 1 and cache.nbytes > 200_000  # the most recent stays, alone
+
+
+def test_filters_are_untangled_and_say_so(client, run_jobs, cow_id, cow):
+    """naive TV's Smooth on the cow turns faces over: /filter fades it out there and says how
+    much in X-Untangled, `untangle: false` returns the raw recombination, all-pass is untouched,
+    and /untangle names exactly the vertices /filter moved."""
+    body = decomposed(client, run_jobs, cow_id, "naive", steps=16)
+    dec_id, presets = body["id"], body["presets"]
+    local = ss.decompose(cow, method="naive", steps=16)
+    gains = presets["smooth"]
+    size = np.ptp(cow.vertices)
+    untangled = client.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains})
+    want = local.filtered(gains)
+    assert want.faces_found > 0
+    assert untangled.headers["x-untangled"] == (
+        f"faces={want.faces_found}; left={want.faces_left}; vertices={want.vertices_moved}"
+    )
+    assert np.abs(vertices_of(untangled) - want.vertices).max() < 1e-5 * size
+    raw = client.post(
+        f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains, "untangle": False}
+    )
+    assert raw.headers["x-untangled"] == "faces=0; left=0; vertices=0"
+    assert np.abs(vertices_of(raw) - local.synthesize(gains)).max() < 1e-5 * size
+    allpass = client.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={})
+    assert allpass.headers["x-untangled"] == "faces=0; left=0; vertices=0"
+
+    moves = client.post(f"/v1/decompositions/{dec_id}/untangle", json={"gains": gains}).json()
+    assert moves["faces_found"] == want.faces_found and moves["faces_left"] == want.faces_left
+    patched = vertices_of(raw).copy()
+    patched[moves["vertices"]] = moves["positions"]
+    assert np.abs(patched - vertices_of(untangled)).max() < 1e-5 * size
+    moved = np.flatnonzero(np.any(np.abs(vertices_of(untangled) - vertices_of(raw)) > 0, axis=1))
+    assert set(moved) <= set(moves["vertices"])
+    none = client.post(f"/v1/decompositions/{dec_id}/untangle", json={"gains": gains, "untangle": False})
+    assert none.json()["vertices"] == [] and none.json()["faces_found"] == 0

@@ -66,7 +66,7 @@ def test_a_registered_method_goes_through_the_whole_service(client, run_jobs, co
         assert body["params"]["stiffness"] == 2.0 and len(body["bands"]) == 4
         gains = [0.0, 1.0, 2.0, 1.0]
         out = client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains})
-        expected = ss.decompose(cow, method="toy", steps=5, stiffness=2.0).synthesize(gains)
+        expected = ss.decompose(cow, method="toy", steps=5, stiffness=2.0).filtered(gains).vertices
         assert np.abs(np.asarray(out.json()["vertices"]) - expected).max() < 1e-5 * np.ptp(cow.vertices)
         refused = client.post(
             "/v1/decompositions", json={"mesh_id": cow_id, "method": "toy", "params": {"stiffness": 11}}

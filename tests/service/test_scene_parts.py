@@ -45,7 +45,7 @@ def test_each_mesh_of_a_scene_is_filtered_on_its_own(client, run_jobs):
         rows = labels == part
         remap = np.cumsum(rows) - 1
         alone = ss.Mesh(cleaned.vertices[rows], remap[cleaned.faces[rows[cleaned.faces[:, 0]]]])
-        want = ss.decompose(alone, method="m3", **params).synthesize(gains)
+        want = ss.decompose(alone, method="m3", **params).filtered(gains).vertices
         size = np.ptp(alone.vertices, axis=0).max()
         assert np.abs(answers["each"][rows] - want).max() < 1e-5 * size  # float32 bands
         if part == small:

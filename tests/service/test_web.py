@@ -79,6 +79,8 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     for _ in range(10):  # a real user's keyboard moves: 10 steps of 0.05
         page.keyboard.press("ArrowRight")
     page.wait_for_function("window.shapespectra.latencies.length >= 10")
+    # the service's untangling of the last gains shown on top (what /filter returns)
+    page.wait_for_function("window.shapespectra.untangleShown === window.shapespectra.state.untangleSeq")
     after = positions(page)
     assert after.shape == before.shape == (2903, 3)
     moved = np.linalg.norm(after - before, axis=1)
@@ -573,4 +575,39 @@ def test_a_scene_of_several_meshes_can_be_decomposed_each_on_its_own(page, api, 
         "document.getElementById('mesh-info').textContent.startsWith('cow.obj:')", timeout=60_000
     )
     assert not page.is_visible("#parts-row")
+    assert page.problems == []
+
+
+def test_the_view_shows_the_untangled_mesh_the_download_gets(page, api):
+    """Smooth on the cow with naive TV turns faces over; the page shows what /filter returns (its
+    recombination with the service's untangling on top), says how many faces it untangled, and
+    with the box unchecked shows and downloads the raw recombination."""
+    decomposed_page(page, method="naive", steps=16)
+    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    seq = page.evaluate("window.shapespectra.state.untangleSeq")
+    page.click("[data-preset=smooth]")
+    page.wait_for_function(
+        f"window.shapespectra.state.untangleSeq > {seq} && "
+        "window.shapespectra.untangleShown === window.shapespectra.state.untangleSeq"
+    )
+    gains = page.evaluate("window.shapespectra.state.gains")
+    untangled = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains})
+    found = int(untangled.headers["x-untangled"].split(";")[0].split("=")[1])
+    assert found > 0 and page.evaluate("window.shapespectra.untangled.faces_found") == found
+    assert f"untangled {found:,} faces" in page.inner_text("#untangle-status")
+    want = np.asarray(untangled.json()["vertices"])
+    shown = positions(page)
+    assert np.abs(shown - want).max() < 1e-4 * np.ptp(want)
+
+    raw = np.asarray(
+        api.post(
+            f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains, "untangle": False}
+        ).json()["vertices"]
+    )
+    assert np.abs(raw - want).max() > 1e-3 * np.ptp(want)  # untangling moved something
+    page.uncheck("#untangle")
+    page.wait_for_function("window.shapespectra.untangled === null")
+    assert np.abs(positions(page) - raw).max() < 1e-4 * np.ptp(raw)
+    assert '"untangle":false' in page.inner_text("#curl")
+    assert page.inner_text("#untangle-status") == ""
     assert page.problems == []
