@@ -97,7 +97,7 @@ def test_bands_recombine_on_a_client_with_no_knowledge_of_the_method(client, run
     V = floats[0] + np.tensordot(gains - 1, floats[1:], axes=1)
     local = ss.decompose(cow, method=method, steps=6)
     np.testing.assert_array_equal(faces, local.faces)
-    assert np.abs(V - local.filtered(gains).vertices).max() < 1e-5 * np.ptp(cow.vertices)
+    assert np.abs(V - local.synthesize(gains)).max() < 1e-5 * np.ptp(cow.vertices)
 
 
 @pytest.mark.parametrize("method", ["m1", "m3", "lb"])

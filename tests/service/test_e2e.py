@@ -27,7 +27,7 @@ def test_upload_decompose_poll_filter(api, cow):
     assert body["status"] == "finished" and all(0 <= p <= 1 for p in seen)
     gains = [0.0, 0.5, 1.0, 1.0, 2.0, 1.0, 3.0]
     glb = api.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
-    expected = ss.decompose(cow, method="m3", **params).synthesize(gains)
+    expected = ss.decompose(cow, method="m3", **params).filtered(gains).vertices
     assert np.abs(ss.load_mesh(glb.content, format="glb").vertices - expected).max() < 1e-5 * np.ptp(
         cow.vertices
     )

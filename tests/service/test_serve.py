@@ -77,7 +77,7 @@ def test_batch_cli_writes_one_result_per_input(served, tmp_path):
     assert [p.name for p in written] == ["bob.m1.glb", "cow.m1.glb"]
     for path, source in ((out / "cow.m1.glb", COW), (out / "bob.m1.glb", DATA / "bob.off")):
         mesh = ss.load_mesh(source)
-        expected = ss.decompose(mesh, method="m1", steps=5).synthesize([0, 1, 2, 1])
+        expected = ss.decompose(mesh, method="m1", steps=5).filtered([0, 1, 2, 1]).vertices
         glb = trimesh.load(path, force="mesh", process=False)
         assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
 

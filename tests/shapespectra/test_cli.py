@@ -29,8 +29,14 @@ def test_decompose_filter_spectrum_info(tmp_path, cow):
     assert result.returncode == 0, result.stderr
     glb = trimesh.load(tmp_path / "smooth.glb", force="mesh", process=False)
     dec = ss.Decomposition.load(tmp_path / "dec.npz")
-    expected = dec.synthesize([0, 0, 0, 1, 1, 1, 1])
+    expected = dec.filtered([0, 0, 0, 1, 1, 1, 1]).vertices  # untangled, as the service's
     assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
+    raw = run("filter", "dec.npz", "--gains", "0,0,0,1,1,1,1", "--no-untangle", "-o", "raw.glb", cwd=tmp_path)
+    assert raw.returncode == 0, raw.stderr
+    glb = trimesh.load(tmp_path / "raw.glb", force="mesh", process=False)
+    assert np.abs(np.asarray(glb.vertices) - dec.synthesize([0, 0, 0, 1, 1, 1, 1])).max() < 1e-5 * np.ptp(
+        expected
+    )
 
     for flag in (["--lowpass", "1e-4"], ["--exaggerate", "1e-4", "1e-2", "2"], ["--bandpass", "0", "1e-3"]):
         result = run("filter", "dec.npz", *flag, "-o", "out.obj", cwd=tmp_path)
@@ -115,7 +121,7 @@ def test_demo_writes_every_file(tmp_path):
     ]
     dec = ss.Decomposition.load(tmp_path / "out" / "cow.m3.npz")
     smooth = ss.load_mesh(tmp_path / "out" / "cow-smooth.glb")
-    expected = dec.synthesize(dec.table.presets()["smooth"])
+    expected = dec.filtered(dec.table.presets()["smooth"]).vertices
     assert np.abs(smooth.vertices - expected).max() < 1e-5 * np.ptp(expected)
 
 
