@@ -42,7 +42,7 @@ from bench.machine import machine, machine_line
 from shapespectra.diagnostics import count_spikes, fold_counts
 from shapespectra.harmonics import manifold_harmonics
 from shapespectra.operators import Geometry, normalization
-from shapespectra.testing import dust, scanned
+from shapespectra.testing import dust, hand, scanned
 
 SCANNED = ["cheburashka.obj", "stanford-bunny.obj", "nefertiti.obj"]
 M3_VARIANTS = {"m3": {}, "m3 offset": {"direction": "offset"}, "m3 authors": {"regularization": "authors"}}
@@ -56,6 +56,7 @@ def meshes(mesh_dir: Path, names: list[str]) -> dict[str, ss.Mesh]:
         if name in SCANNED:
             out[f"{name} as scanned"] = scanned(out[name])
     out["dust: 44 spheres, areas 1e-4..1"] = ss.clean_mesh(*dust())
+    out["hand: 4 thin fingers on a palm"] = ss.clean_mesh(*hand())
     return out
 
 
@@ -125,10 +126,12 @@ def _median_ms(fn, *args, repeats: int = 5) -> float:
 
 
 def fold_rows(mesh_dir: Path, names: list[str]) -> list[dict]:
-    """Per published mesh, method and preset: folds and spikes recombined and untangled."""
+    """Per published mesh (and the synthetic hand), method and preset: folds and spikes
+    recombined and untangled."""
     rows = []
-    for name in names:
-        mesh = ss.load_mesh(mesh_dir / name)
+    shapes = {name: ss.load_mesh(mesh_dir / name) for name in names}
+    shapes["hand (shapespectra.testing.hand)"] = ss.clean_mesh(*hand())
+    for name, mesh in shapes.items():
         for method in FOLD_METHODS:
             dec = ss.decompose(mesh, method=method)
             synthesizer = dec.synthesizer()  # as the service re-filters: float32 bands

@@ -104,3 +104,51 @@ def dust(count: int = 44, smallest: float = 1e-4, seed: int = 1):
 def boundary_edges(F: np.ndarray) -> int:
     """How many edges have one face only."""
     return sum(len(faces) == 1 for faces in _edge_faces(np.asarray(F)).values())
+
+
+def hand(fingers: int = 4, length: float = 8.0, thickness: int = 6, height: int = 16, subdivisions: int = 2):
+    """A coarse hand: a palm ``(2 fingers + 1) x thickness x height`` unit cells with ``fingers``
+    square fingers of one cell and ``length`` extruded from every other top cell, Loop-subdivided.
+
+    The fingers are thin against the whole (after normalisation to unit area, their half width is
+    about 0.02, which three cMCF steps of 1e-3 pull in at the tips): the shape on which m3 grew
+    needles at fingertips, as on scanned bodies. Returns ``(V, F)``.
+    """
+    index: dict[tuple, int] = {}
+    quads: list[list[int]] = []
+
+    def vertex(p) -> int:
+        return index.setdefault(tuple(float(c) for c in p), len(index))
+
+    def quad(*corners) -> None:
+        quads.append([vertex(c) for c in corners])
+
+    nx, ny, nz = 2 * fingers + 1, thickness, height
+    tops = {2 * f + 1 for f in range(fingers)}
+    for i in range(nx):
+        for j in range(ny):
+            quad((i, j, 0), (i, j + 1, 0), (i + 1, j + 1, 0), (i + 1, j, 0))
+            if not (i in tops and j == 0):
+                quad((i, j, nz), (i + 1, j, nz), (i + 1, j + 1, nz), (i, j + 1, nz))
+        for k in range(nz):
+            quad((i, 0, k), (i + 1, 0, k), (i + 1, 0, k + 1), (i, 0, k + 1))
+            quad((i, ny, k), (i, ny, k + 1), (i + 1, ny, k + 1), (i + 1, ny, k))
+    for j in range(ny):
+        for k in range(nz):
+            quad((0, j, k), (0, j, k + 1), (0, j + 1, k + 1), (0, j + 1, k))
+            quad((nx, j, k), (nx, j + 1, k), (nx, j + 1, k + 1), (nx, j, k + 1))
+    segments = int(round(length))
+    for i in tops:
+        for s in range(segments):
+            z0, z1 = nz + s * length / segments, nz + (s + 1) * length / segments
+            quad((i, 0, z0), (i + 1, 0, z0), (i + 1, 0, z1), (i, 0, z1))
+            quad((i + 1, 0, z0), (i + 1, 1, z0), (i + 1, 1, z1), (i + 1, 0, z1))
+            quad((i + 1, 1, z0), (i, 1, z0), (i, 1, z1), (i + 1, 1, z1))
+            quad((i, 1, z0), (i, 0, z0), (i, 0, z1), (i, 1, z1))
+        quad((i, 0, nz + length), (i + 1, 0, nz + length), (i + 1, 1, nz + length), (i, 1, nz + length))
+    V = np.array(list(index), dtype=np.float64)
+    Q = np.array(quads)
+    F = np.concatenate([Q[:, [0, 1, 2]], Q[:, [0, 2, 3]]])
+    for _ in range(subdivisions):
+        V, F = trimesh.remesh.subdivide_loop(V, F)
+    return V, F

@@ -245,39 +245,46 @@ def _fade_py(
             sharp[e] = True
             tangled[a] = True
             tangled[b] = True
-    found = 0
-    for f in range(m):
-        found += tangled[f]
+    tangled_list = np.flatnonzero(tangled)
+    found = len(tangled_list)
     if found == 0:
         return fade, 0, 0
-    tangled_list = np.flatnonzero(tangled)
     hit = np.zeros(n, np.bool_)
-    changed = np.zeros(n, np.bool_)
-    queued = np.zeros(m, np.bool_)
-    queue = np.empty(n, np.int64)
+    queue = np.empty(n, np.int64)  # a ring buffer of the vertices whose fade rose, to spread it
+    queued_vertex = np.zeros(n, np.bool_)
+    changed = np.empty(n, np.int64)  # the vertices whose fade rose this round
+    changed_flag = np.zeros(n, np.bool_)
+    faces = np.empty(m, np.int64)  # the faces to check again this round
+    queued_face = np.zeros(m, np.bool_)
     for _ in range(rounds):
         # more fade at the vertices of the faces still tangled, then out over the rings
-        heads = 0
+        head = tail = 0
+        n_changed = 0
         for f in tangled_list:
             for k in range(3):
                 v = F[f, k]
-                if not hit[v]:
-                    hit[v] = True
-                    core[v] = min(1.0, core[v] + step)
-                    if core[v] > fade[v]:
-                        fade[v] = core[v]
-                        slope[v] = core[v] * drop
-                        queue[heads] = v
-                        heads += 1
-                        changed[v] = True
+                if hit[v]:
+                    continue
+                hit[v] = True
+                core[v] = min(1.0, core[v] + step)
+                if core[v] > fade[v]:
+                    fade[v] = core[v]
+                    slope[v] = core[v] * drop
+                    if not changed_flag[v]:
+                        changed_flag[v] = True
+                        changed[n_changed] = v
+                        n_changed += 1
+                    if not queued_vertex[v]:
+                        queued_vertex[v] = True
+                        queue[tail % n] = v
+                        tail += 1
         for f in tangled_list:
             for k in range(3):
                 hit[F[f, k]] = False
-        touched = list(queue[:heads])
-        at = 0
-        while at < len(touched):
-            v = touched[at]
-            at += 1
+        while head < tail:
+            v = queue[head % n]
+            head += 1
+            queued_vertex[v] = False
             reach = fade[v] - slope[v]
             if reach <= 1e-9:
                 continue
@@ -286,24 +293,32 @@ def _fade_py(
                 if reach > fade[w] + 1e-12:
                     fade[w] = reach
                     slope[w] = slope[v]
-                    touched.append(w)
-                    changed[w] = True
-        # the faces around the vertices that moved, and their neighbours across an edge
-        faces = []
-        for v in touched:
-            if not changed[v]:
-                continue
-            changed[v] = False
+                    if not changed_flag[w]:
+                        changed_flag[w] = True
+                        changed[n_changed] = w
+                        n_changed += 1
+                    if not queued_vertex[w]:
+                        queued_vertex[w] = True
+                        queue[tail % n] = w
+                        tail += 1
+        # the faces around the vertices that moved, then their neighbours across an edge
+        n_faces = 0
+        for c in range(n_changed):
+            v = changed[c]
+            changed_flag[v] = False
             for j in range(vf_ptr[v], vf_ptr[v + 1]):
                 f = vf_idx[j]
-                if not queued[f]:
-                    queued[f] = True
-                    faces.append(f)
-        for f in faces:
+                if not queued_face[f]:
+                    queued_face[f] = True
+                    faces[n_faces] = f
+                    n_faces += 1
+        moved_faces = n_faces
+        for q in range(moved_faces):
+            f = faces[q]
             _normal_of(ref, D, fade, F, f, N[f])
             flipped[f] = may_turn[f] and N[f, 0] * N0[f, 0] + N[f, 1] * N0[f, 1] + N[f, 2] * N0[f, 2] <= 0.0
-        around = list(faces)
-        for f in faces:
+        for q in range(moved_faces):
+            f = faces[q]
             for j in range(fp_ptr[f], fp_ptr[f + 1]):
                 e = fp_idx[j]
                 a, b = pairs[e, 0], pairs[e, 1]
@@ -312,24 +327,28 @@ def _fade_py(
                 lb = np.sqrt(N[b, 0] ** 2 + N[b, 1] ** 2 + N[b, 2] ** 2)
                 sharp[e] = dot < cos * la * lb and not sharp_before[e]
                 g = b if a == f else a
-                if not queued[g]:
-                    queued[g] = True
-                    around.append(g)
+                if not queued_face[g]:
+                    queued_face[g] = True
+                    faces[n_faces] = g
+                    n_faces += 1
         for f in tangled_list:
-            if not queued[f]:
-                queued[f] = True
-                around.append(f)
-        left = []
-        for f in around:
-            queued[f] = False
+            if not queued_face[f]:
+                queued_face[f] = True
+                faces[n_faces] = f
+                n_faces += 1
+        left = 0
+        for q in range(n_faces):
+            f = faces[q]
+            queued_face[f] = False
             bad = flipped[f]
             for j in range(fp_ptr[f], fp_ptr[f + 1]):
                 bad = bad or sharp[fp_idx[j]]
             tangled[f] = bad
             if bad:
-                left.append(f)
-        tangled_list = np.array(left, np.int64)
-        if len(left) == 0:
+                faces[left] = f  # (q >= left: a face not yet read is never overwritten)
+                left += 1
+        tangled_list = faces[:left].copy()
+        if left == 0:
             break
     return fade, found, len(tangled_list)
 

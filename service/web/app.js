@@ -125,7 +125,10 @@ const keyLight = new THREE.DirectionalLight(0xffffff, 1.6);
 keyLight.position.set(1, 1.5, 2);
 camera.add(keyLight);
 scene.add(camera);
-const studio = new THREE.PMREMGenerator(renderer).fromScene(new RoomEnvironment(), 0.04).texture;
+// The studio environment light, built when first chosen: rendering it takes seconds in software
+// rendering (headless, or a machine without a GPU), where the page is otherwise ready in one.
+let studio = null;
+const studioLight = () => (studio ??= new THREE.PMREMGenerator(renderer).fromScene(new RoomEnvironment(), 0.04).texture);
 const material = new THREE.MeshStandardMaterial({ color: 0xb9c4cf, roughness: 0.55, metalness: 0.05, side: THREE.DoubleSide });
 const originalMaterial = new THREE.MeshStandardMaterial({ color: 0xd8b48a, roughness: 0.6, side: THREE.DoubleSide });
 const heatMaterial = new THREE.MeshStandardMaterial({ vertexColors: true, roughness: 0.7, side: THREE.DoubleSide });
@@ -262,7 +265,7 @@ $("grid").onchange = (e) => {
 // Shading: smooth or flat normals, a wireframe, or a studio environment light (RoomEnvironment).
 function applyShading() {
   const mode = $("shading").value;
-  scene.environment = mode === "studio" ? studio : null;
+  scene.environment = mode === "studio" ? studioLight() : null;
   hemisphere.intensity = mode === "studio" ? 0.3 : 1.2;
   for (const m of [material, originalMaterial, heatMaterial, ...assetMaterials]) {
     m.flatShading = mode === "flat";

@@ -5,7 +5,8 @@
 2. The offset ``d = V0 - S_hat`` as a scalar ``f0`` along unit directions ``d_hat``, with
    ``V0 = S_hat + d_hat f0`` exactly. ``direction="normal"`` (the default): ``d_hat`` is the
    unit normal ``n_hat`` of the base surface and ``f0 = d . n_hat``, the signed height of the shape
-   over its base; the part of ``d`` along the base (cMCF slides vertices along the surface, it is
+   over its base (faded to 0 at the tip of a thin part, where it varies too fast to be a height:
+   :func:`trusted_heights`); the part of ``d`` along the base (cMCF slides vertices along the surface, it is
    conformal) moves into ``S_hat``. ``direction="offset"``, the paper's: ``d_hat = alpha d / |d|``
    and ``f0 = alpha |d|`` with ``alpha = sign(d . n)`` against the shape's own vertex normal
    (``n`` where ``|d|`` is negligible: never NaN). Where ``d`` runs along the surface (the sides
@@ -83,6 +84,31 @@ class M3(FlowMethod):
         return FlowStart(f0, base, direction)
 
 
+BLOW_UP = (64.0, 256.0)
+"""Where the base covers more than the first of these times the shape's area around a vertex
+(against the median of that ratio), the height over it fades, to 0 at the second
+(:func:`trusted_heights`)."""
+
+
+def trusted_heights(geom, base: np.ndarray) -> np.ndarray:
+    """``(n,)`` in [0, 1]: how much of its height over ``base`` ``(n, 3)`` each vertex keeps.
+
+    At the tip of a thin part (a finger on a body) cMCF pulls the tip in along the part, so the
+    shape stands far above a small cap of the base whose normal turns quickly from vertex to
+    vertex; the base the heights are measured from (the shape minus its height along that
+    normal) is then blown up there: on a synthetic hand (:func:`shapespectra.testing.hand`) its fingertips
+    cover 2,569 times their area in the shape against the median ratio, where the bundled meshes
+    reach 34 (the bunny's ears). Heights that differ that much from neighbour to neighbour grew
+    needles under an exaggeration. Between :data:`BLOW_UP`'s bounds, on a log scale, the height
+    fades to 0: the tip then stays in the base, and a filter leaves it where it is.
+    """
+    area = lumped_mass(base, geom.F)
+    ratio = np.divide(area, geom.mass, out=np.ones_like(area), where=geom.mass > 0)
+    ratio /= np.median(ratio)
+    low, high = BLOW_UP
+    return np.clip(np.log(high / np.maximum(ratio, 1e-300)) / np.log(high / low), 0.0, 1.0)
+
+
 def m3_base(
     geom, base_steps: int, base_dt: float, solver, direction: str = "normal"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -120,6 +146,7 @@ def m3_base(
         folded = np.einsum("ij,ij->i", base_normals, around) < 0
         base_normals[folded] *= -1.0
         f0 = np.einsum("ij,ij->i", d, base_normals)
+        f0 *= trusted_heights(geom, geom.V - base_normals * f0[:, None])
         return geom.V - base_normals * f0[:, None], base_normals, f0[:, None]
     alpha = np.where(np.einsum("ij,ij->i", d, normals) < 0, -1.0, 1.0)
     length = np.linalg.norm(d, axis=1)

@@ -21,11 +21,11 @@ from shapespectra.diagnostics import SPIKE_LIMIT, count_spikes, ring_excess
 from shapespectra.errors import FlowError
 from shapespectra.flows import tv_weights
 from shapespectra.harmonics import manifold_harmonics, spectral_scale
-from shapespectra.methods import singular_hint
+from shapespectra.methods import m3, singular_hint
 from shapespectra.operators import Geometry
 from shapespectra.solver import BACKENDS, NotPositiveDefinite, SPDSolver, available
-from shapespectra.testing import boundary_edges, dust, scanned, with_t_junctions
-from tests.conftest import COW, REAL_MESHES, THIN_MESHES
+from shapespectra.testing import boundary_edges, dust, hand, scanned, with_t_junctions
+from tests.conftest import COW, DATA, REAL_MESHES, THIN_MESHES
 
 
 def all_pass_error(dec: ss.Decomposition, mesh: ss.Mesh) -> float:
@@ -102,6 +102,41 @@ def test_the_spike_metric_is_measured_against_the_ring():
     excess = ring_excess(V, grown, F)
     assert excess[7] == pytest.approx((8 * mean_edge - 0.1) / mean_edge, rel=1e-9)
     assert count_spikes(V, grown, F) == 1
+
+
+def test_m3_exaggerates_a_hand_without_needles_at_the_fingertips():
+    """On a coarse hand (thin fingers on a palm) three cMCF steps pull the fingertips in: the
+    heights over the base at the tips were faded (``m3.trusted_heights``), without which 4
+    vertices at the tips moved up to 15.8 mean edge lengths beyond their ring; the paper's
+    offset direction still has them (its flips on the sides of thin parts, documented)."""
+    mesh = ss.clean_mesh(*hand())
+    assert mesh.report["components"] == 1
+    dec = ss.decompose(mesh, method="m3")
+    assert all_pass_error(dec, mesh) < 1e-13
+    excess = ring_excess(mesh.vertices, dec.synthesize(dec.table.presets()["exaggerate"]), mesh.faces)
+    assert excess.max() < SPIKE_LIMIT
+    faded = np.flatnonzero(np.abs(heights(mesh) - heights(mesh, fade=False)) > 0)
+    tips = mesh.vertices[:, 2] > mesh.vertices[:, 2].max() - 1.0
+    assert len(faded) and np.all(tips[faded])  # only at the fingertips
+
+
+@pytest.mark.parametrize("name", ["cow.obj", "homer.obj", "cheburashka.obj"])
+def test_m3_heights_are_faded_nowhere_on_the_bundled_meshes(name):
+    mesh = ss.load_mesh(COW if name == "cow.obj" else DATA / name)
+    np.testing.assert_array_equal(heights(mesh), heights(mesh, fade=False))
+
+
+def heights(mesh: ss.Mesh, fade: bool = True) -> np.ndarray:
+    """m3's heights over its base ``(n,)``, faded at blown-up tips or not."""
+    geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
+    bounds = m3.BLOW_UP
+    try:
+        if not fade:
+            m3.BLOW_UP = (1e300, 1e301)
+        with geom.solver() as solver:
+            return m3.m3_base(geom, 3, 1e-3, solver)[2][:, 0]
+    finally:
+        m3.BLOW_UP = bounds
 
 
 def test_normal_direction_keeps_the_sphere_fact():
