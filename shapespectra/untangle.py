@@ -181,22 +181,6 @@ def _sharp(normals: np.ndarray, pairs: np.ndarray, cos: float) -> np.ndarray:
 # -- the fade, compiled ---------------------------------------------------------------------------
 
 
-def _normal_of(V, D, fade, F, f, out):
-    """Face ``f``'s normal in the faded shape ``V + (1 - fade) D`` into ``out`` ``(3,)``."""
-    i, j, k = F[f, 0], F[f, 1], F[f, 2]
-    si, sj, sk = 1.0 - fade[i], 1.0 - fade[j], 1.0 - fade[k]
-    px, py, pz = V[i, 0] + si * D[i, 0], V[i, 1] + si * D[i, 1], V[i, 2] + si * D[i, 2]
-    ax = V[j, 0] + sj * D[j, 0] - px
-    ay = V[j, 1] + sj * D[j, 1] - py
-    az = V[j, 2] + sj * D[j, 2] - pz
-    bx = V[k, 0] + sk * D[k, 0] - px
-    by = V[k, 1] + sk * D[k, 1] - py
-    bz = V[k, 2] + sk * D[k, 2] - pz
-    out[0] = ay * bz - az * by
-    out[1] = az * bx - ax * bz
-    out[2] = ax * by - ay * bx
-
-
 def _fade_py(
     ref,
     D,
@@ -315,7 +299,16 @@ def _fade_py(
         moved_faces = n_faces
         for q in range(moved_faces):
             f = faces[q]
-            _normal_of(ref, D, fade, F, f, N[f])
+            i, j, k = F[f, 0], F[f, 1], F[f, 2]
+            si, sj, sk = 1.0 - fade[i], 1.0 - fade[j], 1.0 - fade[k]
+            px, py, pz = ref[i, 0] + si * D[i, 0], ref[i, 1] + si * D[i, 1], ref[i, 2] + si * D[i, 2]
+            ax = ref[j, 0] + sj * D[j, 0] - px
+            ay = ref[j, 1] + sj * D[j, 1] - py
+            az = ref[j, 2] + sj * D[j, 2] - pz
+            bx = ref[k, 0] + sk * D[k, 0] - px
+            by = ref[k, 1] + sk * D[k, 1] - py
+            bz = ref[k, 2] + sk * D[k, 2] - pz
+            N[f, 0], N[f, 1], N[f, 2] = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
             flipped[f] = may_turn[f] and N[f, 0] * N0[f, 0] + N[f, 1] * N0[f, 1] + N[f, 2] * N0[f, 2] <= 0.0
         for q in range(moved_faces):
             f = faces[q]
@@ -361,7 +354,6 @@ def _kernel():
     from .face_kernels import announce_compiling
 
     announce_compiling(_fade_py)
-    globals()["_normal_of"] = numba.njit(cache=True, nogil=True, inline="always")(_normal_of)
     return numba.njit(cache=True, nogil=True)(_fade_py)
 
 
