@@ -61,7 +61,8 @@ FOLD_DEGREES = 120.0
 """Two faces sharing an edge are a sharp fold when their normals are more than this far apart."""
 
 
-def _face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(m, 3)`` each face's ``(b - a) x (c - a)`` (its length twice the area)."""
     a = V[F[:, 0]]
     return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
 
@@ -75,7 +76,7 @@ def flipped_faces(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> n
     before, after : (n, 3) float arrays, the same vertices before and after a filter
     faces : (m, 3) int array
     """
-    n0, n1 = _face_normals(before, faces), _face_normals(after, faces)
+    n0, n1 = face_normals(before, faces), face_normals(after, faces)
     had_area = np.einsum("ij,ij->i", n0, n0) > 0
     return had_area & (np.einsum("ij,ij->i", n0, n1) <= 0)
 
@@ -100,10 +101,15 @@ def sharp_edges(
     """``(e,)`` bool over :func:`face_pairs`: the edges whose two faces' normals are more than
     ``degrees`` apart (faces without area count as apart from nothing)."""
     pairs = face_pairs(faces) if pairs is None else pairs
-    n = _face_normals(V, faces)
-    length = np.linalg.norm(n, axis=1)
-    a, b = pairs[:, 0], pairs[:, 1]
-    return np.einsum("ij,ij->i", n[a], n[b]) < np.cos(np.radians(degrees)) * length[a] * length[b]
+    return normals_apart(face_normals(V, faces), pairs, degrees)
+
+
+def normals_apart(normals: np.ndarray, pairs: np.ndarray, degrees: float = FOLD_DEGREES) -> np.ndarray:
+    """``(e,)`` bool: the face pairs ``(e, 2)`` whose ``normals`` ``(m, 3)`` are more than
+    ``degrees`` apart (a face without area is apart from nothing)."""
+    a, b = normals[pairs[:, 0]], normals[pairs[:, 1]]
+    cos = np.cos(np.radians(degrees))
+    return np.einsum("ij,ij->i", a, b) < cos * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
 
 
 def fold_counts(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> dict[str, int]:

@@ -1,7 +1,7 @@
 """Untangling a filtered shape: where a filter would turn the surface over, it is faded out.
 
 On a scan, the TV flows turn some faces over (``docs/folds.md``): a thin part (the rim of an
-ear, a crown's edge) is pushed through itself as its two sides move toward each other, and the
+ear) is pushed through itself as its two sides move toward each other, and the
 flow's own states have these flips from its first step, where the linear baseline has none. The
 faces stay smooth with their neighbours: the surface turned, not only its triangulation, so
 moving vertices within the surface cannot undo it (tried: tangential relaxation took m1's 496
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .diagnostics import FOLD_DEGREES, face_pairs
+from .diagnostics import FOLD_DEGREES, face_normals, face_pairs, normals_apart
 
 DEFAULT_UNTANGLE = True
 """Whether a filter's output is untangled when a request does not say (the service, the command
@@ -96,7 +96,7 @@ class Untangler:
         self._may_turn = np.einsum("ij,ij->i", normals, around) > 0
         self._pairs = face_pairs(self.faces)
         self._cos = np.cos(np.radians(FOLD_DEGREES))
-        self._sharp_before = _sharp(normals, self._pairs, self._cos)
+        self._sharp_before = normals_apart(normals, self._pairs)
         rows = self.faces[:, [0, 1, 1, 2, 2, 0]].ravel()
         cols = self.faces[:, [1, 0, 2, 1, 0, 2]].ravel()
         adjacency = sp.csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n))
@@ -123,10 +123,7 @@ class Untangler:
         """``(m,)`` bool: the tangled faces of ``V`` ``(n, 3)`` (see the module docstring)."""
         normals = face_normals(np.asarray(V, np.float64), self.faces)
         tangled = self._may_turn & (np.einsum("ij,ij->i", normals, self._normals) <= 0)
-        a, b = normals[self._pairs[:, 0]], normals[self._pairs[:, 1]]
-        sharp = np.einsum("ij,ij->i", a, b) < self._cos * np.linalg.norm(a, axis=1) * np.linalg.norm(
-            b, axis=1
-        )
+        sharp = normals_apart(normals, self._pairs)
         tangled[self._pairs[sharp & ~self._sharp_before].ravel()] = True
         return tangled
 
@@ -165,17 +162,6 @@ def untangled(
     if not wanted or np.all(np.asarray(gains) == 1.0):
         return Untangled(V)
     return untangler().untangle(V)
-
-
-def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``(m, 3)`` each face's ``(b - a) x (c - a)`` (its length twice the area)."""
-    a = V[F[:, 0]]
-    return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
-
-
-def _sharp(normals: np.ndarray, pairs: np.ndarray, cos: float) -> np.ndarray:
-    a, b = normals[pairs[:, 0]], normals[pairs[:, 1]]
-    return np.einsum("ij,ij->i", a, b) < cos * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
 
 
 # -- the fade, compiled ---------------------------------------------------------------------------

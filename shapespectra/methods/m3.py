@@ -102,8 +102,16 @@ def trusted_heights(geom, base: np.ndarray) -> np.ndarray:
     needles under an exaggeration. Between :data:`BLOW_UP`'s bounds, on a log scale, the height
     fades to 0: the tip then stays in the base, and a filter leaves it where it is.
     """
-    area = lumped_mass(base, geom.F)
-    ratio = np.divide(area, geom.mass, out=np.ones_like(area), where=geom.mass > 0)
+    # a vertex of a sliver (a millionth of the usual area, as scans have) is measured against a
+    # quarter of its neighbours' mean area, not its own
+    F = geom.F
+    rows, cols = F[:, [0, 1, 2, 1, 2, 0]].ravel(), F[:, [1, 2, 0, 0, 1, 2]].ravel()
+    ring = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(geom.n, geom.n))
+    ring.data[:] = 1.0
+    neighbours = np.maximum(np.diff(ring.indptr), 1)
+    mass = np.maximum(geom.mass, 0.25 * (ring @ geom.mass) / neighbours)
+    area = lumped_mass(base, F)
+    ratio = np.divide(area, mass, out=np.ones_like(area), where=mass > 0)
     ratio /= np.median(ratio)
     low, high = BLOW_UP
     return np.clip(np.log(high / np.maximum(ratio, 1e-300)) / np.log(high / low), 0.0, 1.0)

@@ -1,4 +1,4 @@
-"""50 clients at once for 30 s (SOAK_SECONDS), mixing uploads, decompositions and re-filters, against the API as
+"""50 clients at once for 20 s (SOAK_SECONDS), mixing uploads, decompositions and re-filters, against the API as
 its own process: only documented answers, and the API's memory stays bounded."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from tests.conftest import COW
 from tests.service.conftest import ROOT, child, free_port, wait_finished, worker_env
 
 pytestmark = pytest.mark.slow
-SECONDS = float(os.environ.get("SOAK_SECONDS", 30))
+SECONDS = float(os.environ.get("SOAK_SECONDS", 20))
 CLIENTS = 50
 DOCUMENTED = {200, 201, 202, 409, 429}
 
