@@ -106,6 +106,10 @@ def reader_main(fd: int, parent: int, memory_bytes: int) -> None:
 
     exit_with_parent(parent)
     resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    # what cleaning every mesh needs, imported before the first upload's deadline runs (the
+    # library imports it where it is used: an import of shapespectra does not pay for it)
+    import scipy.sparse.csgraph  # noqa: F401
+
     conn = Connection(fd)
     conn.send_bytes(json.dumps({"ready": True, "rss": _rss()}).encode())
     while True:
