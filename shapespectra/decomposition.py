@@ -24,8 +24,9 @@ from .methods import METHODS, Progress
 from .operators import Geometry
 from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler, untangled
 
-ALGORITHM_VERSION = "2"
-"""Changes whenever a decomposition's numbers would change; part of every cache key."""
+ALGORITHM_VERSION = "3"
+"""Changes whenever a decomposition's numbers would change; part of every cache key (3: m3's
+heights fade at blown-up tips of thin parts, so a cached body scan is decomposed again)."""
 
 FILE_FORMAT = "shapespectra.decomposition"
 
