@@ -564,6 +564,8 @@ async function loadBands(dec) {
   GAIN_MAX = L.gain_range[1];
   state.dec = dec;
   state.gains = new Array(L.bands).fill(1);
+  state.untangleSeq++; // an untangling asked for the decomposition before is not shown on this one
+  showUntangled(null);
   state.remote = bandsBytes(L) > BANDS_BUDGET_MB * 1e6;
   let filtered;
   if (state.remote) {
@@ -809,15 +811,16 @@ function scheduleUntangle() {
     showUntangled(null);
     return;
   }
+  const dec = state.dec;
   untangleTimer = setTimeout(async () => {
     try {
-      const response = await api(`/v1/decompositions/${state.dec.id}/untangle`, {
+      const response = await api(`/v1/decompositions/${dec.id}/untangle`, {
         method: "POST",
         headers: { "content-type": "application/json" },
         body: filterBody(),
       });
       const body = await response.json();
-      if (seq !== state.untangleSeq || !filteredMesh || state.remote) return;
+      if (seq !== state.untangleSeq || dec !== state.dec || !filteredMesh || state.remote) return;
       const V = filteredMesh.geometry.attributes.position.array;
       body.vertices.forEach((v, k) => V.set(body.positions[k], 3 * v));
       positionsChanged();
