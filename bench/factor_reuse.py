@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 import shapespectra as ss
 from bench import MESH_DIR
@@ -62,7 +63,7 @@ class ReuseProbe(SPDSolver):
         self._factor_s = time.perf_counter() - started
         self.factorizations += 1
         upper = self._current._upper
-        self._matrix = (upper + upper.T - _diagonal(upper)).tocsr()
+        self._matrix = (upper + upper.T - sp.diags(upper.diagonal())).tocsr()
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         started = time.perf_counter()
@@ -84,12 +85,6 @@ class ReuseProbe(SPDSolver):
     def close(self) -> None:
         for solver in self._solvers:
             solver.close()
-
-
-def _diagonal(upper):
-    import scipy.sparse as sp
-
-    return sp.diags(upper.diagonal())
 
 
 def preconditioned_cg(A, B: np.ndarray, precondition, rtol: float, max_iterations: int = 500):

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .face_kernels import face_normals
+
 SPIKE_LIMIT = 5.0
 """A vertex is a spike when it moves more than this many mean edge lengths beyond the median
 move of its 1-ring."""
@@ -59,12 +61,6 @@ def count_spikes(before: np.ndarray, after: np.ndarray, faces: np.ndarray, limit
 
 FOLD_DEGREES = 120.0
 """Two faces sharing an edge are a sharp fold when their normals are more than this far apart."""
-
-
-def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``(m, 3)`` each face's ``(b - a) x (c - a)`` (its length twice the area)."""
-    a = V[F[:, 0]]
-    return np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
 
 
 def flipped_faces(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .diagnostics import FOLD_DEGREES, face_normals, face_pairs, normals_apart
+from .diagnostics import FOLD_DEGREES, face_pairs, normals_apart
+from .face_kernels import face_normals
 
 DEFAULT_UNTANGLE = True
 """Whether a filter's output is untangled when a request does not say (the service, the command
@@ -167,6 +168,21 @@ def untangled(
 # -- the fade, compiled ---------------------------------------------------------------------------
 
 
+def _raise(v, value, fall, fade, slope, changed_flag, changed, queued_vertex, queue, ends):
+    """Vertex ``v``'s fade up to ``value``, falling by ``fall`` a ring from there: it is listed as
+    changed (``ends[0]`` of them) and queued to spread (the ring buffer's tail ``ends[1]``)."""
+    fade[v] = value
+    slope[v] = fall
+    if not changed_flag[v]:
+        changed_flag[v] = True
+        changed[ends[0]] = v
+        ends[0] += 1
+    if not queued_vertex[v]:
+        queued_vertex[v] = True
+        queue[ends[1] % len(queue)] = v
+        ends[1] += 1
+
+
 def _fade_py(
     ref,
     D,
@@ -226,10 +242,11 @@ def _fade_py(
     changed_flag = np.zeros(n, np.bool_)
     faces = np.empty(m, np.int64)  # the faces to check again this round
     queued_face = np.zeros(m, np.bool_)
+    ends = np.zeros(2, np.int64)
     for _ in range(rounds):
         # more fade at the vertices of the faces still tangled, then out over the rings
-        head = tail = 0
-        n_changed = 0
+        head = 0
+        ends[:] = 0  # (changed vertices, queue's tail)
         for f in tangled_list:
             for k in range(3):
                 v = F[f, k]
@@ -238,20 +255,22 @@ def _fade_py(
                 hit[v] = True
                 core[v] = min(1.0, core[v] + step)
                 if core[v] > fade[v]:
-                    fade[v] = core[v]
-                    slope[v] = core[v] * drop
-                    if not changed_flag[v]:
-                        changed_flag[v] = True
-                        changed[n_changed] = v
-                        n_changed += 1
-                    if not queued_vertex[v]:
-                        queued_vertex[v] = True
-                        queue[tail % n] = v
-                        tail += 1
+                    _raise(
+                        v,
+                        core[v],
+                        core[v] * drop,
+                        fade,
+                        slope,
+                        changed_flag,
+                        changed,
+                        queued_vertex,
+                        queue,
+                        ends,
+                    )
         for f in tangled_list:
             for k in range(3):
                 hit[F[f, k]] = False
-        while head < tail:
+        while head < ends[1]:
             v = queue[head % n]
             head += 1
             queued_vertex[v] = False
@@ -261,19 +280,10 @@ def _fade_py(
             for j in range(vv_ptr[v], vv_ptr[v + 1]):
                 w = vv_idx[j]
                 if reach > fade[w] + 1e-12:
-                    fade[w] = reach
-                    slope[w] = slope[v]
-                    if not changed_flag[w]:
-                        changed_flag[w] = True
-                        changed[n_changed] = w
-                        n_changed += 1
-                    if not queued_vertex[w]:
-                        queued_vertex[w] = True
-                        queue[tail % n] = w
-                        tail += 1
+                    _raise(w, reach, slope[v], fade, slope, changed_flag, changed, queued_vertex, queue, ends)
         # the faces around the vertices that moved, then their neighbours across an edge
         n_faces = 0
-        for c in range(n_changed):
+        for c in range(ends[0]):
             v = changed[c]
             changed_flag[v] = False
             for j in range(vf_ptr[v], vf_ptr[v + 1]):
@@ -340,6 +350,7 @@ def _kernel():
     from .face_kernels import announce_compiling
 
     announce_compiling(_fade_py)
+    globals()["_raise"] = numba.njit(cache=True, nogil=True, inline="always")(_raise)
     return numba.njit(cache=True, nogil=True)(_fade_py)
 
 

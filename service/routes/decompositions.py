@@ -192,8 +192,8 @@ def untangle_filter(
     ``/filter`` returns."""
     cached = finished(resources, dec_id, client)
     gains = cached.table.gains(body.gains, body.transfer)
-    filtered = cached.synthesizer.filtered(gains, np.float32, body.untangle)
-    raw = cached.synthesizer.vertices(gains, np.float32) if filtered.vertices_moved else filtered.vertices
+    raw = cached.synthesizer.vertices(gains, np.float32)
+    filtered = ss.untangle.untangled(raw, gains, cached.synthesizer.untangler, body.untangle)
     moved = np.flatnonzero(np.any(filtered.vertices != raw, axis=1))
     return UntangleResult(
         faces_found=filtered.faces_found,

@@ -90,8 +90,9 @@ BLOW_UP = (64.0, 256.0)
 (:func:`trusted_heights`)."""
 
 
-def trusted_heights(geom, base: np.ndarray) -> np.ndarray:
-    """``(n,)`` in [0, 1]: how much of its height over ``base`` ``(n, 3)`` each vertex keeps.
+def trusted_heights(geom, base: np.ndarray, ring: sp.csr_matrix) -> np.ndarray:
+    """``(n,)`` in [0, 1]: how much of its height over ``base`` ``(n, 3)`` each vertex keeps
+    (``ring``: the mesh's vertex adjacency ``(n, n)``, its pattern read).
 
     At the tip of a thin part (a finger on a body) cMCF pulls the tip in along the part, so the
     shape stands far above a small cap of the base whose normal turns quickly from vertex to
@@ -104,13 +105,10 @@ def trusted_heights(geom, base: np.ndarray) -> np.ndarray:
     """
     # a vertex of a sliver (a millionth of the usual area, as scans have) is measured against a
     # quarter of its neighbours' mean area, not its own
-    F = geom.F
-    rows, cols = F[:, [0, 1, 2, 1, 2, 0]].ravel(), F[:, [1, 2, 0, 0, 1, 2]].ravel()
-    ring = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(geom.n, geom.n))
-    ring.data[:] = 1.0
+    unit = sp.csr_matrix((np.ones_like(ring.data), ring.indices, ring.indptr), shape=ring.shape)
     neighbours = np.maximum(np.diff(ring.indptr), 1)
-    mass = np.maximum(geom.mass, 0.25 * (ring @ geom.mass) / neighbours)
-    area = lumped_mass(base, F)
+    mass = np.maximum(geom.mass, 0.25 * (unit @ geom.mass) / neighbours)
+    area = lumped_mass(base, geom.F)
     ratio = np.divide(area, mass, out=np.ones_like(area), where=mass > 0)
     ratio /= np.median(ratio)
     low, high = BLOW_UP
@@ -150,11 +148,11 @@ def m3_base(
         # neighbours': turn it with them
         F = geom.F
         rows, cols = F[:, [0, 1, 2, 1, 2, 0]].ravel(), F[:, [1, 2, 0, 0, 1, 2]].ravel()
-        around = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(geom.n, geom.n)) @ base_normals
-        folded = np.einsum("ij,ij->i", base_normals, around) < 0
+        ring = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(geom.n, geom.n))
+        folded = np.einsum("ij,ij->i", base_normals, ring @ base_normals) < 0
         base_normals[folded] *= -1.0
         f0 = np.einsum("ij,ij->i", d, base_normals)
-        f0 *= trusted_heights(geom, geom.V - base_normals * f0[:, None])
+        f0 *= trusted_heights(geom, geom.V - base_normals * f0[:, None], ring)
         return geom.V - base_normals * f0[:, None], base_normals, f0[:, None]
     alpha = np.where(np.einsum("ij,ij->i", d, normals) < 0, -1.0, 1.0)
     length = np.linalg.norm(d, axis=1)

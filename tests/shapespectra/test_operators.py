@@ -1,5 +1,9 @@
 """The operators against libigl and their stated conventions, on every bundled mesh."""
 
+import os
+import subprocess
+import sys
+
 import igl
 import numpy as np
 import pytest
@@ -10,7 +14,7 @@ from shapespectra.face_kernels import hat_gradients, squared_gradient_norms
 from shapespectra.intake import triangle_areas
 from shapespectra.operators import Geometry, StiffnessAssembler, face_areas, face_gradient_norms2
 from shapespectra.solver import BACKENDS, SPDSolver
-from tests.conftest import REAL_MESHES
+from tests.conftest import COW, REAL_MESHES
 
 
 @pytest.fixture(scope="module", params=REAL_MESHES, ids=lambda p: p.name)
@@ -179,14 +183,18 @@ def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path):
     same("scatter", slots, local, rng.random(len(F)), out=np.empty(len(indices)))
 
 
+def fresh_python(script: str, **env: str) -> subprocess.CompletedProcess:
+    """``script`` in a fresh Python process, ``SHAPESPECTRA_KERNELS`` as ``env`` says (unset when
+    it does not), other variables from ``env`` added."""
+    base = {k: v for k, v in os.environ.items() if k != "SHAPESPECTRA_KERNELS"}
+    return subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, env={**base, **env}
+    )
+
+
 def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
     """``import shapespectra`` imports neither trimesh, libigl nor numba, and a first decomposition
     of the cow takes the NumPy kernels (numba unloaded); a mesh past COMPILED_FROM_FACES loads it."""
-    import subprocess
-    import sys
-
-    from tests.conftest import COW
-
     script = (
         "import sys, shapespectra as ss, numpy as np\n"
         "print(sorted(m for m in ('trimesh', 'igl', 'numba', 'matplotlib') if m in sys.modules))\n"
@@ -197,8 +205,7 @@ def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
         "ss.decompose(ss.clean_mesh(s.vertices, s.faces), method='m1', steps=3)\n"
         "print('numba' in sys.modules)\n"
     )
-    env = {k: v for k, v in __import__("os").environ.items() if k != "SHAPESPECTRA_KERNELS"}
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    out = fresh_python(script)
     assert out.stdout.split("\n")[:3] == ["[]", "False", "True"], out.stdout
 
 
@@ -206,17 +213,9 @@ def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
 def test_a_fresh_install_says_that_it_compiles_and_then_loads_quietly(tmp_path):
     """numba compiling for seconds, on a fresh install (an empty cache), is announced on stderr,
     once; the next process loads the kernels from the cache and says nothing."""
-    import os
-    import subprocess
-    import sys
-
-    from tests.conftest import COW
-
     script = f"import shapespectra as ss; ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)"
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "SHAPESPECTRA_KERNELS": "compiled"}
     first, second = (
-        subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
-        for _ in range(2)
+        fresh_python(script, NUMBA_CACHE_DIR=str(tmp_path), SHAPESPECTRA_KERNELS="compiled") for _ in range(2)
     )
     assert first.stderr.count("compiling its kernels") == 1, first.stderr
     assert "compiling" not in second.stderr, second.stderr
@@ -227,11 +226,6 @@ def test_a_process_that_goes_on_takes_the_compiled_kernels_once_the_numpy_ones_c
     """Flows on the NumPy kernels add up; once they have taken NUMBA_LOAD_SECONDS, the next flow
     loads the compiled kernels, in its own thread (no thread of the library's: a process may fork
     a worker after it, as rq does, and a thread holding a lock at the fork hung the forked child)."""
-    import subprocess
-    import sys
-
-    from tests.conftest import COW
-
     script = (
         "import sys, threading, time, shapespectra as ss\n"
         "from shapespectra import face_kernels as fk\n"
@@ -243,8 +237,7 @@ def test_a_process_that_goes_on_takes_the_compiled_kernels_once_the_numpy_ones_c
         "    spent += (time.perf_counter() - started) * (not seen[-1])\n"
         "print(seen.index(True), round(spent, 3), threading.active_count(), 'numba' in sys.modules)\n"
     )
-    env = {k: v for k, v in __import__("os").environ.items() if k != "SHAPESPECTRA_KERNELS"}
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=env)
+    out = fresh_python(script)
     first_compiled, spent, threads, loaded = out.stdout.split()
     assert int(first_compiled) >= 2 and float(spent) >= 0.3 and loaded == "True", out.stdout
     assert threads == "1"  # only the main thread, then and ever
