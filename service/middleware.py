@@ -115,7 +115,8 @@ class BodyGuard:
 class LatencyRecorder:
     """Every answer's latency, by method, route and status, those of unhandled errors (a 500)
     included, in the metrics of ``metrics_of(scope)``; and in the answer's ``Server-Timing``
-    header (``app;dur=<ms>``, up to its first byte). Plain ASGI: the body passes through as it is
+    header (``app;dur=<ms>``, up to its first byte). The latency is recorded up to the answer's last
+    byte, before it is sent. Plain ASGI: the body passes through as it is
     (Starlette's ``BaseHTTPMiddleware`` streamed every response through a queue of its own, 0.5 ms
     of a re-filter's 4.7)."""
 
@@ -129,6 +130,19 @@ class LatencyRecorder:
             return
         start = time.perf_counter()
         status = 500
+        recorded = False
+
+        def record() -> None:
+            nonlocal recorded
+            if recorded:
+                return
+            recorded = True
+            metrics = self.metrics_of(scope)
+            if metrics is not None:
+                route = getattr(scope.get("route"), "path", "unmatched")
+                metrics.latency.labels(scope["method"], route, str(status)).observe(
+                    time.perf_counter() - start
+                )
 
         async def timed(message: Message) -> None:
             nonlocal status
@@ -136,14 +150,12 @@ class LatencyRecorder:
                 status = message["status"]
                 timing = f"app;dur={1e3 * (time.perf_counter() - start):.2f}".encode()
                 message = {**message, "headers": [*message.get("headers", []), (b"server-timing", timing)]}
+            elif message["type"] == "http.response.body" and not message.get("more_body", False):
+                record()  # before the last byte leaves, so that an answer a client got is counted
+                # even when its process is killed right after it
             await send(message)
 
         try:
             await self.app(scope, receive, timed)
         finally:
-            metrics = self.metrics_of(scope)
-            if metrics is not None:
-                route = getattr(scope.get("route"), "path", "unmatched")
-                metrics.latency.labels(scope["method"], route, str(status)).observe(
-                    time.perf_counter() - start
-                )
+            record()

@@ -246,8 +246,25 @@ class ServeProcess:
                 self.proc.wait()
 
 
+def cmdline(pid: int) -> str:
+    """A process's command line, words joined by spaces; "" once it is gone."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def stat_fields(pid: int) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command's name (state, parent, ...), None once the
+    process is gone: processes come and go while a test reads them."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+
+
 def descendants(pid: int) -> list[int]:
-    """Pids of every process below ``pid``, from /proc."""
+    """Pids of every process below ``pid``, from /proc, each after its parent."""
     found = []
     for task in Path(f"/proc/{pid}/task").glob("*"):
         try:

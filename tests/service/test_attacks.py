@@ -29,7 +29,7 @@ from tests.samples import (
     strips_ply,
     textured_glb,
 )
-from tests.service.conftest import ServeProcess, descendants
+from tests.service.conftest import ServeProcess, cmdline, descendants, stat_fields
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
@@ -81,11 +81,7 @@ def api_rss_mb(serve) -> float:
 
 
 def readers(serve) -> list[int]:
-    return [
-        pid
-        for pid in descendants(serve.proc.pid)
-        if b"service.intake" in Path(f"/proc/{pid}/cmdline").read_bytes()
-    ]
+    return [pid for pid in descendants(serve.proc.pid) if "service.intake" in cmdline(pid)]
 
 
 def upload(
@@ -276,9 +272,8 @@ def test_a_reader_that_dies_is_replaced_and_the_next_upload_is_answered_on_its_m
 
 
 def cpu_seconds(pid: int) -> float:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
+    fields = stat_fields(pid)
+    if fields is None:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 

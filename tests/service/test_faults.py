@@ -13,7 +13,16 @@ import redis
 from service.main import create_app
 from store import Keys, Settings
 from tests.conftest import COW
-from tests.service.conftest import ROOT, LiveServer, child, free_port, stop_worker, wait_finished, worker_env
+from tests.service.conftest import (
+    ROOT,
+    LiveServer,
+    child,
+    descendants,
+    free_port,
+    stop_worker,
+    wait_finished,
+    worker_env,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -119,14 +128,12 @@ def kill_tree(pid: int) -> None:
     """SIGKILL a process and all its descendants, children first (as an OOM kill or a crash would)."""
     import os
     import signal
-    from pathlib import Path
 
-    children = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        children += [int(c) for c in (task / "children").read_text().split()]
-    for kid in children:
-        kill_tree(kid)
-    os.kill(pid, signal.SIGKILL)
+    for victim in reversed([pid, *descendants(pid)]):
+        try:
+            os.kill(victim, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def test_worker_killed_mid_job_is_picked_up_again(tmp_path):

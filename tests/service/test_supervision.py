@@ -9,13 +9,12 @@ from __future__ import annotations
 import os
 import signal
 import time
-from pathlib import Path
 
 import httpx
 import pytest
 
 from tests.conftest import COW
-from tests.service.conftest import ServeProcess, descendants
+from tests.service.conftest import ServeProcess, cmdline, descendants, stat_fields
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
@@ -23,23 +22,8 @@ LONG_JOB = {"method": "naive", "params": {"steps": 700, "bands": 8}}
 """About 5 s of one worker on the cow."""
 
 
-def cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except OSError:
-        return ""
-
-
 def alive(pids: list[int]) -> list[int]:
-    living = []
-    for pid in pids:
-        try:
-            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            living.append(pid)
-    return living
+    return [pid for pid in pids if (fields := stat_fields(pid)) is not None and fields[0] != "Z"]
 
 
 def processes(serve: ServeProcess) -> dict[str, list[int]]:
@@ -53,9 +37,8 @@ def processes(serve: ServeProcess) -> dict[str, list[int]]:
             found["cache"].append(pid)
         elif "service.api_process" in line:
             found.setdefault("api", []).append(pid)
-        elif "-m worker" in line:
-            parent = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-            found["worker" if parent == serve.proc.pid else "horse"].append(pid)
+        elif "-m worker" in line and (fields := stat_fields(pid)) is not None:
+            found["worker" if int(fields[1]) == serve.proc.pid else "horse"].append(pid)
     return found
 
 
