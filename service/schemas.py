@@ -16,7 +16,7 @@ import shapespectra as ss
 from shapespectra.filters import Transfer
 
 Status = Literal["queued", "running", "finished", "failed", "canceled", "expired"]
-DEFAULT_METHOD = "m3"
+DEFAULT_METHOD = ss.DEFAULT_METHOD
 DEFAULT_FORMAT = "glb"
 
 

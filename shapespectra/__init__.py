@@ -17,7 +17,7 @@ from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh
 from .filters import PRESETS, Transfer
 from .flows import Flow, FlowState
 from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh
-from .methods import METHODS, FlowMethod, Method, flow, register, resolve_params
+from .methods import DEFAULT_METHOD, METHODS, FlowMethod, Method, flow, register, resolve_params
 from .parts import decompose_parts, part_labels
 from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler
 
@@ -25,6 +25,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ALGORITHM_VERSION",
+    "DEFAULT_METHOD",
     "DEFAULT_UNTANGLE",
     "EXPORT_FORMATS",
     "FORMATS",

@@ -19,12 +19,11 @@ from .decomposition import Decomposition, decompose
 from .errors import ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, write_mesh
 from .intake import load_mesh
-from .methods import METHODS
+from .methods import DEFAULT_METHOD, METHODS
 from .parts import check_method, decompose_parts, glb_parts
 from .solver import BACKENDS
 
 EXAMPLE_MESH = Path(__file__).parent / "data" / "cow.obj"
-DEFAULT_METHOD = "m1"
 
 
 def _progress_bar(label: str):

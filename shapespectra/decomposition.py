@@ -20,7 +20,7 @@ from .bands import BandTable, Synthesizer
 from .errors import DecompositionFileError
 from .filters import Transfer
 from .intake import as_mesh
-from .methods import METHODS, Progress
+from .methods import DEFAULT_METHOD, METHODS, Progress
 from .operators import Geometry
 from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler, untangled
 
@@ -201,7 +201,7 @@ class Decomposition:
 def decompose(
     vertices,
     faces=None,
-    method: str = "m1",
+    method: str = DEFAULT_METHOD,
     progress: Progress | None = None,
     solver: str | None = None,
     **params,
@@ -212,7 +212,8 @@ def decompose(
     ----------
     vertices : (n, 3) array, or a :class:`~shapespectra.intake.Mesh` (then ``faces`` is ``None``)
     faces : (m, 3) int array
-    method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``)
+    method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``);
+        :data:`~shapespectra.methods.DEFAULT_METHOD` by default
     progress : ``progress(step, total)``, called as the flow advances
     solver : sparse solver backend (see :mod:`shapespectra.solver`)
     **params : the method's parameters (see its module in :mod:`shapespectra.methods`)

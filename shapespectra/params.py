@@ -75,7 +75,8 @@ class FlowParams(BaseModel):
         None,
         ge=1,
         le=MAX_BANDS,
-        description=f"how many contiguous bands the steps are grouped into (default: one per step, at most {DEFAULT_MAX_BANDS})",
+        description="how many contiguous bands the spectral components are grouped into (a flow of N steps "
+        f"has N - 1 components; default: one band per component, at most {DEFAULT_MAX_BANDS})",
     )
 
 

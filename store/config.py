@@ -103,7 +103,14 @@ class Settings(BaseSettings):
     job_retries: int = Field(2, description="re-runs of a job whose worker died")
     job_heartbeat_seconds: int = Field(
         10,
-        description="how often a running job proves its worker alive (rq adds 60 s of grace before it is abandoned)",
+        description="how often a running job proves its worker alive (JOB_HEARTBEAT_GRACE_SECONDS more pass "
+        "before it counts as abandoned)",
+    )
+    job_heartbeat_grace_seconds: int = Field(
+        60,
+        ge=1,
+        description="how long past a missed heartbeat a running job's worker is still taken for alive (rq's own "
+        "60 s): then another worker's maintenance hands the job to a retry",
     )
     maintenance_seconds: int = Field(
         30, description="how often workers look for abandoned jobs and requeue them"

@@ -21,6 +21,7 @@ kind            cause                                                       a ne
 
 from __future__ import annotations
 
+import os
 import socket
 import time
 
@@ -36,7 +37,7 @@ import shapespectra as ss
 
 from .config import Settings
 from .errors import NotFinished, QuotaExceeded
-from .limits import check_request
+from .limits import check_limits, check_request
 from .store import ANONYMOUS, Store, decomposition_id
 
 DECOMPOSE_JOB = "worker.jobs.decompose_job"
@@ -138,6 +139,7 @@ class Jobs:
         mesh, :class:`~shapespectra.ParameterError` for the parameters.
         """
         mesh = self.store.require_mesh_view(mesh_id, client)
+        check_limits(self.settings, params)
         resolved = ss.resolve_params(method, **params)
         parts_id = None
         if parts == "each":
@@ -305,6 +307,22 @@ class Jobs:
     def workers(self) -> list[Worker]:
         """The workers listening on this queue."""
         return [w for w in Worker.all(connection=self.redis) if self.settings.queue_name in w.queue_names()]
+
+    def mark_starting(self, seconds: int = 120) -> str | None:
+        """Mark this process as a worker of this queue warming up, for ``/readyz`` to tell apart
+        from no worker at all, until the worker registers with rq (which deletes the key) or
+        ``seconds`` pass should it die first. Returns the key (``None`` when Redis is away: the
+        readiness message is all it costs)."""
+        key = self.store.keys.starting_worker(socket.gethostname(), os.getpid())
+        try:
+            self.redis.set(key, "1", ex=seconds)
+        except redis.RedisError:
+            return None
+        return key
+
+    def workers_starting(self) -> int:
+        """How many workers of this queue are warming up (:meth:`starting`)."""
+        return sum(1 for _ in self.redis.scan_iter(self.store.keys.starting_workers(), count=100))
 
     def release_dead_worker(self, pid: int, hostname: str | None = None) -> list[str]:
         """The jobs of a worker process that is known to be dead, handled as abandoned now.

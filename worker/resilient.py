@@ -27,7 +27,7 @@ from rq import Worker
 from rq.serializers import JSONSerializer
 
 import shapespectra as ss
-from store import Settings
+from store import Jobs, Settings, Store
 from store.processes import alive, die_with_parent
 
 log = logging.getLogger("shapespectra.worker")
@@ -57,6 +57,28 @@ class ResilientWorker(Worker):
             self.pubsub_thread.stop(timeout=1)
             self.pubsub.close()
 
+    heartbeat_grace_seconds: int = 60
+    """How long past a missed heartbeat the job counts as still running (``JOB_HEARTBEAT_GRACE_SECONDS``;
+    rq's own grace is a fixed 60 s)."""
+
+    def get_heartbeat_ttl(self, job, working_time: float = 0.0) -> int:
+        interval = self.job_monitoring_interval
+        if job.timeout and job.timeout > 0:
+            interval = min(job.timeout - working_time, interval)
+        return int(interval) + self.heartbeat_grace_seconds
+
+    starting_key: str | None = None
+    """The key that said this process was warming up (:meth:`store.Jobs.mark_starting`), deleted
+    once rq has registered it: from then on ``/readyz`` counts it."""
+
+    def register_birth(self, *args, **kwargs):
+        super().register_birth(*args, **kwargs)
+        if self.starting_key:
+            try:
+                self.connection.delete(self.starting_key)
+            except REDIS_ERRORS:
+                pass  # it expires by itself
+
     def maintain_heartbeats(self, job, execution):
         try:
             super().maintain_heartbeats(job, execution)
@@ -80,6 +102,8 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
 
     from . import jobs  # noqa: F401  (imported here, the horses inherit it)
 
+    connection = connect(settings.redis_url)
+    starting_key = Jobs(connection, Store.from_settings(connection, settings), settings).mark_starting()
     log.info("worker: library warmed up in %.2f s", ss.warm_up())
     delay, generation = 1.0, 0
     while not stopping:
@@ -97,6 +121,8 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
                 # (requeueing the jobs of dead workers) runs on time
                 worker_ttl=max(30, 2 * settings.maintenance_seconds),
             )
+            worker.starting_key = starting_key
+            worker.heartbeat_grace_seconds = settings.job_heartbeat_grace_seconds
             worker.work(burst=burst)
         except REDIS_ERRORS as exc:  # in its start-up or tear-down, outside rq's own handling
             log.warning("worker: Redis unreachable (%s)", exc)

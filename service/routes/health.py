@@ -38,17 +38,20 @@ async def healthz():
 @router.get("/readyz", responses={503: {"description": "not ready; the body says why"}})
 async def readyz(resources: ResourcesDep):
     """Both Redis answer and at least one worker listens on the queue; ``warnings`` name what may
-    break later (a queue Redis that may evict its bookkeeping)."""
+    break later (a queue Redis that may evict its bookkeeping). While the only workers are still
+    warming up, a 503 with status ``starting`` says so (and ``Retry-After: 1``)."""
     store = resources.store
 
-    def check() -> tuple[list, list[str]]:
+    def check() -> tuple[list, int, list[str]]:
         store.redis.ping()
         store.cache.ping()
-        return resources.jobs.workers(), eviction_warnings(store)
+        workers = resources.jobs.workers()
+        starting = 0 if workers else resources.jobs.workers_starting()
+        return workers, starting, eviction_warnings(store)
 
     try:
         future = asyncio.get_running_loop().run_in_executor(_probe_threads, check)
-        workers, warnings = await asyncio.wait_for(future, READY_SECONDS)
+        workers, starting, warnings = await asyncio.wait_for(future, READY_SECONDS)
     except TimeoutError:
         return JSONResponse(
             {"status": "unavailable", "detail": f"Redis did not answer within {READY_SECONDS:g} s"},
@@ -57,6 +60,16 @@ async def readyz(resources: ResourcesDep):
     except redis.RedisError as exc:
         return JSONResponse(
             {"status": "unavailable", "detail": f"Redis is unreachable: {exc}"}, status_code=503
+        )
+    if not workers and starting:
+        return JSONResponse(
+            {
+                "status": "starting",
+                "detail": f"{starting} worker(s) of queue {resources.settings.queue_name!r} are warming up "
+                "(loading the library's solvers and kernels); ready within seconds",
+            },
+            status_code=503,
+            headers={"Retry-After": "1"},
         )
     if not workers:
         return JSONResponse(

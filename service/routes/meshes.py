@@ -36,8 +36,9 @@ ASSET_QUERY = Query(
     True,
     description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ or PLY with more "
     "than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and other "
-    "properties kept, with the positions (and normals) of the result; false: bare geometry. Applies when the "
-    "format is the upload's own and compress=none (the X-Asset header says when it did)",
+    "properties kept, with the positions (and normals) of the result, uncompressed (a compress other than none "
+    "is a 422); false: bare geometry. Applies when the format is the upload's own (the X-Asset header says "
+    "when it did)",
 )
 OUTPUT_FORMAT_QUERY = Query(
     None,
@@ -151,10 +152,17 @@ async def upload_mesh(
 def choose_output(format: str | None, own: str | None, asset: bool, compress: str) -> tuple[str, bool]:
     """The format of a result and whether it is the kept upload itself: the format asked for,
     else the upload's own ``own`` (when it is kept), else glb; the kept upload when that is its
-    own format, uncompressed, and ``asset`` is on (the caller falls back to bare geometry if the
-    kept file is gone)."""
+    own format and ``asset`` is on (the caller falls back to bare geometry if the kept file is
+    gone), which is written uncompressed: a ``compress`` other than none is refused for it."""
     wanted = (format or own or DEFAULT_FORMAT).lower()
-    return wanted, bool(asset and own is not None and wanted == own and compress == "none")
+    kept = bool(asset and own is not None and wanted == own)
+    if kept and compress != "none":
+        raise ss.ParameterError(
+            "compress",
+            f"this mesh's upload is kept ({own}: its materials, textures and layout), which is answered as "
+            "uploaded, uncompressed; add asset=false for bare geometry compressed as asked",
+        )
+    return wanted, kept
 
 
 def bare_format(wanted: str) -> str:

@@ -65,6 +65,7 @@ window.shapespectra = {
   setGains: (gains) => setGains(gains),
   curveTransfer: () => curveTransfer(),
   plotLabels: [], // the band labels drawn on the plot, [x0, x1] in CSS px
+  plotText: [], // every text of the plot: {text, x0, x1, y0, y1} in CSS px
   frameMs: 0,
 };
 
@@ -143,14 +144,33 @@ let frameWaiters = [];
 // The canvas fills the view by CSS (style.css); its drawing buffer is the view's size times the
 // device pixel ratio, set again whenever the view's size or the ratio changes (a window moved to
 // another screen, a zoom).
+// The camera keeps what it framed when the view's shape changes (a resize, the split view's
+// halves): its distance scales with the distance that fits a sphere at the new aspect, so the
+// mesh fills the view as much as before, the user's own zoom included.
 function resize() {
   const { clientWidth: w, clientHeight: h } = view;
   renderer.setPixelRatio(window.devicePixelRatio || 1);
   renderer.setSize(w, h, false);
-  camera.aspect = (compareMode() === "split" ? w / 2 : w) / Math.max(h, 1);
+  const aspect = (compareMode() === "split" ? w / 2 : w) / Math.max(h, 1);
+  if (w > 0 && h > 0 && aspect !== camera.aspect) {
+    const ratio = fitDistance(1, aspect) / fitDistance(1, camera.aspect);
+    camera.position.sub(controls.target).multiplyScalar(ratio).add(controls.target);
+    camera.near *= ratio;
+    camera.far *= ratio;
+    camera.aspect = aspect;
+    controls.update();
+  }
   camera.updateProjectionMatrix();
   drawSpectrum();
   requestRender();
+}
+
+// How far the camera stands to see a sphere of ``radius`` whole at ``aspect`` (width over height):
+// by the narrower of the two angles of view, so that a tall, narrow view fits the width too.
+function fitDistance(radius, aspect) {
+  const vertical = THREE.MathUtils.degToRad(camera.fov / 2);
+  const half = Math.min(vertical, Math.atan(Math.tan(vertical) * aspect));
+  return (radius / Math.sin(half)) * 1.1;
 }
 new ResizeObserver(resize).observe(view);
 window.addEventListener("resize", resize);
@@ -229,9 +249,7 @@ renderer.domElement.addEventListener("pointerup", (e) => gizmo.handleClick(e) &&
 
 function frame(object) {
   const sphere = new THREE.Box3().setFromObject(object).getBoundingSphere(new THREE.Sphere());
-  // the narrower of the two angles of view: a tall, narrow view must fit the width too
-  const half = Math.min(THREE.MathUtils.degToRad(camera.fov / 2), Math.atan(Math.tan(THREE.MathUtils.degToRad(camera.fov / 2)) * camera.aspect));
-  const distance = sphere.radius / Math.sin(half) * 1.1;
+  const distance = fitDistance(sphere.radius, camera.aspect);
   controls.target.copy(sphere.center);
   gizmo.center.copy(sphere.center);
   camera.up.set(0, 1, 0);
@@ -489,14 +507,21 @@ function renderParams() {
     }
     input.dataset.name = name;
     input.dataset.integer = String(p.type === "integer" || (p.anyOf || []).some((a) => a.type === "integer"));
-    div.innerHTML = `<label>${name}</label>`;
-    div.querySelector("label").append(input);
-    const help = document.createElement("div");
-    help.className = "help";
-    help.textContent = p.description || "";
-    div.append(help);
+    // one row a parameter (name | value); its description on hover and below the form on focus,
+    // so that the Decompose button stays in view
+    const label = document.createElement("label");
+    label.textContent = name;
+    label.title = p.description || "";
+    input.title = label.title;
+    input.id = `param-${name}`;
+    label.htmlFor = input.id;
+    div.append(label, input);
+    const explain = () => ($("param-help").textContent = `${name}: ${p.description || ""}`);
+    input.addEventListener("focus", explain);
+    div.addEventListener("mouseenter", explain);
     box.append(div);
   }
+  $("param-help").textContent = "";
 }
 
 function readParams() {
@@ -601,9 +626,24 @@ async function loadBands(dec) {
   applyCompare();
   updateCurl();
   updateHistoryButtons();
-  $("spectrum-section").scrollIntoView({ block: "start", behavior: "instant" });
+  showTheBands();
   window.shapespectra.ready = true;
 }
+
+// The spectrum and the sliders in view above the result (which stays on screen): the panel
+// scrolled to its end, where sections 3 and 4 are; again after a window resize that hid the
+// sliders behind the result.
+function showTheBands() {
+  const panel = $("panel");
+  panel.scrollTop = panel.scrollHeight;
+}
+window.addEventListener("resize", () => {
+  if ($("result-section").hidden) return;
+  const sliders = $("sliders").getBoundingClientRect();
+  const result = $("result-section").getBoundingClientRect();
+  const visible = Math.min(sliders.bottom, result.top) - Math.max(sliders.top, 0);
+  if (visible < Math.min(3 * 26, sliders.height)) showTheBands();
+});
 
 // GET .../bands?encoding=int16 (shapespectra/compact.py): all-pass float32, one float32 scale
 // per band (0: the band is float32), each band int16 padded to 4 bytes or float32, the faces.
@@ -945,6 +985,8 @@ function setMode(mode) {
 }
 $("mode-sliders").onclick = () => setMode("sliders");
 $("mode-curve").onclick = () => {
+  if (state.mode === "curve") return;
+  initCurve(state.gains); // the curve starts from the gains as they are: nothing changes by itself
   setMode("curve");
   applyCurve();
 };
@@ -953,8 +995,18 @@ const logScale = () => state.dec.spectrum.time_axis === "log";
 const axis = (t) => (logScale() ? Math.log(t) : t);
 const fromAxis = (x) => (logScale() ? Math.exp(x) : x);
 
-function initCurve() {
+// H(t) = 1 (six points to drag), or through ``gains`` (B,): a point at each band's first and
+// last step at its gain, so that the mean of H over each band's steps is that band's gain exactly.
+function initCurve(gains = null) {
   const t = state.dec.spectrum.t;
+  if (gains && gains.some((g) => g !== 1)) {
+    const G = plotGeometry();
+    state.curve = state.dec.bands.flatMap((_, b) => {
+      const [first, last] = G.band(b);
+      return (first === last ? [first] : [first, last]).map((k) => ({ x: axis(t[k]), h: gains[b] }));
+    });
+    return;
+  }
   const lo = axis(t[0]);
   const hi = Math.max(axis(t[t.length - 1]), lo + 1e-6 * Math.max(Math.abs(lo), 1)); // one step: still increasing
   state.curve = Array.from({ length: 6 }, (_, i) => ({ x: lo + ((hi - lo) * i) / 5, h: 1 }));
@@ -983,7 +1035,27 @@ async function applyCurve(source = "program") {
 
 const canvas = $("spectrum");
 const ctx = canvas.getContext("2d");
-const PAD = { l: 40, r: 30, t: 16, b: 30 };
+const PAD = { l: 46, r: 36, t: 20, b: 32 };
+const PLOT_FONT_PX = 11; // CSS pixels: legible at a device pixel ratio of 1
+
+// Every text of the plot goes through here, its box recorded (window.shapespectra.plotText) so
+// that the tests can tell that none overlaps another; ``rotated`` texts read bottom to top.
+function plotText(text, x, y, align = "center", rotated = false) {
+  const width = ctx.measureText(text).width;
+  const start = align === "center" ? -width / 2 : align === "right" ? -width : 0;
+  ctx.save();
+  ctx.textAlign = align;
+  ctx.translate(x, y);
+  if (rotated) ctx.rotate(-Math.PI / 2);
+  ctx.fillText(text, 0, 0);
+  ctx.restore();
+  const ascent = PLOT_FONT_PX * 0.8;
+  const box = rotated
+    ? { text, font: ctx.font, x0: x - ascent, x1: x + 2, y0: y - start - width, y1: y - start }
+    : { text, font: ctx.font, x0: x + start, x1: x + start + width, y0: y - ascent, y1: y + 2 };
+  window.shapespectra.plotText.push(box);
+  return box;
+}
 // The plot is drawn in CSS pixels (its size in style.css); its buffer has the device's pixels.
 const PLOT = { w: canvas.width, h: canvas.height };
 
@@ -1056,8 +1128,10 @@ function drawSpectrum() {
   const G = plotGeometry();
   const S = spectrum.S;
   ctx.clearRect(0, 0, PLOT.w, PLOT.h);
-  ctx.font = "9px sans-serif";
+  ctx.font = `${PLOT_FONT_PX}px sans-serif`;
   window.shapespectra.plotLabels = [];
+  window.shapespectra.plotText = [];
+  window.shapespectra.plotSize = [PLOT.w, PLOT.h];
   let lastLabelEnd = -Infinity;
   bands.forEach((band, b) => {
     const [first, last] = G.band(b);
@@ -1079,8 +1153,7 @@ function drawSpectrum() {
     const centre = (left + right) / 2;
     if (centre - width / 2 > lastLabelEnd + 3) {
       ctx.fillStyle = "#5b6573";
-      ctx.textAlign = "center";
-      ctx.fillText(label, centre, PAD.t - 4);
+      plotText(label, centre, PAD.t - 5);
       window.shapespectra.plotLabels.push([centre - width / 2, centre + width / 2]);
       lastLabelEnd = centre + width / 2;
     }
@@ -1107,26 +1180,19 @@ function drawSpectrum() {
     ctx.moveTo(x, PAD.t + G.h);
     ctx.lineTo(x, PAD.t + G.h + 3);
     ctx.stroke();
-    ctx.fillText(short(v), x, PAD.t + G.h + 12);
+    plotText(short(v), x, PAD.t + G.h + 16);
   }
-  ctx.fillText(`t (flow time${logScale() ? ", log" : ""})`, PAD.l + G.w / 2, PLOT.h - 3);
-  ctx.textAlign = "right";
+  plotText(`t (flow time${logScale() ? ", log" : ""})`, PAD.l + G.w / 2, PLOT.h - 3);
   const sTicks = G.logS ? ticks(G.sMin, G.sMax, true) : ticks(0, G.sMax, false);
   for (const v of sTicks.filter((_, i, all) => all.length <= 4 || i % Math.ceil(all.length / 4) === 0)) {
     const y = G.pyS(v);
     if (y < PAD.t - 0.5 || y > PAD.t + G.h + 0.5) continue;
-    ctx.fillText(v === 0 ? "0" : v.toExponential(0), PAD.l - 3, y + 3);
+    plotText(v === 0 ? "0" : v.toExponential(0), PAD.l - 4, y + 4, "right");
   }
-  ctx.save();
-  ctx.translate(9, PAD.t + G.h / 2);
-  ctx.rotate(-Math.PI / 2);
-  ctx.textAlign = "center";
-  ctx.fillText("S(t)", 0, 0);
-  ctx.restore();
-  ctx.textAlign = "left";
+  plotText("S(t)", 11, PAD.t + G.h / 2, "center", true);
   ctx.fillStyle = "rgba(43,108,176,1)";
-  for (const g of [0, 1, 2, 3]) ctx.fillText(String(g), PAD.l + G.w + 3, G.pyH(g) + 3);
-  ctx.fillText("gain", PAD.l + G.w + 2, PAD.t - 4);
+  for (const g of [0, 1, 2, 3]) plotText(String(g), PAD.l + G.w + 4, G.pyH(g) + 4, "left");
+  plotText("gain", PLOT.w - 4, PAD.t + G.h / 2, "center", true);
   if (state.mode === "curve") {
     ctx.strokeStyle = "#c0392b";
     ctx.lineWidth = 2;
@@ -1211,10 +1277,16 @@ function filterBody() {
   return JSON.stringify(body);
 }
 
+// The answer's format, by the service's rule: the upload's own when it is kept, else GLB.
+function answerFormat() {
+  const asset = state.mesh?.report?.asset;
+  return asset?.kept ? asset.format : "glb";
+}
+
 function updateCurl() {
   if (!state.dec) return;
   $("curl").textContent = `curl -X POST ${location.origin}/v1/decompositions/${state.dec.id}/filter `
-    + `-H 'content-type: application/json' -d '${filterBody()}' -o filtered.glb`;
+    + `-H 'content-type: application/json' -d '${filterBody()}' -o filtered.${answerFormat()}`;
 }
 
 $("download").onclick = async () => {
@@ -1250,7 +1322,7 @@ $("copy-curl").onclick = async () => {
     getSelection().addRange(range);
     $("copy-curl").textContent = "Selected: press Ctrl-C";
   }
-  setTimeout(() => ($("copy-curl").textContent = "Copy curl command"), 2000);
+  setTimeout(() => ($("copy-curl").textContent = "Copy curl"), 2000);
 };
 
 // ---------------------------------------------------------------- start -----------------------

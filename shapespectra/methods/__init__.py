@@ -188,6 +188,10 @@ def singular_hint(geom: Geometry) -> str:
 METHODS: Registry[Method] = Registry("method")
 """Every method by name, in listing order."""
 
+DEFAULT_METHOD = "m3"
+"""The method used where none is named: by :func:`~shapespectra.decompose`, the command line, the
+API and the web page (the first in listing order, which the page selects)."""
+
 
 def register(cls: type[Method]) -> type[Method]:
     """Class decorator: check a method's declaration and add an instance to :data:`METHODS`."""

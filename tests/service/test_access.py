@@ -55,11 +55,16 @@ def test_limits_and_quota(guarded, run_jobs):
 
     too_many = submit({"steps": 701})
     assert too_many.status_code == 422 and "at most 700 on this service" in too_many.json()["detail"]
+    # past the library's own range too (5000): the one limit a user can act on is this service's
+    far_too_many = submit({"steps": 9000})
+    assert far_too_many.json()["detail"] == "steps: must be at most 700 on this service, got 9000"
     too_big = submit({"steps": 61, "bands": 60}, method="m1")  # 62 x 2903 x 3 float32 > 2 MB
     assert too_big.status_code == 422 and "ask for fewer bands" in too_big.json()["detail"]
+    assert "would take 2.2 MB, more than this service's 2.0 MB" in too_big.json()["detail"]
     # lb with k = 1000: 400 MiB + 2903 x (9000 + 16 x 1000 + 8 x 3 x 16) bytes = 470 MiB > 450 MiB
     too_hungry = submit({"k": 1000}, method="lb")
-    assert too_hungry.status_code == 422 and "GB of worker memory" in too_hungry.json()["detail"]
+    assert too_hungry.status_code == 422, too_hungry.text
+    assert "about 493 MB of worker memory, more than this service's 472 MB" in too_hungry.json()["detail"]
     assert "smaller k" in too_hungry.json()["detail"]
 
     first = submit({"steps": 6, "bands": 4})

@@ -88,9 +88,18 @@ def test_a_textured_glb_comes_back_whole_with_the_filtered_shape(client, run_job
         a = np.frombuffer(accessor_bytes(*allpass, index), "<f4")
         b = np.frombuffer(accessor_bytes(before, bin_before, index), "<f4")
         assert np.abs(a - b).max() < 1e-6 * np.ptp(b)
-    # other formats and compressions are bare geometry, as before
-    meshopt = client.post(f"/v1/decompositions/{body['id']}/filter?compress=meshopt", json={"gains": gains})
-    assert "x-asset" not in meshopt.headers
+    # the kept file is written uncompressed: a compression is refused for it, not silently dropped
+    for compress in ("meshopt", "quantize"):
+        refused = client.post(
+            f"/v1/decompositions/{body['id']}/filter?compress={compress}", json={"gains": gains}
+        )
+        assert refused.status_code == 422 and "add asset=false" in refused.json()["detail"], refused.text
+        bare = client.post(
+            f"/v1/decompositions/{body['id']}/filter?compress={compress}&asset=false", json={"gains": gains}
+        )
+        assert bare.status_code == 200 and "x-asset" not in bare.headers
+        assert chunks(bare.content)[0]["extensionsUsed"][0] == "KHR_mesh_quantization"
+    assert "x-asset" not in client.post(f"/v1/decompositions/{body['id']}/filter?format=obj", json={}).headers
 
 
 def test_the_same_geometry_uploaded_with_another_texture_is_answered_with_it(client, run_jobs):

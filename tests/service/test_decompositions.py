@@ -209,10 +209,15 @@ def test_submission_errors(client, cow_id):
             422,
             "bands: must be at most",
         ),
-        (
+        (  # this service's limit comes first: a request hears of one bound, the one it can reach
             {"mesh_id": cow_id, "method": "lb", "params": {"k": 2902}},
             422,
-            "k: must be below the mesh's vertex count",
+            "k: must be at most 2000 on this service, got 2902",
+        ),
+        (  # past the library's own range (5000) too
+            {"mesh_id": cow_id, "method": "m1", "params": {"steps": 6000}},
+            422,
+            "steps: must be at most 2000 on this service, got 6000",
         ),
         ({"mesh_id": cow_id, "method": "m1", "extra": 1}, 422, "extra: Extra inputs are not permitted"),
         (

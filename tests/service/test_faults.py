@@ -24,7 +24,7 @@ from tests.service.conftest import (
     worker_env,
 )
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
 
 class PrivateRedis:
@@ -138,8 +138,9 @@ def kill_tree(pid: int) -> None:
 
 def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
     """SIGKILL to a worker's whole process group mid-decomposition: once its heartbeat lapses
-    (rq: the heartbeat interval plus 60 s), another worker's maintenance requeues the job (Retry)
-    and it finishes: the client sees running, then finished; never failed, never stuck."""
+    (the heartbeat interval plus JOB_HEARTBEAT_GRACE_SECONDS, 60 s by default, 5 s here), another
+    worker's maintenance requeues the job (Retry) and it finishes: the client sees running, then
+    finished; never failed, never stuck."""
     from rq.job import Job
     from rq.serializers import JSONSerializer
 
@@ -151,10 +152,13 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
         queue_name="kill",
         job_retries=2,
         job_heartbeat_seconds=1,
+        job_heartbeat_grace_seconds=5,
         maintenance_seconds=3,
     )
     env = worker_env(settings)
-    env.update(JOB_HEARTBEAT_SECONDS="1", MAINTENANCE_SECONDS="3", JOB_RETRIES="2")
+    env.update(
+        JOB_HEARTBEAT_SECONDS="1", JOB_HEARTBEAT_GRACE_SECONDS="5", MAINTENANCE_SECONDS="3", JOB_RETRIES="2"
+    )
     workers = {
         name: child([sys.executable, "-m", "worker", "--name", name], cwd=ROOT, env=env)
         for name in ("kill-a", "kill-b")

@@ -104,3 +104,35 @@ def test_request_bodies_past_the_limit_are_413(settings, cow_id):
 def test_empty_api_keys_are_refused_at_start_up():
     with pytest.raises(ValueError, match="API_KEYS holds an empty key"):
         Settings(api_keys=[""])
+
+
+@pytest.mark.slow
+def test_readyz_says_a_worker_is_starting_until_it_listens(settings):
+    """From the moment a worker process marks itself starting (before it loads the library's
+    solvers) until rq has registered it, /readyz says it is starting, never to start one; then 200."""
+    import sys
+    import time
+
+    import httpx
+
+    from tests.service.conftest import ROOT, LiveServer, child, stop_worker, worker_env
+
+    with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=10) as api:
+        assert "start one with" in api.get("/readyz").json()["detail"]
+        worker = child([sys.executable, "-m", "worker"], cwd=ROOT, env=worker_env(settings))
+        try:
+            seen, deadline = [], time.monotonic() + 60
+            while time.monotonic() < deadline:
+                ready = api.get("/readyz")
+                seen.append(ready.json()["status"])
+                if ready.status_code == 200:
+                    break
+                if seen[-1] == "starting":
+                    assert ready.headers["retry-after"] == "1" and "warming up" in ready.json()["detail"]
+                time.sleep(0.01)
+            assert seen[-1] == "ready", seen[-20:]
+            first = seen.index("starting")  # (a worker warms up for half a second or more)
+            assert set(seen[first:-1]) == {"starting"}, seen[first:]
+            assert ready.json()["workers"] == 1
+        finally:
+            stop_worker(worker)

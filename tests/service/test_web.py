@@ -94,10 +94,12 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     server = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains}).json()
     assert np.abs(np.asarray(server["vertices"]) - after).max() < 1e-4 * np.ptp(after)
 
-    # the transfer curve: drag its middle point up with the mouse; the gains follow H, as the
-    # service computes them for that curve
+    # the transfer curve starts from the gains as they were (nothing changes by itself); drag its
+    # point of band 3 up with the mouse: the gains follow H, as the service computes them for it
     page.click("#mode-curve")
-    page.wait_for_function("window.shapespectra.state.gains.every((g) => g === 1)")  # H = 1 to begin with
+    assert page.is_visible("#curve-help")
+    page.wait_for_timeout(300)  # the service's gains for the curve
+    assert page.evaluate("window.shapespectra.state.gains") == [1, 1, 1, 1.5, 1, 1, 1]
     x, y = page.evaluate("window.shapespectra.state.gains.length && window.shapespectra.curvePoint(3)")
     page.mouse.move(x, y)
     page.mouse.down()
@@ -144,7 +146,10 @@ def test_a_registered_method_gets_its_form(page):
         )
         assert names == ["steps", "stiffness"]
         assert page.input_value('[data-name="stiffness"]') == "1"
-        assert "how strongly the toy flow smooths" in page.inner_text("#params")
+        # its description on hover and, once it has the focus, below the form
+        assert "how strongly the toy flow smooths" in page.get_attribute('[data-name="stiffness"]', "title")
+        page.focus('[data-name="stiffness"]')
+        assert page.inner_text("#param-help").startswith("stiffness: how strongly the toy flow smooths")
     assert page.problems == []
 
 
@@ -220,35 +225,51 @@ VIEW_FIT = """() => {
 }"""
 
 
+def view_of_the_mesh_alone(page) -> np.ndarray:
+    """A screenshot of the 3D view with no toolbar, readout, labels, grid or gizmo in it, (h, w, 3)
+    (the grid stays off afterwards)."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    page.evaluate("""() => {
+      for (const id of ["toolbar", "readout", "split-labels"]) document.getElementById(id).style.visibility = "hidden";
+      const grid = document.getElementById("grid");
+      if (grid.checked) grid.click();
+    }""")
+    page.wait_for_timeout(100)
+    shot = np.asarray(Image.open(BytesIO(page.locator("#view").screenshot())).convert("RGB"), np.float64)
+    page.evaluate("""() => {
+      for (const id of ["toolbar", "readout", "split-labels"]) document.getElementById(id).style.visibility = "";
+    }""")
+    return shot
+
+
+def assert_mesh_whole(shot: np.ndarray, where: str = "the view") -> None:
+    """The mesh in ``shot`` (h, w, 3) is drawn whole (it touches no border) and centred, at a
+    sensible size."""
+    background = np.median(np.concatenate([shot[:4].reshape(-1, 3), shot[-4:].reshape(-1, 3)]), axis=0)
+    ys, xs = np.nonzero(np.abs(shot - background).sum(axis=2) > 40)
+    rows, cols = shot.shape[:2]
+    assert 0.02 < len(xs) / (rows * cols) < 0.6, f"the mesh does not show at a sensible size in {where}"
+    assert abs(xs.mean() / cols - 0.5) < 0.15 and abs(ys.mean() / rows - 0.5) < 0.15, (
+        f"the mesh is off centre in {where}"
+    )
+    assert xs.min() > 0 and xs.max() < cols - 1 and ys.min() > 0 and ys.max() < rows - 1, (
+        f"the mesh is cut off in {where}"
+    )
+
+
 def assert_view_fits(page) -> None:
     """The 3D canvas covers the view exactly, its buffer at the device's pixels, nothing scrolls,
     and the mesh is drawn whole in the middle of the view (not a zoomed corner of it)."""
     page.wait_for_timeout(300)  # a resize reaches the renderer on the next frame
     fit = page.evaluate(VIEW_FIT)
-    # the mesh alone: no toolbar, readout, grid or gizmo in the picture
-    page.evaluate("""() => {
-      for (const id of ["toolbar", "readout"]) document.getElementById(id).style.visibility = "hidden";
-      const grid = document.getElementById("grid");
-      if (grid.checked) grid.click();
-    }""")
-    page.wait_for_timeout(100)
     assert fit["canvas"] == pytest.approx(fit["view"], abs=1), fit
     assert fit["buffer"] == [round(fit["view"][2] * fit["ratio"]), round(fit["view"][3] * fit["ratio"])], fit
     width, inner_width, height, inner_height = fit["scroll"]
     assert width <= inner_width and height <= inner_height, f"the page scrolls: {fit['scroll']}"
-    from io import BytesIO
-
-    from PIL import Image
-
-    shot = np.asarray(Image.open(BytesIO(page.locator("#view").screenshot())).convert("RGB"), np.float64)
-    background = np.median(np.concatenate([shot[:4].reshape(-1, 3), shot[-4:].reshape(-1, 3)]), axis=0)
-    ys, xs = np.nonzero(np.abs(shot - background).sum(axis=2) > 40)
-    rows, cols = shot.shape[:2]
-    assert 0.02 < len(xs) / (rows * cols) < 0.6, "the mesh does not show at a sensible size"
-    assert abs(xs.mean() / cols - 0.5) < 0.15 and abs(ys.mean() / rows - 0.5) < 0.15, "the mesh is off centre"
-    assert xs.min() > 0 and xs.max() < cols - 1 and ys.min() > 0 and ys.max() < rows - 1, (
-        "the mesh is cut off"
-    )
+    assert_mesh_whole(view_of_the_mesh_alone(page))
 
 
 @pytest.mark.parametrize("scale", [1, 2])
@@ -270,6 +291,52 @@ def test_the_view_fits_the_window_at_every_pixel_ratio_and_after_a_resize(browse
         assert buffer_width == round(css_width * scale), (
             "the spectrum plot is not drawn at the device's pixels"
         )
+        assert page.problems == []
+    finally:
+        page.context.close()
+
+
+VISIBLE_SLIDER_ROWS = """() => {
+  const sliders = document.getElementById("sliders").getBoundingClientRect();
+  const result = document.getElementById("result-section").getBoundingClientRect();
+  const row = document.querySelector("#sliders .slider").getBoundingClientRect().height;
+  return (Math.min(sliders.bottom, result.top, window.innerHeight) - Math.max(sliders.top, 0)) / row;
+}"""
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_the_form_the_halves_a_resize_and_the_curve_keep_what_matters_in_view(browser, base_url, api, scale):
+    """At 1400x860 the Decompose button is on screen without scrolling; the split view shows the
+    mesh whole in each half; after a resize to 900x700 the mesh is still whole and at least three
+    band sliders show above the result; switching to the transfer curve keeps the preset's gains,
+    its help in view above the sliders; the plot's text is legible and apart."""
+    page = open_page(browser, base_url, width=1400, height=860, scale=scale)
+    try:
+        decompose = page.locator("#decompose").bounding_box()
+        assert decompose["y"] + decompose["height"] <= 860, decompose
+        decomposed_page(page)
+        page.click("[data-preset=exaggerate]")
+        page.select_option("#compare", "split")
+        page.wait_for_timeout(300)
+        shot = view_of_the_mesh_alone(page)
+        half = shot.shape[1] // 2
+        assert_mesh_whole(shot[:, : half - 2], "the split view's left half")
+        assert_mesh_whole(shot[:, half + 2 :], "the split view's right half")
+        page.select_option("#compare", "filtered")
+        page.set_viewport_size({"width": 900, "height": 700})
+        assert_view_fits(page)
+        assert page.evaluate(VISIBLE_SLIDER_ROWS) >= 3
+        dec_id = page.evaluate("window.shapespectra.state.dec.id")
+        preset = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]["exaggerate"]
+        page.click("#mode-curve")
+        page.wait_for_timeout(500)  # the service's gains for the curve
+        assert page.evaluate("window.shapespectra.state.gains") == preset
+        help_box, sliders_box = (
+            page.locator("#curve-help").bounding_box(),
+            page.locator("#sliders").bounding_box(),
+        )
+        assert page.is_visible("#curve-help") and help_box["y"] + help_box["height"] <= sliders_box["y"]
+        assert_plot_text_is_legible_and_apart(page)
         assert page.problems == []
     finally:
         page.context.close()
@@ -391,6 +458,21 @@ def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scal
         page.context.close()
 
 
+def assert_plot_text_is_legible_and_apart(page):
+    """Every text of the spectrum plot (ticks, axis names, band numbers) lies inside it, none
+    overlaps another, and its font is at least 11 CSS pixels."""
+    texts = page.evaluate("window.shapespectra.plotText")
+    size = page.evaluate("window.shapespectra.plotSize")  # the plot's own units: CSS pixels
+    assert {t["text"] for t in texts} >= {"gain", "S(t)", "0", "3"}, texts
+    for t in texts:
+        assert 0 <= t["x0"] and t["x1"] <= size[0] and 0 <= t["y0"] and t["y1"] <= size[1], (t, size)
+    for i, a in enumerate(texts):
+        for b in texts[i + 1 :]:
+            apart = a["x1"] <= b["x0"] or b["x1"] <= a["x0"] or a["y1"] <= b["y0"] or b["y1"] <= a["y0"]
+            assert apart, (a, b)
+    assert all(int(t["font"].split("px")[0]) >= 11 for t in texts), {t["font"] for t in texts}
+
+
 def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(page):
     decomposed_page(page, method="m1", steps=65, bands=64)
     # the spectrum came into view, and 64 sliders scroll in their own list above a Download button
@@ -406,6 +488,7 @@ def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(p
     labels = sorted(page.evaluate("window.shapespectra.plotLabels"))
     assert 4 <= len(labels) < 64  # not every one of 64 fits in 290 px
     assert all(a[1] < b[0] for a, b in zip(labels, labels[1:], strict=False)), labels
+    assert_plot_text_is_legible_and_apart(page)
     box = page.locator("#spectrum").bounding_box()
     before = page.locator("#spectrum").screenshot()
     page.check("#log-s")
@@ -541,6 +624,34 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
     length = int.from_bytes(data[12:16], "little")
     gltf = json.loads(data[20 : 20 + length])
     assert gltf["materials"][0]["name"] == "painted" and len(gltf["images"]) == 1
+    assert page.problems == []
+
+
+def test_a_zipped_asset_is_offered_picked_and_downloaded_as_a_zip(page, tmp_path):
+    """The file picker offers every format the service reads (zip too); a zipped OBJ with its
+    materials is kept, so the curl command and the Download both name a zip, as the service
+    answers one."""
+    import io
+    import zipfile
+
+    from shapespectra.intake import FORMATS
+    from tests.samples import textured_obj
+
+    accept = page.get_attribute("#file", "accept")
+    assert sorted(accept.split(",")) == sorted(f".{fmt}" for fmt in FORMATS), accept
+    obj, mtl, png = textured_obj()
+    path = tmp_path / "ball.zip"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("ball.obj", obj)
+        archive.writestr("ball.mtl", mtl)
+        archive.writestr("ball.png", png)
+    decomposed_page(page, path=path, steps=6)
+    assert page.inner_text("#curl").endswith("-o filtered.zip")
+    with page.expect_download() as download:
+        page.click("#download")
+    assert download.value.suggested_filename.endswith(".zip")
+    names = zipfile.ZipFile(io.BytesIO(download.value.path().read_bytes())).namelist()
+    assert sorted(names) == ["ball.mtl", "ball.obj", "ball.png"], names
     assert page.problems == []
 
 

@@ -230,14 +230,19 @@ def test_a_process_that_goes_on_takes_the_compiled_kernels_once_the_numpy_ones_c
         "import sys, threading, time, shapespectra as ss\n"
         "from shapespectra import face_kernels as fk\n"
         f"mesh = ss.load_mesh({str(COW)!r})\n"
-        "seen, spent = [], 0.0\n"
+        "seen, numpy_flows = [], []\n"
         "for _ in range(40):\n"
         "    seen.append(fk.compiled_for(len(mesh.faces)))\n"
         "    started = time.perf_counter(); ss.decompose(mesh, method='m1', steps=8)\n"
-        "    spent += (time.perf_counter() - started) * (not seen[-1])\n"
-        "print(seen.index(True), round(spent, 3), threading.active_count(), 'numba' in sys.modules)\n"
+        "    numpy_flows += [] if seen[-1] else [fk._numpy_seconds[0]]\n"
+        "print(seen.index(True), ','.join(f'{s:.4f}' for s in numpy_flows), threading.active_count(), 'numba' in sys.modules)\n"
     )
+    from shapespectra import face_kernels as fk
+
     out = fresh_python(script)
-    first_compiled, spent, threads, loaded = out.stdout.split()
-    assert int(first_compiled) >= 2 and float(spent) >= 0.3 and loaded == "True", out.stdout
+    first_compiled, counted, threads, loaded = out.stdout.split()
+    counted = [float(s) for s in counted.split(",")]  # the NumPy flows' time so far, after each
+    # the compiled kernels come with the first flow after the NumPy ones' time passed the bar
+    assert int(first_compiled) == len(counted) >= 1 and loaded == "True", out.stdout
+    assert counted[-1] >= fk.NUMBA_LOAD_SECONDS and (len(counted) == 1 or counted[-2] < fk.NUMBA_LOAD_SECONDS)
     assert threads == "1"  # only the main thread, then and ever

@@ -97,3 +97,16 @@ def test_registry_order_and_lookup():
     assert items.lookup("a").rank == 2
     with pytest.raises(ss.ParameterError, match="thing: must be one of c, a, b, got 'd'"):
         items.lookup("d")
+
+
+def test_one_default_method_everywhere(cow):
+    """The library, the command line, the API and the page (which selects the first method of
+    /v1/methods, in listing order) name the same method when a call names none."""
+    from service.schemas import BatchCreate, DecompositionCreate
+    from shapespectra.cli import build_parser
+
+    assert list(ss.METHODS)[0] == ss.DEFAULT_METHOD
+    assert ss.decompose(cow, bands=2).method == ss.DEFAULT_METHOD
+    assert build_parser().parse_args(["decompose", "x.obj"]).method == ss.DEFAULT_METHOD
+    assert DecompositionCreate(mesh_id="a" * 64).method == ss.DEFAULT_METHOD
+    assert BatchCreate.model_fields["method"].default == ss.DEFAULT_METHOD

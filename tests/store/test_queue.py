@@ -33,8 +33,8 @@ def test_refusals_before_queueing(store, jobs, cow):
     store.put_mesh(cow)
     with pytest.raises(ss.ParameterError, match="steps: must be at most 2000 on this service"):
         jobs.submit(cow.hash, "m1", {"steps": 2001})
-    with pytest.raises(ss.ParameterError, match="k: must be below the mesh's vertex count minus one"):
-        jobs.submit(cow.hash, "lb", {"k": 3000})
+    with pytest.raises(ss.ParameterError, match="k: must be at most 2000 on this service"):
+        jobs.submit(cow.hash, "lb", {"k": 3000})  # (the cow's 2,903 vertices would refuse it too)
     with pytest.raises(NotFound, match="no decomposition"):
         jobs.state("unknown")
     with pytest.raises(
