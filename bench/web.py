@@ -1,7 +1,10 @@
-"""The web page in headless Chromium (software rendering): slider to frame, and a 1M-vertex mesh.
+"""The web page in headless Chromium (software rendering): start-up, slider to frame, and a 1M-vertex mesh.
 
     .venv/bin/python -m bench.web [--meshes ../shared/meshes] [--skip-large]
 
+* start-up: from navigation to the form taking an upload (the methods loaded, the form built:
+  ``window.shapespectra.startedMs``), in fresh browser contexts (no cache), median and slowest
+  of :data:`START_UPS`;
 * nefertiti (50k vertices), m1 with 32 bands: 20 keyboard moves of one slider; the page's own
   slider-to-frame latencies (the time from the input event to the frame that shows it);
 * nefertiti subdivided to 1M vertices (``bench.scaling``'s mesh), m3: its bands (about 144 MB
@@ -31,6 +34,21 @@ LONG_TASKS = """() => {
     for (const entry of list.getEntries()) window.__longest = Math.max(window.__longest, entry.duration);
   }).observe({ type: "longtask", buffered: false });
 }"""
+
+
+START_UPS = 7
+
+
+def start_up(browser, base: str) -> dict:
+    times = []
+    for _ in range(START_UPS):
+        context = browser.new_context(viewport={"width": 1280, "height": 800})
+        page = context.new_page()
+        page.goto(base + "/")
+        page.wait_for_function("window.shapespectra.startedMs !== undefined", timeout=60_000)
+        times.append(page.evaluate("window.shapespectra.startedMs"))
+        context.close()
+    return {"median_ms": statistics.median(times), "max_ms": max(times)}
 
 
 def decompose(page, path: Path, method: str, params: dict, timeout_s: float) -> float:
@@ -105,6 +123,7 @@ def main() -> None:
 
     with running_service(workers=1) as (base, _), sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox"])
+        started = start_up(browser, base)
         page = browser.new_context(viewport={"width": 1280, "height": 800}).new_page()
         page.goto(base + "/")
         page.wait_for_selector("#method option", state="attached")
@@ -114,6 +133,8 @@ def main() -> None:
     print(f"machine: {machine_line()}; headless Chromium, software rendering (SwiftShader)\n")
     print("| measure | value |")
     print("|---|---:|")
+    print(f"| page start-up to an upload-ready form, median of {START_UPS} | {started['median_ms']:.0f} ms |")
+    print(f"| page start-up, slowest | {started['max_ms']:.0f} ms |")
     print(f"| nefertiti slider to frame, median of {slider['count']} | {slider['median_ms']:.1f} ms |")
     print(f"| nefertiti slider to frame, slowest | {slider['max_ms']:.1f} ms |")
     if large:

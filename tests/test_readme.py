@@ -43,6 +43,7 @@ KNOWN = (
     "S=http://127.0.0.1:8000",
     ".venv/bin/shapespectra batch",
     "import shapespectra",
+    "import time\n\nimport httpx",
     "source .venv/bin/activate",
 )
 
@@ -120,5 +121,12 @@ def test_the_service_blocks_against_a_real_serve(clone_dir):
         out = run_bash(block(".venv/bin/shapespectra batch").replace(README_URL, serve.url), clone_dir)
         results = sorted(p.name for p in (clone_dir / "results").iterdir())
         assert len(results) == 2 and all(name.endswith(".glb") for name in results), (results, out)
+        code = block("import time\n\nimport httpx").replace(README_URL, serve.url)
+        done = subprocess.run(
+            [sys.executable, "-c", code], cwd=clone_dir, capture_output=True, text=True, timeout=300
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        assert done.stdout.startswith("9 bands; faces="), done.stdout
+        assert len(ss.load_mesh(clone_dir / "cow-smooth.glb").vertices) == 2903
     finally:
         serve.stop()

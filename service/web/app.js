@@ -39,7 +39,7 @@ const state = {
   mode: "sliders",
   serverSeq: 0,
   curveSeq: 0,
-  recombined: null, // allpass + sum (g_b - 1) D_b here, Float32Array; what is shown is this untangled
+  recombined: null, // allpass + sum (g_b - 1) D_b here, Float64Array (shown as float32); what is shown is this untangled
   untangleSeq: 0,
 };
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
@@ -602,7 +602,7 @@ async function loadBands(dec) {
     const buffer = await (await api(`/v1/decompositions/${dec.id}/bands?encoding=int16`)).arrayBuffer();
     const { allpass, displacements, faces } = decodeBands(buffer, L);
     state.allpass = allpass;
-    state.recombined = Float32Array.from(allpass);
+    state.recombined = Float64Array.from(allpass); // summed in float64: no drift however many moves
     state.displacements = displacements;
     state.meanEdge = meanEdge(allpass, faces);
     const geometry = new THREE.BufferGeometry();
@@ -1339,5 +1339,6 @@ async function start() {
   }
   $("method").onchange = renderParams;
   renderParams();
+  window.shapespectra.startedMs = performance.now(); // from navigation: the form takes an upload now
 }
 start();

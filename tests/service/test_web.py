@@ -507,6 +507,28 @@ def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(p
     assert page.problems == []
 
 
+def test_five_hundred_slider_moves_do_not_drift_from_the_services_filter(page, api):
+    """The page moves the vertices by (g_new - g_old) D_b for each change; after 500 random moves
+    they are the service's re-filter of the gains they ended at, to 1e-5 of the mesh's size."""
+    decomposed_page(page, steps=6)
+    page.uncheck("#untangle")  # the bare recombination, as the service's with untangle off
+    B = page.evaluate("window.shapespectra.state.gains.length")
+    rng = np.random.default_rng(7)
+    moves = [[float(g) for g in rng.choice([1.0, rng.uniform(0, 3)], size=B)] for _ in range(500)]
+    # each move recombines at once (only the frame that shows it is awaited): all 500 in one task
+    page.evaluate("(moves) => Promise.all(moves.map((gains) => window.shapespectra.setGains(gains)))", moves)
+    gains = page.evaluate("window.shapespectra.state.gains")
+    assert gains == moves[-1]
+    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    server = api.post(
+        f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains, "untangle": False}
+    ).json()
+    want = np.asarray(server["vertices"])
+    error = np.abs(positions(page) - want).max() / np.ptp(want, axis=0).max()
+    assert error < 1e-5, error
+    print(f"after 500 moves: {error:.2e} of the box from the service's filter")
+
+
 def test_solo_undo_and_redo(page, api):
     decomposed_page(page, steps=6)
     dec_id = page.evaluate("window.shapespectra.state.dec.id")
