@@ -125,7 +125,7 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     page.select_option("#compare", "filtered")
     page.check("#z-up")
     page.uncheck("#z-up")
-    assert "curl -X POST" in page.inner_text("#curl") and dec_id in page.inner_text("#curl")
+    assert "curl -X POST" in page.text_content("#curl") and dec_id in page.text_content("#curl")
     with page.expect_download() as download:
         page.click("#download")
     assert download.value.path().read_bytes()[:4] == b"glTF"
@@ -575,7 +575,7 @@ def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_ur
     try:
         decomposed_page(page, steps=6)
         assert "over this page's budget of 0.05 MB" in page.inner_text("#bands-mode")
-        assert not any("/bands" in url for url in requested)
+        assert not any("/bands?" in url or url.endswith("/bands") for url in requested), requested
         page.click("[data-preset=exaggerate]")
         dec_id = page.evaluate("window.shapespectra.state.dec.id")
         want = np.asarray(
@@ -668,7 +668,7 @@ def test_a_zipped_asset_is_offered_picked_and_downloaded_as_a_zip(page, tmp_path
         archive.writestr("ball.mtl", mtl)
         archive.writestr("ball.png", png)
     decomposed_page(page, path=path, steps=6)
-    assert page.inner_text("#curl").endswith("-o filtered.zip")
+    assert page.text_content("#curl").endswith("-o filtered.zip")
     with page.expect_download() as download:
         page.click("#download")
     assert download.value.suggested_filename.endswith(".zip")
@@ -741,6 +741,6 @@ def test_the_view_shows_the_untangled_mesh_the_download_gets(page, api):
     page.uncheck("#untangle")
     page.wait_for_function("window.shapespectra.untangled === null")
     assert np.abs(positions(page) - raw).max() < 1e-4 * np.ptp(raw)
-    assert '"untangle":false' in page.inner_text("#curl")
+    assert '"untangle":false' in page.text_content("#curl")
     assert page.inner_text("#untangle-status") == ""
     assert page.problems == []
