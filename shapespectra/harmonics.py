@@ -11,15 +11,18 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import FlowError, ParameterError
 from .operators import Geometry
 from .solver import SPDSolver, available
 from .spectral import SpectralBands, band_assignment
+
+if TYPE_CHECKING:
+    import scipy.sparse.linalg as spla
 
 ONE_SOLVE = 200
 """Up to this many eigenpairs come from one shift-invert solve; more are found slice by slice
@@ -80,6 +83,8 @@ def _nearest(K: sp.spmatrix, M: sp.spmatrix, count: int, shift: float) -> tuple[
     The Lanczos start vector is fixed (ARPACK's default is random), so the same mesh gives the
     same bands every time.
     """
+    import scipy.sparse.linalg as spla  # (0.1-0.2 s to import: only where eigenpairs are wanted)
+
     start = np.random.default_rng(0).standard_normal(K.shape[0])
     if shift >= 0 or not available("qdldl"):
         values, vectors = spla.eigsh(K, k=count, M=M, sigma=shift, which="LM", v0=start)
@@ -103,6 +108,8 @@ def _shift_inverse(K: sp.spmatrix, M: sp.spmatrix, shift: float) -> Iterator[spl
     operator, by qdldl's LDL^T: ARPACK applies it some 500 times for 200 pairs, and qdldl's
     solves took nefertiti's 200 pairs from 17-19 s (eigsh's own SuperLU) to 14 s (PARDISO's,
     3 ms of overhead per call, took twice as long)."""
+    import scipy.sparse.linalg as spla
+
     upper = sp.triu(K - shift * M, format="csr")
     upper.sort_indices()
     n = K.shape[0]

@@ -193,11 +193,12 @@ def fresh_python(script: str, **env: str) -> subprocess.CompletedProcess:
 
 
 def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
-    """``import shapespectra`` imports neither trimesh, libigl nor numba, and a first decomposition
-    of the cow takes the NumPy kernels (numba unloaded); a mesh past COMPILED_FROM_FACES loads it."""
+    """``import shapespectra`` imports neither trimesh, libigl, numba nor scipy's eigensolvers and
+    dense linear algebra, and a first decomposition of the cow takes the NumPy kernels (numba
+    unloaded); a mesh past COMPILED_FROM_FACES loads it."""
     script = (
         "import sys, shapespectra as ss, numpy as np\n"
-        "print(sorted(m for m in ('trimesh', 'igl', 'numba', 'matplotlib') if m in sys.modules))\n"
+        "print(sorted(m for m in ('trimesh', 'igl', 'numba', 'matplotlib', 'scipy.sparse.linalg', 'scipy.linalg') if m in sys.modules))\n"
         f"ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)\n"
         "print('numba' in sys.modules)\n"
         "import trimesh\n"
