@@ -134,7 +134,8 @@ def test_obj_corners_with_uvs_normals_and_negative_indices():
     data = ("\n".join(lines) + "\n").encode()
     mesh = ss.load_mesh(data, "obj")
     assert mesh.faces.shape == (12, 3) and mesh.area == pytest.approx(6.0) and len(mesh.vertices) == 8
-    assert mesh.report["merged_vertices"] > 0 and signed_volume(mesh) == pytest.approx(1.0)
+    # a corner's vt and vn do not split its vertex: nothing to merge
+    assert mesh.report.get("merged_vertices", 0) == 0 and signed_volume(mesh) == pytest.approx(1.0)
     reference = trimesh_reference(data, "obj")
     assert len(reference.faces) == 12 and reference.area == pytest.approx(6.0)
 
@@ -459,3 +460,82 @@ def test_glb_accessors_decode_to_no_more_than_the_upload_limit():
     doc["images"] = [{"uri": "data:,"}] * 1001
     with pytest.raises(ss.MeshError, match="1,001 images, more than this reader's limit of 1,000"):
         ss.load_mesh(json.dumps(doc).encode(), "gltf")
+
+
+def same_shape(a: ss.Mesh, b: ss.Mesh) -> bool:
+    """The same cleaned mesh up to the order of its vertices and faces: the same positions, and
+    the same triangles of them, each with its winding."""
+    if a.vertices.shape != b.vertices.shape or a.faces.shape != b.faces.shape:
+        return False
+    keys = []
+    for mesh in (a, b):
+        _, rank = np.unique(mesh.vertices, axis=0, return_inverse=True)
+        F = rank.ravel()[mesh.faces]
+        F = np.take_along_axis(F, (np.argmin(F, axis=1)[:, None] + np.arange(3)) % 3, axis=1)  # winding kept
+        keys.append((np.sort(mesh.vertices, axis=0), F[np.lexsort(F.T[::-1])]))
+    return np.array_equal(keys[0][0], keys[1][0]) and np.array_equal(keys[0][1], keys[1][1])
+
+
+def obj_kinds() -> dict[str, bytes]:
+    """OBJ files of every kind the reader meets: real scans and models, UVs and normals with
+    materials, objects and groups sharing the file's vertices, colours after x y z, CR LF, tabs,
+    leading spaces, inline comments, points and lines among the faces."""
+    from tests.conftest import COW, DATA
+    from tests.samples import textured_obj
+
+    kinds = {name: (DATA / name).read_bytes() for name in ("homer.obj", "fandisk.obj", "cheburashka.obj")}
+    kinds["cow.obj"] = COW.read_bytes()
+    kinds["uvs, normals and materials"] = textured_obj()[0]
+    V, polygons = random_polygon_mesh(5)
+    lines = [f"v {x:.9f} {y:.9f} {z:.9f} 0.5 0.25 1" for x, y, z in V]
+    half = len(polygons) // 2
+    lines += ["o first", "g top"] + ["f " + " ".join(str(i + 1) for i in p) for p in polygons[:half]]
+    lines += ["l 1 2 3", "p 4", "o second", "usemtl m"] + [
+        "f " + " ".join(str(i + 1) for i in p) for p in polygons[half:]
+    ]
+    kinds["objects sharing vertices, colours, lines, points"] = ("\n".join(lines) + "\n").encode()
+    messy = [f"  v\t{x:.9f} {y:.9f}\t{z:.9f}  # vertex {i}" for i, (x, y, z) in enumerate(V)]
+    messy += ["", "# faces"] + [" f " + "\t".join(str(i + 1) for i in p) for p in polygons]
+    kinds[MESSY] = "\r\n".join(messy).encode()
+    return kinds
+
+
+MESSY = "CR LF, tabs, leading spaces, comments"
+"""(trimesh's reader read none of it: compared with the same file written plainly)"""
+
+
+@pytest.mark.parametrize("kind", list(obj_kinds()))
+def test_obj_reads_as_trimeshs_reader_read_it(kind):
+    """The OBJ reader replaced trimesh's (the path before it, here the reference): the same
+    cleaned mesh from every kind of file, up to the order of its vertices."""
+    kinds = obj_kinds()
+    mesh = ss.load_mesh(kinds[kind], "obj")
+    V, polygons = random_polygon_mesh(5)
+    plain = polygon_file("obj", V, polygons) if kind == MESSY else kinds[kind]
+    reference = trimesh_reference(plain, "obj")
+    assert same_shape(mesh, ss.clean_mesh(reference.vertices, reference.faces)), kind
+    assert mesh.area == pytest.approx(reference.area, rel=1e-9)
+
+
+def test_obj_continued_lines_and_empty_faces():
+    """A backslash at a line's end continues it (the OBJ specification); an f line with no
+    corners is no face."""
+    lines = [f"v {x} {y} {z}" for x, y, z in CUBE_V] + ["f"]
+    lines += ["f " + " \\\n".join(str(i + 1) for i in quad) for quad in CUBE_QUADS]
+    mesh = ss.load_mesh(("\n".join(lines) + "\n").encode(), "obj")
+    assert mesh.faces.shape == (12, 3) and mesh.area == pytest.approx(6.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("v 0 0 0\nv 1 0\nf 1 2 1\n", "fewer than 3 coordinates"),
+        ("v 0 0 0\nv 1 0 x\nf 1 2 1\n", "not a number"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "a whole number from 1"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 a\n", "not a number"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "face indices must lie in"),
+    ],
+)
+def test_obj_mistakes_are_named(text, message):
+    with pytest.raises(ss.MeshError, match=message):
+        ss.load_mesh(text.encode(), "obj")

@@ -56,29 +56,32 @@ def test_quads_and_ngons_are_triangulated():
 
 
 def seamed_obj() -> tuple[bytes, int]:
-    """The cow with a UV seam: faces on one side of x = 0 use their own copies of the seam vertices."""
+    """The cow with a UV seam as exporters of split vertices write it: faces on one side of
+    x = 0 use their own copies of the seam vertices (v lines of their own, at the same places)."""
     cow = trimesh.load(COW, process=False)
     V, F = np.asarray(cow.vertices), np.asarray(cow.faces)
     left = V[F].mean(axis=1)[:, 0] < np.median(V[:, 0])
     seam = np.intersect1d(np.unique(F[left]), np.unique(F[~left]))
-    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+    copy = np.full(len(V), -1)
+    copy[seam] = len(V) + np.arange(len(seam))
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in np.vstack([V, V[seam]])]
     lines += [f"vt {i / len(V):.6f} 0" for i in range(len(V))]
     lines += [f"vt {i / len(V):.6f} 1" for i in range(len(V))]
     for face, is_left in zip(F, left, strict=True):
-        # the right half takes the second row of texture coordinates: a seam along the cut
+        # the right half takes the seam's copies and the second row of texture coordinates
+        corners = face if is_left else np.where(copy[face] >= 0, copy[face], face)
         uv = face + 1 + (0 if is_left else len(V))
-        lines.append("f " + " ".join(f"{v + 1}/{t}" for v, t in zip(face, uv, strict=True)))
+        lines.append("f " + " ".join(f"{v + 1}/{t}" for v, t in zip(corners, uv, strict=True)))
     return ("\n".join(lines) + "\n").encode(), len(seam)
 
 
 def test_texture_seams_are_merged_and_stay_closed_after_exaggeration(tmp_path):
     data, seam_vertices = seamed_obj()
-    raw = trimesh.load(trimesh.util.wrap_as_stream(data), file_type="obj", process=False)
-    assert len(raw.vertices) > 2903  # the reader split the seam
-    assert not raw.is_watertight
+    raw = ss.intake.read_raw(data, "obj")
+    assert len(raw.vertices) == 2903 + seam_vertices  # the file splits the seam
     mesh = ss.load_mesh(data, format="obj")
     assert len(mesh.vertices) == 2903
-    assert mesh.report["merged_vertices"] == len(raw.vertices) - 2903 > 0
+    assert mesh.report["merged_vertices"] == seam_vertices > 0
     dec = ss.decompose(mesh, method="m1", steps=9, bands=4)
     out = trimesh.Trimesh(dec.synthesize([1.0, 3.0, 3.0, 1.0]), dec.faces, process=False)
     assert out.is_watertight

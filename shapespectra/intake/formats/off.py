@@ -4,7 +4,6 @@ extra vertex columns ignored), per-face colours ignored, ``#`` comments."""
 from __future__ import annotations
 
 import re
-import warnings
 
 import numpy as np
 
@@ -12,11 +11,10 @@ from ...errors import MeshError
 from ..limits import ReadLimits
 from ..polygons import Ragged
 from . import READERS, RawMesh, Reader, Source
+from .text_numbers import numbers_by_line
 
 _KEYWORD = re.compile(rb"\s*(ST)?C?N?(?P<dim>4|n)?OFF(?![A-Za-z])")
 _COMMENT = re.compile(rb"#[^\n]*")
-_SPACE = np.zeros(256, dtype=bool)
-_SPACE[[9, 10, 11, 12, 13, 32]] = True
 
 
 def read(source: Source, limits: ReadLimits) -> RawMesh:
@@ -29,7 +27,9 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
     body = text[keyword.end() :]
     if body.lstrip().startswith(b"BINARY"):
         raise MeshError("a binary OFF file: only ASCII OFF is read; convert it to PLY or OBJ")
-    values, first, count = _lines(body)
+    values, first, count = numbers_by_line(
+        body, "the OFF file holds something that is not a number after its header"
+    )
     if len(first) == 0 or count[0] < 2:
         raise MeshError("the OFF file has no vertex and face counts after OFF")
     nv, nf = (_whole(values[first[0] + i], "the vertex and face counts") for i in (0, 1))
@@ -53,25 +53,6 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
     starts = np.repeat(face_first + 1, sizes)
     within = np.arange(len(starts)) - np.repeat(np.cumsum(sizes) - sizes, sizes)
     return RawMesh(vertices, Ragged(values[starts + within], sizes))
-
-
-def _lines(body: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every number of ``body`` ``(N,)``, and for each line holding any: the index of its first
-    number and how many it holds."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # numpy warns, and stops, at a token that is no number
-        try:
-            values = np.fromstring(body, sep=" ") if body.strip() else np.zeros(0)
-        except (DeprecationWarning, ValueError):
-            values = None
-    buffer = np.frombuffer(body, np.uint8)
-    space = _SPACE[buffer]
-    starts = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))
-    if values is None or len(values) != len(starts):
-        raise MeshError("the OFF file holds something that is not a number after its header")
-    lines = np.searchsorted(np.flatnonzero(buffer == 10), starts)
-    _, first, count = np.unique(lines, return_index=True, return_counts=True)
-    return values, first, count
 
 
 def _whole(value: float, what: str) -> int:
