@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,6 +21,29 @@ from store import Store
 ASSETS_PER_DECOMPOSITION = 4
 """Kept files held ready per decomposition (clients who uploaded the same geometry each keep
 their own file; the most recently used are held)."""
+
+
+@dataclass
+class KeptFile:
+    """A client's kept upload, ready to write, and its compressions (one per encoding asked for:
+    what is per file, the new layout and the bytes of every view a filter does not change, is
+    made once, :class:`shapespectra.asset_compression.GlbCompression`)."""
+
+    asset: ss.assets.KeptAsset
+    compressions: dict[str, ss.asset_compression.GlbCompression] = field(default_factory=dict)
+
+    @property
+    def nbytes(self) -> int:
+        return self.asset.nbytes + sum(c.nbytes for c in list(self.compressions.values()))
+
+    def compression(self, compress: str) -> ss.asset_compression.GlbCompression:
+        """The kept GLB's compression ``compress``, made on first use (two requests that race
+        both make it; one is kept)."""
+        made = self.compressions.get(compress)
+        if made is None:
+            made = ss.asset_compression.GlbCompression.for_asset(self.asset, compress)
+            made = self.compressions.setdefault(compress, made)
+        return made
 
 
 class CachedDecomposition:
@@ -34,7 +58,7 @@ class CachedDecomposition:
         self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
-        self._assets: OrderedDict[str, ss.assets.KeptAsset] = OrderedDict()
+        self._assets: OrderedDict[str, KeptFile] = OrderedDict()
         self._mesh_id = (store.request(dec_id) or {}).get("mesh_id", "")
 
     @property
@@ -44,9 +68,9 @@ class CachedDecomposition:
     @property
     def nbytes(self) -> int:
         """Memory held: the all-pass shape, the displacements read so far, the faces (and a copy
-        in each encoder), the kept files ready to write."""
+        in each encoder), the kept files ready to write and their compressions."""
         with self._lock:
-            kept = sum(asset.nbytes for asset in self._assets.values())
+            kept = sum(file.nbytes for file in self._assets.values())
         return self.synthesizer.nbytes + (1 + len(self._encoders)) * self.faces.nbytes + kept
 
     def asset_format(self, client: str) -> str | None:
@@ -57,6 +81,10 @@ class CachedDecomposition:
     def asset(self, client: str) -> tuple[ss.assets.KeptAsset, str] | tuple[None, None]:
         """``client``'s kept upload ready to take filtered positions (:mod:`shapespectra.assets`)
         and its format, or ``(None, None)`` (none kept, or evicted)."""
+        kept, own = self._kept_file(client)
+        return (kept.asset, own) if kept is not None else (None, None)
+
+    def _kept_file(self, client: str) -> tuple[KeptFile, str] | tuple[None, None]:
         own, sha = self._store.kept_asset(self._mesh_id, client)
         if own is None:
             return None, None
@@ -72,21 +100,30 @@ class CachedDecomposition:
         except ss.assets.AssetError:
             return None, None  # bare geometry if it ever fails here
         with self._lock:
-            self._assets[sha] = asset
+            kept = self._assets.setdefault(sha, KeptFile(asset))
             while len(self._assets) > ASSETS_PER_DECOMPOSITION:
                 self._assets.popitem(last=False)
-        return asset, own
+        return kept, own
 
     def encode_asset(
-        self, gains: np.ndarray, client: str, untangle: bool = ss.DEFAULT_UNTANGLE
-    ) -> tuple[bytes, str, ss.Untangled] | None:
-        """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)``, its
-        format and what untangling did, or ``None``."""
-        asset, own = self.asset(client)
-        if asset is None:
+        self,
+        gains: np.ndarray,
+        client: str,
+        untangle: bool = ss.DEFAULT_UNTANGLE,
+        compress: str = "none",
+    ) -> tuple[bytes, str, ss.Untangled, list[str]] | None:
+        """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)``, encoded
+        as ``compress`` (a GLB's: :mod:`shapespectra.asset_compression`), its format, what
+        untangling did and what the compression left as it was (notes), or ``None`` (none kept,
+        or a kept file of a format that is not compressed)."""
+        kept, own = self._kept_file(client)
+        if kept is None or (compress != "none" and own != "glb"):
             return None
+        compression = kept.compression(compress) if compress != "none" else None
         filtered = self.synthesizer.filtered(gains, untangle=untangle)
-        return asset.write(filtered.vertices), own, filtered
+        if compression is None:
+            return kept.asset.write(filtered.vertices), own, filtered, []
+        return kept.asset.write(filtered.vertices, compression), own, filtered, compression.notes
 
     def encode(
         self, gains: np.ndarray, format: str, compress: str = "none", untangle: bool = ss.DEFAULT_UNTANGLE

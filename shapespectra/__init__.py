@@ -9,7 +9,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
-from . import assets, compact, intake, parts
+from . import asset_compression, assets, compact, intake, parts
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
@@ -48,6 +48,7 @@ __all__ = [
     "Transfer",
     "Untangled",
     "Untangler",
+    "asset_compression",
     "assets",
     "clean_mesh",
     "compact",

@@ -25,7 +25,8 @@ node's local space. A mesh used by several nodes (instancing) is written for the
 uses it; tangents are recomputed from the new positions and normals and the UVs (kept where
 there is no float32 TEXCOORD_0 and NORMAL, saying so); skins and morph targets are kept as they
 were (the skin's bind pose is what is filtered). What cannot be kept this way is said in :attr:`GlbAsset.notes`, and a file that
-cannot be kept at all raises :class:`AssetError` (the caller writes bare geometry instead).
+cannot be kept at all raises :class:`AssetError` (the caller writes bare geometry instead). A
+kept GLB is written compressed by :mod:`.asset_compression` (``GlbAsset.write(filtered, compression)``).
 """
 
 from __future__ import annotations
@@ -37,13 +38,16 @@ import struct
 import sys
 import zipfile
 from dataclasses import dataclass
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
 from .errors import ShapeSpectraError
 from .intake.files import read_member
 from .operators import vertex_normals
+
+if TYPE_CHECKING:
+    from .asset_compression import GlbCompression
 
 GLB_MAGIC = 0x46546C67
 JSON_CHUNK = 0x4E4F534A
@@ -189,6 +193,27 @@ def _world_matrices(gltf: dict) -> dict[int, np.ndarray]:
     return world
 
 
+def glb_chunks(source: bytes) -> tuple[dict, memoryview]:
+    """A GLB's JSON document, parsed, and its binary chunk, a view of ``source`` (not copied);
+    raises :class:`AssetError` for a file that is not a complete GLB with both."""
+    if len(source) < 20:
+        raise AssetError("not a complete GLB file")
+    magic, _, length = struct.unpack_from("<III", source, 0)
+    if magic != GLB_MAGIC or length != len(source):
+        raise AssetError("not a complete GLB file")
+    json_length, json_type = struct.unpack_from("<II", source, 12)
+    if json_type != JSON_CHUNK:
+        raise AssetError("the GLB does not start with its JSON chunk")
+    gltf = json.loads(source[20 : 20 + json_length])
+    offset = 20 + json_length
+    if offset + 8 > len(source):
+        raise AssetError("the GLB has no binary chunk")
+    bin_length, bin_type = struct.unpack_from("<II", source, offset)
+    if bin_type != BIN_CHUNK:
+        raise AssetError("the GLB's second chunk is not its binary chunk")
+    return gltf, memoryview(source)[offset + 8 : offset + 8 + bin_length]
+
+
 class GlbAsset:
     """A GLB file ready to take filtered vertices (see the module docstring).
 
@@ -256,23 +281,8 @@ class GlbAsset:
 
     def _chunks(self, source: bytes, faces: np.ndarray) -> None:
         """The GLB's JSON, parsed, and its binary chunk, a view of ``source`` (held, not copied)."""
-        if len(source) < 20:
-            raise AssetError("not a complete GLB file")
-        magic, _, length = struct.unpack_from("<III", source, 0)
-        if magic != GLB_MAGIC or length != len(source):
-            raise AssetError("not a complete GLB file")
-        json_length, json_type = struct.unpack_from("<II", source, 12)
-        if json_type != JSON_CHUNK:
-            raise AssetError("the GLB does not start with its JSON chunk")
-        self.gltf = json.loads(source[20 : 20 + json_length])
-        offset = 20 + json_length
-        if offset + 8 > len(source):
-            raise AssetError("the GLB has no binary chunk")
-        bin_length, bin_type = struct.unpack_from("<II", source, offset)
-        if bin_type != BIN_CHUNK:
-            raise AssetError("the GLB's second chunk is not its binary chunk")
+        self.gltf, self.binary = glb_chunks(source)
         self._source = source
-        self.binary = memoryview(source)[offset + 8 : offset + 8 + bin_length]
         used = set(self.gltf.get("extensionsUsed", []))
         for extension in ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_mesh_quantization"):
             if extension in used:
@@ -436,8 +446,28 @@ class GlbAsset:
         out[usable, 3] = np.where(handed < 0, -1.0, 1.0)[usable]
         out[~usable] = old[~usable]
 
-    def write(self, filtered: np.ndarray) -> bytes:
-        """The GLB with the filtered cleaned vertices ``filtered`` ``(n, 3)`` in place of the positions."""
+    @property
+    def rewritten_accessors(self) -> set[int]:
+        """The accessors a write changes: the positions, the normals and the recomputed tangents
+        (every other accessor is written as it was)."""
+        return {
+            index
+            for t in self._targets
+            for index in (t.position, t.normal, t.tangent if t.normal is not None else None)
+            if index is not None
+        }
+
+    def write(self, filtered: np.ndarray, compression: GlbCompression | None = None) -> bytes:
+        """The GLB with the filtered cleaned vertices ``filtered`` ``(n, 3)`` in place of the
+        positions, re-encoded by ``compression`` (:class:`.asset_compression.GlbCompression`, made
+        for this asset) or as the upload was (float32)."""
+        gltf, binary = self._written(filtered)
+        if compression is not None:
+            return compression.write(gltf, binary)
+        return glb_file(gltf, bytes(binary))
+
+    def _written(self, filtered: np.ndarray) -> tuple[dict, bytearray]:
+        """The JSON and the binary chunk of :meth:`write`, uncompressed."""
         filtered = np.asarray(filtered, np.float64)
         normals = vertex_normals(filtered, self.faces)
         binary = bytearray(self.binary)
@@ -478,10 +508,11 @@ class GlbAsset:
                         written = self._array(binary, target.tangent, 4, "<f4")
                         declared["min"] = written.min(axis=0).astype(float).tolist()
                         declared["max"] = written.max(axis=0).astype(float).tolist()
-        return _glb(gltf, bytes(binary))
+        return gltf, binary
 
 
-def _glb(gltf: dict, binary: bytes) -> bytes:
+def glb_file(gltf: dict, binary: bytes) -> bytes:
+    """A GLB of a glTF JSON document and its binary chunk (both padded to 4 bytes)."""
     text = json.dumps(gltf, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
     binary += b"\0" * (-len(binary) % 4)

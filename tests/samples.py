@@ -152,9 +152,10 @@ def textured_glb(texture: np.ndarray | None = None) -> bytes:
         t /= np.linalg.norm(t, axis=1, keepdims=True)
         return np.hstack([t, np.ones((len(t), 1))]).astype(np.float32)
 
-    def uv_of(points):
+    def uv_of(points):  # in the unit square, as a tool's unwrap is
+        height = 0.5 / np.abs(V[:, 2]).max()
         return np.stack(
-            [np.arctan2(points[:, 1], points[:, 0]) / (2 * np.pi) + 0.5, points[:, 2] * 0.5 + 0.5], 1
+            [np.arctan2(points[:, 1], points[:, 0]) / (2 * np.pi) + 0.5, points[:, 2] * height + 0.5], 1
         )
 
     primitives = []

@@ -24,6 +24,7 @@ from .meshes import (
     OUTPUT_FORMAT_QUERY,
     bare_format,
     choose_output,
+    kept_headers,
     mesh_file,
 )
 
@@ -161,12 +162,11 @@ def filter_decomposition(
     gains = cached.table.gains(body.gains, body.transfer)
     headers = {"X-Gains": ",".join(f"{g:.6g}" for g in gains)}
     if as_kept:
-        kept = cached.encode_asset(gains, client, body.untangle)
+        kept = cached.encode_asset(gains, client, body.untangle, compress)
         if kept is not None:  # in its own format (read again: another upload may have replaced it)
-            content, own, filtered = kept
-            return mesh_file(
-                content, own, headers={**headers, **untangled_header(filtered), "X-Asset": "kept"}
-            )
+            content, own, filtered, notes = kept
+            headers |= {**untangled_header(filtered), **kept_headers(notes)}
+            return mesh_file(content, own, headers=headers)
     content, filtered = cached.encode(gains, chosen.name, compress, body.untangle)
     return mesh_file(content, chosen.name, headers={**headers, **untangled_header(filtered)})
 

@@ -34,11 +34,11 @@ MESH_FILE_RESPONSE = {
 
 ASSET_QUERY = Query(
     True,
-    description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ or PLY with more "
-    "than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and other "
-    "properties kept, with the positions (and normals) of the result, uncompressed (a compress other than none "
-    "is a 422); false: bare geometry. Applies when the format is the upload's own (the X-Asset header says "
-    "when it did)",
+    description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ, PLY or zip with "
+    "more than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and "
+    "other properties kept, with the positions (and normals) of the result; a kept GLB is compressed as "
+    "compress asks, a kept OBJ, PLY or zip only uncompressed (another compress is a 422); false: bare "
+    "geometry. Applies when the format is the upload's own (the X-Asset header says when it did)",
 )
 OUTPUT_FORMAT_QUERY = Query(
     None,
@@ -49,7 +49,11 @@ COMPRESS_QUERY = Query(
     "none",
     description="the encoding, for GLB: none (float32, every reader), quantize (KHR_mesh_quantization, "
     "half the bytes) or meshopt (EXT_meshopt_compression over quantize, a quarter; needs a meshopt decoder, "
-    "as three.js's MeshoptDecoder)",
+    "as three.js's MeshoptDecoder). A kept GLB keeps its materials, textures and nodes and has its "
+    "geometry compressed: positions on a uint16 grid of each mesh's box (the dequantisation in a child "
+    "node added under each node of the mesh), normals and tangents int8, UVs in [0, 1] uint16, indices "
+    "uint16 where they fit, images byte for byte; a skinned or morphed mesh keeps float32 positions, "
+    "which the X-Compression-Notes header says",
 )
 
 
@@ -153,16 +157,24 @@ def choose_output(format: str | None, own: str | None, asset: bool, compress: st
     """The format of a result and whether it is the kept upload itself: the format asked for,
     else the upload's own ``own`` (when it is kept), else glb; the kept upload when that is its
     own format and ``asset`` is on (the caller falls back to bare geometry if the kept file is
-    gone), which is written uncompressed: a ``compress`` other than none is refused for it."""
+    gone). A kept GLB is compressed as asked (:mod:`shapespectra.asset_compression`); for a kept
+    file of another format a ``compress`` other than none is refused."""
     wanted = (format or own or DEFAULT_FORMAT).lower()
     kept = bool(asset and own is not None and wanted == own)
-    if kept and compress != "none":
+    if kept and compress != "none" and own != "glb":
         raise ss.ParameterError(
             "compress",
-            f"this mesh's upload is kept ({own}: its materials, textures and layout), which is answered as "
-            "uploaded, uncompressed; add asset=false for bare geometry compressed as asked",
+            f"this mesh's upload is kept as {own.upper()} (its materials, textures and layout), which is "
+            "written uncompressed: only a kept GLB is compressed; ask for format=glb&asset=false for bare "
+            "geometry compressed as asked",
         )
     return wanted, kept
+
+
+def kept_headers(notes: list[str]) -> dict[str, str]:
+    """The headers of an answer that is the kept upload: ``X-Asset: kept`` and, where a
+    compression left part of it as it was, ``X-Compression-Notes`` (the notes, ``; `` apart)."""
+    return {"X-Asset": "kept", **({"X-Compression-Notes": "; ".join(notes)} if notes else {})}
 
 
 def bare_format(wanted: str) -> str:
@@ -192,7 +204,10 @@ def get_mesh_file(
     if as_kept:
         source, _ = resources.store.mesh_asset(mesh_id, client)
         if source is not None:
-            return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers={"X-Asset": "kept"})
+            notes = []
+            if compress != "none":  # choose_output let only a kept GLB through
+                source, notes = ss.asset_compression.compress_glb(source, compress)
+            return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers=kept_headers(notes))
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
     chosen.check_compress(compress)
     mesh = resources.store.require_mesh(mesh_id)

@@ -19,7 +19,8 @@ const $ = (id) => document.getElementById(id);
 // GAIN_RANGE), over which its int16 bands keep their error bound; set from each decomposition.
 let GAIN_MAX = 3;
 const BANDS_BUDGET_MB = Number(new URLSearchParams(location.search).get("bands_budget_mb") || 64);
-const LARGE_MESH_VERTICES = 200000;
+// Uploads over this many vertices are shown from a meshopt GLB (?large_mesh_vertices= changes it).
+const LARGE_MESH_VERTICES = Number(new URLSearchParams(location.search).get("large_mesh_vertices") || 200000);
 MeshoptDecoder.useWorkers(2); // meshopt GLBs decode in web workers, not in the page's thread
 const loader = () => new GLTFLoader().setRequestHeader(authHeaders()).setMeshoptDecoder(MeshoptDecoder);
 
@@ -671,9 +672,10 @@ function decodeBands(buffer, L) {
 
 // The service's re-filter of `gains` (remote mode and nothing else): the meshopt GLB's mesh, its
 // quantised positions and normals as they came (no pass over the vertices here: a 1M-vertex
-// mesh must not hold the tab) and the node transform that scales them back.
+// mesh must not hold the tab) and the node transform that scales them back. Bare geometry
+// (asset=false): one mesh of the whole shape, even for a kept upload of several primitives.
 async function fetchFiltered(gains) {
-  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt`, {
+  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt&asset=false`, {
     method: "POST",
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000), untangle: $("untangle").checked }),
@@ -732,10 +734,23 @@ async function copyAsset(mesh) {
     if (at < 0) return [];
     const node = copies[at];
     node.geometry = node.geometry.clone();
+    floatAttributes(node.geometry, ["position", "normal"]);
     const toLocal = node.matrixWorld.clone().premultiply(rootInverse).invert();
     return [{ node, where: Int32Array.from(entry.vertices), toLocal, normalMatrix: new THREE.Matrix3().setFromMatrix4(toLocal).invert().transpose() }];
   });
   shapes.add(assetCopy);
+}
+
+// Quantised attributes (a compressed download: uint16 positions on the node's grid, int8
+// normals) as float32 ones of the same values, which moved vertices can be written into.
+function floatAttributes(geometry, names) {
+  for (const name of names) {
+    const a = geometry.getAttribute(name);
+    if (!a || a.array instanceof Float32Array) continue;
+    const floats = new Float32Array(a.count * a.itemSize);
+    for (let i = 0; i < a.count; i++) for (let k = 0; k < a.itemSize; k++) floats[i * a.itemSize + k] = a.getComponent(i, k);
+    geometry.setAttribute(name, new THREE.BufferAttribute(floats, a.itemSize));
+  }
 }
 
 function moveAsset() {

@@ -52,6 +52,39 @@ GRID = 65535
 """Quantisation steps along the bounding box's longest side."""
 
 
+def grid_step(low: np.ndarray, high: np.ndarray) -> np.float32:
+    """The quantisation step of positions within the box ``low``, ``high`` ``(3,)`` float32: the
+    box's longest side / :data:`GRID` (a flat or empty box gets a tiny positive step)."""
+    return np.float32(max(float((high - low).max()), 1e-30) / GRID)
+
+
+def position_grid(
+    positions: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> tuple[np.ndarray, np.float32, list[int]]:
+    """Float32 ``positions`` ``(n, 3)`` within ``low``, ``high`` ``(3,)`` on the grid of
+    ``KHR_mesh_quantization``: ``(n, 4)`` uint16 (stride 8: glTF aligns vertex attributes to 4
+    bytes; the fourth column 0), the step (the node's uniform scale; ``low`` its translation) and
+    the grid's top corner ``(3,)`` (the accessor's ``max``; its ``min`` is 0)."""
+    step = grid_step(low, high)
+    grid = np.zeros((len(positions), 4), "<u2")
+    grid[:, :3] = np.rint((positions - low) / step)
+    return grid, step, np.rint((high - low) / step).astype(int).tolist()
+
+
+def snorm8(values: np.ndarray) -> np.ndarray:
+    """Unit vectors ``(n, 3)`` (normals) or ``(n, 4)`` (tangents, w = +-1) as normalised int8,
+    ``(n, 4)`` (padded to 4 bytes: the fourth column 0 for normals)."""
+    packed = np.zeros((len(values), 4), "i1")
+    packed[:, : values.shape[1]] = np.rint(values * 127)
+    return packed
+
+
+def unorm16(values: np.ndarray) -> np.ndarray:
+    """Values in [0, 1] ``(n, k)`` (texture coordinates) as normalised uint16 ``(n, k)``: at most
+    0.5 / 65535 off."""
+    return np.rint(np.asarray(values, np.float64) * 65535).astype("<u2")
+
+
 class GlbEncoder:
     """Encodes meshes of one fixed face list; the face-dependent parts are built once.
 
@@ -112,13 +145,8 @@ class GlbEncoder:
                 (low.tolist(), high.tolist()),
                 node={},
             )
-        step = np.float32(max(float((high - low).max()), 1e-30) / GRID)
-        grid = np.zeros((n, 4), "<u2")  # stride 8: glTF aligns vertex attributes to 4 bytes
-        grid[:, :3] = np.rint((positions - low) / step)
-        top = np.rint((high - low) / step)
-        packed = np.zeros((n, 4), "i1")
-        packed[:, :3] = np.rint(normals * 127)
-        views = [grid, packed]
+        grid, step, top = position_grid(positions, low, high)
+        views = [grid, snorm8(normals)]
         if self.compress == "meshopt":
             import meshoptimizer
 
@@ -140,7 +168,7 @@ class GlbEncoder:
             [_UINT16, _BYTE],
             self.indices,
             self.index_type,
-            ([0, 0, 0], top.astype(int).tolist()),
+            ([0, 0, 0], top),
             node={"translation": low.tolist(), "scale": [float(step)] * 3},
         )
 

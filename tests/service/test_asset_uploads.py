@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import shapespectra as ss
+from tests import gltf_decode
 from tests.conftest import COW
 from tests.gltf_validator import validate_glb
 from tests.samples import textured_glb
@@ -88,18 +89,92 @@ def test_a_textured_glb_comes_back_whole_with_the_filtered_shape(client, run_job
         a = np.frombuffer(accessor_bytes(*allpass, index), "<f4")
         b = np.frombuffer(accessor_bytes(before, bin_before, index), "<f4")
         assert np.abs(a - b).max() < 1e-6 * np.ptp(b)
-    # the kept file is written uncompressed: a compression is refused for it, not silently dropped
+    # compressed bare geometry, as asked (the kept file compressed: the next test)
     for compress in ("meshopt", "quantize"):
-        refused = client.post(
-            f"/v1/decompositions/{body['id']}/filter?compress={compress}", json={"gains": gains}
-        )
-        assert refused.status_code == 422 and "add asset=false" in refused.json()["detail"], refused.text
         bare = client.post(
             f"/v1/decompositions/{body['id']}/filter?compress={compress}&asset=false", json={"gains": gains}
         )
         assert bare.status_code == 200 and "x-asset" not in bare.headers
         assert chunks(bare.content)[0]["extensionsUsed"][0] == "KHR_mesh_quantization"
+        assert "images" not in chunks(bare.content)[0]
     assert "x-asset" not in client.post(f"/v1/decompositions/{body['id']}/filter?format=obj", json={}).headers
+
+
+@pytest.mark.parametrize("compress", ["quantize", "meshopt"])
+def test_a_textured_glb_is_answered_compressed_with_its_materials_and_textures(
+    client, run_jobs, compress, tmp_path
+):
+    """?compress= on a kept GLB: its geometry quantised (and meshopt-encoded), its materials,
+    textures and image bytes as uploaded; read back (the tests' own decoder), each file vertex
+    is the service's bare result at the cleaned vertex the asset map names, within the grid."""
+    source = textured_glb()
+    mesh, body, gains = upload_and_filter(client, run_jobs, "ball.glb", source)
+    url = f"/v1/decompositions/{body['id']}/filter"
+    answer = client.post(f"{url}?compress={compress}", json={"gains": gains})
+    assert answer.status_code == 200, answer.text
+    assert answer.headers["x-asset"] == "kept" and answer.headers["x-format"] == "glb"
+    assert "x-compression-notes" not in answer.headers
+    plain = client.post(url, json={"gains": gains})
+    assert len(answer.content) < 0.7 * len(plain.content)
+    before, bin_before = chunks(source)
+    after, bin_after = chunks(answer.content)
+    assert "KHR_mesh_quantization" in after["extensionsRequired"]
+    assert ("EXT_meshopt_compression" in after["extensionsRequired"]) == (compress == "meshopt")
+    for key in ("materials", "textures", "samplers"):
+        assert after[key] == before[key], key
+    images = [gltf_decode.view_bytes(after, bin_after, image["bufferView"]) for image in after["images"]]
+    assert images == [
+        gltf_decode.view_bytes(before, bin_before, image["bufferView"]) for image in before["images"]
+    ]
+    want = np.asarray(client.post(f"{url}?format=json&asset=false", json={"gains": gains}).json()["vertices"])
+    side = np.ptp(want, axis=0).max()
+    mapped = client.get(f"/v1/meshes/{mesh['id']}/asset-map").json()["primitives"]
+    for p, entry in enumerate(mapped):
+        world = gltf_decode.world_positions(after, bin_after, entry["mesh"], entry["primitive"])
+        assert np.abs(world - want[entry["vertices"]]).max() <= side / 65535
+        uv = before["meshes"][0]["primitives"][p]["attributes"]["TEXCOORD_0"]
+        assert after["accessors"][uv]["componentType"] == 5123  # uint16
+        read, was = gltf_decode.accessor(after, bin_after, uv), gltf_decode.accessor(before, bin_before, uv)
+        assert np.abs(read - was).max() <= 1 / 65535
+    gltf_decode.assert_valid(tmp_path, answer.content, f"filtered-{compress}")
+    # the download: the upload itself, compressed
+    download = client.get(f"/v1/meshes/{mesh['id']}/file?compress={compress}")
+    assert download.status_code == 200 and download.headers["x-asset"] == "kept"
+    doc, binary = chunks(download.content)
+    assert doc["materials"] == before["materials"] and len(download.content) < 0.7 * len(source)
+    for p in range(len(before["meshes"][0]["primitives"])):
+        was = gltf_decode.world_positions(before, bin_before, 0, p)
+        assert (
+            np.abs(gltf_decode.world_positions(doc, binary, 0, p) - was).max()
+            <= np.ptp(was, axis=0).max() / 65535
+        )
+    gltf_decode.assert_valid(tmp_path, download.content, f"download-{compress}")
+
+
+def test_a_skinned_glb_is_compressed_but_its_float_positions_and_says_so(client, run_jobs, tmp_path):
+    """glTF ignores a skinned mesh's node transform, where quantised positions keep their
+    dequantisation: they stay float32 (the filtered bind pose, as uncompressed), the header
+    says so, and the rest is compressed."""
+    from tests.samples import skinned_morphed_glb
+
+    mesh, body, gains = upload_and_filter(client, run_jobs, "rig.glb", skinned_morphed_glb())
+    url = f"/v1/decompositions/{body['id']}/filter"
+    uncompressed = client.post(url, json={"gains": gains}).content
+    plain = chunks(uncompressed)
+    for compress in ("quantize", "meshopt"):
+        answer = client.post(f"{url}?compress={compress}", json={"gains": gains})
+        assert answer.status_code == 200 and answer.headers["x-asset"] == "kept", answer.text
+        assert answer.headers["x-compression-notes"].startswith(
+            "mesh 0: positions kept float32 (it is skinned"
+        )
+        doc, binary = chunks(answer.content)
+        assert doc["skins"] == plain[0]["skins"] and doc["nodes"] == plain[0]["nodes"]
+        position = doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        assert np.array_equal(
+            gltf_decode.raw_accessor(doc, binary, position), gltf_decode.raw_accessor(*plain, position)
+        )
+        assert len(answer.content) < 0.9 * len(uncompressed)  # the indices, skin weights, targets
+        gltf_decode.assert_valid(tmp_path, answer.content, f"rig-{compress}")
 
 
 def test_the_same_geometry_uploaded_with_another_texture_is_answered_with_it(client, run_jobs):
@@ -172,6 +247,25 @@ def test_an_obj_with_uvs_and_materials_comes_back_as_itself(client, run_jobs):
     assert client.get(f"/v1/meshes/{mesh['id']}/asset-map").status_code == 404  # a map is a GLB's
     converted = client.post(f"/v1/decompositions/{body['id']}/filter?format=glb", json={"gains": gains})
     assert converted.content[:4] == b"glTF" and "x-asset" not in converted.headers
+    assert_compression_refused(client, mesh["id"], body["id"], "OBJ")
+
+
+def assert_compression_refused(client, mesh_id: str, dec_id: str, own: str) -> None:
+    """A kept OBJ, PLY or zip is written uncompressed: ?compress= on it is a 422 that says how to
+    get compressed bare geometry, for a re-filter and a download; and that way works."""
+    for compress in ("quantize", "meshopt"):
+        for answer in (
+            client.post(f"/v1/decompositions/{dec_id}/filter?compress={compress}", json={}),
+            client.get(f"/v1/meshes/{mesh_id}/file?compress={compress}"),
+        ):
+            assert answer.status_code == 422, answer.text
+            detail = answer.json()["detail"]
+            assert f"kept as {own}" in detail and "format=glb&asset=false" in detail, detail
+        bare = client.post(
+            f"/v1/decompositions/{dec_id}/filter?compress={compress}&format=glb&asset=false", json={}
+        )
+        assert bare.status_code == 200 and "x-asset" not in bare.headers
+        assert "KHR_mesh_quantization" in chunks(bare.content)[0]["extensionsUsed"]
 
 
 def test_an_obj_zip_with_its_mtl_and_texture_is_answered_as_a_zip(client, run_jobs):
@@ -194,6 +288,7 @@ def test_an_obj_zip_with_its_mtl_and_texture_is_answered_as_a_zip(client, run_jo
         assert archive.namelist() == ["ball/ball.obj", "ball/ball.mtl", "ball/ball.png"]
         assert archive.read("ball/ball.mtl") == mtl and archive.read("ball/ball.png") == png
         written = archive.read("ball/ball.obj")
+    assert_compression_refused(client, mesh["id"], body["id"], "ZIP")
     assert written != obj and ss.load_mesh(written, format="obj").vertices.shape == (mesh["vertices"], 3)
     as_obj = client.post(f"/v1/decompositions/{body['id']}/filter?format=obj", json={"gains": gains})
     assert as_obj.headers["x-format"] == "obj" and "x-asset" not in as_obj.headers
@@ -221,6 +316,7 @@ def test_a_coloured_ply_keeps_its_colours(client, run_jobs, binary):
     assert out.content[:end] == source[:end]
     if binary:  # the same bytes but for x y z
         assert len(out.content) == len(source)
+        assert_compression_refused(client, mesh["id"], body["id"], "PLY")
     want = np.asarray(
         client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains}).json()[
             "vertices"

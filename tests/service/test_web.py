@@ -39,14 +39,15 @@ def browser():
         browser.close()
 
 
-def open_page(browser, base_url, width=1280, height=820, scale=1):
-    """The page in a new browser context at a ``scale`` device pixel ratio, its errors collected."""
+def open_page(browser, base_url, width=1280, height=820, scale=1, query=""):
+    """The page (with ``query``, ``?name=value...``) in a new browser context at a ``scale``
+    device pixel ratio, its errors collected."""
     context = browser.new_context(viewport={"width": width, "height": height}, device_scale_factor=scale)
     page = context.new_page()
     page.problems = []
     page.on("console", lambda m: m.type == "error" and page.problems.append(m.text))
     page.on("pageerror", lambda e: page.problems.append(str(e)))
-    page.goto(base_url + "/")
+    page.goto(base_url + "/" + query)
     page.wait_for_selector("#method option", state="attached")
     return page
 
@@ -203,6 +204,77 @@ def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
         world = np.asarray(loaded["world"]).reshape(-1, 3)
         assert loaded["triangles"] == len(plain["faces"])
         assert np.abs(world - expected).max() <= side / 65535 / 2 + 1e-6 * side, compress
+        sizes[compress] = loaded["bytes"]
+    assert sizes["meshopt"] < sizes["quantize"] < sizes["none"]
+    assert page.problems == []
+
+
+LOAD_KEPT_GLB = """async ([url, gains]) => {
+  const { GLTFLoader } = await import("three/addons/loaders/GLTFLoader.js");
+  const { MeshoptDecoder } = await import("three/addons/libs/meshopt_decoder.module.js");
+  const THREE = await import("three");
+  const response = await fetch(url, {method: "POST", headers: {"content-type": "application/json"},
+                                     body: JSON.stringify({gains})});
+  const bytes = await response.arrayBuffer();
+  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parseAsync(bytes, "");
+  gltf.scene.updateMatrixWorld(true);
+  const primitives = [];
+  gltf.scene.traverse((node) => {
+    if (!node.isMesh) return;
+    const link = gltf.parser.associations.get(node);
+    const position = node.geometry.getAttribute("position");
+    const uv = node.geometry.getAttribute("uv");
+    const world = [], uvs = [];
+    const v = new THREE.Vector3();
+    for (let i = 0; i < position.count; i++) {
+      v.fromBufferAttribute(position, i).applyMatrix4(node.matrixWorld);
+      world.push(v.x, v.y, v.z);
+      uvs.push(uv.getX(i), uv.getY(i));
+    }
+    const map = node.material.map;
+    primitives.push({mesh: link.meshes, primitive: link.primitives, world, uvs,
+                     texture: map && map.image ? [map.image.width, map.image.height] : null});
+  });
+  return {bytes: bytes.byteLength, primitives};
+}"""
+
+
+def test_a_kept_glb_compressed_loads_textured_in_the_vendored_threejs(page, api):
+    """three.js's GLTFLoader reads a kept textured GLB in every encoding: each primitive with
+    its texture, its UVs within 1/65535 of the upload's, its vertices where the service's bare
+    result puts their cleaned vertices (the asset map), within the grid."""
+    from tests import gltf_decode
+    from tests.samples import textured_glb
+
+    source = textured_glb()
+    mesh_id = api.post("/v1/meshes", files={"file": ("ball.glb", source)}).json()["id"]
+    dec = api.post(
+        "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m3", "params": {"steps": 6}}
+    ).json()
+    dec, _ = wait_finished(api, dec["id"])
+    assert dec["status"] == "finished", dec
+    gains = list(np.linspace(0, 2.5, len(dec["bands"])))
+    url = f"/v1/decompositions/{dec['id']}/filter"
+    expected = np.asarray(
+        api.post(f"{url}?format=json&asset=false", json={"gains": gains}).json()["vertices"]
+    )
+    side = np.ptp(expected, axis=0).max()
+    mapped = api.get(f"/v1/meshes/{mesh_id}/asset-map").json()["primitives"]
+    doc, binary = gltf_decode.chunks(source)
+    sizes = {}
+    for compress in ("none", "quantize", "meshopt"):
+        loaded = page.evaluate(LOAD_KEPT_GLB, [f"{url}?compress={compress}", gains])
+        primitives = sorted(loaded["primitives"], key=lambda p: (p["mesh"], p["primitive"]))
+        assert [(p["mesh"], p["primitive"]) for p in primitives] == [
+            (m["mesh"], m["primitive"]) for m in mapped
+        ]
+        for got, entry in zip(primitives, mapped, strict=True):
+            assert got["texture"] == [4, 4], compress
+            world = np.asarray(got["world"]).reshape(-1, 3)
+            assert np.abs(world - expected[entry["vertices"]]).max() <= side / 65535, compress
+            attributes = doc["meshes"][entry["mesh"]]["primitives"][entry["primitive"]]["attributes"]
+            uv = gltf_decode.accessor(doc, binary, attributes["TEXCOORD_0"])
+            assert np.abs(np.asarray(got["uvs"]).reshape(-1, 2) - uv).max() <= 1 / 65535, compress
         sizes[compress] = loaded["bytes"]
     assert sizes["meshopt"] < sizes["quantize"] < sizes["none"]
     assert page.problems == []
@@ -625,6 +697,75 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
     gltf = json.loads(data[20 : 20 + length])
     assert gltf["materials"][0]["name"] == "painted" and len(gltf["images"]) == 1
     assert page.problems == []
+
+
+TEXTURED_MESHES = """(() => {
+  let maps = 0;
+  window.shapespectra.state.gltf.scene.traverse((n) => n.isMesh && n.material.map && maps++);
+  return maps;
+})()"""
+POSITION_ARRAYS = """(() => {
+  const kinds = [];
+  window.shapespectra.state.gltf.scene.traverse((n) => {
+    if (!n.isMesh) return;
+    const position = n.geometry.attributes.position;
+    kinds.push((position.isInterleavedBufferAttribute ? position.data.array : position.array).constructor.name);
+  });
+  return kinds;
+})()"""
+
+
+def test_a_large_textured_glb_is_shown_compressed_and_its_copy_follows_the_sliders(
+    browser, base_url, api, tmp_path
+):
+    """Over the page's large-mesh size the original comes as a meshopt GLB; for a kept GLB that is
+    the upload itself compressed (quantised positions and normals), and the textured copy still
+    follows the sliders vertex for vertex; over the bands budget too, the service's re-filters
+    are the bare shape (every primitive of it, not the asset's first)."""
+    from tests.samples import textured_glb
+
+    path = tmp_path / "ball.glb"
+    path.write_bytes(textured_glb())
+    for query, remote in (
+        ("large_mesh_vertices=10", False),
+        ("large_mesh_vertices=10&bands_budget_mb=0.001", True),
+    ):
+        page = open_page(browser, base_url, query=f"?{query}")
+        try:
+            decomposed_page(page, path=path, steps=6)
+            assert page.evaluate(TEXTURED_MESHES) == 2
+            assert page.evaluate(POSITION_ARRAYS) == ["Uint16Array"] * 2  # the kept GLB, quantised
+            assert page.evaluate("window.shapespectra.state.remote") is remote
+            page.click("[data-preset=exaggerate]")
+            page.wait_for_timeout(200)
+            mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
+            dec_id = page.evaluate("window.shapespectra.state.dec.id")
+            gains = page.evaluate("window.shapespectra.state.gains")
+            filtered = positions(page)
+            want = np.asarray(
+                api.post(
+                    f"/v1/decompositions/{dec_id}/filter?format=json&asset=false", json={"gains": gains}
+                ).json()["vertices"]
+            )
+            side = np.ptp(want, axis=0).max()
+            if remote:  # the service's bare re-filter, every vertex of it
+                page.wait_for_function("window.shapespectra.shown >= 2", timeout=30_000)
+                filtered = positions(page)
+                assert (
+                    filtered.shape == want.shape
+                    and np.abs(filtered - want).max() <= side / 65535 + 2e-3 * side
+                )
+            else:
+                mapped = api.get(f"/v1/meshes/{mesh_id}/asset-map").json()["primitives"]
+                copies = page.evaluate("window.shapespectra.assetPositions()")
+                assert len(copies) == 2
+                for entry, copy in zip(mapped, copies, strict=True):
+                    assert (
+                        np.abs(np.asarray(copy) - filtered[np.asarray(entry["vertices"])]).max() < 1e-5 * side
+                    )
+            assert page.problems == []
+        finally:
+            page.context.close()
 
 
 def test_a_zipped_asset_is_offered_picked_and_downloaded_as_a_zip(page, tmp_path):
