@@ -118,9 +118,10 @@ window.addEventListener("resize", () => {
 
 // The service's re-filter of `gains` (remote mode and nothing else): the meshopt GLB's mesh, its
 // quantised positions and normals as they came (no pass over the vertices here: a 1M-vertex
-// mesh must not hold the tab) and the node transform that scales them back.
+// mesh must not hold the tab) and the node transform that scales them back. Bare geometry
+// (asset=false): one mesh of the whole shape, even for a kept upload of several primitives.
 async function fetchFiltered(gains) {
-  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt`, {
+  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt&asset=false`, {
     method: "POST",
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000), untangle: $("untangle").checked }),

@@ -9,7 +9,8 @@ import { api, loader, showError } from "./api.js";
 import { drawSpectrum } from "./plot.js";
 import { $, hooks, state } from "./state.js";
 
-const LARGE_MESH_VERTICES = 200000;
+// Uploads over this many vertices are shown from a meshopt GLB (?large_mesh_vertices= changes it).
+const LARGE_MESH_VERTICES = Number(new URLSearchParams(location.search).get("large_mesh_vertices") || 200000);
 
 const view = $("view");
 const renderer = new THREE.WebGLRenderer({ antialias: true });
@@ -356,10 +357,23 @@ export async function copyAsset(mesh) {
     if (at < 0) return [];
     const node = copies[at];
     node.geometry = node.geometry.clone();
+    floatAttributes(node.geometry, ["position", "normal"]);
     const toLocal = node.matrixWorld.clone().premultiply(rootInverse).invert();
     return [{ node, where: Int32Array.from(entry.vertices), toLocal, normalMatrix: new THREE.Matrix3().setFromMatrix4(toLocal).invert().transpose() }];
   });
   shapes.add(assetCopy);
+}
+
+// Quantised attributes (a compressed download: uint16 positions on the node's grid, int8
+// normals) as float32 ones of the same values, which moved vertices can be written into.
+function floatAttributes(geometry, names) {
+  for (const name of names) {
+    const a = geometry.getAttribute(name);
+    if (!a || a.array instanceof Float32Array) continue;
+    const floats = new Float32Array(a.count * a.itemSize);
+    for (let i = 0; i < a.count; i++) for (let k = 0; k < a.itemSize; k++) floats[i * a.itemSize + k] = a.getComponent(i, k);
+    geometry.setAttribute(name, new THREE.BufferAttribute(floats, a.itemSize));
+  }
 }
 
 export function moveAsset() {
