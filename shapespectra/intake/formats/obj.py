@@ -29,17 +29,14 @@ _AFTER_VERTEX = re.compile(rb"/[^ \n]*")
 def read(source: Source, limits: ReadLimits) -> RawMesh:
     data = _normalised(source.data())
     limits.check_declared("the file has", data.count(b"\nv "), faces=data.count(b"\nf "))
-    vertex_lines = _V_LINE.findall(data)
-    values, first, count = numbers_by_line(
-        b"\n".join(vertex_lines), "a v line of the OBJ holds something that is not a number"
-    )
-    if len(first) != len(vertex_lines) or np.any(count < 3):
+    body = _joined(_V_LINE, data)  # (the lines' list lives only while they are joined)
+    values, first, count = numbers_by_line(body, "a v line of the OBJ holds something that is not a number")
+    if len(first) != body.count(b"\n") + bool(body) or np.any(count < 3):
         raise MeshError("a v line of the OBJ has fewer than 3 coordinates")
     vertices = values[first[:, None] + np.arange(3)]
-    del vertex_lines, values
-    face_lines = [line for line in _F_LINE.findall(data) if line.strip()]
+    del body, values
     corners, first, sizes = numbers_by_line(
-        _AFTER_VERTEX.sub(b"", b"\n".join(face_lines)),
+        _AFTER_VERTEX.sub(b"", _joined(_F_LINE, data)),
         "an f line of the OBJ names a vertex that is not a number",
     )
     if np.any(corners != np.round(corners)) or np.any(corners == 0):
@@ -62,6 +59,11 @@ def _normalised(data: bytes) -> bytes:
     if b"#" in data:
         data = re.sub(rb"#[^\n]*", b"", data)
     return re.sub(rb"\n +", b"\n", b"\n" + data)
+
+
+def _joined(pattern: re.Pattern, data: bytes) -> bytes:
+    """The bodies of the lines ``pattern`` finds, one a line (lines of nothing but spaces left out)."""
+    return b"\n".join(line for line in pattern.findall(data) if line.strip())
 
 
 def _starts(pattern: re.Pattern, data: bytes) -> np.ndarray:

@@ -25,9 +25,16 @@ def numbers_by_line(body: bytes, refusal: str) -> tuple[np.ndarray, np.ndarray, 
             values = None
     buffer = np.frombuffer(body, np.uint8)
     space = _SPACE[buffer]
-    starts = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))
+    starts = space[:-1].copy()  # a token starts where a space is followed by something else
+    np.logical_and(starts, ~space[1:], out=starts)
+    starts = np.flatnonzero(starts) + 1
+    if len(buffer) and not space[0]:
+        starts = np.concatenate([[0], starts])
+    del space
     if values is None or len(values) != len(starts):
         raise MeshError(refusal)
-    lines = np.searchsorted(np.flatnonzero(buffer == 10), starts)
-    _, first, count = np.unique(lines, return_index=True, return_counts=True)
+    lines = np.searchsorted(np.flatnonzero(buffer == 10), starts)  # non-decreasing
+    del starts
+    first = np.flatnonzero(np.concatenate([[True], lines[1:] != lines[:-1]])) if len(lines) else lines
+    count = np.diff(np.append(first, len(lines)))
     return values, first, count
