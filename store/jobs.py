@@ -308,21 +308,29 @@ class Jobs:
         """The workers listening on this queue."""
         return [w for w in Worker.all(connection=self.redis) if self.settings.queue_name in w.queue_names()]
 
-    def mark_starting(self, seconds: int = 120) -> str | None:
+    def mark_starting(self, seconds: int = 120) -> str:
         """Mark this process as a worker of this queue warming up, for ``/readyz`` to tell apart
-        from no worker at all, until the worker registers with rq (which deletes the key) or
-        ``seconds`` pass should it die first. Returns the key (``None`` when Redis is away: the
-        readiness message is all it costs)."""
-        key = self.store.keys.starting_worker(socket.gethostname(), os.getpid())
+        from no worker at all, until the worker registers with rq (:meth:`mark_started`) or
+        ``seconds`` pass should it die first. Returns its name in the mark (``host:pid``); Redis
+        away costs only the readiness message."""
+        member, key = f"{socket.gethostname()}:{os.getpid()}", self.store.keys.starting_workers()
         try:
-            self.redis.set(key, "1", ex=seconds)
+            with self.redis.pipeline() as pipe:
+                pipe.zremrangebyscore(key, "-inf", time.time())  # the marks of workers that died
+                pipe.zadd(key, {member: time.time() + seconds})
+                pipe.expire(key, seconds)
+                pipe.execute()
         except redis.RedisError:
-            return None
-        return key
+            pass
+        return member
+
+    def mark_started(self, member: str) -> None:
+        """The worker ``member`` (of :meth:`mark_starting`) listens now."""
+        self.redis.zrem(self.store.keys.starting_workers(), member)
 
     def workers_starting(self) -> int:
-        """How many workers of this queue are warming up (:meth:`starting`)."""
-        return sum(1 for _ in self.redis.scan_iter(self.store.keys.starting_workers(), count=100))
+        """How many workers of this queue are warming up (:meth:`mark_starting`)."""
+        return int(self.redis.zcount(self.store.keys.starting_workers(), time.time(), "+inf"))
 
     def release_dead_worker(self, pid: int, hostname: str | None = None) -> list[str]:
         """The jobs of a worker process that is known to be dead, handled as abandoned now.

@@ -24,7 +24,8 @@ Keys, under the deployment's ``key_prefix`` (``P``):
 ``P client:{client}:active``           sorted set: a client's queued or running decompositions
 ``P owners:{kind}:{id}``               set: the clients (API keys) that may see a mesh, a
                                        decomposition or a batch
-``P starting:{queue}:{host}:{pid}``    a worker warming up before it listens (expires by itself)
+``P starting:{queue}``                 sorted set: the workers (host:pid) warming up before they
+                                       listen, by when they count as dead
 =====================================  ====================================================
 
 and rq's own keys for the queue ``Q``: the job of decomposition ``id`` is ``Q-{id}``.
@@ -75,12 +76,8 @@ class Keys:
     def owners(self, kind: str, ident: str) -> str:
         return f"{self.prefix}owners:{kind}:{ident}"
 
-    def starting_worker(self, host: str, pid: int) -> str:
-        return f"{self.prefix}starting:{self.queue}:{host}:{pid}"
-
     def starting_workers(self) -> str:
-        """The glob pattern of :meth:`starting_worker` on this queue."""
-        return f"{self.prefix}starting:{self.queue}:*"
+        return f"{self.prefix}starting:{self.queue}"
 
     def job_id(self, dec_id: str) -> str:
         """The rq job id of a decomposition (rq allows letters, digits, ``_`` and ``-``)."""

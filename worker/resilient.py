@@ -21,6 +21,7 @@ import logging
 import os
 import signal
 import time
+from collections.abc import Callable
 
 import redis
 from rq import Worker
@@ -67,17 +68,17 @@ class ResilientWorker(Worker):
             interval = min(job.timeout - working_time, interval)
         return int(interval) + self.heartbeat_grace_seconds
 
-    starting_key: str | None = None
-    """The key that said this process was warming up (:meth:`store.Jobs.mark_starting`), deleted
-    once rq has registered it: from then on ``/readyz`` counts it."""
+    started: Callable[[], None] | None = None
+    """Called once rq has registered this worker: it clears the mark that said the process was
+    warming up (:meth:`store.Jobs.mark_starting`); from then on ``/readyz`` counts it."""
 
     def register_birth(self, *args, **kwargs):
         super().register_birth(*args, **kwargs)
-        if self.starting_key:
+        if self.started is not None:
             try:
-                self.connection.delete(self.starting_key)
+                self.started()
             except REDIS_ERRORS:
-                pass  # it expires by itself
+                pass  # the mark expires by itself
 
     def maintain_heartbeats(self, job, execution):
         try:
@@ -103,7 +104,8 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
     from . import jobs  # noqa: F401  (imported here, the horses inherit it)
 
     connection = connect(settings.redis_url)
-    starting_key = Jobs(connection, Store.from_settings(connection, settings), settings).mark_starting()
+    jobs_of_queue = Jobs(connection, Store.from_settings(connection, settings), settings)
+    member = jobs_of_queue.mark_starting()
     log.info("worker: library warmed up in %.2f s", ss.warm_up())
     delay, generation = 1.0, 0
     while not stopping:
@@ -121,7 +123,7 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
                 # (requeueing the jobs of dead workers) runs on time
                 worker_ttl=max(30, 2 * settings.maintenance_seconds),
             )
-            worker.starting_key = starting_key
+            worker.started = lambda: jobs_of_queue.mark_started(member)
             worker.heartbeat_grace_seconds = settings.job_heartbeat_grace_seconds
             worker.work(burst=burst)
         except REDIS_ERRORS as exc:  # in its start-up or tear-down, outside rq's own handling
