@@ -1,14 +1,45 @@
-# One image for the API and the workers; docker-compose.yml picks the command.
-FROM python:3.11-slim
-ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
-WORKDIR /app
+# syntax=docker/dockerfile:1
+# One image for the API and the workers; docker-compose.yml and deploy/k8s/ pick the command.
+#   docker build -t shapespectra .                                  (python:3.11-slim from a registry)
+#   bash deploy/build-image.sh                                      (a local Debian bookworm base, podman)
+# BASE: any Debian-like image with python3 (3.11+) and its venv module.
+# EXTRAS: the package's extras; `service,meshopt` adds ?compress=meshopt, whose meshoptimizer ships
+#   no wheels: it is compiled in the build stage (apt-get of a C++ compiler there), which the final
+#   image does not carry. Without it the API answers compress=meshopt with a 422 naming the extra.
+# CA: an optional build secret, the CA bundle pip needs where the registry is behind a proxy
+#   (`--secret id=ca,src=/etc/ssl/certs/ca-certificates.crt`); used by the install step only.
+ARG BASE=python:3.11-slim
+
+FROM ${BASE} AS build
+ARG EXTRAS=service
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+RUN case ",${EXTRAS}," in *,meshopt,*) \
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+            g++ make python3-dev >/dev/null ;; \
+    esac
+RUN python3 -m venv /opt/venv
+WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY shapespectra ./shapespectra
 COPY store ./store
 COPY service ./service
 COPY worker ./worker
-RUN pip install ".[service]"
-RUN useradd --create-home shapespectra
-USER shapespectra
+# wheels only, but for meshoptimizer where EXTRAS asks for it
+RUN --mount=type=secret,id=ca,required=false \
+    if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
+    case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
+    /opt/venv/bin/pip install $binary --upgrade pip \
+    && /opt/venv/bin/pip install $binary ".[${EXTRAS}]" \
+    && /opt/venv/bin/pip uninstall -q -y pip
+
+FROM ${BASE}
+ENV PYTHONUNBUFFERED=1 PATH=/opt/venv/bin:$PATH
+COPY --from=build /opt/venv /opt/venv
+RUN useradd --system --uid 10001 --create-home --home-dir /home/shapespectra shapespectra
+USER 10001
+WORKDIR /home/shapespectra
 EXPOSE 8000
+# the API's liveness; the worker containers override it (`python -m worker --check`)
+HEALTHCHECK --interval=10s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3)"]
 CMD ["uvicorn", "service.asgi:app", "--host", "0.0.0.0", "--port", "8000"]

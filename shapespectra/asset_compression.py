@@ -48,7 +48,7 @@ import numpy as np
 
 from .assets import AssetError, glb_chunks, glb_file, object_nbytes
 from .errors import ParameterError
-from .export.glb import COMPRESSIONS, grid_step, position_grid, snorm8, unorm16
+from .export.glb import COMPRESSIONS, grid_step, meshoptimizer_module, position_grid, snorm8, unorm16
 
 COMPRESSED = tuple(c for c in COMPRESSIONS if c != "none")
 """The encodings a kept GLB can be written in besides its own (``"quantize"``, ``"meshopt"``)."""
@@ -147,9 +147,7 @@ class GlbCompression:
         self.notes: list[str] = []
         self._dynamic = set(dynamic)
         if compress == "meshopt":
-            import meshoptimizer  # 0.12 s to import: only where it is used
-
-            self._meshopt = meshoptimizer
+            self._meshopt = meshoptimizer_module()  # a ParameterError naming the extra without it
         template = copy.deepcopy(gltf)
         uses, modes = _primitive_uses(template)
         outside = _uses_outside_meshes(template)

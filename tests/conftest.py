@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,22 @@ COW = Path(ss.__file__).parent / "data" / "cow.obj"
 REAL_MESHES = [COW, DATA / "bob.off", DATA / "fandisk.obj"]
 THIN_MESHES = [DATA / "cheburashka.obj", DATA / "homer.obj"]
 """Closed meshes with thin limbs and ears, where m3's paper direction grew needles."""
+
+
+HAS_MESHOPTIMIZER = importlib.util.find_spec("meshoptimizer") is not None
+"""Whether the optional ``meshopt`` extra is installed (``.venv`` has it: the test extra includes it)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """Without meshoptimizer, skip the tests that write or read ?compress=meshopt: those marked
+    ``meshopt`` and every case parametrised with ``"meshopt"``."""
+    if HAS_MESHOPTIMIZER:
+        return
+    skip = pytest.mark.skip(reason="meshoptimizer is not installed: pip install 'shapespectra[meshopt]'")
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        if item.get_closest_marker("meshopt") or "meshopt" in params.values():
+            item.add_marker(skip)
 
 
 @pytest.fixture(scope="session")

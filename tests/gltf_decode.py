@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import struct
 
-import meshoptimizer
 import numpy as np
 
 from tests.gltf_validator import validate_glb
@@ -39,6 +38,8 @@ def view_bytes(doc: dict, binary: bytes, index: int) -> bytes:
         packed["buffer"] == 0
         and doc["buffers"][view["buffer"]]["extensions"]["EXT_meshopt_compression"]["fallback"]
     )
+    import meshoptimizer  # the optional extra: only a meshopt view needs it
+
     source = binary[packed["byteOffset"] : packed["byteOffset"] + packed["byteLength"]]
     count, stride = packed["count"], packed["byteStride"]
     if packed["mode"] == "ATTRIBUTES":

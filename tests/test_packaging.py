@@ -106,3 +106,40 @@ def test_service_commands_without_the_extra_say_what_to_install(tmp_path, comman
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0, result.stderr  # one line
     assert "pip install 'shapespectra[service]'" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.slow
+def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
+    """A fresh venv, ``pip install --only-binary :all:`` of the library and of its service extra
+    (what a machine without a C compiler can do: meshoptimizer, which ships no wheels, is the
+    optional ``meshopt`` extra): both install and import, and compress=meshopt says what to add."""
+    import shutil
+
+    source = tmp_path / "src"  # a copy: the build writes build/ and egg-info into its source tree
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for package in ("shapespectra", "store", "service", "worker"):
+        shutil.copytree(ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    python = str(venv / "bin" / "python")
+    for spec in (str(source), f"{source}[service]"):
+        result = subprocess.run(
+            [python, "-m", "pip", "install", "-q", "--only-binary", ":all:", spec],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        assert result.returncode == 0, result.stderr[-3000:]
+    code = """
+import shapespectra as ss, service.asgi, worker, store.config
+try:
+    ss.export_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "glb", "meshopt")
+except ss.ParameterError as exc:
+    print(exc)
+print(len(ss.export_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "glb", "quantize")) > 0)
+"""
+    result = subprocess.run([python, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "pip install 'shapespectra[meshopt]'" in result.stdout and result.stdout.endswith("True\n")

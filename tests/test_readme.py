@@ -106,6 +106,7 @@ def test_the_library_block(clone_dir):
     assert ss.Decomposition.load(clone_dir / "cow.m3.npz").n_bands == 9
 
 
+@pytest.mark.meshopt
 def test_the_service_blocks_against_a_real_serve(clone_dir):
     serve = ServeProcess(clone_dir.parent / "data", workers=1).start()
     try:

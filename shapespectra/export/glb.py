@@ -51,6 +51,30 @@ COMPRESSIONS = ("none", "quantize", "meshopt")
 GRID = 65535
 """Quantisation steps along the bounding box's longest side."""
 
+MESHOPT_EXTRA = "pip install 'shapespectra[meshopt]'"
+"""What installs ``"meshopt"``'s codec: the ``meshoptimizer`` package, an optional extra (it ships
+no wheels and needs a C++ compiler to install)."""
+
+
+def meshoptimizer_module():
+    """The ``meshoptimizer`` module (0.12 s to import: only where it is used).
+
+    Raises
+    ------
+    ParameterError
+        on ``compress`` when it is not installed, naming the extra that installs it (the service
+        answers it as a 422).
+    """
+    try:
+        import meshoptimizer
+    except ImportError:
+        raise ParameterError(
+            "compress",
+            f"meshopt needs the meshoptimizer package, which is not installed here ({MESHOPT_EXTRA}); "
+            "quantize or none are written without it",
+        ) from None
+    return meshoptimizer
+
 
 def grid_step(low: np.ndarray, high: np.ndarray) -> np.float32:
     """The quantisation step of positions within the box ``low``, ``high`` ``(3,)`` float32: the
@@ -99,7 +123,7 @@ class GlbEncoder:
             raise ParameterError("compress", f"must be one of {', '.join(COMPRESSIONS)}, got {compress!r}")
         self.compress = compress
         if compress == "meshopt":
-            import meshoptimizer  # 0.12 s to import: only where it is used
+            meshoptimizer = meshoptimizer_module()
         F = np.ascontiguousarray(F, dtype=np.int32)
         if compress == "meshopt" and F.size:
             reordered = np.empty(F.size, np.uint32)
@@ -148,8 +172,7 @@ class GlbEncoder:
         grid, step, top = position_grid(positions, low, high)
         views = [grid, snorm8(normals)]
         if self.compress == "meshopt":
-            import meshoptimizer
-
+            meshoptimizer = meshoptimizer_module()
             meshoptimizer.encode_vertex_version(0)  # EXT_meshopt_compression's vertex codec
             views = [
                 View(

@@ -26,6 +26,7 @@ def accessor_bytes(gltf: dict, binary: bytes, index: int) -> bytes:
     return binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
 
 
+@pytest.mark.meshopt
 def test_a_textured_glb_comes_back_whole_with_the_filtered_shape(client, run_jobs, tmp_path):
     source = textured_glb()
     response = client.post(
@@ -151,6 +152,7 @@ def test_a_textured_glb_is_answered_compressed_with_its_materials_and_textures(
     gltf_decode.assert_valid(tmp_path, download.content, f"download-{compress}")
 
 
+@pytest.mark.meshopt
 def test_a_skinned_glb_is_compressed_but_its_float_positions_and_says_so(client, run_jobs, tmp_path):
     """glTF ignores a skinned mesh's node transform, where quantised positions keep their
     dequantisation: they stay float32 (the filtered bind pose, as uncompressed), the header

@@ -3,11 +3,13 @@ the gains of a filter, the bands for a client, the spectrum plot, and their erro
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
 import shapespectra as ss
-from tests.conftest import COW
+from tests.conftest import COW, HAS_MESHOPTIMIZER
 from tests.gltf_validator import assert_clean, validate_glb
 from tests.samples import NEEDLE_FAILING_M2, needle_obj
 from tests.service.conftest import decomposed
@@ -278,9 +280,22 @@ def test_filter_errors(client, run_jobs, cow_id):
     ]:
         response = client.post(f"/v1/decompositions/{dec_id}/filter?{query}", json={})
         assert response.status_code == 422 and message in response.json()["detail"], response.text
-    for compress in ("quantize", "meshopt"):  # and the real ones answer
+    for compress in ("quantize", "meshopt") if HAS_MESHOPTIMIZER else ("quantize",):  # the real ones answer
         response = client.post(f"/v1/decompositions/{dec_id}/filter?compress={compress}", json={})
         assert response.status_code == 200 and response.content[:4] == b"glTF"
+
+
+def test_meshopt_without_meshoptimizer_is_a_422_naming_the_extra(client, run_jobs, cow_id, monkeypatch):
+    """meshoptimizer is an optional extra (it ships no wheels): without it compress=meshopt is a
+    422 that says what to install, and the other encodings answer as before."""
+    dec_id = decomposed(client, run_jobs, cow_id, "m1", steps=4)["id"]
+    monkeypatch.setitem(sys.modules, "meshoptimizer", None)  # `import meshoptimizer` raises ImportError
+    response = client.post(f"/v1/decompositions/{dec_id}/filter?compress=meshopt", json={})
+    assert response.status_code == 422, response.text
+    assert "pip install 'shapespectra[meshopt]'" in response.json()["detail"]
+    assert response.json()["detail"].startswith("compress: meshopt needs the meshoptimizer package")
+    response = client.post(f"/v1/decompositions/{dec_id}/filter?compress=quantize", json={})
+    assert response.status_code == 200 and response.content[:4] == b"glTF"
 
 
 def test_delete_cancels_a_queued_decomposition(client, run_jobs, cow_id, jobs):

@@ -50,16 +50,73 @@ def test_compose_services_run_real_entry_points():
     check_command(services["worker"]["healthcheck"]["test"][1:])
 
 
-def test_the_image_builds_where_docker_runs():
+def container_engine() -> str | None:
+    """podman, or docker with a daemon that answers; None without either."""
     import subprocess
 
-    docker = shutil.which("docker")
-    if docker is None or subprocess.run([docker, "info"], capture_output=True).returncode != 0:
-        pytest.skip("no Docker daemon on this machine: the image is not built here")
+    for name in ("podman", "docker"):
+        engine = shutil.which(name)
+        if engine and subprocess.run([engine, "info"], capture_output=True).returncode == 0:
+            return engine
+    return None
+
+
+@pytest.mark.containers
+@pytest.mark.slow
+def test_the_image_builds_runs_as_non_root_and_answers_its_healthcheck():
+    """deploy/build-image.sh (the Debian base made with debootstrap when missing: minutes); the
+    image runs as a non-root user, imports the service and answers its HEALTHCHECK (/healthz)."""
+    import os
+    import subprocess
+    import time
+
+    if os.environ.get("SHAPESPECTRA_CONTAINER_TESTS") != "1":
+        pytest.skip(
+            "set SHAPESPECTRA_CONTAINER_TESTS=1 to build and run the image (podman or docker; minutes)"
+        )
+    engine = container_engine()
+    if engine is None:
+        pytest.skip("neither podman nor a Docker daemon on this machine: the image is not built here")
+    image = "shapespectra:test"
+    env = {**os.environ, "ENGINE": engine, "IMAGE": image}
     result = subprocess.run(
-        [docker, "build", "-q", "-t", "shapespectra:test", str(ROOT)], capture_output=True, text=True
+        ["bash", str(ROOT / "deploy" / "build-image.sh")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
     )
     assert result.returncode == 0, result.stderr[-3000:]
+    flags = []
+    if engine.endswith("podman"):  # crun refuses hybrid cgroups; podman's ulimits exceed some machines'
+        flags = ["--runtime", "runc", "--ulimit", "nofile=20000:20000", "--ulimit", "nproc=4096:4096"]
+    run = [engine, "run", "--rm", *flags, image]
+    who = subprocess.run([*run, "id", "-u"], capture_output=True, text=True, timeout=120)
+    assert who.returncode == 0 and who.stdout.strip() not in ("", "0"), who
+    imports = subprocess.run(
+        [*run, "python", "-c", "import shapespectra, service.asgi, worker; print('ok')"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert imports.stdout.strip() == "ok", imports.stderr[-3000:]
+    name = "shapespectra-test-health"
+    subprocess.run([engine, "rm", "-f", name], capture_output=True)
+    started = subprocess.run(
+        [engine, "run", "-d", "--name", name, *flags, image], capture_output=True, text=True
+    )
+    assert started.returncode == 0, started.stderr
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            check = subprocess.run([engine, "healthcheck", "run", name], capture_output=True, text=True)
+            if check.returncode == 0 or time.monotonic() > deadline:
+                break
+            time.sleep(2)
+        logs = subprocess.run([engine, "logs", name], capture_output=True, text=True)
+        assert check.returncode == 0, logs.stdout[-2000:] + logs.stderr[-2000:]
+    finally:
+        subprocess.run([engine, "rm", "-f", name], capture_output=True)
 
 
 def test_dockerfile_default_command_is_the_api():
@@ -68,7 +125,10 @@ def test_dockerfile_default_command_is_the_api():
     check_command(json.loads(cmd[3:].strip()))
     for package in ("shapespectra", "store", "service", "worker"):
         assert f"COPY {package} ./{package}" in text
-    assert 'RUN pip install ".[service]"' in text
+    assert "ARG BASE=python:3.11-slim" in text and "FROM ${BASE}" in text
+    assert "--only-binary :all:" in text and '".[${EXTRAS}]"' in text and "ARG EXTRAS=service" in text
+    assert "USER 10001" in text and "/healthz" in text.split("HEALTHCHECK", 1)[1]
+    assert "--mount=type=secret,id=ca" in text and "COPY --from=build /opt/venv /opt/venv" in text
 
 
 def test_openapi_document_is_current():

@@ -184,6 +184,7 @@ LOAD_GLB = """async ([url, gains]) => {
 }"""
 
 
+@pytest.mark.meshopt
 def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
     """The page's own three.js (GLTFLoader, with its MeshoptDecoder for meshopt) reads every
     encoding of a re-filter to the positions of the plain one, within the quantisation grid."""
@@ -239,6 +240,7 @@ LOAD_KEPT_GLB = """async ([url, gains]) => {
 }"""
 
 
+@pytest.mark.meshopt
 def test_a_kept_glb_compressed_loads_textured_in_the_vendored_threejs(page, api):
     """three.js's GLTFLoader reads a kept textured GLB in every encoding: each primitive with
     its texture, its UVs within 1/65535 of the upload's, its vertices where the service's bare
@@ -633,6 +635,7 @@ def test_solo_undo_and_redo(page, api):
     assert page.problems == []
 
 
+@pytest.mark.meshopt
 def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_url, api):
     """With the budget below the cow's bands (as a 1M-vertex mesh is below 64 MB) the page never
     downloads the bands and shows the service's re-filter of every change."""
@@ -737,6 +740,7 @@ POSITION_ARRAYS = """(() => {
 })()"""
 
 
+@pytest.mark.meshopt
 def test_a_large_textured_glb_is_shown_compressed_and_its_copy_follows_the_sliders(
     browser, base_url, api, tmp_path
 ):

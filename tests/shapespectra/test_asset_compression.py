@@ -116,6 +116,7 @@ def test_a_textured_glb_is_compressed_and_keeps_its_materials_textures_and_nodes
     assert_valid(tmp_path, out, compress)
 
 
+@pytest.mark.meshopt
 def test_meshopt_is_smaller_than_quantize_smaller_than_float(asset):
     source, kept, filtered = asset
     sizes = [
@@ -125,6 +126,7 @@ def test_meshopt_is_smaller_than_quantize_smaller_than_float(asset):
     assert sizes[2] < sizes[1] < sizes[0], sizes
 
 
+@pytest.mark.meshopt
 def test_a_compression_encodes_once_what_a_filter_does_not_change(asset):
     """The views a filter never touches (UVs, colours, indices) are encoded when the compression
     is made; two filters' files differ in the positions, normals and tangents only."""

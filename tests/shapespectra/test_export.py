@@ -4,7 +4,6 @@ import io
 import json
 
 import igl
-import meshoptimizer
 import numpy as np
 import pytest
 import trimesh
@@ -110,6 +109,8 @@ def read_glb(data: bytes) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
         packed = view.get("extensions", {}).get("EXT_meshopt_compression")
         if packed is None:
             return binary[view["byteOffset"] : view["byteOffset"] + view["byteLength"]]
+        import meshoptimizer  # the optional extra: only a meshopt view needs it
+
         source = binary[packed["byteOffset"] : packed["byteOffset"] + packed["byteLength"]]
         if packed["mode"] == "TRIANGLES":
             decoded = meshoptimizer.decode_index_buffer(packed["count"], packed["byteStride"], source)

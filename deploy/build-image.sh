@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Build the shapespectra image with podman (or docker), from a local Debian bookworm base made with
+# debootstrap when no registry can be pulled from (or from BASE, e.g. python:3.11-slim, when set).
+#   bash deploy/build-image.sh                    shapespectra:latest on localhost/debian-python:bookworm
+#   BASE=python:3.11-slim bash deploy/build-image.sh
+#   EXTRAS=service,meshopt bash deploy/build-image.sh   with ?compress=meshopt (compiled in the build stage)
+# Environment: ENGINE (podman|docker), IMAGE (default shapespectra:latest), BASE, EXTRAS (default
+# service), BASE_DIR (where the base's root is debootstrapped, default /var/tmp/shapespectra-base),
+# MIRROR (default: the first Debian mirror apt uses here), CA (the CA bundle pip uses: pip's `cert`
+# setting, handed to the install step as a build secret, never copied into the image).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+engine=${ENGINE:-$(command -v podman || command -v docker || true)}
+if [[ -z $engine ]]; then
+    echo "build-image.sh: needs podman or docker (apt-get install podman)" >&2
+    exit 1
+fi
+image=${IMAGE:-shapespectra:latest}
+debian_base=localhost/debian-python:bookworm
+base=${BASE:-$debian_base}
+run_flags=()
+if [[ $(basename "$engine") == podman ]]; then
+    # runc: crun refuses hybrid cgroups; the ulimits: podman's defaults exceed some machines' limits
+    run_flags=(--runtime runc --ulimit "nofile=$(ulimit -Hn):$(ulimit -Hn)" --ulimit "nproc=4096:4096")
+fi
+
+if [[ $base == "$debian_base" ]] && ! "$engine" image exists "$base" 2>/dev/null \
+    && ! "$engine" image inspect "$base" >/dev/null 2>&1; then
+    dir=${BASE_DIR:-/var/tmp/shapespectra-base}
+    mirror=${MIRROR:-$(cat /etc/apt/sources.list /etc/apt/sources.list.d/*.sources 2>/dev/null \
+        | grep -oE '^(URIs:|deb) +https?://[^ ]+/debian/?( |$)' | head -1 | grep -oE 'https?://[^ ]+' || true)}
+    mirror=${mirror:-http://deb.debian.org/debian}
+    echo "build-image.sh: making $base with debootstrap from $mirror in $dir" >&2
+    command -v debootstrap >/dev/null || { echo "build-image.sh: needs debootstrap (apt-get install debootstrap)" >&2; exit 1; }
+    start=$SECONDS
+    rm -rf "$dir"
+    debootstrap --variant=minbase --include=python3,python3-venv bookworm "$dir" "$mirror" | grep -E "^E:" >&2 || true
+    [[ -x $dir/usr/bin/python3 ]] || { echo "build-image.sh: debootstrap failed" >&2; exit 1; }
+    # what the image does not need: apt's downloads and lists, docs, manuals, locales
+    rm -rf "$dir"/var/cache/apt/archives/*.deb "$dir"/var/lib/apt/lists/* "$dir"/usr/share/doc/* \
+        "$dir"/usr/share/man/* "$dir"/usr/share/locale/* "$dir"/usr/share/info/*
+    tar -C "$dir" -c . | "$engine" import --change 'CMD ["python3"]' - "$base" >/dev/null
+    rm -rf "$dir"
+    echo "build-image.sh: base made in $((SECONDS - start)) s" >&2
+fi
+
+ca=${CA:-${PIP_CERT:-}}
+if [[ -z $ca ]] && command -v pip >/dev/null; then
+    ca=$(pip config list 2>/dev/null | sed -nE "s/^[^=]*\.cert='([^']+)'$/\1/p" | head -1)
+fi
+secret=()
+if [[ -n $ca && -s $ca ]]; then
+    secret=(--secret "id=ca,src=$ca")
+fi
+format=()
+[[ $(basename "$engine") == podman ]] && format=(--format docker)  # OCI images have no HEALTHCHECK
+start=$SECONDS
+"$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" \
+    --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service}" -t "$image" .
+echo "build-image.sh: $image built in $((SECONDS - start)) s, $("$engine" image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')" >&2
