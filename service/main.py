@@ -18,7 +18,7 @@ from .admission import Admission
 from .auth import client_id
 from .deps import Resources
 from .middleware import ApiKeyGuard, BodyGuard, LatencyRecorder
-from .routes import batches, decompositions, health, meshes, methods
+from .routes import batches, decompositions, formats, health, meshes, methods
 
 WEB_DIR = Path(__file__).parent / "web"
 """The web front end, served at ``/`` (three.js vendored under ``vendor/``)."""
@@ -74,6 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(decompositions.router, dependencies=protected)
     app.include_router(batches.router, dependencies=protected)
     app.include_router(methods.router, dependencies=protected)
+    app.include_router(formats.router, dependencies=protected)
     app.include_router(health.router)
     app.mount("/", StaticFiles(directory=WEB_DIR, html=True), name="web")  # last: routes win
     return app

@@ -217,3 +217,18 @@ class MethodPublic(BaseModel):
     params: dict[str, dict[str, Any]] = Field(
         description="JSON schema of each parameter, its range bounded by this service's limits"
     )
+
+
+class WrittenFormat(BaseModel):
+    media_type: str
+    description: str
+    compress: list[str] = Field(
+        description="the encodings of ?compress= this installation writes, plainest first"
+    )
+
+
+class FormatsPublic(BaseModel):
+    read: dict[str, str] = Field(
+        description="upload formats (a file's suffix or ?format=), with a line on each"
+    )
+    write: dict[str, WrittenFormat] = Field(description="result formats (?format=)")

@@ -116,12 +116,12 @@ window.addEventListener("resize", () => {
   if (visible < Math.min(3 * 26, sliders.height)) showTheBands();
 });
 
-// The service's re-filter of `gains` (remote mode and nothing else): the meshopt GLB's mesh, its
+// The service's re-filter of `gains` (remote mode and nothing else): the compressed GLB's mesh, its
 // quantised positions and normals as they came (no pass over the vertices here: a 1M-vertex
 // mesh must not hold the tab) and the node transform that scales them back. Bare geometry
 // (asset=false): one mesh of the whole shape, even for a kept upload of several primitives.
 async function fetchFiltered(gains) {
-  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=meshopt&asset=false`, {
+  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=${state.glbCompression}&asset=false`, {
     method: "POST",
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000), untangle: $("untangle").checked }),
@@ -421,7 +421,12 @@ onCurveDragged(applyCurve);
 
 async function start() {
   try {
-    state.methods = await (await api("/v1/methods")).json();
+    const [methods, formats] = await Promise.all([api("/v1/methods"), api("/v1/formats")]);
+    state.methods = await methods.json();
+    const { read, write } = await formats.json();
+    // the smallest GLB this service writes (meshopt needs its optional meshoptimizer)
+    state.glbCompression = write.glb.compress.includes("meshopt") ? "meshopt" : "quantize";
+    $("file").accept = Object.keys(read).map((fmt) => `.${fmt}`).join(",");
   } catch (err) {
     showError(`The service does not answer: ${err.message}`);
     return;

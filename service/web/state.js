@@ -7,6 +7,7 @@ export const state = {
   // the largest gain the sliders offer: the service's (layout.gain_range, shapespectra.compact's
   // GAIN_RANGE), over which its int16 bands keep their error bound; set from each decomposition
   gainMax: 3,
+  glbCompression: "meshopt", // the smallest GLB encoding the service writes (GET /v1/formats)
   methods: null,
   mesh: null, // {id, vertices, faces, ...}
   dec: null, // GET /v1/decompositions/{id} body, finished

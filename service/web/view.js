@@ -9,7 +9,7 @@ import { api, loader, showError } from "./api.js";
 import { drawSpectrum } from "./plot.js";
 import { $, hooks, state } from "./state.js";
 
-// Uploads over this many vertices are shown from a meshopt GLB (?large_mesh_vertices= changes it).
+// Uploads over this many vertices are shown from a compressed GLB (?large_mesh_vertices= changes it).
 const LARGE_MESH_VERTICES = Number(new URLSearchParams(location.search).get("large_mesh_vertices") || 200000);
 
 const view = $("view");
@@ -291,7 +291,7 @@ export function meanEdge(positions, index) {
 
 export async function loadOriginal(mesh) {
   // a quarter of the bytes for large meshes (quantised positions, which only the view needs)
-  const compress = mesh.vertices > LARGE_MESH_VERTICES ? "meshopt" : "none";
+  const compress = mesh.vertices > LARGE_MESH_VERTICES ? state.glbCompression : "none";
   const gltf = await loader().loadAsync(`/v1/meshes/${mesh.id}/file?format=glb&compress=${compress}`);
   if (state.mesh !== mesh) return; // another upload overtook this one
   if (originalMesh) shapes.remove(originalMesh);

@@ -15,6 +15,7 @@ is one module here.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +42,7 @@ class ExportFormat:
     rank : position in listings, lowest first
     vertex_dtype : the precision the format keeps (a caller may compute vertices in it)
     compressions : the encodings it offers, the plain one (``"none"``) first
+    needs : the module each encoding needs that may not be installed (an optional extra's)
     """
 
     name: str
@@ -50,6 +52,13 @@ class ExportFormat:
     rank: int = 100
     vertex_dtype: str = "float64"
     compressions: tuple[str, ...] = ("none",)
+    needs: tuple[tuple[str, str], ...] = ()
+
+    def installed_compressions(self) -> tuple[str, ...]:
+        """The encodings this installation writes: :attr:`compressions` but those whose module
+        (:attr:`needs`) is not installed."""
+        missing = {compress for compress, module in self.needs if importlib.util.find_spec(module) is None}
+        return tuple(c for c in self.compressions if c not in missing)
 
     def check_compress(self, compress: str) -> None:
         """Raise :class:`~shapespectra.errors.ParameterError` unless ``compress`` is one of ours."""

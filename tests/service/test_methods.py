@@ -75,3 +75,22 @@ def test_a_registered_method_goes_through_the_whole_service(client, run_jobs, co
     assert "toy" not in client.get("/v1/methods").json()
     gone = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "toy"})
     assert gone.status_code == 422 and "method: must be one of m3, m1, m2, naive, lb" in gone.json()["detail"]
+
+
+def test_formats_list_what_is_read_and_written_in_which_encodings(client, cow_id):
+    """/v1/formats is the readers' and writers' registries as they are installed: every format
+    read, every one written with the encodings it answers (meshopt only where meshoptimizer is)."""
+    import importlib.util
+
+    from shapespectra.intake import FORMATS
+
+    body = client.get("/v1/formats").json()
+    assert list(body["read"]) == list(FORMATS) and "zip" in body["read"]
+    assert list(body["write"]) == list(ss.EXPORT_FORMATS)
+    glb = body["write"]["glb"]
+    assert glb["media_type"] == "model/gltf-binary" and glb["compress"][:2] == ["none", "quantize"]
+    assert ("meshopt" in glb["compress"]) == (importlib.util.find_spec("meshoptimizer") is not None)
+    for fmt, entry in body["write"].items():
+        for compress in entry["compress"]:  # each one advertised is answered
+            answer = client.get(f"/v1/meshes/{cow_id}/file?format={fmt}&compress={compress}")
+            assert answer.status_code == 200, (fmt, compress, answer.text)
