@@ -532,6 +532,7 @@ def test_obj_continued_lines_and_empty_faces():
         ("v 0 0 0\nv 1 0\nf 1 2 1\n", "fewer than 3 coordinates"),
         ("v 0 0 0\nv 1 0 x\nf 1 2 1\n", "not a number"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "a whole number from 1"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 inf\n", "a whole number from 1"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 a\n", "not a number"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "face indices must lie in"),
     ],

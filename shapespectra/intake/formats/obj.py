@@ -39,7 +39,7 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
         _AFTER_VERTEX.sub(b"", _joined(_F_LINE, data)),
         "an f line of the OBJ names a vertex that is not a number",
     )
-    if np.any(corners != np.round(corners)) or np.any(corners == 0):
+    if not np.all(np.isfinite(corners)) or np.any(corners != np.round(corners)) or np.any(corners == 0):
         raise MeshError("an f line of the OBJ names a vertex by a number that is not a whole number from 1")
     corners = corners.astype(np.int64)
     if np.any(corners < 0):  # relative to the vertices before the line
