@@ -80,6 +80,12 @@ def flipped_faces(before: np.ndarray, after: np.ndarray, faces: np.ndarray) -> n
 def face_pairs(faces: np.ndarray) -> np.ndarray:
     """``(e, 2)`` int: the two faces of each edge that has exactly two (boundary and non-manifold
     edges have no pair)."""
+    return edge_pairs(faces) // 3
+
+
+def edge_pairs(faces: np.ndarray) -> np.ndarray:
+    """``(e, 2)`` int: :func:`face_pairs` as the two faces' sides, ``3 f + k`` for face ``f``'s
+    edge from its corner ``k`` to the next."""
     m = len(faces)
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
     keys = edges[:, 0] * (int(faces.max(initial=0)) + 1) + edges[:, 1]
@@ -88,7 +94,7 @@ def face_pairs(faces: np.ndarray) -> np.ndarray:
     starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
     counts = np.diff(np.r_[starts, len(keys)])
     two = starts[counts == 2]
-    return (order[np.stack([two, two + 1], axis=1)] // 3).reshape(-1, 2) if m else np.zeros((0, 2), np.int64)
+    return order[np.stack([two, two + 1], axis=1)].reshape(-1, 2) if m else np.zeros((0, 2), np.int64)
 
 
 def sharp_edges(

@@ -172,7 +172,7 @@ def filter_decomposition(
 
 
 def untangled_header(filtered: ss.Untangled) -> dict[str, str]:
-    """``X-Untangled``: what untangling did to a filtered mesh (``faces=398; left=0; vertices=5396``:
+    """``X-Untangled``: what untangling did to a filtered mesh (``faces=398; left=0; vertices=3991``:
     tangled faces found, still tangled afterwards, vertices moved)."""
     return {
         "X-Untangled": f"faces={filtered.faces_found}; left={filtered.faces_left}; vertices={filtered.vertices_moved}"

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from shapespectra.diagnostics import face_pairs, flipped_faces, sharp_edges
+from shapespectra.diagnostics import face_pairs, flipped_faces, normals_apart, sharp_edges
+from shapespectra.face_kernels import face_normals
 from shapespectra.untangle import SPREAD, Untangler
 from tests.conftest import DATA
 
@@ -87,3 +88,48 @@ def test_real_filters_come_back_untangled_and_all_pass_is_the_input(name, method
             near = rings_from(F, np.unique(F[untangler.tangled_faces(raw)]), 4 * (SPREAD + 1), len(V0))
             assert moved[~near].sum() < 0.05 * moved.sum()
     assert dec.filtered(dec.table.presets()["smooth"]).faces_found > 0  # the case is a real one
+
+
+def reference_tangled(V0: np.ndarray, F: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """The tangled faces of ``V`` by the module docstring's rule, every pair measured (NumPy)."""
+    n0, n1 = face_normals(V0, F), face_normals(V, F)
+    flipped = Untangler(V0, F)._may_turn & (np.einsum("ij,ij->i", n0, n1) <= 0)
+    pairs = face_pairs(F)
+    new_folds = pairs[normals_apart(n1, pairs) & ~normals_apart(n0, pairs)]
+    flipped[new_folds.ravel()] = True
+    return flipped
+
+
+def test_the_pass_that_finds_tangled_faces_misses_no_pair():
+    """Only faces turned past their margin have their neighbours measured: that finds what
+    measuring every pair finds, on a scan's filters and on a noisy sphere, float64 and float32."""
+    mesh = ss.load_mesh(DATA / "cheburashka.obj")
+    dec = ss.decompose(mesh, method="naive", steps=16)
+    shapes = [
+        (dec.synthesize(), mesh.faces, dec.synthesize(dec.table.presets()[p]))
+        for p in ("smooth", "exaggerate")
+    ]
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    V0, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    rng = np.random.default_rng(0)
+    shapes += [(V0, F, V0 + s * rng.standard_normal(V0.shape)) for s in (0.05, 0.1, 0.2)]
+    for V0, F, V in shapes:
+        untangler = Untangler(V0, F)
+        for dtype in (np.float64, np.float32):
+            W = V.astype(dtype)
+            want = reference_tangled(V0, F, W.astype(np.float64))
+            assert want.any()
+            np.testing.assert_array_equal(untangler.tangled_faces(W), want)
+
+
+def test_a_float32_shape_comes_back_in_float32_with_nothing_tangled():
+    """The positions are faded and checked in the type they come in: a float32 shape (the GLB
+    writer's) comes back float32, untangled as returned, and only what moved is counted."""
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    V0, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    V = (V0 + 0.1 * np.random.default_rng(1).standard_normal(V0.shape)).astype(np.float32)
+    untangler = Untangler(V0, F)
+    result = untangler.untangle(V)
+    assert result.vertices.dtype == np.float32 and result.faces_found > 0 and result.faces_left == 0
+    assert not untangler.tangled_faces(result.vertices).any()
+    assert np.any(result.vertices != V, axis=1).sum() == result.vertices_moved

@@ -1,0 +1,89 @@
+"""Untangling beside the re-filter's synthesis: what it found and did, and what each costs.
+
+    .venv/bin/python -m bench.untangling [--only nefertiti.obj ...] [--methods naive m1 m2 m3] [--repeats 15]
+
+Per mesh, method (its default decomposition) and the page's presets (Smooth, Exaggerate): the
+tangled faces found and left, the vertices moved, the faces turned over and the sharp folds of
+the result (:func:`shapespectra.diagnostics.fold_counts` against the input; the input's own in
+brackets), and the median and least of ``--repeats`` runs of the re-filter's synthesis (float32
+bands, as the service) and of untangling its result, interleaved in this process. The whole folds
+table of every bundled mesh is ``python -m bench.real_meshes --folds-only``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+import shapespectra as ss
+from bench import MESH_DIR
+from bench.machine import machine_line
+from shapespectra.diagnostics import fold_counts
+
+
+def rows(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
+    out = []
+    for name in names:
+        mesh = ss.load_mesh(mesh_dir / name)
+        for method in methods:
+            dec = ss.decompose(mesh, method=method)
+            synthesizer = dec.synthesizer()
+            untangler = synthesizer.untangler()
+            for preset in ("smooth", "exaggerate"):
+                gains = dec.table.presets()[preset]
+                raw = synthesizer.vertices(gains, np.float32)
+                result = untangler.untangle(raw)  # (and compiled before the clock runs)
+                synthesis, untangling = [], []
+                for _ in range(repeats):
+                    started = time.perf_counter()
+                    synthesizer.vertices(gains, np.float32)
+                    synthesis.append(time.perf_counter() - started)
+                    started = time.perf_counter()
+                    untangler.untangle(raw)
+                    untangling.append(time.perf_counter() - started)
+                folds = fold_counts(mesh.vertices, result.vertices, mesh.faces)
+                out.append(
+                    {
+                        "mesh": name,
+                        "method": method,
+                        "preset": preset,
+                        **result.summary(),
+                        **folds,
+                        "synthesis_ms": 1e3 * statistics.median(synthesis),
+                        "untangle_ms": 1e3 * statistics.median(untangling),
+                        "untangle_min_ms": 1e3 * min(untangling),
+                    }
+                )
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
+    parser.add_argument("--only", nargs="+", default=["nefertiti.obj"], metavar="MESH")
+    parser.add_argument("--methods", nargs="+", default=["naive", "m1", "m2", "m3"])
+    parser.add_argument("--repeats", type=int, default=15)
+    args = parser.parse_args()
+    table = rows(args.meshes, args.only, args.methods, args.repeats)
+    print(f"machine: {machine_line()}; medians (least) of {args.repeats} interleaved runs\n")
+    print(
+        "| mesh | method | preset | tangled faces found, left | vertices moved | flipped after | "
+        "sharp folds after (input's) | synthesis ms | untangling ms |"
+    )
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|")
+    for r in table:
+        print(
+            f"| {r['mesh']} | {r['method']} | {r['preset']} | {r['faces_found']}, {r['faces_left']} "
+            f"| {r['vertices_moved']:,} | {r['flipped']} | {r['sharp']} ({r['sharp_before']}) "
+            f"| {r['synthesis_ms']:.1f} | {r['untangle_ms']:.1f} ({r['untangle_min_ms']:.1f}) |"
+        )
+
+
+if __name__ == "__main__":
+    main()
