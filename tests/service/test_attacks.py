@@ -42,8 +42,9 @@ SECRET = np.array([[7.25, 7.5, 7.75], [8.25, 7.5, 7.75], [7.25, 8.5, 7.75]], "<f
 @pytest.fixture(scope="module")
 def serve(tmp_path_factory):
     """serve with two API keys, its temporary files in a folder of the test's (where files are
-    planted beside them), short body deadlines and a read deadline of 10 s (the 58 MB OBJ of
-    comments and the 14 MB zipped OBJ take 3-5 s to read on the project's slower machine)."""
+    planted beside them), short body deadlines and a read deadline of 4 s: the slow scene below
+    takes 8.8 s to read on the project's AMD machine, the 58 MB OBJ of comments 0.44 s and the
+    15 MB OBJ of the zip 1.7 s."""
     root = tmp_path_factory.mktemp("attacks")
     temp = root / "tmp"
     temp.mkdir()
@@ -58,7 +59,7 @@ def serve(tmp_path_factory):
         API_KEYS='["' + '","'.join(KEYS) + '"]',
         TMPDIR=str(temp),
         REQUEST_BODY_TIMEOUT_SECONDS="3",
-        INTAKE_SECONDS="10",
+        INTAKE_SECONDS="4",
     ).start()
     running.temp, running.root = temp, root
     yield running

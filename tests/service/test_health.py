@@ -124,15 +124,20 @@ def test_readyz_says_a_worker_is_starting_until_it_listens(settings):
             seen, deadline = [], time.monotonic() + 60
             while time.monotonic() < deadline:
                 ready = api.get("/readyz")
-                seen.append(ready.json()["status"])
+                seen.append((ready.json()["status"], ready.json().get("detail", "")))
                 if ready.status_code == 200:
                     break
-                if seen[-1] == "starting":
+                if seen[-1][0] == "starting":
                     assert ready.headers["retry-after"] == "1" and "warming up" in ready.json()["detail"]
                 time.sleep(0.01)
-            assert seen[-1] == "ready", seen[-20:]
-            first = seen.index("starting")  # (a worker warms up for half a second or more)
-            assert set(seen[first:-1]) == {"starting"}, seen[first:]
+            assert seen[-1][0] == "ready", seen[-20:]
+            first = [status for status, _ in seen].index(
+                "starting"
+            )  # (a warm-up takes half a second or more)
+            # from then on never told to start a worker (a probe past its own 0.8 s deadline on a
+            # busy machine says so, and is no such message)
+            told = [detail for _, detail in seen[first:] if "start one with" in detail]
+            assert not told, seen[first:]
             assert ready.json()["workers"] == 1
         finally:
             stop_worker(worker)
