@@ -534,7 +534,8 @@ def test_obj_continued_lines_and_empty_faces():
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "a whole number from 1"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 inf\n", "a whole number from 1"),
         ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 a\n", "not a number"),
-        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "face indices must lie in"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "names vertex 9, past the 3 the file has"),
+        ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1e300\n", "past the 3 the file has"),
     ],
 )
 def test_obj_mistakes_are_named(text, message):

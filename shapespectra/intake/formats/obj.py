@@ -41,6 +41,10 @@ def read(source: Source, limits: ReadLimits) -> RawMesh:
     )
     if not np.all(np.isfinite(corners)) or np.any(corners != np.round(corners)) or np.any(corners == 0):
         raise MeshError("an f line of the OBJ names a vertex by a number that is not a whole number from 1")
+    if len(corners) and np.abs(corners).max() > len(vertices):
+        raise MeshError(
+            f"an f line of the OBJ names vertex {np.abs(corners).max():.0f}, past the {len(vertices):,} the file has"
+        )
     corners = corners.astype(np.int64)
     if np.any(corners < 0):  # relative to the vertices before the line
         face_starts = [m.start() for m in _F_LINE.finditer(data) if m.group(1).strip()]
