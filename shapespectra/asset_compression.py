@@ -254,22 +254,18 @@ class GlbCompression:
         """The JSON of every write: the moved accessors' types and views, the views kept, renumbered,
         the grid's nodes, the buffers and extensions; the numbers of each write filled in by it."""
         moved = {m.index: m for m in self.moved}
+        # every part of the document that may name a view: the accessors kept and all but the views
+        # and buffers themselves
+        parts = [a for i, a in enumerate(gltf.get("accessors", [])) if i not in moved]
+        parts += [value for key, value in gltf.items() if key not in ("accessors", "bufferViews", "buffers")]
         referenced: set[int] = set()
-        for i, accessor in enumerate(gltf.get("accessors", [])):
-            if i not in moved:
-                _views_in(accessor, referenced)
-        for key, value in gltf.items():
-            if key not in ("accessors", "bufferViews", "buffers"):
-                _views_in(value, referenced)
+        for part in parts:
+            _views_in(part, referenced)
         views = gltf.get("bufferViews", [])
         self._kept = sorted(referenced)
         renumber = {old: new for new, old in enumerate(self._kept)}
-        for i, accessor in enumerate(gltf.get("accessors", [])):
-            if i not in moved:
-                _renumber(accessor, renumber)
-        for key, value in gltf.items():
-            if key not in ("accessors", "bufferViews", "buffers"):
-                _renumber(value, renumber)
+        for part in parts:
+            _renumber(part, renumber)
         new_views = [copy.deepcopy(views[v]) for v in self._kept]
         for m in self.moved:
             accessor = gltf["accessors"][m.index]

@@ -162,7 +162,8 @@ class Target:
     indices: int | None = None
 
 
-def _node_matrix(node: dict) -> np.ndarray:
+def node_matrix(node: dict) -> np.ndarray:
+    """A glTF node's local transform ``(4, 4)``: its matrix, or T R S."""
     if "matrix" in node:
         return np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # column-major
     T = np.eye(4)
@@ -178,7 +179,14 @@ def _node_matrix(node: dict) -> np.ndarray:
     return T @ R @ S
 
 
-def _world_matrices(gltf: dict) -> dict[int, np.ndarray]:
+def _bounds(values: np.ndarray) -> tuple[list[float], list[float]]:
+    """An accessor's ``min`` and ``max`` of ``values`` ``(k, c)``, column by column (a reduction
+    along the strided first axis of a view took 20 times as long)."""
+    columns = [values[:, j] for j in range(values.shape[1])]
+    return [float(c.min()) for c in columns], [float(c.max()) for c in columns]
+
+
+def world_matrices(gltf: dict) -> dict[int, np.ndarray]:
     """The world matrix of every node reachable from the scenes, by node index."""
     nodes = gltf.get("nodes", [])
     world: dict[int, np.ndarray] = {}
@@ -188,7 +196,7 @@ def _world_matrices(gltf: dict) -> dict[int, np.ndarray]:
         index, parent = stack.pop()
         if index in world:
             continue
-        world[index] = parent @ _node_matrix(nodes[index])
+        world[index] = parent @ node_matrix(nodes[index])
         stack += [(child, world[index]) for child in nodes[index].get("children", [])]
     return world
 
@@ -342,7 +350,7 @@ class GlbAsset:
     def _primitives(self, locator: VertexLocator) -> list[Target]:
         targets = []
         written: set[int] = set()
-        world = _world_matrices(self.gltf)
+        world = world_matrices(self.gltf)
         for node_index, matrix in sorted(world.items()):
             mesh_index = self.gltf["nodes"][node_index].get("mesh")
             if mesh_index is None:
@@ -488,8 +496,7 @@ class GlbAsset:
             out = np.ndarray((len(local), 3), "<f4", binary, start, (stride, 4))
             out[...] = local
             kept = gltf["accessors"][position_index]
-            kept["min"] = out.min(axis=0).astype(float).tolist()
-            kept["max"] = out.max(axis=0).astype(float).tolist()
+            kept["min"], kept["max"] = _bounds(out)
             if normal_index is not None:
                 _, n_start, n_stride = self._view(normal_index)
                 normal_out = np.ndarray((len(local), 3), "<f4", binary, n_start, (n_stride, 4))
@@ -499,15 +506,13 @@ class GlbAsset:
                 normal_out[found] = turned[found]
                 declared = gltf["accessors"][normal_index]
                 if "min" in declared or "max" in declared:
-                    declared["min"] = normal_out.min(axis=0).astype(float).tolist()
-                    declared["max"] = normal_out.max(axis=0).astype(float).tolist()
+                    declared["min"], declared["max"] = _bounds(normal_out)
                 if target.tangent is not None:
                     self._write_tangents(binary, target, local, normal_out.astype(np.float64))
                     declared = gltf["accessors"][target.tangent]
                     if "min" in declared or "max" in declared:
                         written = self._array(binary, target.tangent, 4, "<f4")
-                        declared["min"] = written.min(axis=0).astype(float).tolist()
-                        declared["max"] = written.max(axis=0).astype(float).tolist()
+                        declared["min"], declared["max"] = _bounds(written)
         return gltf, binary
 
 

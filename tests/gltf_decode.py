@@ -9,6 +9,7 @@ import struct
 
 import numpy as np
 
+from shapespectra.assets import world_matrices
 from tests.gltf_validator import validate_glb
 
 UPLOADS_OWN = {("UNUSED_MESH_TANGENT", "/meshes/0/primitives/1/attributes/TANGENT")}
@@ -76,33 +77,6 @@ def accessor(doc: dict, binary: bytes, index: int) -> np.ndarray:
     if info.get("normalized"):
         values = np.maximum(values / NORMALIZED[info["componentType"]], -1.0)
     return values
-
-
-def node_matrix(node: dict) -> np.ndarray:
-    if "matrix" in node:
-        return np.asarray(node["matrix"], np.float64).reshape(4, 4).T
-    x, y, z, w = node.get("rotation", [0, 0, 0, 1])
-    M = np.eye(4)
-    M[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
-    M[:3, :3] *= node.get("scale", [1, 1, 1])
-    M[:3, 3] = node.get("translation", [0, 0, 0])
-    return M
-
-
-def world_matrices(doc: dict) -> dict[int, np.ndarray]:
-    """Every node's world matrix ``(4, 4)``, by node index, walking the scene from its roots."""
-    nodes = doc.get("nodes", [])
-    world = {}
-    stack = [(i, np.eye(4)) for scene in doc.get("scenes", []) for i in scene.get("nodes", [])]
-    while stack:
-        i, parent = stack.pop()
-        world[i] = parent @ node_matrix(nodes[i])
-        stack += [(child, world[i]) for child in nodes[i].get("children", [])]
-    return world
 
 
 def mesh_placements(doc: dict, mesh: int) -> list[np.ndarray]:

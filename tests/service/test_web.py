@@ -163,14 +163,20 @@ def test_api_errors_are_shown(page, tmp_path):
     assert "Upload failed: 422" in text and "no faces" in text
 
 
-LOAD_GLB = """async ([url, gains]) => {
+PARSED_FILTER = """async ([url, gains]) => {
   const { GLTFLoader } = await import("three/addons/loaders/GLTFLoader.js");
   const { MeshoptDecoder } = await import("three/addons/libs/meshopt_decoder.module.js");
   const THREE = await import("three");
   const response = await fetch(url, {method: "POST", headers: {"content-type": "application/json"},
                                      body: JSON.stringify({gains})});
   const bytes = await response.arrayBuffer();
-  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parseAsync(bytes, "");
+  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parseAsync(bytes, "");"""
+"""The start of a page function: POST the filter of ``gains`` to ``url`` and parse its GLB with the
+page's own three.js (``THREE``, ``bytes`` and ``gltf`` in scope after it)."""
+
+LOAD_GLB = (
+    PARSED_FILTER
+    + """
   const mesh = gltf.scene.children[0];
   mesh.updateMatrixWorld(true);
   const attribute = mesh.geometry.getAttribute("position");
@@ -182,6 +188,7 @@ LOAD_GLB = """async ([url, gains]) => {
   }
   return {bytes: bytes.byteLength, triangles: mesh.geometry.index.count / 3, world};
 }"""
+)
 
 
 @pytest.mark.meshopt
@@ -210,14 +217,9 @@ def test_every_glb_encoding_loads_in_the_vendored_threejs(page, api):
     assert page.problems == []
 
 
-LOAD_KEPT_GLB = """async ([url, gains]) => {
-  const { GLTFLoader } = await import("three/addons/loaders/GLTFLoader.js");
-  const { MeshoptDecoder } = await import("three/addons/libs/meshopt_decoder.module.js");
-  const THREE = await import("three");
-  const response = await fetch(url, {method: "POST", headers: {"content-type": "application/json"},
-                                     body: JSON.stringify({gains})});
-  const bytes = await response.arrayBuffer();
-  const gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).parseAsync(bytes, "");
+LOAD_KEPT_GLB = (
+    PARSED_FILTER
+    + """
   gltf.scene.updateMatrixWorld(true);
   const primitives = [];
   gltf.scene.traverse((node) => {
@@ -238,6 +240,7 @@ LOAD_KEPT_GLB = """async ([url, gains]) => {
   });
   return {bytes: bytes.byteLength, primitives};
 }"""
+)
 
 
 @pytest.mark.meshopt
