@@ -113,12 +113,20 @@ class BandsLayout(BaseModel):
     scale per band, then each band as int16 ``(vertices, 3)`` padded to 4 bytes (``D_b = q *
     scale``) where its scale is positive, float32 where it is 0, then the faces
     (``shapespectra.compact``). The filtered mesh for gains ``g_b`` is
-    ``V = allpass + sum_b (g_b - 1) D_b``, for every method.
+    ``V = allpass + sum_b (g_b - 1) D_b``, for every method whose ``recombine`` is ``client``.
+    A method with a synthesis of its own (``ntv``: filtered normals, then a Poisson
+    reconstruction, not affine in the gains) has no displacements: ``recombine`` is ``service``,
+    ``GET .../bands`` is refused (422) and every change is ``POST .../filter``.
     """
 
     vertices: int
     faces: int
     bands: int
+    recombine: Literal["client", "service"] = Field(
+        "client",
+        description="client: V = allpass + sum_b (g_b - 1) D_b from GET .../bands; service: the "
+        "synthesis is not affine in the gains, ask POST .../filter for each change",
+    )
     gain_range: list[float] = Field(
         default_factory=lambda: list(ss.compact.GAIN_RANGE),
         description="the gains a client should offer: int16 bands keep their error bound over this range",

@@ -15,6 +15,13 @@ Every method's synthesis is affine in the gains: with ``V_1`` the all-pass shape
 (for x, y, z bands ``D_b = scale band_b``; for m3's offsets ``D_b = scale d_hat band_b``). A
 re-filter reads only the bands whose gain is not 1 (:class:`Synthesizer`), and a client that
 holds ``V_1`` and the ``D_b`` recombines with no knowledge of the method.
+
+The one exception is a method with a synthesis of its own (``own_synthesis`` in the registry:
+``ntv``, whose bands are face normals made a shape by a screened Poisson reconstruction): its
+filtered state ``f = f0 + sum_b (g_b - 1) band_b`` is mapped by the method's
+:meth:`~shapespectra.methods.Method.reconstruction`, built once per decomposition (a
+factorisation) and kept by the :class:`Synthesizer`; it has no displacements ``D_b``, so every
+change of gains is synthesised here, not by a client.
 """
 
 from __future__ import annotations
@@ -44,6 +51,9 @@ class BandTable:
     has_base : the bands are offsets along unit directions from a base shape (m3)
     stop_reason : why the flow stopped early, or ``None``; steps_run : flow steps taken
     solver : the sparse solver backend(s) used, a change of backend included
+    bands_on : where the bands live, ``"vertices"`` or ``"faces"``
+    own_synthesis : the method maps the filtered state to vertices by its own reconstruction
+        (not affine in the gains); its ``base`` is the normalised input
     """
 
     method: str
@@ -58,6 +68,8 @@ class BandTable:
     stop_reason: str | None = None
     steps_run: int = 0
     solver: str = ""
+    bands_on: str = "vertices"
+    own_synthesis: bool = False
 
     def __post_init__(self):
         self.band_steps = np.asarray(self.band_steps, dtype=np.int64).reshape(-1, 2)
@@ -79,6 +91,24 @@ class BandTable:
     def energies(self) -> np.ndarray:
         """``(B,)`` the spectrum summed over each band's steps."""
         return np.array([self.spectrum[a : b + 1].sum() for a, b in self.band_steps])
+
+    def rows(self, vertices: int, faces: int) -> int:
+        """Rows of the bands, f0 and the residual of a mesh of ``vertices`` and ``faces``."""
+        return faces if self.bands_on == "faces" else vertices
+
+    @property
+    def stored_fields(self) -> tuple[str, ...]:
+        """The ``(n, 3)`` arrays besides the bands a synthesis needs: ``base`` and ``direction``
+        for offsets, ``base`` (the normalised input) for a method's own synthesis."""
+        if self.has_base:
+            return ("base", "direction")
+        return ("base",) if self.own_synthesis else ()
+
+    def reconstruction(self, base: np.ndarray, faces: np.ndarray):
+        """The method's own synthesis for this decomposition (``own_synthesis``), built now."""
+        from .methods import METHODS
+
+        return METHODS.lookup(self.method).reconstruction(base, faces, self.params)
 
     @property
     def log_time_axis(self) -> bool:
@@ -141,6 +171,8 @@ class BandTable:
             "stop_reason": self.stop_reason,
             "steps_run": int(self.steps_run),
             "solver": self.solver,
+            "bands_on": self.bands_on,
+            "own_synthesis": self.own_synthesis,
         }
 
     @classmethod
@@ -158,10 +190,14 @@ class Synthesizer:
     Parameters
     ----------
     table : the decomposition's band table
-    f0 : (n, C) ``R + sum_b band_b``, the all-pass state
-    band : ``band(b)`` -> (n, C), band ``b`` as stored
-    base, direction : (n, 3), for offsets from a base shape
-    faces : (m, 3), for :meth:`filtered` (untangling needs them)
+    f0 : (rows, C) ``R + sum_b band_b``, the all-pass state
+    band : ``band(b)`` -> (rows, C), band ``b`` as stored
+    base, direction : (n, 3), for offsets from a base shape (``base`` alone: the normalised input,
+        for a method's own synthesis)
+    faces : (m, 3), for :meth:`filtered` (untangling needs them) and a method's own synthesis
+
+    With ``table.own_synthesis`` the method's reconstruction is built here, once (its
+    factorisation), and each :meth:`vertices` is ``reconstruction(f0 + sum_b (g_b - 1) band_b)``.
     """
 
     table: BandTable
@@ -174,16 +210,29 @@ class Synthesizer:
     """(n, 3) float64: the all-pass shape in input coordinates."""
 
     def __post_init__(self):
-        self.allpass = self.table.to_vertices(np.asarray(self.f0, np.float64), self.base, self.direction)
         self._displacements: dict[int, np.ndarray] = {}
         self._lock = threading.Lock()
         self._untangler: Untangler | None = None
+        self.reconstruction = None
+        if self.table.own_synthesis:
+            if self.base is None or self.faces is None:
+                raise ParameterError("synthesis", f"{self.table.method} needs the input vertices and faces")
+            self.reconstruction = self.table.reconstruction(self.base, self.faces)
+            self.allpass = self._own(np.asarray(self.f0, np.float64))
+        else:
+            self.allpass = self.table.to_vertices(np.asarray(self.f0, np.float64), self.base, self.direction)
+
+    def _own(self, state: np.ndarray) -> np.ndarray:
+        """Input-space vertices ``(n, 3)`` of a filtered state by the method's own synthesis."""
+        return self.table.center + self.table.scale * self.reconstruction(state)
 
     @property
     def nbytes(self) -> int:
-        """Memory held: the all-pass shape, the displacements read so far, the untangler once built."""
+        """Memory held: the all-pass shape, the displacements (or bands) read so far, the
+        untangler once built, a method's own reconstruction."""
         untangler = 0 if self._untangler is None else self._untangler.nbytes
-        return self.allpass.nbytes + sum(d.nbytes for d in self._displacements.values()) + untangler
+        own = 0 if self.reconstruction is None else self.reconstruction.nbytes + self.f0.nbytes
+        return self.allpass.nbytes + sum(d.nbytes for d in self._displacements.values()) + untangler + own
 
     def untangler(self) -> Untangler:
         """The :class:`~shapespectra.untangle.Untangler` of the all-pass shape, built on first use."""
@@ -199,7 +248,13 @@ class Synthesizer:
         return untangled(self.vertices(gains, dtype), gains, self.untangler, untangle)
 
     def displacement(self, b: int) -> np.ndarray:
-        """``D_b`` ``(n, 3)`` float32."""
+        """``D_b`` ``(n, 3)`` float32; raises :class:`ParameterError` for a method's own synthesis."""
+        if self.reconstruction is not None:
+            raise ParameterError(
+                "bands",
+                f"{self.table.method}'s synthesis is not affine in the gains: its bands have no "
+                "displacements to recombine; ask for the filtered mesh instead (POST .../filter)",
+            )
         with self._lock:
             if b not in self._displacements:
                 self._displacements[b] = self.table.displacement(self.band(b), self.direction).astype(
@@ -209,7 +264,22 @@ class Synthesizer:
 
     def vertices(self, gains: np.ndarray, dtype=np.float64) -> np.ndarray:
         """Filtered vertices ``(n, 3)`` for per-band ``gains`` ``(B,)``, reading only bands with a gain not 1."""
+        if self.reconstruction is not None:
+            return self._own_vertices(gains).astype(dtype)
         V = self.allpass.astype(dtype, copy=True)
         for b in np.nonzero(np.asarray(gains) != 1.0)[0]:
             V += dtype(gains[b] - 1.0) * self.displacement(int(b))
         return V
+
+    def _own_vertices(self, gains: np.ndarray) -> np.ndarray:
+        changed = np.nonzero(np.asarray(gains) != 1.0)[0]
+        if len(changed) == 0:
+            return self.allpass.copy()
+        state = np.asarray(self.f0, np.float64).copy()
+        for b in changed:
+            with self._lock:
+                if int(b) not in self._displacements:  # (the bands as stored, for this synthesis)
+                    self._displacements[int(b)] = np.asarray(self.band(int(b)), np.float32)
+                band = self._displacements[int(b)]
+            state += (gains[b] - 1.0) * band
+        return self._own(state)

@@ -129,9 +129,9 @@ def cmd_spectrum(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     dec = Decomposition.load(args.decomposition)
-    n, C = dec.residual.shape
+    n, C = dec.n_vertices, dec.residual.shape[1]
     print(f"method      {dec.method} (algorithm version {dec.version})")
-    print(f"vertices    {n:,}   faces {len(dec.faces):,}   channels {C}")
+    print(f"vertices    {n:,}   faces {len(dec.faces):,}   channels {C} (bands on {dec.table.bands_on})")
     print(f"params      {json.dumps(dec.params)}")
     print(f"steps run   {dec.steps_run}" + (f"   ({dec.stop_reason})" if dec.stop_reason else ""))
     print(f"solver      {dec.solver or 'not recorded'}")
@@ -209,8 +209,10 @@ def parameter_flags() -> dict[str, dict]:
             entry["defaults"].setdefault(_shown(field.default), []).append(method.name)
             annotation = field.annotation
             if get_origin(annotation) is Literal:
-                choices = list(get_args(annotation))
-                entry.update(type=type(choices[0]), choices=choices)
+                choices = list(get_args(annotation))  # every method's, where they share a name
+                entry.update(
+                    type=type(choices[0]), choices=list(dict.fromkeys([*entry.get("choices", []), *choices]))
+                )
             else:
                 types = [a for a in get_args(annotation) if a is not type(None)] or [annotation]
                 entry["type"] = types[0]

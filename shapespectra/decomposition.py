@@ -1,7 +1,8 @@
 """Decompositions: run a method, keep its bands, synthesise filtered shapes, save and load.
 
 Synthesis with gains ``g_b`` (method.md section 5): ``f = R + sum_b g_b band_b``, then the
-method's map to vertices and the de-normalisation, both :meth:`BandTable.to_vertices`.
+method's map to vertices and the de-normalisation, both :meth:`BandTable.to_vertices`, or, for a
+method with a synthesis of its own (``ntv``), its reconstruction, built on first use and kept.
 """
 
 from __future__ import annotations
@@ -40,10 +41,11 @@ class Decomposition:
     Attributes
     ----------
     table : the :class:`~shapespectra.bands.BandTable` (band times, spectrum, method, params, ...)
-    bands : (B, n, C) float; C = 3, or 1 for ``m3``
-    residual : (n, C)
+    bands : (B, n, C) float; C = 3, or 1 for ``m3``; (B, m, 3) on faces for ``ntv``
+    residual : (n, C) (``(m, 3)`` on faces)
     faces : (m, 3) faces of the output mesh
-    base, direction : (n, 3) ``S_hat`` and ``d_hat`` of ``m3`` (normalised), else ``None``
+    base, direction : (n, 3) ``S_hat`` and ``d_hat`` of ``m3`` (normalised); ``base`` alone, the
+        normalised input vertices, for a method's own synthesis (``ntv``); else ``None``
     mesh_hash : the mesh's hash, when decomposed from a :class:`~shapespectra.intake.Mesh`
     """
 
@@ -56,6 +58,7 @@ class Decomposition:
     mesh_hash: str | None = None
     version: str = ALGORITHM_VERSION
     info: dict = field(default_factory=dict)
+    _reconstruction: object = field(default=None, repr=False, compare=False)
 
     # the band table's fields, read through
     method = property(lambda self: self.table.method)
@@ -74,6 +77,11 @@ class Decomposition:
     def normalization(self) -> dict:
         """``{"center": [x, y, z], "scale": s}``; ``V = center + scale * V_norm``."""
         return {"center": self.table.center.tolist(), "scale": self.table.scale}
+
+    @property
+    def n_vertices(self) -> int:
+        """The mesh's vertex count (the bands' rows are the faces' for bands on faces)."""
+        return len(self.base) if self.table.bands_on == "faces" else len(self.residual)
 
     @property
     def f0(self) -> np.ndarray:
@@ -97,9 +105,12 @@ class Decomposition:
         transfer : a :class:`~shapespectra.filters.Transfer` (or its dict) instead of gains
         """
         g = self.gains(gains, transfer)
-        return self.table.to_vertices(
-            self.residual + np.tensordot(g, self.bands, axes=1), self.base, self.direction
-        )
+        state = self.residual + np.tensordot(g, self.bands, axes=1)
+        if self.table.own_synthesis:
+            if self._reconstruction is None:  # factorised once, kept for every next synthesis
+                self._reconstruction = self.table.reconstruction(self.base, self.faces)
+            return self.table.center + self.table.scale * self._reconstruction(state)
+        return self.table.to_vertices(state, self.base, self.direction)
 
     def filtered(
         self,
@@ -133,13 +144,15 @@ class Decomposition:
             "steps_run": t.steps_run,
             "solver": t.solver,
             "normalization": self.normalization,
+            "bands_on": t.bands_on,
+            "own_synthesis": t.own_synthesis,
             "mesh_hash": self.mesh_hash,
             "info": self.info,
         }
         arrays = {name: getattr(t, name) for name in _TABLE_ARRAYS}
         arrays.update(bands=self.bands, residual=self.residual, faces=self.faces)
-        if self.base is not None:
-            arrays["base"], arrays["direction"] = self.base, self.direction
+        for name in t.stored_fields:
+            arrays[name] = getattr(self, name)
         np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
@@ -168,8 +181,8 @@ class Decomposition:
             raise DecompositionFileError(
                 f"{path} is not a readable ShapeSpectra decomposition: {exc}"
             ) from exc
-        B, n, C = arrays["bands"].shape
-        if arrays["residual"].shape != (n, C) or arrays["band_steps"].shape != (B, 2):
+        B, rows, C = arrays["bands"].shape
+        if arrays["residual"].shape != (rows, C) or arrays["band_steps"].shape != (B, 2):
             raise DecompositionFileError(f"{path}: inconsistent array shapes")
         table = BandTable(
             method=meta["method"],
@@ -180,10 +193,12 @@ class Decomposition:
             center=meta["normalization"]["center"],
             scale=meta["normalization"]["scale"],
             channels=C,
-            has_base="base" in extra,
+            has_base="direction" in extra,
             stop_reason=meta.get("stop_reason"),
             steps_run=meta.get("steps_run", 0),
             solver=meta.get("solver", ""),
+            bands_on=meta.get("bands_on", "vertices"),
+            own_synthesis=meta.get("own_synthesis", False),
         )
         return cls(
             table=table,
@@ -212,7 +227,8 @@ def decompose(
     ----------
     vertices : (n, 3) array, or a :class:`~shapespectra.intake.Mesh` (then ``faces`` is ``None``)
     faces : (m, 3) int array
-    method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``);
+    method : a name in :data:`shapespectra.METHODS` (``"m3"``, ``"m1"``, ``"m2"``, ``"naive"``, ``"lb"``,
+        ``"ntv"``);
         :data:`~shapespectra.methods.DEFAULT_METHOD` by default
     progress : ``progress(step, total)``, called as the flow advances
     solver : sparse solver backend (see :mod:`shapespectra.solver`)
@@ -245,6 +261,8 @@ def decompose(
         stop_reason=result.stop_reason,
         steps_run=result.steps_run,
         solver=result.solver,
+        bands_on=chosen.bands_on,
+        own_synthesis=chosen.own_synthesis,
     )
     return Decomposition(
         table=table,

@@ -18,6 +18,9 @@ from .methods import METHODS
 OVERHEAD_BYTES = 400 * 1024**2
 """Before any mesh: the process with its libraries loaded (about 0.1-0.15 GB) and some margin."""
 
+ROWS_PER_VERTEX = {"vertices": 1, "faces": 2}
+"""Band rows per vertex, by where the bands live (a closed triangle mesh has twice as many faces)."""
+
 BAND_BYTES = {"float32": 4, "float16": 2}
 """Bytes per stored band value, by storage type."""
 
@@ -25,9 +28,10 @@ BAND_BYTES = {"float32": 4, "float16": 2}
 def stored_bytes(method: str, vertices: int, params: dict, band_dtype: str = "float32") -> int:
     """Bytes a decomposition takes in the cache (``params``: the resolved parameters)."""
     chosen = METHODS.lookup(method)
-    base_and_directions = 24 if chosen.has_base else 0  # two (n, 3) float32 arrays
+    base_and_directions = 24 if chosen.has_base else 12 if chosen.own_synthesis else 0  # (n, 3) float32 each
     per_channel = BAND_BYTES[band_dtype] * params["bands"] + 8  # the bands, f0 and the residual
-    return vertices * (chosen.channels * per_channel + base_and_directions)
+    rows = ROWS_PER_VERTEX[chosen.bands_on]
+    return vertices * (rows * chosen.channels * per_channel + base_and_directions)
 
 
 def peak_bytes(method: str, vertices: int, params: dict) -> int:
@@ -40,5 +44,6 @@ def peak_bytes(method: str, vertices: int, params: dict) -> int:
     params : the resolved parameters (``bands``, and whatever the method's estimate reads)
     """
     chosen = METHODS.lookup(method)
-    per_vertex = chosen.working_bytes_per_vertex(params) + 8 * chosen.channels * params["bands"]
+    rows = ROWS_PER_VERTEX[chosen.bands_on]
+    per_vertex = chosen.working_bytes_per_vertex(params) + 8 * rows * chosen.channels * params["bands"]
     return OVERHEAD_BYTES + vertices * per_vertex

@@ -337,13 +337,12 @@ class Store:
         """
         arrays = {"f0": (dec.f0, "<f4"), "residual": (dec.residual, "<f4")}
         arrays.update({f"band:{b}": (band, BAND_DTYPES[band_dtype]) for b, band in enumerate(dec.bands)})
-        if dec.base is not None:
-            arrays.update(base=(dec.base, "<f4"), direction=(dec.direction, "<f4"))
+        arrays.update({name: (getattr(dec, name), "<f4") for name in dec.table.stored_fields})
         encoded = {part: np.ascontiguousarray(a, dtype=dt).tobytes() for part, (a, dt) in arrays.items()}
         meta = {
             "id": dec_id,
             "table": dec.table.to_json(),
-            "vertices": int(dec.residual.shape[0]),
+            "vertices": dec.n_vertices,
             "faces": int(len(dec.faces)),
             "band_dtype": band_dtype,
             "bytes": int(sum(len(blob) for blob in encoded.values())),
@@ -364,7 +363,7 @@ class Store:
         """Every stored part of a result."""
         table = meta["table"]
         parts = ["f0", "residual", "faces"] + [f"band:{b}" for b in range(len(table["band_steps"]))]
-        return parts + (["base", "direction"] if table["has_base"] else [])
+        return parts + list(ss.BandTable.from_json(table).stored_fields)
 
     def result_meta(self, dec_id: str) -> dict | None:
         """The meta record if every array of the result is still stored, else ``None``."""
@@ -387,18 +386,19 @@ class Store:
         raw = self.cache.get(self.keys.dec(dec_id, part))
         if raw is None:
             raise ResultExpired(dec_id)
-        columns = 3 if part in ("base", "direction") else meta["table"]["channels"]
+        if part in ("base", "direction"):
+            rows, columns = meta["vertices"], 3
+        else:  # the bands, f0 and the residual: on vertices, or on faces (ntv)
+            rows = self.table(meta).rows(meta["vertices"], meta["faces"])
+            columns = meta["table"]["channels"]
         dtype = BAND_DTYPES[meta["band_dtype"]] if part.startswith("band:") else "<f4"
-        return np.frombuffer(raw, dtype=dtype).reshape(meta["vertices"], columns).astype(np.float32)
+        return np.frombuffer(raw, dtype=dtype).reshape(rows, columns).astype(np.float32)
 
     def synthesizer(self, dec_id: str, meta: dict) -> ss.Synthesizer:
         """A re-filter of a finished result that reads its bands on demand; raises :class:`ResultExpired`."""
         table = self.table(meta)
-        base = direction = None
-        if table.has_base:
-            base, direction = (
-                self._array(dec_id, part, meta).astype(np.float64) for part in ("base", "direction")
-            )
+        fields = {part: self._array(dec_id, part, meta).astype(np.float64) for part in table.stored_fields}
+        base, direction = fields.get("base"), fields.get("direction")
         return ss.Synthesizer(
             table,
             self._array(dec_id, "f0", meta),

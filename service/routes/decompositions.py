@@ -69,6 +69,7 @@ def public(state: dict) -> DecompositionPublic:
                 "vertices": meta["vertices"],
                 "faces": meta["faces"],
                 "bands": table.n_bands,
+                "recombine": "service" if table.own_synthesis else "client",
                 "gain_range": list(ss.compact.GAIN_RANGE),
             },
         )

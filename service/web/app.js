@@ -65,13 +65,17 @@ export async function loadBands(dec) {
   state.gains = new Array(L.bands).fill(1);
   state.untangleSeq++; // an untangling asked for the decomposition before is not shown on this one
   showUntangled(null);
-  state.remote = bandsBytes(L) > BANDS_BUDGET_MB * 1e6;
+  // a method whose synthesis is its own (not affine in the gains: ntv) has no bands to recombine here
+  const ownSynthesis = L.recombine === "service";
+  state.remote = ownSynthesis || bandsBytes(L) > BANDS_BUDGET_MB * 1e6;
   let filtered;
   if (state.remote) {
-    // Too large to recombine here: the service re-filters every change (meshopt GLB).
+    // Too large to recombine here, or not recombinable: the service re-filters every change (meshopt GLB).
     filtered = await fetchFiltered(state.gains);
-    $("bands-mode").textContent = `The bands would be ${(bandsBytes(L) / 1e6).toFixed(0)} MB, over this page's budget of `
-      + `${BANDS_BUDGET_MB} MB: each change is filtered by the service instead (slower; the heat map needs the bands).`;
+    $("bands-mode").textContent = ownSynthesis
+      ? `${state.dec.method}'s synthesis is its own (a reconstruction, not a sum of bands): each change is filtered by the service.`
+      : `The bands would be ${(bandsBytes(L) / 1e6).toFixed(0)} MB, over this page's budget of `
+        + `${BANDS_BUDGET_MB} MB: each change is filtered by the service instead (slower; the heat map needs the bands).`;
   } else {
     const buffer = await (await api(`/v1/decompositions/${dec.id}/bands?encoding=int16`)).arrayBuffer();
     const { allpass, displacements, faces } = decodeBands(buffer, L);

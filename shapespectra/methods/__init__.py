@@ -3,15 +3,16 @@
 A method is a subclass of :class:`Method` (a linear one, as ``lb``) or :class:`FlowMethod` (a
 zero-homogeneous flow) decorated with :func:`register`, in a module of this package. It declares
 everything the rest of the project needs to know about it: its name, a one-line summary, its
-paper reference, its parameter model, the channels of its bands, whether its bands are offsets
-from a base shape, its working memory per vertex, the parameters a form shows first and its rank
+paper reference, its parameter model, the channels of its bands, where they live (vertices or
+faces), whether they are offsets from a base shape or become a shape by a synthesis of its own
+(not affine in the gains: ``ntv``'s reconstruction from normals), its working memory per vertex, the parameters a form shows first and its rank
 in listings. Parameter resolution, memory estimates, the API's schemas and ``/v1/methods``, the
 command line and the web page's forms all read :data:`METHODS`; adding a method is one module here
 plus its test.
 
 >>> import shapespectra as ss
 >>> list(ss.METHODS)
-['m3', 'm1', 'm2', 'naive', 'lb']
+['m3', 'm1', 'm2', 'naive', 'lb', 'ntv']
 >>> ss.METHODS["m1"].channels
 3
 """
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Protocol
 
 import numpy as np
 from pydantic import BaseModel
@@ -64,6 +65,13 @@ class Method:
     """Position in listings, lowest first."""
     rotation_invariant: ClassVar[bool] = True
     """Whether filtering commutes with rotations of the input (method.md section 6)."""
+    bands_on: ClassVar[str] = "vertices"
+    """Where its bands live: ``"vertices"`` (``n`` rows) or ``"faces"`` (``m`` rows)."""
+    own_synthesis: ClassVar[bool] = False
+    """Its filtered state becomes vertices by :meth:`reconstruction`, which is not affine in the
+    gains (so there are no per-band displacements, and a client cannot recombine the bands
+    itself); the reconstruction reads the normalised input vertices, kept as the decomposition's
+    ``base``. Otherwise synthesis is ``V_1 + sum_b (g_b - 1) D_b`` (:mod:`shapespectra.bands`)."""
 
     def resolve(self, params: dict) -> dict:
         """Every parameter checked, defaults filled in; raises :class:`ParameterError`."""
@@ -101,6 +109,28 @@ class Method:
     ) -> SpectralBands:
         """The bands of ``geom`` for resolved ``params``."""
         raise NotImplementedError
+
+    def reconstruction(
+        self, base: np.ndarray, faces: np.ndarray, params: dict, solver: str | None = None
+    ) -> Reconstruction:
+        """With :attr:`own_synthesis`: the map from a filtered state to normalised vertices,
+        built once per decomposition from its ``base`` ``(n, 3)`` and ``faces`` ``(m, 3)``."""
+        raise NotImplementedError
+
+
+class Reconstruction(Protocol):
+    """A method's own synthesis (:attr:`Method.own_synthesis`), built once per decomposition."""
+
+    nbytes: int
+    """Memory it holds (its factorisation included)."""
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        """Normalised vertices ``(n, 3)`` of a filtered state ``(rows, C)``."""
+        ...
+
+    def close(self) -> None:
+        """Release what it holds outside Python (a solver's factor)."""
+        ...
 
 
 @dataclass
@@ -206,6 +236,12 @@ def register(cls: type[Method]) -> type[Method]:
         raise TypeError(
             f"method {cls.name}: bands are x, y, z (channels 3) or offsets from a base (channels 1)"
         )
+    if cls.bands_on not in ("vertices", "faces"):
+        raise TypeError(f"method {cls.name}: bands_on is 'vertices' or 'faces', got {cls.bands_on!r}")
+    if cls.bands_on == "faces" and not cls.own_synthesis:
+        raise TypeError(f"method {cls.name}: bands on faces need a synthesis of its own (own_synthesis)")
+    if cls.own_synthesis and (cls.has_base or cls.reconstruction is Method.reconstruction):
+        raise TypeError(f"method {cls.name}: own_synthesis needs a reconstruction() and no has_base")
     if cls.Params.model_config.get("extra") != "forbid":
         raise TypeError(f"method {cls.name}: its Params must forbid unknown fields (extra='forbid')")
     unknown = [name for name in cls.form if name not in cls.Params.model_fields]

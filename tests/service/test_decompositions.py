@@ -39,6 +39,7 @@ def test_submit_poll_and_filter_match_the_library(client, run_jobs, cow_id, cow,
         "vertices": 2903,
         "faces": 5804,
         "bands": 7,
+        "recombine": "client",
         "gain_range": list(ss.compact.GAIN_RANGE),
     }
 
@@ -199,7 +200,11 @@ def test_filter_before_finished_is_409(client, cow_id):
 def test_submission_errors(client, cow_id):
     cases = [
         ({"mesh_id": "nope", "method": "m1"}, 404, "no mesh with id 'nope'"),
-        ({"mesh_id": cow_id, "method": "m4"}, 422, "method: must be one of m3, m1, m2, naive, lb, got 'm4'"),
+        (
+            {"mesh_id": cow_id, "method": "m4"},
+            422,
+            "method: must be one of m3, m1, m2, naive, lb, ntv, got 'm4'",
+        ),
         (
             {"mesh_id": cow_id, "method": "m1", "params": {"dt": -1}},
             422,

@@ -74,7 +74,10 @@ def test_a_registered_method_goes_through_the_whole_service(client, run_jobs, co
         assert refused.status_code == 422 and refused.json()["detail"].startswith("stiffness:")
     assert "toy" not in client.get("/v1/methods").json()
     gone = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "toy"})
-    assert gone.status_code == 422 and "method: must be one of m3, m1, m2, naive, lb" in gone.json()["detail"]
+    assert (
+        gone.status_code == 422
+        and "method: must be one of m3, m1, m2, naive, lb, ntv, got" in gone.json()["detail"]
+    )
 
 
 def test_formats_list_what_is_read_and_written_in_which_encodings(client, cow_id):

@@ -348,7 +348,7 @@ def test_degenerate_scan_decomposes_exactly_with_every_method():
     """Every method on the scan, the all-pass identity to rounding."""
     mesh = mesh_named("cow+scan")
     for method in ss.METHODS:
-        kw = {"k": 60} if method == "lb" else {}
+        kw = {"lb": {"k": 60}, "ntv": {"components": 6, "iterations": 40}}.get(method, {})
         dec = ss.decompose(mesh, method=method, **kw)
         assert np.all(np.isfinite(dec.bands)), method
         assert all_pass_error(dec, mesh) < 1e-12, method

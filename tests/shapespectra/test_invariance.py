@@ -29,7 +29,7 @@ def velocity(geom: Geometry, method: str, u: np.ndarray, **params) -> np.ndarray
 
 
 def test_the_lists_cover_the_registry():
-    assert set(FLOWS) == set(ss.METHODS) - {"lb"} and "naive" not in INVARIANT and "m1" in INVARIANT
+    assert set(FLOWS) == set(ss.METHODS) - {"lb", "ntv"} and "naive" not in INVARIANT and "m1" in INVARIANT
 
 
 @pytest.mark.parametrize("method", INVARIANT)

@@ -23,7 +23,7 @@ def toy():
 
 
 def test_a_registered_method_is_everywhere_in_the_library(toy, cow):
-    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "toy"]  # by rank: the toy's is 50
+    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "ntv", "toy"]  # by rank: the toy's is 50
     assert ss.resolve_params("toy", steps=5)["stiffness"] == 1.0
     dec = ss.decompose(cow, method="toy", steps=6, stiffness=2.0)
     assert dec.n_bands == 5 and dec.params["stiffness"] == 2.0
@@ -39,7 +39,7 @@ def test_a_registered_method_is_on_the_command_line(toy, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["decompose", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
-    assert "{m3,m1,m2,naive,lb,toy}" in help_text and "toy: a toy flow for tests" in help_text
+    assert "{m3,m1,m2,naive,lb,ntv,toy}" in help_text and "toy: a toy flow for tests" in help_text
     assert "--stiffness STIFFNESS" in help_text and "default 1 (toy)" in help_text
     out = tmp_path / "toy.npz"
     with redirect_stdout(io.StringIO()) as printed:
@@ -55,7 +55,9 @@ def test_the_method_is_gone_once_unregistered(cow):
     with toy_registered():
         pass
     assert "toy" not in ss.METHODS
-    with pytest.raises(ss.ParameterError, match="method: must be one of m3, m1, m2, naive, lb, got 'toy'"):
+    with pytest.raises(
+        ss.ParameterError, match="method: must be one of m3, m1, m2, naive, lb, ntv, got 'toy'"
+    ):
         ss.decompose(cow, method="toy")
 
 
@@ -82,7 +84,7 @@ def test_incomplete_declarations_are_refused():
         ss.register(BadForm)
     with pytest.raises(ValueError, match="registered already"):
         ss.register(type("M1Again", (Toy,), {"name": "m1"}))
-    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb"]
+    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "ntv"]
 
 
 def test_registry_order_and_lookup():
