@@ -32,7 +32,9 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float], list[float], float]:
+def load(
+    base: str, url: str, clients: int, requests: int, bands: int = 32
+) -> tuple[list[float], list[float], float]:
     """``requests`` re-filters spread over ``clients`` threads; latencies over HTTP (ms), the
     server's own times (its ``Server-Timing`` header, ms) and requests/s."""
     import threading
@@ -45,8 +47,8 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
         rng = np.random.default_rng(seed)
         with httpx.Client(base_url=base, timeout=120) as http:
             for _ in range(count):
-                gains = np.ones(32)
-                gains[rng.choice(32, 4, replace=False)] = rng.uniform(0, 3, 4)
+                gains = np.ones(bands)
+                gains[rng.choice(bands, 4, replace=False)] = rng.uniform(0, 3, 4)
                 t = time.perf_counter()
                 response = http.post(url, json={"gains": gains.tolist()})
                 elapsed = 1e3 * (time.perf_counter() - t)
@@ -64,11 +66,20 @@ def load(base: str, url: str, clients: int, requests: int) -> tuple[list[float],
     return latencies, server, len(latencies) / (time.perf_counter() - start)
 
 
+METHOD_PARAMS = {"m1": {"steps": 33, "bands": 32}, "ntv": {"components": 32, "iterations": 100}}
+"""The decomposition each --method re-filters: 32 bands."""
+
+
 def measure(
-    mesh_path: Path, requests: int = 200, repeats: int = 3, clients=(1, 4, 16), api_processes: int = 1
+    mesh_path: Path,
+    requests: int = 200,
+    repeats: int = 3,
+    clients=(1, 4, 16),
+    api_processes: int = 1,
+    method: str = "m1",
 ) -> list[dict]:
     """Re-filter latency and throughput over HTTP: one row per client count, medians of ``repeats``
-    rounds, with ``api_processes`` API processes."""
+    rounds, with ``api_processes`` API processes, of ``method``'s decomposition (:data:`METHOD_PARAMS`)."""
     rows = []
     with running_service(workers=1, api_processes=api_processes) as (base, _):
         with httpx.Client(base_url=base, timeout=300) as client:
@@ -77,7 +88,7 @@ def measure(
             ).json()["id"]
             dec = client.post(
                 "/v1/decompositions",
-                json={"mesh_id": mesh_id, "method": "m1", "params": {"steps": 33, "bands": 32}},
+                json={"mesh_id": mesh_id, "method": method, "params": METHOD_PARAMS[method]},
             ).json()
             while dec["status"] in ("queued", "running"):
                 time.sleep(0.2)
@@ -91,6 +102,7 @@ def measure(
                 rounds = [load(base, url, count, requests) for _ in range(repeats)]
                 rows.append(
                     {
+                        "method": method,
                         "clients": count,
                         "api_processes": api_processes,
                         "requests": sum(len(lat) for lat, _, _ in rounds),
@@ -130,7 +142,7 @@ def print_table(rows: list[dict], encoding: dict | None = None) -> None:
     print("|---|---:|---:|---:|---:|")
     for r in rows:
         print(
-            f"| POST /filter over HTTP, {r['clients']} client(s), {r['api_processes']} API process(es), "
+            f"| POST /filter over HTTP, {r.get('method', 'm1')}, {r['clients']} client(s), {r['api_processes']} API process(es), "
             f"{r['requests']} requests | {r['p50_ms']:.1f} | "
             f"{r['p95_ms']:.1f} | {r['server_p50_ms']:.1f} | {r['requests_per_s']:.0f} |"
         )
@@ -146,15 +158,20 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--api-processes", nargs="+", type=int, default=[1, 2], help="default: 1 and 2")
+    parser.add_argument("--method", choices=sorted(METHOD_PARAMS), default="m1")
+    parser.add_argument("--clients", nargs="+", type=int, default=[1, 4, 16])
     args = parser.parse_args()
     mesh_path = args.meshes / "nefertiti.obj"
     rows = [
         row
         for processes in args.api_processes
-        for row in measure(mesh_path, args.requests, args.repeats, api_processes=processes)
+        for row in measure(
+            mesh_path, args.requests, args.repeats, tuple(args.clients), processes, args.method
+        )
     ]
     print(
-        f"machine: {machine_line()}; nefertiti, 32 bands, 4 gains changed; medians of {args.repeats} rounds\n"
+        f"machine: {machine_line()}; nefertiti, {args.method}, 32 bands, 4 gains changed; medians of "
+        f"{args.repeats} rounds\n"
     )
     print_table(rows, encoding_ms(mesh_path))
 

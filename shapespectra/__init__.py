@@ -9,7 +9,7 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
 """
 
-from . import asset_compression, assets, compact, intake, parts
+from . import asset_compression, assets, compact, intake, methods, parts
 from .bands import BandTable, Synthesizer
 from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
 from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
@@ -22,6 +22,8 @@ from .parts import decompose_parts, part_labels
 from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler
 
 __version__ = "0.1.0"
+
+methods.load_plugins()  # last: a plug-in's module imports this package
 
 __all__ = [
     "ALGORITHM_VERSION",

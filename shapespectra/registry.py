@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+import warnings
 from collections.abc import Iterator, Mapping
 from typing import Generic, Protocol, TypeVar
 
@@ -60,6 +61,28 @@ class Registry(Mapping[str, T], Generic[T]):
         for info in pkgutil.iter_modules(module.__path__):
             if not info.name.startswith("_"):
                 importlib.import_module(f"{package}.{info.name}")
+
+    def discover_plugins(self, group: str, add) -> list[str]:
+        """Load every entry point of ``group`` installed by other packages and ``add`` each item
+        it names that is not registered yet (an entry point may name a module that registers its
+        items itself when imported). A plug-in that fails to load is skipped with a warning
+        naming it: another package's bug must not take the library down. Returns the names
+        added."""
+        from importlib.metadata import entry_points
+
+        before = set(self._items)
+        for entry in entry_points(group=group):
+            try:
+                loaded = entry.load()
+                if isinstance(loaded, type) and getattr(loaded, "name", None) not in self._items:
+                    add(loaded)
+            except Exception as exc:  # noqa: BLE001 (any failure of a plug-in is its own)
+                warnings.warn(
+                    f"the {self.kind} plug-in {entry.name!r} ({entry.value}) was not loaded: "
+                    f"{type(exc).__name__}: {exc}",
+                    stacklevel=2,
+                )
+        return sorted(set(self._items) - before)
 
     def __getitem__(self, name: str) -> T:
         return self._items[name]

@@ -8,7 +8,9 @@ faces), whether they are offsets from a base shape or become a shape by a synthe
 (not affine in the gains: ``ntv``'s reconstruction from normals), its working memory per vertex, the parameters a form shows first and its rank
 in listings. Parameter resolution, memory estimates, the API's schemas and ``/v1/methods``, the
 command line and the web page's forms all read :data:`METHODS`; adding a method is one module here
-plus its test.
+plus its test, or a module of another package named by an entry point of the group
+``shapespectra.methods`` (:data:`PLUGIN_GROUP`), which every process that imports the library
+(the API, ``python -m worker``, the command line) loads.
 
 >>> import shapespectra as ss
 >>> list(ss.METHODS)
@@ -291,3 +293,17 @@ def flow(vertices, faces=None, method: str = "m1", solver: str | None = None, **
 
 
 METHODS.discover(__name__)
+
+PLUGIN_GROUP = "shapespectra.methods"
+"""The entry point group of methods other installed packages add: each names a :class:`Method`
+subclass (registered here, as :func:`register` would) or a module that registers its own."""
+
+PLUGINS: list[str] = []
+"""The methods installed packages added, by name (:func:`load_plugins`)."""
+
+
+def load_plugins() -> list[str]:
+    """Register the methods of :data:`PLUGIN_GROUP`'s entry points; ``import shapespectra`` calls
+    it once everything is imported (a plug-in imports the library to subclass :class:`Method`)."""
+    PLUGINS.extend(METHODS.discover_plugins(PLUGIN_GROUP, register))
+    return PLUGINS
