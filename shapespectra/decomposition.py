@@ -293,6 +293,8 @@ def warm_up() -> float:
     # against 0.15-0.16 s (bench.targets); the warm-up takes about 1.2 s instead of 0.7 s
     sphere = trimesh.creation.icosphere(subdivisions=6)
     V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    small = trimesh.creation.icosphere(subdivisions=2)  # ntv's compiled loops need no large mesh
+    decompose(np.asarray(small.vertices), np.asarray(small.faces), method="ntv", components=2, iterations=2)
     for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
         dec = decompose(V, F, method=method, **params)
     export_mesh(dec.synthesize(), F, "glb")

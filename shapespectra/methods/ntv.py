@@ -526,6 +526,8 @@ class NTV(Method):
         return params["components"] * params["iterations"]
 
     def decompose(self, geom, params, progress=None, solver=None):
+        if compiled_for(len(geom.F)):
+            compiled_primal_dual()  # (and the Poisson kernel: loaded with the loop, by a worker's warm-up)
         return normal_tv_bands(geom, params, progress)
 
     def reconstruction(self, base, faces, params, solver=None):

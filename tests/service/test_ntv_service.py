@@ -48,3 +48,15 @@ def test_parts_each_is_refused(client, cow_id):
         "/v1/decompositions", json={"mesh_id": cow_id, "method": "ntv", "params": PARAMS, "parts": "each"}
     )
     assert response.status_code == 422
+
+
+def test_a_batch_of_ntv_filters_every_item(client, run_jobs, cow_id, cow):
+    spec = {"mesh_ids": [cow_id], "method": "ntv", "params": PARAMS, "filter": {"gains": [0, 1, 2, 1]}}
+    response = client.post("/v1/batches", json={**spec, "format": "ply"})
+    assert response.status_code == 202, response.text
+    run_jobs()
+    batch = client.get(f"/v1/batches/{response.json()['id']}").json()
+    assert batch["status"] == "finished", batch
+    got = ss.load_mesh(client.get(batch["items"][0]["result"]).content, format="ply")
+    expected = ss.decompose(cow, method="ntv", **PARAMS).filtered([0, 1, 2, 1]).vertices
+    assert np.abs(got.vertices - expected).max() < 1e-4 * np.ptp(expected)

@@ -143,3 +143,19 @@ def test_decomposes_every_bundled_mesh(path):
     assert np.all(np.isfinite(dec.bands)) and np.all(np.isfinite(dec.spectrum))
     assert np.abs(dec.synthesize() - mesh.vertices).max() < 1e-8 * size
     assert np.all(np.isfinite(dec.synthesize(np.linspace(0, 2, dec.n_bands))))
+
+
+def test_the_command_line_decomposes_and_filters(tmp_path, capsys, monkeypatch):
+    from tests.shapespectra.test_cli import in_process
+
+    args = ("decompose", str(COW), "-m", "ntv", "--components", "4", "--iterations", "20", "-o", "c.npz")
+    code, out, err = in_process(capsys, monkeypatch, tmp_path, *args)
+    assert code == 0 and "4 bands of 2,903 vertices (ntv)" in out, err
+    code, out, err = in_process(capsys, monkeypatch, tmp_path, "filter", "c.npz", "--allpass", "-o", "a.ply")
+    assert code == 0, err
+    cow = ss.load_mesh(COW)
+    assert ss.load_mesh(tmp_path / "a.ply").hash == cow.hash  # the input back, to float32
+    code, out, err = in_process(
+        capsys, monkeypatch, tmp_path, "filter", "c.npz", "--gains", "0,0,1,1", "-o", "s.ply"
+    )
+    assert code == 0 and ss.load_mesh(tmp_path / "s.ply").hash != cow.hash, err
