@@ -675,6 +675,40 @@ def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_ur
         context.close()
 
 
+def test_ntv_is_offered_and_every_change_is_filtered_by_the_service(browser, base_url, api):
+    """ntv's synthesis is its own (not a sum of bands): the page offers its parameters, never
+    downloads bands and shows the service's re-filter of every change, whatever the budget."""
+    context = browser.new_context(viewport={"width": 1200, "height": 800})
+    page = context.new_page()
+    page.problems = []
+    page.on("pageerror", lambda e: page.problems.append(str(e)))
+    requested = []
+    page.on("request", lambda r: requested.append(r.url))
+    page.goto(base_url + "/")
+    page.wait_for_selector("#method option[value=ntv]", state="attached")
+    try:
+        decomposed_page(page, method="ntv", components=4, iterations=30)
+        assert "synthesis is its own" in page.inner_text("#bands-mode")
+        assert not any("/bands?" in url or url.endswith("/bands") for url in requested), requested
+        page.click("[data-preset=exaggerate]")
+        dec_id = page.evaluate("window.shapespectra.state.dec.id")
+        want = np.asarray(
+            api.post(
+                f"/v1/decompositions/{dec_id}/filter?format=json",
+                json={"gains": page.evaluate("window.shapespectra.state.gains")},
+            ).json()["vertices"]
+        )
+        deadline = 50
+        while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
+            page.wait_for_timeout(100)
+            deadline -= 1
+        assert np.abs(positions(page) - want).max() < 2e-3 * np.ptp(want)
+        assert sum("/filter?compress=meshopt" in url for url in requested) >= 2
+        assert page.problems == []
+    finally:
+        context.close()
+
+
 def test_the_up_axis_is_guessed_at_upload(page, tmp_path):
     import trimesh
 
