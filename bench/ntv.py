@@ -52,9 +52,11 @@ def per_iteration(
 def measure(path: Path, iterations: int, repeats: int) -> dict:
     mesh = ss.load_mesh(path)
     geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
-    g = ntv.unit_face_normals(geom.V, geom.F)
-    compiled = ntv.NormalTV(geom.V, geom.F, geom.areas, compiled=True)
-    plain = ntv.NormalTV(geom.V, geom.F, geom.areas, compiled=False)
+    order = ntv.face_order(geom.F, geom.n)  # both on the faces in the library's order
+    F, areas = geom.F[order], geom.areas[order]
+    g = ntv.unit_face_normals(geom.V, F)
+    compiled = ntv.NormalTV(geom.V, F, areas, compiled=True)
+    plain = ntv.NormalTV(geom.V, F, areas, compiled=False)
     per_iteration(compiled, g, 2, 1)  # compiled (or loaded from numba's cache) before the clock
     fast, u_fast = per_iteration(compiled, g, iterations, repeats)
     slow, u_slow = per_iteration(plain, g, iterations, max(1, repeats // 2))

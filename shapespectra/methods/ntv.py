@@ -52,6 +52,11 @@ MAX_COMPONENTS = 256
 CHECK_EVERY = 10
 """Inner iterations between two convergence checks."""
 
+FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
+"""The compiled loop's floating-point freedoms: fused multiply-adds and reordered sums (about a
+quarter off an iteration on nefertiti), not the no-NaN and no-infinity assumptions (its tests of
+sizes stay as written)."""
+
 prange = range
 """The loops' range (``numba.prange`` would run them in parallel: slower when the cores are shared)."""
 
@@ -313,7 +318,7 @@ def compiled_primal_dual():
             # serial: numba's parallel loops took 2.5 times as long on the project's 2-core machine
             # when it had other work (30 against 12 ms an iteration on nefertiti), and a worker
             # shares its cores with the factorisations of other jobs
-            _compiled_kernel.append(numba.njit(cache=True, nogil=True)(_primal_dual_py))
+            _compiled_kernel.append(numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(_primal_dual_py))
             _compiled_kernel.append(numba.njit(cache=True, nogil=True)(_poisson_rhs_py))
     return _compiled_kernel[0]
 
@@ -370,6 +375,21 @@ class NormalTV:
         return state.u
 
 
+def face_order(F: np.ndarray, n: int) -> np.ndarray:
+    """``(m,)`` the faces in reverse Cuthill-McKee order of their adjacency: neighbours near in
+    memory, so the loops over faces and edges read their rows nearly in order (about a quarter off
+    an iteration on nefertiti, whose file lists faces far apart)."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    m = len(F)
+    p, q = F.ravel(), F[:, [1, 2, 0]].ravel()
+    edge = np.minimum(p, q) * n + np.maximum(p, q)
+    _, edge_id = np.unique(edge, return_inverse=True)
+    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), edge_id.ravel())))
+    adjacency = (incidence @ incidence.T).tocsr()
+    return np.asarray(reverse_cuthill_mckee(adjacency, symmetric_mode=True), dtype=np.int64)
+
+
 def alphas(params: dict) -> np.ndarray:
     """``alpha_k``, ``(K,)``, of resolved ``params``."""
     K = params["components"]
@@ -394,10 +414,12 @@ def normal_tv_bands(
         bands ``(B, m, 3)`` and residual ``(m, 3)`` on faces, ordered by scale (finest first),
         ``base`` the normalised input vertices ``(n, 3)`` (what the reconstruction needs)
     """
-    f = unit_face_normals(geom.V, geom.F)
+    order = face_order(geom.F, geom.n)  # the iterations run on the faces in this order
+    F, areas = geom.F[order], geom.areas[order]
+    f = unit_face_normals(geom.V, F)
     alpha = alphas(params)
     K = len(alpha)
-    problem = NormalTV(geom.V, geom.F, geom.areas, compiled)
+    problem = NormalTV(geom.V, F, areas, compiled)
     state = problem.start(f)
     v = np.zeros_like(f)
     previous = np.zeros_like(f)
@@ -409,9 +431,12 @@ def normal_tv_bands(
         v += f - u
         if progress is not None:
             progress(k + 1, K)
-    residual = f - previous
+    residual = np.empty_like(f)
+    residual[order] = f - previous  # back in the mesh's order (a permutation: exact)
+    unordered = np.empty_like(components)
+    unordered[:, order] = components
     # fine detail first, as the flows' bands: component K (the smallest alpha) is index 0
-    components = components[::-1]
+    components = unordered[::-1]
     times = scales(alpha)[::-1].copy()
     band_of = band_assignment(K, params["bands"])
     bands = np.zeros((params["bands"], *f.shape))
