@@ -14,7 +14,7 @@ magnitude (:func:`shapespectra.testing.dust`). For each:
 * the solver backends m3 and m2 used (a hand-over after a failed factorisation is shown);
 * m2's steps used of its default 32, and why it ended;
 * folds (:func:`shapespectra.diagnostics.fold_counts`) under the page's Smooth and Exaggerate
-  presets, for every method, as recombined and as the service returns them (untangled,
+  presets, for every method (ntv: its own synthesis, the Poisson reconstruction), as recombined and as the service returns them (untangled,
   :mod:`shapespectra.untangle`): faces turned more than 90 degrees from the input's, sharp folds
   (neighbours more than 120 degrees apart) against the input's own, spikes, and what untangling
   cost beside the re-filter's synthesis (``--folds-only``: this table alone);
@@ -112,7 +112,7 @@ def measure(mesh_dir: Path, names: list[str], k: int, repeats: int) -> list[dict
     return rows
 
 
-FOLD_METHODS = ("naive", "m1", "m2", "m3", "lb")
+FOLD_METHODS = ("naive", "m1", "m2", "m3", "lb", "ntv")
 FOLD_PRESETS = ("smooth", "exaggerate")
 
 
