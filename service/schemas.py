@@ -219,7 +219,13 @@ class BatchPublic(BaseModel):
 class MethodPublic(BaseModel):
     description: str = Field(description="what it is, in one line")
     reference: str = Field(description="where it is in the paper")
-    channels: int = Field(description="values per vertex of its bands")
+    channels: int = Field(description="values per vertex (or face) of its bands")
+    bands_on: Literal["vertices", "faces"] = Field("vertices", description="where its bands live")
+    recombine: Literal["client", "service"] = Field(
+        "client",
+        description="client: its synthesis is affine in the gains (GET .../bands and recombine); "
+        "service: it has a synthesis of its own, every change is POST .../filter",
+    )
     form: list[str] = Field(description="the parameters a form shows first")
     parts: list[str] = Field(description="the parts= it takes: together, and each for the flows")
     params: dict[str, dict[str, Any]] = Field(

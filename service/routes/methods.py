@@ -35,6 +35,8 @@ def list_methods(settings: SettingsDep) -> dict[str, MethodPublic]:
             description=method.summary,
             reference=method.reference,
             channels=method.channels,
+            bands_on=method.bands_on,
+            recombine="service" if method.own_synthesis else "client",
             form=list(method.form),
             parts=["together", "each"] if ss.parts.apart(method) else ["together"],
             params={

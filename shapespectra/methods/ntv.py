@@ -535,7 +535,9 @@ class NTV(Method):
     bands_on = "faces"
     own_synthesis = True
     bytes_per_vertex = 1500
-    seconds_per_vertex_step = 4e-8  # per vertex and inner iteration (compiled, 2 cores)
+    seconds_per_vertex_step = (
+        7.5e-8  # per vertex and inner iteration (bench.ntv: 2.5 ms on 50k vertices, by half)
+    )
     form = ("alpha", "components", "shrink", "iterations", "screening")
     rank = 5
 

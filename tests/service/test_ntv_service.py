@@ -15,6 +15,9 @@ PARAMS = {"components": 4, "iterations": 30}
 def test_listed_with_its_own_parameters(client):
     entry = client.get("/v1/methods").json()["ntv"]
     assert entry["form"] == list(ss.METHODS["ntv"].form) and entry["parts"] == ["together"]
+    assert (entry["bands_on"], entry["recombine"]) == ("faces", "service")
+    m1 = client.get("/v1/methods").json()["m1"]
+    assert (m1["bands_on"], m1["recombine"]) == ("vertices", "client")
     assert {"alpha", "components", "shrink", "schedule", "iterations", "tol", "screening"} <= set(
         entry["params"]
     )
