@@ -156,14 +156,7 @@ class FaceGraph:
         by_face = np.lexsort((second, first))
         first, second, ends = first[by_face], second[by_face], ends[by_face]
         lengths = np.linalg.norm(V[ends // n] - V[ends % n], axis=1)
-        E = len(first)
-        D = sp.csr_matrix(
-            (
-                np.concatenate([np.ones(E), -np.ones(E)]),
-                (np.tile(np.arange(E), 2), np.concatenate([first, second])),
-            ),
-            shape=(E, m),
-        )
+        D = difference_matrix(first, second, m)
         DT = D.T.tocsr()
         DT.sort_indices()
         degree = np.diff(DT.indptr)
@@ -179,12 +172,15 @@ class FaceGraph:
 
     def matrix(self) -> sp.csr_matrix:
         """``D`` ``(E, m)`` as a sparse matrix."""
-        E, m = len(self.first), len(self.edge_ptr) - 1
-        rows = np.tile(np.arange(E), 2)
-        return sp.csr_matrix(
-            (np.concatenate([np.ones(E), -np.ones(E)]), (rows, np.concatenate([self.first, self.second]))),
-            shape=(E, m),
-        )
+        return difference_matrix(self.first, self.second, len(self.edge_ptr) - 1)
+
+
+def difference_matrix(first: np.ndarray, second: np.ndarray, m: int) -> sp.csr_matrix:
+    """``D`` ``(E, m)``: +1 at ``(e, first[e])``, -1 at ``(e, second[e])``."""
+    E = len(first)
+    rows = np.tile(np.arange(E), 2)
+    signs = np.concatenate([np.ones(E), -np.ones(E)])
+    return sp.csr_matrix((signs, (rows, np.concatenate([first, second]))), shape=(E, m))
 
 
 def unit_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -159,3 +159,15 @@ def test_the_command_line_decomposes_and_filters(tmp_path, capsys, monkeypatch):
         capsys, monkeypatch, tmp_path, "filter", "c.npz", "--gains", "0,0,1,1", "-o", "s.ply"
     )
     assert code == 0 and ss.load_mesh(tmp_path / "s.ply").hash != cow.hash, err
+
+
+def test_the_face_graph_of_two_triangles():
+    """Two triangles folded along their shared edge (0, 0, 0)-(2, 0, 0): one interior edge, of
+    length 2, ``D = [[1, -1]]``; the four boundary edges have no term."""
+    V = np.array([[0.0, 0, 0], [2, 0, 0], [1, 1, 0], [1, 0, 1]])
+    F = np.array([[0, 1, 2], [1, 0, 3]])
+    graph = ntv.FaceGraph.of(V, F)
+    assert graph.first.tolist() == [0] and graph.second.tolist() == [1] and graph.lengths.tolist() == [2.0]
+    assert graph.matrix().toarray().tolist() == [[1.0, -1.0]] and graph.norm2 == 2.0
+    normals = ntv.unit_face_normals(V, F)
+    np.testing.assert_allclose(normals, [[0, 0, 1], [0, 1, 0]], atol=1e-15)  # (b - a) x (c - a), unit
