@@ -71,10 +71,14 @@ def check_method(method: str) -> FlowMethod:
     decomposed apart (:func:`apart`)."""
     chosen = METHODS.lookup(method)
     if not apart(chosen):
+        why = (
+            "its synthesis is a reconstruction of the whole mesh from its face normals"
+            if chosen.own_synthesis
+            else "its bands are eigenvalue ranges, which differ from part to part"
+        )
         raise ParameterError(
             "parts",
-            f"each part on its own is for the flows, not {method}: its bands are eigenvalue ranges, "
-            "which differ from part to part (decompose the parts together)",
+            f"each part on its own is for the flows, not {method}: {why} (decompose the parts together)",
         )
     return chosen
 

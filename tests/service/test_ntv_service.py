@@ -50,7 +50,7 @@ def test_parts_each_is_refused(client, cow_id):
     response = client.post(
         "/v1/decompositions", json={"mesh_id": cow_id, "method": "ntv", "params": PARAMS, "parts": "each"}
     )
-    assert response.status_code == 422
+    assert response.status_code == 422 and "reconstruction of the whole mesh" in response.json()["detail"]
 
 
 def test_a_batch_of_ntv_filters_every_item(client, run_jobs, cow_id, cow):
