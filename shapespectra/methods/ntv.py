@@ -516,7 +516,15 @@ class NormalReconstruction:
         return self.V0 + X
 
     def close(self) -> None:
+        """Release the factor (PARDISO keeps it in MKL's memory, which Python does not collect)."""
         self.solver.close()
+
+    def __del__(self):
+        # a re-filter cache drops a decomposition by forgetting it: its factor goes with it
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 (at interpreter exit MKL may be gone already)
+            pass
 
 
 @register
