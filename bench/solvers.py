@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
+import time
 from pathlib import Path
 
 import igl
@@ -32,7 +34,7 @@ from bench import MESH_DIR, timed
 from shapespectra.flows import FlowState
 from shapespectra.operators import Geometry, face_gradient_norms2
 from shapespectra.params import flow_times
-from shapespectra.solver import BACKENDS, _fastest_available
+from shapespectra.solver import BACKENDS, PARDISO_IPARM, _fastest_available
 from shapespectra.spectral import spectral_bands
 
 
@@ -114,17 +116,43 @@ def main() -> None:
         for backend in BACKENDS:
             if backend == "pardiso" and _fastest_available() != "pardiso":
                 continue
+            variants = PARDISO_VARIANTS if backend == "pardiso" else {backend: {}}
+            for label_solver, (seconds, dec) in interleaved(
+                mesh, method, params, backend, variants, args.repeats
+            ):
+                diff = np.abs(dec.bands - base_bands).max() / np.abs(base_bands).max()
+                assert diff < 1e-6, f"{label_solver} disagrees with the baseline by {diff:.2e}"
+                print(
+                    f"| {label} | {method} | {steps} | {label_solver} | {seconds:.3f} | "
+                    f"{1e3 * seconds / steps:.1f} | {base_s / seconds:.1f}x |"
+                )
 
-            def run(mesh=mesh, method=method, params=params, backend=backend):
-                return ss.decompose(mesh, method=method, solver=backend, **params)
 
-            seconds, dec = timed(run, args.repeats)
-            diff = np.abs(dec.bands - base_bands).max() / np.abs(base_bands).max()
-            assert diff < 1e-6, f"{backend} disagrees with the baseline by {diff:.2e}"
-            print(
-                f"| {label} | {method} | {steps} | {backend} | {seconds:.3f} | {1e3 * seconds / steps:.1f} "
-                f"| {base_s / seconds:.1f}x |"
-            )
+PARDISO_VARIANTS = {
+    "pardiso": {},
+    "pardiso, iparm(24) = 1 (the two-level factorisation before)": {24: 1},
+}
+"""PARDISO as the library sets it up, and the settings it replaced (changes to ``PARDISO_IPARM``)."""
+
+
+def interleaved(mesh, method: str, params: dict, backend: str, variants: dict[str, dict], repeats: int):
+    """Each variant's median time and last result, the variants taking turns run by run (a
+    machine whose speed drifts slows each of them alike)."""
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    results: dict[str, object] = {}
+    defaults = dict(PARDISO_IPARM)
+    try:
+        for _ in range(repeats):
+            for name, changes in variants.items():
+                PARDISO_IPARM.clear()
+                PARDISO_IPARM.update({**defaults, **changes})
+                t = time.perf_counter()
+                results[name] = ss.decompose(mesh, method=method, solver=backend, **params)
+                times[name].append(time.perf_counter() - t)
+    finally:
+        PARDISO_IPARM.clear()
+        PARDISO_IPARM.update(defaults)
+    return [(name, (statistics.median(times[name]), results[name])) for name in variants]
 
 
 if __name__ == "__main__":

@@ -17,8 +17,10 @@ The default is the first that imports; ``SHAPESPECTRA_SOLVER`` overrides it.
 A factorisation that fails is tried again with the next backend of :data:`BACKENDS` not yet
 tried that imports (PARDISO's Cholesky gives up on nearly singular rows that an LDL^T or an LU still
 factors: a tiny component that a flow has all but collapsed); the solver goes on with the
-backend that succeeded and says so in :attr:`SPDSolver.history`. Only when every one fails is
-the matrix :class:`NotPositiveDefinite`.
+backend that succeeded and says so in :attr:`SPDSolver.history`. PARDISO's improved two-level
+factorisation (``iparm(24) = 10``, 9 % off m1 on 50k vertices) refuses no pivot: its factor then
+holds NaN, which the first solve finds, and the same matrix goes to the next backend there. Only
+when every one fails is the matrix :class:`NotPositiveDefinite`.
 """
 
 from __future__ import annotations
@@ -39,6 +41,13 @@ BACKENDS = ("pardiso", "qdldl", "superlu")
 class NotPositiveDefinite(FlowError, ArithmeticError):
     """Every backend found the matrix singular or indefinite."""
 
+
+PARDISO_IPARM = {
+    1: 1,  # use the values below, not MKL's defaults
+    2: 3,  # nested dissection, METIS's parallel version: 6-8 % off m1 and m3 on 18k vertices
+    24: 10,  # the improved two-level parallel factorisation (bench/README.md, "Solver choice")
+}
+"""PARDISO's ``iparm`` settings (1-based, as MKL's documentation numbers them) for every solver."""
 
 MKL_PLACES = ("lib", "lib64", "Library/bin")
 """Where the mkl wheel puts libmkl_rt, under the environment's prefix."""
@@ -151,18 +160,26 @@ class SPDSolver:
         if not np.all(np.isfinite(data)):
             raise NotPositiveDefinite("matrix has non-finite entries")
         self.factorizations += 1
+        self._factor_or_hand_over(data)
+
+    def _factor_or_hand_over(self, data: np.ndarray) -> None:
         while True:
             try:
                 self._factor_with_backend(data)
                 return
             except NotPositiveDefinite as exc:
-                tried = {entry.split(" ")[0] for entry in self.history}
-                untried = [b for b in BACKENDS if b not in tried and available(b)]
-                if not untried:
-                    raise NotPositiveDefinite(f"{self.description}: {exc}") from None
-                self.close()
-                self.backend = untried[0]
-                self.history.append(f"{self.backend} from factorisation {self.factorizations} ({exc})")
+                self._hand_over(str(exc))
+
+    def _hand_over(self, reason: str) -> None:
+        """Go on with the next backend not yet tried that imports; raises
+        :class:`NotPositiveDefinite` when there is none."""
+        tried = {entry.split(" ")[0] for entry in self.history}
+        untried = [b for b in BACKENDS if b not in tried and available(b)]
+        if not untried:
+            raise NotPositiveDefinite(f"{self.description}: {reason}") from None
+        self.close()
+        self.backend = untried[0]
+        self.history.append(f"{self.backend} from factorisation {self.factorizations} ({reason})")
 
     def _factor_with_backend(self, data: np.ndarray) -> None:
         upper = sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
@@ -184,11 +201,18 @@ class SPDSolver:
         """Solve for every column of ``B`` ``(n, C)`` with the current factor; returns ``(n, C)``."""
         B = np.asarray(B, dtype=np.float64)
         if self.backend == "pardiso":
-            # every column in one call: with the two-level factorisation (iparm 24 = 1) PARDISO
+            # every column in one call: with the two-level factorisation (iparm 24) PARDISO
             # solves three columns in 2.3 ms where one call per column took 3.0-3.4 ms (and a
             # three-column call without it 10.7 ms: bench/README.md, "Solver choice")
             self._impl.set_phase(33)
             X = self._impl._call_pardiso(self._upper, np.asfortranarray(B))
+            if not np.isfinite(X).all():
+                # the improved two-level factorisation (iparm 24 = 10) does not refuse a pivot
+                # that is not positive, as the classic one does (error -4): its factor holds NaN,
+                # and so does every solve with it. The same matrix goes to the next backend.
+                self._hand_over("a pivot that is not positive (the solve was not finite)")
+                self._factor_or_hand_over(self._upper.data)
+                return self.solve(B)
         elif self.backend == "qdldl":
             X = np.column_stack([self._impl.solve(B[:, c]) for c in range(B.shape[1])])
         else:
@@ -213,13 +237,8 @@ class SPDSolver:
         dummy = np.zeros((self.n, 1), order="F")
         if self._impl is None:
             solver = pypardiso.PyPardisoSolver(mtype=2)  # real symmetric positive definite
-            solver.set_iparm(1, 1)  # use the iparm values below, not MKL's defaults
-            # nested dissection ordering, METIS's parallel version: 6-8 % off m1 and m3 on 18k
-            # vertices against the serial one (the analysis is a tenth of a short flow)
-            solver.set_iparm(2, 3)
-            solver.set_iparm(
-                24, 1
-            )  # the two-level parallel factorisation: 5.2-6.2 ms against 8.1-9.1 ms on 18k vertices
+            for number, value in PARDISO_IPARM.items():
+                solver.set_iparm(number, value)
             solver.set_phase(11)  # ordering and symbolic analysis, once
             self._impl = solver
             self._call(upper, dummy)

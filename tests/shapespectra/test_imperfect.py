@@ -211,13 +211,20 @@ def test_a_factorisation_pardiso_refuses_goes_to_the_next_backend():
     indptr, indices, data = indefinite_system()
     n = len(indptr) - 1
     with SPDSolver(indptr, indices, n, "pardiso") as solver:
+        # the improved two-level factorisation refuses nothing: its factor holds NaN, which the
+        # first solve finds, and the same matrix goes to the next backend there
         solver.factor(data)
+        b = np.arange(n, dtype=float)[:, None]
+        x = solver.solve(b)
         assert solver.backend != "pardiso"
         assert solver.description.startswith(f"pardiso, then {solver.backend} from factorisation 1 (")
         full = sp.csr_matrix((data, indices, indptr), shape=(n, n))
         full = full + sp.triu(full, 1).T
-        b = np.arange(n, dtype=float)[:, None]
+        np.testing.assert_allclose(full @ x, b, atol=1e-12)
+        # and stays there: the next factorisation and solve are the next backend's
+        solver.factor(data)
         np.testing.assert_allclose(full @ solver.solve(b), b, atol=1e-12)
+        assert solver.description.count(", then ") == 1
 
 
 def test_a_singular_matrix_fails_every_backend_as_a_flow_error():
