@@ -24,6 +24,7 @@ COPY shapespectra ./shapespectra
 COPY store ./store
 COPY service ./service
 COPY worker ./worker
+COPY supervisor ./supervisor
 # wheels only, but for meshoptimizer where EXTRAS asks for it
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \

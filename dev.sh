@@ -47,8 +47,8 @@ case "${1:-}" in
             # the Khronos glTF validator, which the tests run on every GLB the project writes
             npm ci --silent --no-audit --no-fund --prefix tests/gltf && touch tests/gltf/node_modules/.installed
         fi
-        .venv/bin/ruff check shapespectra store service worker tests bench docs
-        .venv/bin/ruff format --check shapespectra store service worker tests bench docs
+        .venv/bin/ruff check shapespectra store service worker supervisor tests bench docs
+        .venv/bin/ruff format --check shapespectra store service worker supervisor tests bench docs
         .venv/bin/python -m pytest "${@:2}"
         ;;
     *)

@@ -1,8 +1,10 @@
-"""The service's commands of the ``shapespectra`` command line: ``serve`` and ``batch``.
+"""The service's command of the ``shapespectra`` command line, ``batch`` (its HTTP client), and
+:func:`require_service_extra`, the check every command of the server stack makes first (``serve``
+too).
 
-They reach the command line through the ``shapespectra.commands`` entry point (pyproject.toml),
+It reaches the command line through the ``shapespectra.commands`` entry point (pyproject.toml),
 so the library never imports the service. This module needs only the library: without the
-service extra both commands are still listed, and say in one line what to install.
+service extra the command is still listed, and says in one line what to install.
 """
 
 from __future__ import annotations
@@ -35,13 +37,6 @@ def require_service_extra(command: str) -> None:
         )
 
 
-def run_serve(args: argparse.Namespace) -> int:
-    require_service_extra("serve")
-    from .serve import serve
-
-    return serve(args.host, args.port, args.workers, args.adopt_redis, args.api_processes)
-
-
 def run_batch(args: argparse.Namespace) -> int:
     require_service_extra("batch")
     from .batch_client import run_batch
@@ -58,26 +53,6 @@ def run_batch(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0 if len(written) == len(args.meshes) else 1
-
-
-def add_serve(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "serve", help="run the HTTP service, its workers and (without REDIS_URL) an embedded Redis"
-    )
-    p.add_argument("--host", default="127.0.0.1", help="default 127.0.0.1")
-    p.add_argument("--port", type=int, default=8000, help="default 8000")
-    p.add_argument("--workers", type=int, help="worker processes (default: WORKER_COUNT, 1)")
-    p.add_argument(
-        "--api-processes",
-        type=int,
-        help="API processes sharing the port (default: API_PROCESSES, 1: the API runs in this process)",
-    )
-    p.add_argument(
-        "--adopt-redis",
-        action="store_true",
-        help="use an embedded Redis already serving DATA_DIR (default: refuse, it is another serve's)",
-    )
-    p.set_defaults(run=run_serve)
 
 
 def add_batch(sub: argparse._SubParsersAction) -> None:

@@ -2,8 +2,8 @@
 
 Methods, their parameters (with defaults and which methods take them), solver backends and output
 formats come from the registries. Other packages add commands through the ``shapespectra.commands``
-entry-point group: each entry is a function ``add(subparsers)`` (the service adds ``serve`` and
-``batch``), so the library never imports them.
+entry-point group: each entry is a function ``add(subparsers)`` (the service adds ``batch``, the
+supervisor ``serve``), so the library never imports them.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Process plumbing shared by ``shapespectra serve`` and the workers: children that die with
-their parent, and whether a process is alive."""
+"""Process plumbing shared by ``shapespectra serve`` (the supervisor), the workers and the API's
+upload readers: children that die with their parent, and whether a process is alive."""
 
 from __future__ import annotations
 

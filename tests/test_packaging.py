@@ -1,7 +1,8 @@
 """The packages' layering and the library's install without the service extra.
 
-library (shapespectra) <- store <- worker, service: no package imports one above it, and the
-library imports nothing of the server stack, so ``pip install shapespectra`` is enough for it.
+library (shapespectra) <- store <- worker, service <- supervisor: no package imports one above it
+(the supervisor runs the workers as processes, never imports them), and the library imports
+nothing of the server stack, so ``pip install shapespectra`` is enough for it.
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ SERVER_STACK = {
     "prometheus_client",
 }
 MAY_NOT_IMPORT = {
-    "shapespectra": {"store", "service", "worker", *SERVER_STACK},
-    "store": {"service", "worker"},
-    "worker": {"service"},
-    "service": {"worker"},
+    "shapespectra": {"store", "service", "worker", "supervisor", *SERVER_STACK},
+    "store": {"service", "worker", "supervisor"},
+    "worker": {"service", "supervisor"},
+    "service": {"worker", "supervisor"},
+    "supervisor": {"worker"},
 }
 
 
@@ -112,14 +114,15 @@ def test_service_commands_without_the_extra_say_what_to_install(tmp_path, comman
 def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     """A fresh venv, ``pip install --only-binary :all:`` of the library and of its service extra
     (what a machine without a C compiler can do: meshoptimizer, which ships no wheels, is the
-    optional ``meshopt`` extra): both install and import, and compress=meshopt says what to add."""
+    optional ``meshopt`` extra): both install and import (the supervisor too), and compress=meshopt says
+    what to add."""
     import shutil
 
     source = tmp_path / "src"  # a copy: the build writes build/ and egg-info into its source tree
     source.mkdir()
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, source / name)
-    for package in ("shapespectra", "store", "service", "worker"):
+    for package in ("shapespectra", "store", "service", "worker", "supervisor"):
         shutil.copytree(ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__"))
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
@@ -133,7 +136,7 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
         )
         assert result.returncode == 0, result.stderr[-3000:]
     code = """
-import shapespectra as ss, service.asgi, worker, store.config
+import shapespectra as ss, service.asgi, worker, store.config, supervisor.serve
 try:
     ss.export_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "glb", "meshopt")
 except ss.ParameterError as exc:

@@ -123,7 +123,7 @@ def test_dockerfile_default_command_is_the_api():
     text = (ROOT / "Dockerfile").read_text()
     cmd = next(line for line in text.splitlines() if line.startswith("CMD"))
     check_command(json.loads(cmd[3:].strip()))
-    for package in ("shapespectra", "store", "service", "worker"):
+    for package in ("shapespectra", "store", "service", "worker", "supervisor"):
         assert f"COPY {package} ./{package}" in text
     assert "ARG BASE=python:3.11-slim" in text and "FROM ${BASE}" in text
     assert "--only-binary :all:" in text and '".[${EXTRAS}]"' in text and "ARG EXTRAS=service" in text

@@ -1,8 +1,9 @@
-"""``python -m service.api_process --fd N``: one of the API processes of ``shapespectra serve
+"""``python -m supervisor.api_process --fd N``: one of the API processes of ``shapespectra serve
 --api-processes N``, serving the listening socket it inherited as file descriptor ``N``.
 
 Its settings come from the environment serve gives it (the Redis URLs of the embedded servers).
-SIGTERM or SIGINT stop it gracefully (uvicorn's handlers).
+SIGTERM or SIGINT stop it gracefully (uvicorn's handlers). :func:`api_config` is uvicorn's
+configuration of the API, here and in serve's own process (:mod:`supervisor.api`).
 """
 
 from __future__ import annotations
@@ -12,10 +13,9 @@ import socket
 
 import uvicorn
 
+from service.main import create_app
+from service.protocol import protocol_with
 from store import Settings, get_settings
-
-from .main import create_app
-from .protocol import protocol_with
 
 
 def api_config(settings: Settings, **where) -> uvicorn.Config:
@@ -32,7 +32,7 @@ def api_config(settings: Settings, **where) -> uvicorn.Config:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m service.api_process", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m supervisor.api_process", description=__doc__)
     parser.add_argument("--fd", type=int, required=True, help="the inherited listening socket")
     args = parser.parse_args()
     listener = socket.socket(fileno=args.fd)

@@ -35,7 +35,7 @@ def processes(serve: ServeProcess) -> dict[str, list[int]]:
             found["queue"].append(pid)
         elif "cache.sock" in line:
             found["cache"].append(pid)
-        elif "service.api_process" in line:
+        elif "supervisor.api_process" in line:
             found.setdefault("api", []).append(pid)
         elif "-m worker" in line and (fields := stat_fields(pid)) is not None:
             found["worker" if int(fields[1]) == serve.proc.pid else "horse"].append(pid)

@@ -1,4 +1,5 @@
-"""`shapespectra serve` with its embedded Redis, and `shapespectra batch` against it, as processes."""
+"""`shapespectra batch` (service/batch_client.py) and the batches API against a real
+`shapespectra serve` with its embedded Redis, as processes."""
 
 from __future__ import annotations
 
@@ -24,28 +25,6 @@ def served(tmp_path_factory):
     serve = ServeProcess(tmp_path_factory.mktemp("serve") / "data").start()
     yield serve.url, serve.log, serve.data_dir, serve.proc
     serve.stop()
-
-
-def test_serve_prints_the_url_and_is_ready(served):
-    url, log, data_dir, _ = served
-    assert f"ShapeSpectra API on {url}/ (1 worker(s), embedded Redis in {data_dir}); Ctrl-C stops it" in log
-    ready = httpx.get(f"{url}/readyz").json()
-    assert ready == {"status": "ready", "workers": 1}
-    assert any(data_dir.iterdir())  # the embedded Redis keeps its files there
-
-
-def test_serve_with_the_default_data_dir_relative_to_where_it_runs(tmp_path):
-    """As `bash dev.sh serve` on a fresh checkout: DATA_DIR unset, so ``.shapespectra`` under the
-    working directory (Redis changes to its folder before it binds its socket: a relative socket
-    path failed there)."""
-    serve = ServeProcess(tmp_path / ".shapespectra")
-    del serve.env["DATA_DIR"]
-    serve.start()
-    try:
-        assert httpx.get(f"{serve.url}/readyz").json() == {"status": "ready", "workers": 1}
-        assert (tmp_path / ".shapespectra" / "queue.sock").is_socket()
-    finally:
-        serve.stop()
 
 
 def run_batch(url: str, *args, cwd) -> subprocess.CompletedProcess:
