@@ -8,6 +8,7 @@ nothing of the server stack, so ``pip install shapespectra`` is enough for it.
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -54,6 +55,31 @@ def test_no_package_imports_upward(package):
         for path in (ROOT / package).rglob("*.py")
     }
     assert {path: names for path, names in offending.items() if names} == {}
+
+
+def test_the_service_and_the_workers_never_load_the_supervisor():
+    """The HTTP application and the workers stand alone: every module of ``service`` and ``worker``
+    imported, the app created (``service.asgi``), and nothing of ``supervisor`` loaded (the check
+    above reads only the imports written at a module's top; this one runs them)."""
+    code = """
+import importlib, pkgutil, sys
+import service, worker
+for package in (service, worker):
+    for module in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+        if not module.name.endswith(".__main__"):
+            importlib.import_module(module.name)
+print(sorted(name for name in sys.modules if name.split(".")[0] in ("service", "worker")))
+print(sorted(name for name in sys.modules if name.split(".")[0] == "supervisor"))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "CACHE_REDIS_URL")}
+    env["PYTHONPATH"] = str(ROOT)
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    loaded, supervisor = result.stdout.splitlines()[-2:]
+    assert "'service.asgi'" in loaded and "'service.routes.meshes'" in loaded and "'worker.jobs'" in loaded
+    assert supervisor == "[]"
 
 
 BLOCKER = f"""
@@ -114,8 +140,8 @@ def test_service_commands_without_the_extra_say_what_to_install(tmp_path, comman
 def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     """A fresh venv, ``pip install --only-binary :all:`` of the library and of its service extra
     (what a machine without a C compiler can do: meshoptimizer, which ships no wheels, is the
-    optional ``meshopt`` extra): both install and import (the supervisor too), and compress=meshopt says
-    what to add."""
+    optional ``meshopt`` extra): both install and import (the supervisor too), the commands of the
+    entry points load, and compress=meshopt says what to add."""
     import shutil
 
     source = tmp_path / "src"  # a copy: the build writes build/ and egg-info into its source tree
@@ -146,3 +172,12 @@ print(len(ss.export_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], "glb", 
     result = subprocess.run([python, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "pip install 'shapespectra[meshopt]'" in result.stdout and result.stdout.endswith("True\n")
+    for command in ("serve", "batch"):  # the commands' entry points name modules the wheel holds
+        result = subprocess.run(
+            [str(venv / "bin" / "shapespectra"), command, "--help"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert result.returncode == 0 and f"usage: shapespectra {command}" in result.stdout, result.stderr
