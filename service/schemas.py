@@ -113,12 +113,20 @@ class BandsLayout(BaseModel):
     scale per band, then each band as int16 ``(vertices, 3)`` padded to 4 bytes (``D_b = q *
     scale``) where its scale is positive, float32 where it is 0, then the faces
     (``shapespectra.compact``). The filtered mesh for gains ``g_b`` is
-    ``V = allpass + sum_b (g_b - 1) D_b``, for every method.
+    ``V = allpass + sum_b (g_b - 1) D_b``, for every method whose ``recombine`` is ``client``.
+    A method with a synthesis of its own (``ntv``: filtered normals, then a Poisson
+    reconstruction, not affine in the gains) has no displacements: ``recombine`` is ``service``,
+    ``GET .../bands`` is refused (422) and every change is ``POST .../filter``.
     """
 
     vertices: int
     faces: int
     bands: int
+    recombine: Literal["client", "service"] = Field(
+        "client",
+        description="client: V = allpass + sum_b (g_b - 1) D_b from GET .../bands; service: the "
+        "synthesis is not affine in the gains, ask POST .../filter for each change",
+    )
     gain_range: list[float] = Field(
         default_factory=lambda: list(ss.compact.GAIN_RANGE),
         description="the gains a client should offer: int16 bands keep their error bound over this range",
@@ -211,7 +219,13 @@ class BatchPublic(BaseModel):
 class MethodPublic(BaseModel):
     description: str = Field(description="what it is, in one line")
     reference: str = Field(description="where it is in the paper")
-    channels: int = Field(description="values per vertex of its bands")
+    channels: int = Field(description="values per vertex (or face) of its bands")
+    bands_on: Literal["vertices", "faces"] = Field("vertices", description="where its bands live")
+    recombine: Literal["client", "service"] = Field(
+        "client",
+        description="client: its synthesis is affine in the gains (GET .../bands and recombine); "
+        "service: it has a synthesis of its own, every change is POST .../filter",
+    )
     form: list[str] = Field(description="the parameters a form shows first")
     parts: list[str] = Field(description="the parts= it takes: together, and each for the flows")
     params: dict[str, dict[str, Any]] = Field(
