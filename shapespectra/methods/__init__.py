@@ -5,8 +5,8 @@ zero-homogeneous flow) decorated with :func:`register`, in a module of this pack
 everything the rest of the project needs to know about it: its name, a one-line summary, its
 paper reference, its parameter model, the channels of its bands, where they live (vertices or
 faces), whether they are offsets from a base shape or become a shape by a synthesis of its own
-(not affine in the gains: ``ntv``'s reconstruction from normals), its working memory per vertex, the parameters a form shows first and its rank
-in listings. Parameter resolution, memory estimates, the API's schemas and ``/v1/methods``, the
+(not affine in the gains: ``ntv``'s reconstruction from normals), its working memory per
+vertex, the parameters a form shows first and its rank in listings. Parameter resolution, memory estimates, the API's schemas and ``/v1/methods``, the
 command line and the web page's forms all read :data:`METHODS`; adding a method is one module here
 plus its test, or a module of another package named by an entry point of the group
 ``shapespectra.methods`` (:data:`PLUGIN_GROUP`), which every process that imports the library
