@@ -8,7 +8,7 @@ from typing import Annotated
 import redis
 from fastapi import Depends, Request
 
-from store import Jobs, Settings, Store
+from store import Jobs, Settings, Store, redis_client
 
 from .errors import NotConfigured
 from .intake import IntakePool, ThreadIntake, intake_pool
@@ -53,7 +53,7 @@ class Resources:
 
 def connect(url: str) -> redis.Redis:
     """A connection for the API: requests fail fast (a 503) rather than hang while Redis is away."""
-    return redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10)
+    return redis_client(url, socket_timeout=5, socket_connect_timeout=2, health_check_interval=10)
 
 
 async def get_resources(request: Request) -> Resources:

@@ -7,6 +7,7 @@ this package; it imports only the library. Every Redis key the project writes is
 """
 
 from .config import Settings, get_settings
+from .connection import redis_client
 from .errors import MeshEvicted, NotFinished, NotFound, QuotaExceeded, ResultExpired, StoreError
 from .jobs import Jobs
 from .keys import Keys
@@ -25,4 +26,5 @@ __all__ = [
     "Store",
     "StoreError",
     "get_settings",
+    "redis_client",
 ]

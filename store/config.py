@@ -34,6 +34,11 @@ class Settings(BaseSettings):
         description="the Redis of cached meshes and bands, which may evict (maxmemory with allkeys-lru); "
         "unset: the same as REDIS_URL",
     )
+    redis_ca_cert: str | None = Field(
+        None,
+        description="PEM file of the CA that signed the Redis servers' TLS certificates, for rediss:// URLs "
+        "(unset: the system's CAs)",
+    )
     redis_maxmemory: int = Field(
         default_factory=quarter_of_memory,
         description="maxmemory of the embedded cache Redis, bytes (default a quarter of the machine's memory)",

@@ -28,8 +28,10 @@ def check(settings) -> int:
     import redis
     from rq import Worker
 
+    from store import redis_client
+
     try:
-        connection = redis.Redis.from_url(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
+        connection = redis_client(settings.redis_url, socket_timeout=5, socket_connect_timeout=5)
         ours = [
             w
             for w in Worker.all(connection=connection)

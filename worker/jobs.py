@@ -23,7 +23,7 @@ from rq import get_current_job
 from rq.timeouts import JobTimeoutException
 
 import shapespectra as ss
-from store import Store, get_settings
+from store import Store, get_settings, redis_client
 
 RESULT_WAIT_SECONDS = 60.0
 """How long a finished computation waits for Redis to come back to store its result."""
@@ -54,7 +54,7 @@ class JobInputError(Exception):
 def cache_connection() -> redis.Redis | None:
     """This worker's connection to the cache Redis (``CACHE_REDIS_URL``), or ``None``: the queue's."""
     url = get_settings().cache_redis_url
-    return redis.Redis.from_url(url, socket_connect_timeout=5) if url else None
+    return redis_client(url, socket_connect_timeout=5) if url else None
 
 
 def decompose_job(decomposition_id: str, layout: dict) -> dict:

@@ -28,7 +28,7 @@ from rq import Worker
 from rq.serializers import JSONSerializer
 
 import shapespectra as ss
-from store import Jobs, Settings, Store
+from store import Jobs, Settings, Store, redis_client
 from store.processes import alive, die_with_parent
 
 log = logging.getLogger("shapespectra.worker")
@@ -91,7 +91,7 @@ class ResilientWorker(Worker):
 
 def connect(url: str) -> redis.Redis:
     """A connection for a worker: no read timeout (rq blocks on the queue), a short connect timeout."""
-    return redis.Redis.from_url(url, socket_connect_timeout=5, health_check_interval=30)
+    return redis_client(url, socket_connect_timeout=5, health_check_interval=30)
 
 
 def run(settings: Settings, name: str | None = None, burst: bool = False) -> None:
