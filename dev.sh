@@ -4,6 +4,7 @@
 #   bash dev.sh serve  the service: API, one worker, embedded Redis unless REDIS_URL is set
 #   bash dev.sh test   ruff and the whole test suite (and the glTF validator, with npm, when node is here)
 #   bash dev.sh demo   decompose and filter the bundled example offline, print where the files went
+#   bash dev.sh deploy [down [-v]]  the compose deployment in containers (podman, or docker): see deploy()
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -25,6 +26,148 @@ install() {
         rm -f .venv/.installed-*
         touch "$stamp"
     fi
+}
+
+generate_tls() {
+    # A CA of this deployment and the Redis servers' certificate for the names compose gives them.
+    local dir=$1
+    [[ -s $dir/ca.crt && -s $dir/redis.crt && -s $dir/redis.key ]] && return
+    command -v openssl >/dev/null || { echo "dev.sh deploy: REDIS_TLS=1 needs openssl" >&2; exit 1; }
+    mkdir -p "$dir"
+    openssl req -x509 -newkey rsa:2048 -nodes -days 825 -subj "/CN=shapespectra deployment CA" \
+        -keyout "$dir/ca.key" -out "$dir/ca.crt" 2>/dev/null
+    openssl req -newkey rsa:2048 -nodes -subj "/CN=redis" -keyout "$dir/redis.key" -out "$dir/redis.csr" 2>/dev/null
+    printf 'subjectAltName=DNS:redis-queue,DNS:redis-cache,DNS:localhost,IP:127.0.0.1\n' >"$dir/san.ext"
+    openssl x509 -req -in "$dir/redis.csr" -CA "$dir/ca.crt" -CAkey "$dir/ca.key" -CAcreateserial \
+        -days 825 -extfile "$dir/san.ext" -out "$dir/redis.crt" 2>/dev/null
+    rm -f "$dir/redis.csr" "$dir/san.ext" "$dir/ca.srl"
+    # the servers run as Debian's redis user: the key must be readable in the container; the
+    # deployment's folder (mode 700) keeps it from other users of this machine
+    chmod 644 "$dir/redis.key" "$dir/redis.crt" "$dir/ca.crt"
+}
+
+deploy() {
+    # The compose deployment (docker-compose.yml) in containers, detached: the queue's Redis (AOF),
+    # the cache's Redis (maxmemory), the API on 127.0.0.1:$API_PORT and $WORKERS worker containers.
+    # Builds the images when missing (deploy/build-image.sh), makes the Redis password (kept in
+    # $DEPLOY_DIR/redis-password, mode 600, unless REDIS_PASSWORD is set) and, with REDIS_TLS=1, a CA
+    # and the servers' certificate ($DEPLOY_DIR/tls: rediss:// everywhere). `down` removes every
+    # container and the network (`down -v` the Redis volumes too).
+    # Environment: WORKERS (2), API_PORT (8000), COMPOSE_PROJECT_NAME (shapespectra), ENGINE
+    # (podman|docker), IMAGE, REDIS_IMAGE (redis:7 where BASE is set, else Debian's redis-server built
+    # here), BASE, DEPLOY_DIR (.deploy), COMPOSE_FILE (docker-compose.yml[:more files]),
+    # DEPLOY_TIMEOUT (seconds to wait for the API, 300).
+    local project=${COMPOSE_PROJECT_NAME:-shapespectra} port=${API_PORT:-8000} workers=${WORKERS:-2}
+    local state=${DEPLOY_DIR:-.deploy}
+    [[ $workers =~ ^[0-9]+$ ]] || { echo "dev.sh deploy: WORKERS must be a whole number, not '$workers'" >&2; exit 2; }
+    [[ $port =~ ^[0-9]+$ ]] || { echo "dev.sh deploy: API_PORT must be a port number, not '$port'" >&2; exit 2; }
+    local engine=${ENGINE:-}
+    if [[ -z $engine ]]; then
+        if command -v podman >/dev/null; then
+            engine=podman
+        elif command -v docker >/dev/null && docker info >/dev/null 2>&1; then
+            engine=docker
+        else
+            echo "dev.sh deploy: needs podman (apt-get install podman runc) or docker with a running daemon" >&2
+            exit 1
+        fi
+    fi
+    engine=$(basename "$engine")
+    local compose=() files=()
+    IFS=: read -r -a files <<<"${COMPOSE_FILE:-docker-compose.yml}"
+    if [[ $engine == podman ]]; then
+        local podman_compose
+        podman_compose=$(command -v podman-compose || true)
+        [[ -n $podman_compose ]] || { install && podman_compose=.venv/bin/podman-compose; }
+        local hard_nofile
+        hard_nofile=$(ulimit -Hn)
+        [[ $hard_nofile == unlimited ]] && hard_nofile=1048576
+        compose=("$podman_compose" --no-ansi --in-pod false -p "$project"
+            --podman-run-args "--ulimit nofile=$hard_nofile:$hard_nofile --ulimit nproc=4096:4096")
+        # crun refuses some kernels' hybrid cgroups; runc, where it is installed, runs everywhere
+        command -v runc >/dev/null && compose+=(--podman-args "--runtime $(command -v runc)")
+    else
+        compose=(docker compose -p "$project")
+    fi
+    local redis_image=${REDIS_IMAGE:-}
+    [[ -z $redis_image ]] && { [[ -n ${BASE:-} ]] && redis_image=redis:7 || redis_image=localhost/shapespectra-redis:bookworm; }
+    export IMAGE=${IMAGE:-shapespectra:latest} REDIS_IMAGE=$redis_image API_PORT=$port
+    if [[ ${REDIS_TLS:-0} == 1 ]]; then
+        generate_tls "$state/tls"
+        export REDIS_SCHEME=rediss REDIS_TLS_DIR
+        REDIS_TLS_DIR=$(cd "$state/tls" && pwd)
+        [[ " ${files[*]} " == *" deploy/compose.tls.yml "* ]] || files+=(deploy/compose.tls.yml)
+    fi
+    local file
+    for file in "${files[@]}"; do compose+=(-f "$file"); done
+
+    if [[ ${1:-} == down ]]; then
+        [[ -z ${2:-} || ${2:-} == -v ]] || { echo "usage: bash dev.sh deploy down [-v]" >&2; exit 2; }
+        # By the project's label, not by compose's list: compose down forgets the scaled workers.
+        local label=label=com.docker.compose.project=$project ids
+        ids=$("$engine" ps -a -q --filter "$label")
+        local removed
+        removed=$(wc -w <<<"$ids")
+        if [[ -n $ids ]]; then
+            local depend=()
+            [[ $engine == podman ]] && depend=(--depend)  # the API and workers require the Redis servers
+            # shellcheck disable=SC2086
+            "$engine" rm -f "${depend[@]}" $ids >/dev/null 2>&1 || true
+        fi
+        "$engine" network rm "${project}_default" >/dev/null 2>&1 || true
+        local volumes=""
+        if [[ ${2:-} == -v ]]; then
+            volumes=$("$engine" volume ls -q --filter "$label")
+            # shellcheck disable=SC2086
+            [[ -z $volumes ]] || "$engine" volume rm -f $volumes >/dev/null
+        fi
+        local left
+        left=$("$engine" ps -a -q --filter "$label" | wc -l)
+        if ((left > 0)); then
+            echo "dev.sh deploy down: $left containers of $project are left: $engine ps -a --filter $label" >&2
+            exit 1
+        fi
+        echo "dev.sh deploy down: removed the $removed containers of $project and its network$([[ -n $volumes ]] && echo ", and its volumes ($(wc -w <<<"$volumes"))")"
+        return
+    fi
+    [[ -z ${1:-} ]] || { echo "usage: bash dev.sh deploy [down [-v]]" >&2; exit 2; }
+
+    mkdir -p "$state" && chmod 700 "$state"
+    if [[ -z ${REDIS_PASSWORD:-} ]]; then
+        if [[ ! -s $state/redis-password ]]; then
+            (umask 077 && "$python" -c 'import secrets; print(secrets.token_hex(24))' >"$state/redis-password")
+        fi
+        REDIS_PASSWORD=$(<"$state/redis-password")
+    fi
+    [[ $REDIS_PASSWORD =~ ^[A-Za-z0-9._~-]+$ ]] || {
+        echo "dev.sh deploy: REDIS_PASSWORD may hold letters, digits and . _ ~ - only (it goes into URLs)" >&2
+        exit 2
+    }
+    export REDIS_PASSWORD
+    if ! "$engine" image inspect "$IMAGE" >/dev/null 2>&1; then
+        ENGINE=$engine bash deploy/build-image.sh app
+    fi
+    if [[ $REDIS_IMAGE == localhost/shapespectra-redis:* ]] && ! "$engine" image inspect "$REDIS_IMAGE" >/dev/null 2>&1; then
+        ENGINE=$engine bash deploy/build-image.sh redis
+    fi
+    "${compose[@]}" up -d --no-build --scale "worker=$workers" >"$state/up.log" 2>&1 || {
+        tail -20 "$state/up.log" >&2
+        echo "dev.sh deploy: compose up failed (all of it in $state/up.log)" >&2
+        exit 1
+    }
+    local url=http://127.0.0.1:$port deadline=$((SECONDS + ${DEPLOY_TIMEOUT:-300}))
+    until "$python" -c 'import sys, urllib.request; urllib.request.urlopen(sys.argv[1] + "/readyz", timeout=3)' "$url" 2>/dev/null; do
+        if ((SECONDS > deadline)); then
+            "${compose[@]}" logs --tail 20 api >&2 || true
+            echo "dev.sh deploy: $url/readyz did not answer in ${DEPLOY_TIMEOUT:-300} s (bash dev.sh deploy down removes it)" >&2
+            exit 1
+        fi
+        sleep 1
+    done
+    echo "dev.sh deploy: $project is up with $workers workers ($engine): $url (API docs $url/docs)"
+    [[ -s $state/redis-password && $REDIS_PASSWORD == "$(<"$state/redis-password")" ]] \
+        && echo "dev.sh deploy: the Redis password is in $state/redis-password (mode 600)"
+    echo "dev.sh deploy: bash dev.sh deploy down removes every container (down -v the Redis data too)"
 }
 
 case "${1:-}" in
@@ -51,8 +194,11 @@ case "${1:-}" in
         .venv/bin/ruff format --check shapespectra store service worker tests bench docs
         .venv/bin/python -m pytest "${@:2}"
         ;;
+    deploy)
+        deploy "${@:2}"
+        ;;
     *)
-        echo "usage: bash dev.sh serve [--port P --workers N] | test [pytest args] | demo" >&2
+        echo "usage: bash dev.sh serve [--port P --workers N] | test [pytest args] | demo | deploy [down [-v]]" >&2
         exit 2
         ;;
 esac

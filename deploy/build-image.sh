@@ -4,6 +4,8 @@
 #   bash deploy/build-image.sh                    shapespectra:latest on localhost/debian-python:bookworm
 #   BASE=python:3.11-slim bash deploy/build-image.sh
 #   EXTRAS=service,meshopt bash deploy/build-image.sh   with ?compress=meshopt (compiled in the build stage)
+#   bash deploy/build-image.sh redis              localhost/shapespectra-redis:bookworm, Debian's redis-server
+#                                                 on the same base (deploy/redis.Containerfile), for compose
 # Environment: ENGINE (podman|docker), IMAGE (default shapespectra:latest), BASE, EXTRAS (default
 # service), BASE_DIR (where the base's root is debootstrapped, default /var/tmp/shapespectra-base),
 # MIRROR (default: the first Debian mirror apt uses here), CA (the CA bundle pip uses: pip's `cert`
@@ -16,7 +18,12 @@ if [[ -z $engine ]]; then
     echo "build-image.sh: needs podman or docker (apt-get install podman)" >&2
     exit 1
 fi
-image=${IMAGE:-shapespectra:latest}
+target=${1:-app}
+case $target in
+    app) image=${IMAGE:-shapespectra:latest} ;;
+    redis) image=${REDIS_IMAGE:-localhost/shapespectra-redis:bookworm} ;;
+    *) echo "usage: bash deploy/build-image.sh [app|redis]" >&2; exit 2 ;;
+esac
 debian_base=localhost/debian-python:bookworm
 base=${BASE:-$debian_base}
 run_flags=()
@@ -56,6 +63,11 @@ fi
 format=()
 [[ $(basename "$engine") == podman ]] && format=(--format docker)  # OCI images have no HEALTHCHECK
 start=$SECONDS
-"$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" \
-    --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service}" -t "$image" .
+if [[ $target == redis ]]; then
+    "$engine" build "${format[@]}" "${run_flags[@]}" --build-arg "BASE=$base" -t "$image" \
+        -f deploy/redis.Containerfile deploy
+else
+    "$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" \
+        --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service}" -t "$image" .
+fi
 echo "build-image.sh: $image built in $((SECONDS - start)) s, $("$engine" image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')" >&2

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +26,36 @@ HAS_MESHOPTIMIZER = importlib.util.find_spec("meshoptimizer") is not None
 """Whether the optional ``meshopt`` extra is installed (``.venv`` has it: the test extra includes it)."""
 
 
+@functools.cache
+def container_engine() -> str | None:
+    """The path of podman, or of docker with a daemon that answers ``docker info``; None without
+    either. The one check of whether this machine can run the ``containers`` tests."""
+    for name in ("podman", "docker"):
+        engine = shutil.which(name)
+        if engine and subprocess.run([engine, "info"], capture_output=True, timeout=60).returncode == 0:
+            return engine
+    return None
+
+
+def containers_skip_reason() -> str | None:
+    """Why the tests marked ``containers`` do not run here, or None when they do: they run wherever
+    podman or a Docker daemon answers, unless SHAPESPECTRA_CONTAINER_TESTS=0 says not to."""
+    if os.environ.get("SHAPESPECTRA_CONTAINER_TESTS") == "0":
+        return "SHAPESPECTRA_CONTAINER_TESTS=0: the container tests are turned off"
+    if container_engine() is None:
+        return "neither podman nor a Docker daemon answers here: apt-get install podman runc to run them"
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
     """Without meshoptimizer, skip the tests that write or read ?compress=meshopt: those marked
-    ``meshopt`` and every case parametrised with ``"meshopt"``."""
+    ``meshopt`` and every case parametrised with ``"meshopt"``. Without a container engine, skip
+    those marked ``containers``, with the reason."""
+    containers = [item for item in items if item.get_closest_marker("containers")]
+    reason = containers_skip_reason() if containers else None
+    for item in containers:
+        if reason:
+            item.add_marker(pytest.mark.skip(reason=reason))
     if HAS_MESHOPTIMIZER:
         return
     skip = pytest.mark.skip(reason="meshoptimizer is not installed: pip install 'shapespectra[meshopt]'")

@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from service.openapi import DEFAULT_PATH, openapi_document
+from tests.conftest import container_engine
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,26 +40,24 @@ def test_compose_services_run_real_entry_points():
         check_command(service["command"])
         assert service["restart"] == "unless-stopped" and service["healthcheck"]["test"][0] == "CMD"
         if not name.startswith("redis"):
-            assert service["image"] == "shapespectra:latest"
-            assert service["environment"]["REDIS_URL"] == "redis://redis-queue:6379/0"
-            assert service["environment"]["CACHE_REDIS_URL"] == "redis://redis-cache:6379/0"
-    queue, cache = services["redis-queue"]["command"], services["redis-cache"]["command"]
+            assert service["image"] == "${IMAGE:-shapespectra:latest}"
+            password = "${REDIS_PASSWORD:?set REDIS_PASSWORD"
+            assert service["environment"]["REDIS_URL"].startswith(f"${{REDIS_SCHEME:-redis}}://:{password}")
+            assert service["environment"]["REDIS_URL"].endswith("}@redis-queue:6379/0")
+            assert service["environment"]["CACHE_REDIS_URL"].endswith("}@redis-cache:6379/0")
+        else:
+            assert service["image"] == "${REDIS_IMAGE:-redis:7}"
+            assert service["environment"]["REDISCLI_AUTH"].startswith("${REDIS_PASSWORD:?")
+    # the Redis servers' own command line follows the shell that writes their password's config
+    queue, cache = services["redis-queue"]["command"][4:], services["redis-cache"]["command"][4:]
+    for name in ("redis-queue", "redis-cache"):
+        shell = services[name]["command"]
+        assert shell[:2] == ["sh", "-c"] and "requirepass" in shell[2] and "exec redis-server" in shell[2]
     assert queue[queue.index("--maxmemory-policy") + 1] == "noeviction"
     assert cache[cache.index("--maxmemory-policy") + 1] == "allkeys-lru" and "--maxmemory" in cache
     api = services["api"]["command"]
     assert api[api.index("--http") + 1] == "service.protocol:HttpProtocol" and "--workers" not in api
     check_command(services["worker"]["healthcheck"]["test"][1:])
-
-
-def container_engine() -> str | None:
-    """podman, or docker with a daemon that answers; None without either."""
-    import subprocess
-
-    for name in ("podman", "docker"):
-        engine = shutil.which(name)
-        if engine and subprocess.run([engine, "info"], capture_output=True).returncode == 0:
-            return engine
-    return None
 
 
 @pytest.mark.containers
@@ -70,13 +69,7 @@ def test_the_image_builds_runs_as_non_root_and_answers_its_healthcheck():
     import subprocess
     import time
 
-    if os.environ.get("SHAPESPECTRA_CONTAINER_TESTS") != "1":
-        pytest.skip(
-            "set SHAPESPECTRA_CONTAINER_TESTS=1 to build and run the image (podman or docker; minutes)"
-        )
     engine = container_engine()
-    if engine is None:
-        pytest.skip("neither podman nor a Docker daemon on this machine: the image is not built here")
     image = "shapespectra:test"
     env = {**os.environ, "ENGINE": engine, "IMAGE": image}
     result = subprocess.run(
