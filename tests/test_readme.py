@@ -48,11 +48,20 @@ KNOWN = (
 )
 
 
+NOT_RUN_HERE = {
+    "WORKERS=2 bash dev.sh deploy": "it starts containers: tests/containers/test_containers.py runs "
+    "`bash dev.sh deploy` and `deploy down` with a project, port and state folder of its own, so that "
+    "a user's deployment on 127.0.0.1:8000 is never touched",
+}
+"""README blocks that this file does not run, each with where it is run instead."""
+
+
 def test_every_readme_block_is_run_here():
     starts = [text.lstrip() for _, text in readme_blocks()]
-    unknown = [text.splitlines()[0] for text in starts if not text.startswith(KNOWN)]
+    known = KNOWN + tuple(NOT_RUN_HERE)
+    unknown = [text.splitlines()[0] for text in starts if not text.startswith(known)]
     assert not unknown, f"README blocks no test runs (add them to tests/test_readme.py): {unknown}"
-    assert len(starts) == len(KNOWN)
+    assert len(starts) == len(known)
 
 
 @pytest.fixture

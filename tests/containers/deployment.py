@@ -1,0 +1,176 @@
+"""A compose deployment of its own, brought up and down with ``bash dev.sh deploy``, for the
+containers tests and bench/containers.py: its own project name, API port and state folder, so a
+user's deployment is never touched."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[2]
+TEST_COMPOSE = Path(__file__).with_name("compose.test.yml")
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+class Deployment:
+    """One deployment: ``up()``, then the engine's commands on its containers, then ``down()``.
+
+    Parameters
+    ----------
+    engine : path of podman or docker
+    project : compose project name (every container, the network and the volumes carry it)
+    state_dir : its ``DEPLOY_DIR``: the Redis password, the TLS CA and certificates
+    workers : worker containers
+    tls : rediss:// between every container and Redis (``REDIS_TLS=1``)
+    """
+
+    def __init__(self, engine: str, project: str, state_dir: Path, workers: int = 2, tls: bool = True):
+        self.engine, self.project, self.state_dir = engine, project, state_dir
+        self.workers, self.tls = workers, tls
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.network = f"{project}_default"
+        self.http = httpx.Client(base_url=self.url, timeout=30)
+
+    def env(self, workers: int | None = None) -> dict[str, str]:
+        return {
+            **os.environ,
+            "PATH": f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}",  # its podman-compose
+            "ENGINE": self.engine,
+            "COMPOSE_PROJECT_NAME": self.project,
+            "API_PORT": str(self.port),
+            "WORKERS": str(self.workers if workers is None else workers),
+            "DEPLOY_DIR": str(self.state_dir),
+            "REDIS_TLS": "1" if self.tls else "0",
+            "COMPOSE_FILE": f"docker-compose.yml:{TEST_COMPOSE.relative_to(ROOT)}",
+        }
+
+    def dev_deploy(self, *args: str, workers: int | None = None, timeout: float = 1200) -> str:
+        done = subprocess.run(
+            ["bash", "dev.sh", "deploy", *args],
+            cwd=ROOT,
+            env=self.env(workers),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+        assert done.returncode == 0, (
+            f"dev.sh deploy {' '.join(args)}: {done.stdout[-2000:]}{done.stderr[-3000:]}"
+        )
+        return done.stdout
+
+    def up(self, workers: int | None = None) -> str:
+        return self.dev_deploy(workers=workers)
+
+    def down(self) -> str:
+        return self.dev_deploy("down", "-v", timeout=300)
+
+    def run(
+        self, *args: str, check: bool = True, timeout: float = 120, env: dict[str, str] | None = None
+    ) -> subprocess.CompletedProcess:
+        done = subprocess.run([self.engine, *args], capture_output=True, text=True, timeout=timeout, env=env)
+        assert not check or done.returncode == 0, f"{' '.join(args)}: {done.stderr[-2000:]}"
+        return done
+
+    def containers(self, service: str) -> list[str]:
+        """Names of the service's containers, running or not."""
+        out = self.run(
+            "ps",
+            "-a",
+            "--filter",
+            f"label=com.docker.compose.project={self.project}",
+            "--filter",
+            f"label=com.docker.compose.service={service}",
+            "--format",
+            "{{.Names}}",
+        ).stdout
+        return sorted(out.split())
+
+    def left(self) -> list[str]:
+        out = self.run(
+            "ps", "-a", "-q", "--filter", f"label=com.docker.compose.project={self.project}"
+        ).stdout
+        return out.split()
+
+    def inspect(self, container: str) -> dict:
+        return json.loads(self.run("inspect", container).stdout)[0]
+
+    def redis_cli(self, service: str, *command: str) -> str:
+        """redis-cli in the service's Redis container, authenticated (REDISCLI_AUTH), over TLS if on."""
+        tls = ["--tls", "--cacert", "/tls/ca.crt"] if self.tls else []
+        return self.run("exec", self.containers(service)[0], "redis-cli", *tls, *command).stdout.strip()
+
+    def attempts(self, decomposition_id: str, retries: int) -> int:
+        """How many times rq started the decomposition's job (``retries`` is the deployment's
+        JOB_RETRIES: rq counts down ``retries_left`` at each retry)."""
+        from store import Keys
+
+        job = "rq:job:" + Keys("shapespectra:", "shapespectra").job_id(decomposition_id)
+        left = self.redis_cli("redis-queue", "hget", job, "retries_left")
+        return 1 + retries - int(left) if left else 1
+
+    def podman_conf(self) -> dict[str, str]:
+        """The environment for podman commands that take no --ulimit (kube play): a containers.conf
+        with the machine's limits (podman's defaults exceed some machines')."""
+        import resource
+
+        hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+        conf = self.state_dir / "containers.conf"
+        conf.write_text(f'[containers]\ndefault_ulimits = ["nofile={hard}:{hard}", "nproc=4096:4096"]\n')
+        return {**os.environ, "CONTAINERS_CONF": str(conf)}
+
+    def wait_ready(self, workers: int | None = None, timeout: float = 120) -> float:
+        """Seconds until /readyz answers 200 (with at least ``workers`` workers)."""
+        start = time.monotonic()
+        while True:
+            try:
+                answer = self.http.get("/readyz", timeout=5)
+                if answer.status_code == 200 and (
+                    workers is None or answer.json().get("workers", 0) >= workers
+                ):
+                    return time.monotonic() - start
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() - start < timeout, f"{self.url}/readyz not ready in {timeout} s"
+            time.sleep(0.5)
+
+    def upload(self, path: Path) -> str:
+        answer = self.http.post("/v1/meshes", files={"file": (path.name, path.read_bytes())})
+        assert answer.status_code in (200, 201), answer.text
+        return answer.json()["id"]
+
+    def decompose(self, mesh_id: str, method: str = "m1", **params) -> str:
+        body = {"mesh_id": mesh_id, "method": method, "params": params}
+        answer = self.http.post("/v1/decompositions", json=body)
+        assert answer.status_code in (200, 202), answer.text
+        return answer.json()["id"]
+
+    def status(self, decomposition_id: str) -> dict:
+        answer = self.http.get(f"/v1/decompositions/{decomposition_id}")
+        assert answer.status_code == 200, answer.text
+        return answer.json()
+
+    def wait_status(self, decomposition_id: str, wanted: set[str], timeout: float = 180) -> dict:
+        start = time.monotonic()
+        while True:
+            try:
+                doc = self.status(decomposition_id)
+                if doc["status"] in wanted:
+                    return doc
+                assert doc["status"] not in ("failed", "canceled", "expired"), doc
+            except httpx.HTTPError:
+                pass  # the API restarting
+            assert time.monotonic() - start < timeout, f"{decomposition_id} not {wanted} in {timeout} s"
+            time.sleep(0.25)

@@ -1,0 +1,287 @@
+"""Faults across hosts: the compose deployment in containers (``bash dev.sh deploy``), each worker
+its own network host, Redis with a password over TLS, and its containers killed, cut off, frozen
+and restarted while decompositions run. One deployment for the module, of its own project and
+port; everything it started is removed at the end, whatever happens.
+
+Each test prints what it measured (``-s`` shows it).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.conftest import COW, DATA, container_engine
+from tests.containers.deployment import ROOT, Deployment
+
+pytestmark = [pytest.mark.containers, pytest.mark.slow]
+
+HOMER = DATA / "homer.obj"
+LONG_STEPS = 400
+"""m1 steps on homer (6,002 vertices) that make a job of ~10 s: long enough to hit mid-job."""
+
+JOB_RETRIES = 3
+"""As tests/containers/compose.test.yml sets it."""
+
+FINISHED: list[str] = []
+"""Every decomposition the module saw finish: still readable after the queue's Redis restarts."""
+
+
+@pytest.fixture(scope="module")
+def deployment(tmp_path_factory):
+    engine = container_engine()
+    state = tmp_path_factory.mktemp("deploy")
+    deployment = Deployment(engine, f"sstest{os.getpid()}", state, workers=2, tls=True)
+    try:
+        start = time.monotonic()
+        deployment.up()
+        print(f"\nmeasured: deployment up in {time.monotonic() - start:.1f} s")
+        deployment.wait_ready(workers=2)
+        yield deployment
+    finally:  # a failure, or Ctrl-C, in the tests or in up() itself
+        deployment.down()
+        assert deployment.left() == []
+
+
+@pytest.fixture(scope="module")
+def homer_id(deployment) -> str:
+    return deployment.upload(HOMER)
+
+
+def long_job(deployment, homer_id, steps: int) -> str:
+    """A fresh ~10 s decomposition (a new step count: never cached), once it runs on a worker."""
+    decomposition_id = deployment.decompose(homer_id, "m1", steps=steps)
+    deployment.wait_status(decomposition_id, {"running"}, timeout=60)
+    time.sleep(1.5)  # into the flow
+    return decomposition_id
+
+
+def finish(deployment, decomposition_id: str, since: float, timeout: float = 240) -> float:
+    deployment.wait_status(decomposition_id, {"finished"}, timeout=timeout)
+    FINISHED.append(decomposition_id)
+    return time.monotonic() - since
+
+
+def test_a_decomposition_runs_through_redis_with_a_password_over_tls(deployment):
+    """The URLs say rediss:// with a password; Redis refuses plain TCP and unauthenticated clients."""
+    for service in ("api", "worker"):
+        env = dict(
+            e.split("=", 1) for e in deployment.inspect(deployment.containers(service)[0])["Config"]["Env"]
+        )
+        assert env["REDIS_URL"].startswith("rediss://:") and env["REDIS_URL"].endswith("@redis-queue:6379/0")
+        assert env["REDIS_CA_CERT"] == "/tls/ca.crt"
+    queue = deployment.containers("redis-queue")[0]
+    plain = deployment.run("exec", queue, "redis-cli", "ping", check=False)
+    assert "PONG" not in plain.stdout  # no plain port
+    anonymous = deployment.run(
+        "exec", queue, "env", "-u", "REDISCLI_AUTH", "redis-cli", "--tls", "--cacert", "/tls/ca.crt", "ping"
+    )
+    assert "NOAUTH" in anonymous.stdout
+    wrong = deployment.run(
+        "exec", "-e", "REDISCLI_AUTH=wrong", queue, "redis-cli", "--tls", "--cacert", "/tls/ca.crt", "ping"
+    )
+    assert "WRONGPASS" in wrong.stdout + wrong.stderr
+    assert deployment.redis_cli("redis-queue", "ping") == "PONG"
+    assert "aof_enabled:1" in deployment.redis_cli("redis-queue", "info", "persistence")
+    assert deployment.redis_cli("redis-cache", "config", "get", "maxmemory").split()[-1] == str(4 * 1024**3)
+    start = time.monotonic()
+    cow = deployment.decompose(deployment.upload(COW), "m1")
+    print(f"\nmeasured: cow m1 through the deployment in {finish(deployment, cow, start):.1f} s")
+    hosts = {deployment.inspect(name)["Config"]["Hostname"] for name in deployment.containers("worker")}
+    assert len(hosts) == 2  # each worker its own network host
+
+
+def test_every_worker_container_sigkilled_mid_job_and_the_job_finishes(deployment, homer_id):
+    """``kill -s KILL`` of every worker container while a job runs: podman takes a kill for a stop
+    by the user (the restart policy does not restart it); started again, as an operator or an
+    orchestrator would, a worker finds the job abandoned past the heartbeat grace and re-runs it."""
+    decomposition_id = long_job(deployment, homer_id, LONG_STEPS)
+    workers = deployment.containers("worker")
+    killed = time.monotonic()
+    deployment.run("kill", "-s", "KILL", *workers)
+    time.sleep(3)
+    restarted_by_policy = [w for w in workers if deployment.inspect(w)["State"]["Running"]]
+    assert deployment.status(decomposition_id)["status"] != "finished"
+    down = [w for w in workers if w not in restarted_by_policy]
+    if down:
+        deployment.run("start", *down)
+    took = finish(deployment, decomposition_id, killed)
+    print(
+        f"\nmeasured: every worker SIGKILLed mid-job ({len(workers)}); restarted by the policy: "
+        f"{len(restarted_by_policy)}; the job finished {took:.1f} s after the kill, "
+        f"attempts {deployment.attempts(decomposition_id, JOB_RETRIES)}"
+    )
+
+
+def test_every_worker_process_crashing_is_restarted_by_the_policy(deployment, homer_id):
+    """SIGKILL of each worker container's process from the host (a crash, an OOM kill): the
+    ``unless-stopped`` policy starts the containers again and the job is re-run."""
+    if not deployment.engine.endswith("podman"):
+        pytest.skip("the container's process is on this host with podman only")
+    deployment.wait_ready(workers=2)
+    decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 1)
+    workers = deployment.containers("worker")
+    before = {w: deployment.inspect(w)["RestartCount"] for w in workers}
+    killed = time.monotonic()
+    for worker in workers:
+        os.kill(deployment.inspect(worker)["State"]["Pid"], 9)
+    took = finish(deployment, decomposition_id, killed)
+    restarts = {w: deployment.inspect(w)["RestartCount"] - before[w] for w in workers}
+    assert all(count >= 1 for count in restarts.values()), restarts
+    print(
+        f"\nmeasured: every worker process crashed mid-job; restarts {restarts}; finished {took:.1f} s after"
+    )
+
+
+def busy_worker(deployment) -> str:
+    """The worker container whose rq work horse runs a job (a second python process in it)."""
+    count = "import os; print(sum(1 for p in os.listdir('/proc') if p.isdigit() and 'python' in open(f'/proc/{p}/cmdline', 'rb').read().decode(errors='replace')))"
+    for worker in deployment.containers("worker"):
+        if int(deployment.run("exec", worker, "python", "-c", count).stdout) > 1:
+            return worker
+    raise AssertionError("no worker runs a job")
+
+
+def test_a_worker_cut_off_from_redis_for_30_s_loses_nothing(deployment, homer_id):
+    """The busy worker's container disconnected from the network for 30 s: the other worker takes
+    the job over past the heartbeat grace; the cut-off one comes back and registers again."""
+    deployment.wait_ready(workers=2)
+    decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 2)
+    worker = busy_worker(deployment)
+    cut = time.monotonic()
+    deployment.run("network", "disconnect", deployment.network, worker)
+    try:
+        while deployment.status(decomposition_id)["status"] != "finished" and time.monotonic() - cut < 30:
+            time.sleep(0.25)
+        finished_while_cut = time.monotonic() - cut
+        time.sleep(max(0.0, 30 - (time.monotonic() - cut)))
+    finally:
+        deployment.run("network", "connect", deployment.network, worker)
+    reconnected = time.monotonic()
+    took = finish(deployment, decomposition_id, cut)
+    doc = deployment.status(decomposition_id)
+    assert doc["status"] == "finished" and doc["bands"]
+    attempts = deployment.attempts(decomposition_id, JOB_RETRIES)
+    # the cut-off worker is back on the queue: both registered, its container never restarted
+    deployment.wait_ready(workers=2, timeout=120)
+    assert deployment.inspect(worker)["State"]["Running"]
+    print(
+        f"\nmeasured: the busy worker cut off 30 s mid-job; the job finished {min(finished_while_cut, took):.1f} s "
+        f"after the cut (attempts {attempts}); both workers ready {time.monotonic() - reconnected:.1f} s "
+        "after reconnecting"
+    )
+
+
+def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
+    deployment.wait_ready(workers=2)
+    decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 3)
+    worker = busy_worker(deployment)
+    paused = time.monotonic()
+    deployment.run("pause", worker)
+    try:
+        time.sleep(15)  # past the heartbeat grace: the other worker may take the job over
+    finally:
+        deployment.run("unpause", worker)
+    took = finish(deployment, decomposition_id, paused)
+    assert deployment.inspect(worker)["State"]["Running"]
+    print(
+        f"\nmeasured: a worker paused 15 s mid-job; the job finished {took:.1f} s after the pause "
+        f"(attempts {deployment.attempts(decomposition_id, JOB_RETRIES)})"
+    )
+
+
+def test_the_queue_redis_killed_and_started_keeps_every_finished_decomposition(deployment):
+    """SIGKILL, not a clean shutdown (which would save an RDB snapshot too): only the append-only
+    file (fsync every second) brings the finished work back."""
+    assert FINISHED, "the tests before this one finish decompositions"
+    time.sleep(1.5)  # the last writes' fsync
+    queue = deployment.containers("redis-queue")[0]
+    killed = time.monotonic()
+    deployment.run("kill", "-s", "KILL", queue)
+    deployment.run("start", queue)
+    back = deployment.wait_ready(timeout=120)
+    for decomposition_id in FINISHED:
+        assert deployment.status(decomposition_id)["status"] == "finished", decomposition_id
+    print(
+        f"\nmeasured: queue Redis killed and started; ready {time.monotonic() - killed:.1f} s later ({back:.1f} s wait); {len(FINISHED)} finished decompositions all readable"
+    )
+
+
+def test_the_api_container_restarted_serves_a_refilter_again(deployment):
+    decomposition_id = FINISHED[0]
+    body = {"gains": [0.5] * len(deployment.status(decomposition_id)["bands"])}
+    before = deployment.http.post(f"/v1/decompositions/{decomposition_id}/filter", json=body)
+    assert before.status_code == 200, before.text
+    start = time.monotonic()
+    deployment.run("restart", deployment.containers("api")[0])
+    back = deployment.wait_ready(timeout=120)
+    first = time.monotonic()
+    after = deployment.http.post(f"/v1/decompositions/{decomposition_id}/filter", json=body)
+    refilter = time.monotonic() - first
+    assert after.status_code == 200 and after.content == before.content
+    print(
+        f"\nmeasured: API restarted, ready in {time.monotonic() - start - refilter:.1f} s ({back:.1f} s wait); first re-filter from the cache Redis {refilter * 1000:.0f} ms"
+    )
+
+
+def rendered_for_podman(deployment, manifest: Path, replace_env: dict[str, str]) -> str:
+    """A Deployment of deploy/k8s with its settings inline (podman kube play has no ConfigMap or
+    Secret references to resolve here), one replica, the deployment's TLS folder as a volume."""
+    document = next(d for d in yaml.safe_load_all(manifest.read_text()) if d["kind"] == "Deployment")
+    document["spec"]["replicas"] = 1
+    pod = document["spec"]["template"]["spec"]
+    for container in pod["containers"]:
+        container.pop("envFrom", None)
+        container["env"] = [{"name": k, "value": v} for k, v in replace_env.items()]
+        container["volumeMounts"] = [{"name": "tls", "mountPath": "/tls", "readOnly": True}]
+    pod["volumes"] = [
+        {"name": "tls", "hostPath": {"path": str(deployment.state_dir / "tls"), "type": "Directory"}}
+    ]
+    return yaml.safe_dump(document)
+
+
+def test_kube_play_of_the_api_and_worker_deployments_answers_readyz(deployment, tmp_path):
+    if not deployment.engine.endswith("podman"):
+        pytest.skip("podman kube play: docker has no equivalent")
+    password = (deployment.state_dir / "redis-password").read_text().strip()
+    env = {
+        "REDIS_URL": f"rediss://:{password}@redis-queue:6379/0",
+        "CACHE_REDIS_URL": f"rediss://:{password}@redis-cache:6379/0",
+        "REDIS_CA_CERT": "/tls/ca.crt",
+    }
+    manifests = {}
+    for name in ("api", "workers"):
+        manifests[name] = tmp_path / f"{name}.yaml"
+        manifests[name].write_text(
+            rendered_for_podman(deployment, ROOT / "deploy" / "k8s" / f"{name}.yaml", env)
+        )
+    played = []
+    try:
+        for path in manifests.values():
+            played.append(path)
+            deployment.run(
+                "kube",
+                "play",
+                "--network",
+                deployment.network,
+                str(path),
+                timeout=180,
+                env=deployment.podman_conf(),
+            )
+        api = "shapespectra-api-pod-0-api"
+        readyz = "import urllib.request, json; print(json.load(urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=3))['status'])"
+        deadline = time.monotonic() + 120
+        while True:
+            answer = deployment.run("exec", api, "python", "-c", readyz, check=False)
+            if answer.stdout.strip() == "ready" or time.monotonic() > deadline:
+                break
+            time.sleep(1)
+        assert answer.stdout.strip() == "ready", answer.stderr[-2000:]
+        deployment.wait_ready(workers=3, timeout=120)  # the compose workers and the played one
+    finally:
+        for path in played:
+            deployment.run("kube", "down", str(path), check=False, env=deployment.podman_conf())
