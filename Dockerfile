@@ -38,6 +38,14 @@ COPY --from=build /opt/venv /opt/venv
 RUN useradd --system --uid 10001 --create-home --home-dir /home/shapespectra shapespectra
 USER 10001
 WORKDIR /home/shapespectra
+# numba's compiled kernels (the flows' by warm_up, the API's GLB normals and untangling), in the
+# user's cache (~/.cache/numba): a container starts warm on a CPU of the building machine's kind
+# (without them each container compiled for 20-40 s at its start, the API and every worker at
+# once); on another CPU numba sees the difference and compiles again
+RUN python -c "import shapespectra as ss; ss.warm_up(); \
+from shapespectra.export.normals import compile_now; compile_now(); \
+from shapespectra.untangle import compile_now; compile_now()" \
+    && test -d /home/shapespectra/.cache/numba
 EXPOSE 8000
 # the API's liveness; the worker containers override it (`python -m worker --check`)
 HEALTHCHECK --interval=10s --timeout=5s --start-period=20s --retries=3 \

@@ -9,6 +9,7 @@ Each test prints what it measured (``-s`` shows it).
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -36,13 +37,19 @@ def deployment(tmp_path_factory):
     engine = container_engine()
     state = tmp_path_factory.mktemp("deploy")
     deployment = Deployment(engine, f"sstest{os.getpid()}", state, workers=2, tls=True)
+
+    def interrupted(signum, frame):  # a SIGTERM (a CI's timeout) tears down as Ctrl-C does
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupted)
     try:
         start = time.monotonic()
         deployment.up()
         print(f"\nmeasured: deployment up in {time.monotonic() - start:.1f} s")
         deployment.wait_ready(workers=2)
         yield deployment
-    finally:  # a failure, or Ctrl-C, in the tests or in up() itself
+    finally:  # a failure, Ctrl-C or SIGTERM, in the tests or in up() itself
+        signal.signal(signal.SIGTERM, previous)
         deployment.down()
         assert deployment.left() == []
 
@@ -133,13 +140,17 @@ def test_every_worker_process_crashing_is_restarted_by_the_policy(deployment, ho
     restarts = {w: deployment.inspect(w)["RestartCount"] - before[w] for w in workers}
     assert all(count >= 1 for count in restarts.values()), restarts
     print(
-        f"\nmeasured: every worker process crashed mid-job; restarts {restarts}; finished {took:.1f} s after"
+        f"\nmeasured: every worker process crashed mid-job; restarts {restarts}; finished {took:.1f} s after, "
+        f"attempts {deployment.attempts(decomposition_id, JOB_RETRIES)}"
     )
 
 
 def busy_worker(deployment) -> str:
     """The worker container whose rq work horse runs a job (a second python process in it)."""
-    count = "import os; print(sum(1 for p in os.listdir('/proc') if p.isdigit() and 'python' in open(f'/proc/{p}/cmdline', 'rb').read().decode(errors='replace')))"
+    count = (
+        "import os; print(sum(1 for p in os.listdir('/proc') if p.isdigit() and int(p) != os.getpid() "
+        "and b'worker' in open(f'/proc/{p}/cmdline', 'rb').read()))"
+    )
     for worker in deployment.containers("worker"):
         if int(deployment.run("exec", worker, "python", "-c", count).stdout) > 1:
             return worker
@@ -177,11 +188,22 @@ def test_a_worker_cut_off_from_redis_for_30_s_loses_nothing(deployment, homer_id
 
 
 def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
+    """The busy worker frozen (cgroup freezer) for 15 s and thawed: its heartbeats stop, the other
+    worker may take the job over; the thawed one goes on, and nothing is lost."""
     deployment.wait_ready(workers=2)
     decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 3)
     worker = busy_worker(deployment)
     paused = time.monotonic()
-    deployment.run("pause", worker)
+    tries = 0
+    # runc's cgroup-v1 freezer gives up ("unable to freeze") when a process of the cgroup is forking
+    # or exiting as it freezes (the exec that found the busy worker, a work horse): try again
+    while tries < 5 and deployment.run("pause", worker, check=False).returncode != 0:
+        tries += 1
+        time.sleep(0.5)
+    tries += 1
+    assert deployment.inspect(worker)["State"]["Status"] == "paused", (
+        f"{worker} would not pause in {tries} tries"
+    )
     try:
         time.sleep(15)  # past the heartbeat grace: the other worker may take the job over
     finally:
@@ -189,7 +211,7 @@ def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
     took = finish(deployment, decomposition_id, paused)
     assert deployment.inspect(worker)["State"]["Running"]
     print(
-        f"\nmeasured: a worker paused 15 s mid-job; the job finished {took:.1f} s after the pause "
+        f"\nmeasured: the busy worker paused 15 s mid-job ({tries} pause tries); the job finished {took:.1f} s after the pause "
         f"(attempts {deployment.attempts(decomposition_id, JOB_RETRIES)})"
     )
 
