@@ -43,8 +43,9 @@ def main() -> None:
     if engine is None:
         raise SystemExit("bench.containers: needs podman or a Docker daemon")
     with tempfile.TemporaryDirectory() as state:
+        image = os.environ.get("IMAGE", "shapespectra:latest")  # dev.sh deploy builds it when missing
         deployment = Deployment(
-            engine, f"ssbench{os.getpid()}", Path(state), workers=args.workers[0], tls=False
+            engine, f"ssbench{os.getpid()}", Path(state), workers=args.workers[0], tls=False, image=image
         )
         rows = []
         try:

@@ -34,11 +34,20 @@ class Deployment:
     state_dir : its ``DEPLOY_DIR``: the Redis password, the TLS CA and certificates
     workers : worker containers
     tls : rediss:// between every container and Redis (``REDIS_TLS=1``)
+    image : the image of the API and the workers (``build_image()`` makes it from this checkout)
     """
 
-    def __init__(self, engine: str, project: str, state_dir: Path, workers: int = 2, tls: bool = True):
+    def __init__(
+        self,
+        engine: str,
+        project: str,
+        state_dir: Path,
+        workers: int = 2,
+        tls: bool = True,
+        image: str = "shapespectra:test",
+    ):
         self.engine, self.project, self.state_dir = engine, project, state_dir
-        self.workers, self.tls = workers, tls
+        self.workers, self.tls, self.image = workers, tls, image
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.network = f"{project}_default"
@@ -49,6 +58,7 @@ class Deployment:
             **os.environ,
             "PATH": f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}",  # its podman-compose
             "ENGINE": self.engine,
+            "IMAGE": self.image,
             "COMPOSE_PROJECT_NAME": self.project,
             "API_PORT": str(self.port),
             "WORKERS": str(self.workers if workers is None else workers),
@@ -70,6 +80,21 @@ class Deployment:
             f"dev.sh deploy {' '.join(args)}: {done.stdout[-2000:]}{done.stderr[-3000:]}"
         )
         return done.stdout
+
+    def build_image(self) -> float:
+        """deploy/build-image.sh of this checkout as ``image`` (seconds): the layers' cache makes it
+        seconds when nothing changed, minutes when the code did (the base, where missing, too)."""
+        start = time.monotonic()
+        done = subprocess.run(
+            ["bash", "deploy/build-image.sh"],
+            cwd=ROOT,
+            env=self.env(),
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        return time.monotonic() - start
 
     def up(self, workers: int | None = None) -> str:
         return self.dev_deploy(workers=workers)

@@ -43,9 +43,10 @@ def deployment(tmp_path_factory):
 
     previous = signal.signal(signal.SIGTERM, interrupted)
     try:
+        built = deployment.build_image()
         start = time.monotonic()
         deployment.up()
-        print(f"\nmeasured: deployment up in {time.monotonic() - start:.1f} s")
+        print(f"\nmeasured: image built in {built:.1f} s; deployment up in {time.monotonic() - start:.1f} s")
         deployment.wait_ready(workers=2)
         yield deployment
     finally:  # a failure, Ctrl-C or SIGTERM, in the tests or in up() itself

@@ -63,8 +63,9 @@ def test_compose_services_run_real_entry_points():
 @pytest.mark.containers
 @pytest.mark.slow
 def test_the_image_builds_runs_as_non_root_and_answers_its_healthcheck():
-    """deploy/build-image.sh (the Debian base made with debootstrap when missing: minutes); the
-    image runs as a non-root user, imports the service and answers its HEALTHCHECK (/healthz)."""
+    """deploy/build-image.sh (the Debian base made with debootstrap when missing: minutes; the
+    same tag as tests/containers' build, which makes this one cached layers); the image runs as a
+    non-root user, imports the service and answers its HEALTHCHECK (/healthz)."""
     import os
     import subprocess
     import time
