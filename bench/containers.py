@@ -6,8 +6,8 @@ containers on the same queue, the same batch of jobs each time.
 
 Needs podman (or docker) as for ``bash dev.sh deploy``; brings up a deployment of its own (its own
 project and port, plain Redis with a password), scales the workers between rounds and removes it
-all at the end. Every round's jobs are new to the cache (their step counts differ from the other
-rounds'), so every one is computed.
+all at the end. Every round's jobs are new to the cache (their parameters differ from the other
+rounds' by a millionth of m1's eps), so every one is computed.
 """
 
 from __future__ import annotations
@@ -23,10 +23,17 @@ from tests.conftest import DATA, container_engine
 from tests.containers.deployment import Deployment
 
 
-def one_round(deployment: Deployment, mesh_id: str, jobs: int, steps: int) -> float:
-    """Seconds from the first POST to the last decomposition finished."""
+def one_round(deployment: Deployment, mesh_id: str, jobs: int, steps: int, round_number: int) -> float:
+    """Seconds from the first POST to the last decomposition finished. Each job is new to the cache
+    by its ``eps`` (m1's regularisation, 1e-3 by default), moved by a millionth per job: the same
+    work in every round, none of it found computed."""
     start = time.monotonic()
-    ids = [deployment.decompose(mesh_id, "m1", steps=steps + i) for i in range(jobs)]
+    ids = [
+        deployment.decompose(
+            mesh_id, "m1", steps=steps, eps=1e-3 * (1 + 1e-6 * (round_number * jobs + i + 1))
+        )
+        for i in range(jobs)
+    ]
     for decomposition_id in ids:
         deployment.wait_status(decomposition_id, {"finished"}, timeout=1800)
     return time.monotonic() - start
@@ -36,8 +43,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m bench.containers", description=__doc__)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--jobs", type=int, default=8)
-    parser.add_argument("--steps", type=int, default=200, help="m1 steps of each job (varied by one per job)")
+    parser.add_argument("--steps", type=int, default=200, help="m1 steps of each job")
     parser.add_argument("--mesh", type=Path, default=DATA / "homer.obj")
+    parser.add_argument(
+        "--compose",
+        type=Path,
+        nargs="*",
+        default=[],
+        help="more compose files (the workers' environment, say)",
+    )
     args = parser.parse_args()
     engine = container_engine()
     if engine is None:
@@ -45,7 +59,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as state:
         image = os.environ.get("IMAGE", "shapespectra:latest")  # dev.sh deploy builds it when missing
         deployment = Deployment(
-            engine, f"ssbench{os.getpid()}", Path(state), workers=args.workers[0], tls=False, image=image
+            engine,
+            f"ssbench{os.getpid()}",
+            Path(state),
+            workers=args.workers[0],
+            tls=False,
+            image=image,
+            more_compose=tuple(path.resolve() for path in args.compose),
         )
         rows = []
         try:
@@ -55,9 +75,9 @@ def main() -> None:
                 while len(deployment.containers("worker")) > workers:  # compose up does not scale down
                     deployment.run("rm", "-f", deployment.containers("worker")[-1])
                 deployment.wait_ready(workers=workers)
+                deployment.wait_workers_listening()
                 mesh_id = deployment.upload(args.mesh)
-                steps = args.steps + 100 * round_number
-                seconds = one_round(deployment, mesh_id, args.jobs, steps)
+                seconds = one_round(deployment, mesh_id, args.jobs, args.steps, round_number)
                 rows.append(
                     {
                         "workers": workers,
@@ -69,7 +89,10 @@ def main() -> None:
                 print(f"{workers} workers: {args.jobs} jobs in {seconds:.1f} s", flush=True)
         finally:
             deployment.down()
-    print(f"\n{args.jobs} m1 decompositions of {args.mesh.name}, steps {args.steps}+, {os.cpu_count()} cores")
+    more = f", with {' '.join(map(str, args.compose))}" if args.compose else ""
+    print(
+        f"\n{args.jobs} m1 decompositions of {args.mesh.name}, steps {args.steps}, {os.cpu_count()} cores{more}"
+    )
     print("| workers | seconds | decompositions / min | speed-up |")
     print("|---|---|---|---|")
     for row in rows:

@@ -35,6 +35,7 @@ class Deployment:
     workers : worker containers
     tls : rediss:// between every container and Redis (``REDIS_TLS=1``)
     image : the image of the API and the workers (``build_image()`` makes it from this checkout)
+    more_compose : compose files on top of docker-compose.yml and compose.test.yml
     """
 
     def __init__(
@@ -45,9 +46,11 @@ class Deployment:
         workers: int = 2,
         tls: bool = True,
         image: str = "shapespectra:test",
+        more_compose: tuple[Path, ...] = (),
     ):
         self.engine, self.project, self.state_dir = engine, project, state_dir
         self.workers, self.tls, self.image = workers, tls, image
+        self.compose_files = ["docker-compose.yml", str(TEST_COMPOSE), *map(str, more_compose)]
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.network = f"{project}_default"
@@ -64,7 +67,7 @@ class Deployment:
             "WORKERS": str(self.workers if workers is None else workers),
             "DEPLOY_DIR": str(self.state_dir),
             "REDIS_TLS": "1" if self.tls else "0",
-            "COMPOSE_FILE": f"docker-compose.yml:{TEST_COMPOSE.relative_to(ROOT)}",
+            "COMPOSE_FILE": ":".join(self.compose_files),
         }
 
     def dev_deploy(self, *args: str, workers: int | None = None, timeout: float = 1200) -> str:
@@ -170,6 +173,17 @@ class Deployment:
                 pass
             assert time.monotonic() - start < timeout, f"{self.url}/readyz not ready in {timeout} s"
             time.sleep(0.5)
+
+    def wait_workers_listening(self, timeout: float = 180) -> float:
+        """Seconds until every worker container's rq loop has started (its log says so): /readyz
+        counts registered workers, and a container killed without a goodbye stays registered a
+        while, so it can say ready while new workers still warm up."""
+        start = time.monotonic()
+        for worker in self.containers("worker"):
+            while "started with PID" not in self.run("logs", worker).stderr + self.run("logs", worker).stdout:
+                assert time.monotonic() - start < timeout, f"{worker}'s rq loop did not start in {timeout} s"
+                time.sleep(0.5)
+        return time.monotonic() - start
 
     def upload(self, path: Path) -> str:
         answer = self.http.post("/v1/meshes", files={"file": (path.name, path.read_bytes())})
