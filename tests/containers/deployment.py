@@ -127,10 +127,12 @@ class Deployment:
         return sorted(out.split())
 
     def left(self) -> list[str]:
-        out = self.run(
-            "ps", "-a", "-q", "--filter", f"label=com.docker.compose.project={self.project}"
-        ).stdout
-        return out.split()
+        """The containers, networks and volumes of the project that are still here."""
+        label = f"label=com.docker.compose.project={self.project}"
+        containers = self.run("ps", "-a", "-q", "--filter", label).stdout.split()
+        networks = self.run("network", "ls", "-q", "--filter", label).stdout.split()
+        volumes = self.run("volume", "ls", "-q", "--filter", label).stdout.split()
+        return containers + networks + volumes
 
     def inspect(self, container: str) -> dict:
         return json.loads(self.run("inspect", container).stdout)[0]
