@@ -22,8 +22,9 @@ from tests.containers.deployment import ROOT, Deployment
 pytestmark = [pytest.mark.containers, pytest.mark.slow]
 
 HOMER = DATA / "homer.obj"
-LONG_STEPS = 400
-"""m1 steps on homer (6,002 vertices) that make a job of ~10 s: long enough to hit mid-job."""
+LONG_STEPS = 1600
+"""m1 steps on homer (6,002 vertices) that make a job of several seconds with the image's compiled
+kernels: long enough to hit mid-job (MAX_STEPS is 2000)."""
 
 JOB_RETRIES = 3
 """As tests/containers/compose.test.yml sets it."""
@@ -111,12 +112,14 @@ def test_every_worker_container_sigkilled_mid_job_and_the_job_finishes(deploymen
     workers = deployment.containers("worker")
     killed = time.monotonic()
     deployment.run("kill", "-s", "KILL", *workers)
-    time.sleep(3)
-    restarted_by_policy = [w for w in workers if deployment.inspect(w)["State"]["Running"]]
-    assert deployment.status(decomposition_id)["status"] != "finished"
-    down = [w for w in workers if w not in restarted_by_policy]
-    if down:
-        deployment.run("start", *down)
+    try:
+        time.sleep(3)
+        restarted_by_policy = [w for w in workers if deployment.inspect(w)["State"]["Running"]]
+        assert deployment.status(decomposition_id)["status"] != "finished", "the job ended before the kill"
+    finally:  # the next tests need the workers
+        down = [w for w in workers if not deployment.inspect(w)["State"]["Running"]]
+        if down:
+            deployment.run("start", *down)
     took = finish(deployment, decomposition_id, killed)
     print(
         f"\nmeasured: every worker SIGKILLed mid-job ({len(workers)}); restarted by the policy: "
