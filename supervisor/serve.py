@@ -28,9 +28,7 @@ import socket
 import sys
 from pathlib import Path
 
-import redis
-
-from store import Jobs, Store, get_settings
+from store import Jobs, Store, get_settings, redis_client
 from store.processes import alive
 
 from .api import serve_api_in_a_thread, serve_api_in_processes
@@ -88,7 +86,7 @@ def serve(
     env = dict(os.environ, REDIS_URL=settings.redis_url, QUEUE_NAME=settings.queue_name)
     if settings.cache_redis_url:
         env["CACHE_REDIS_URL"] = settings.cache_redis_url
-    connection = redis.Redis.from_url(settings.redis_url, socket_timeout=5)
+    connection = redis_client(settings.redis_url, socket_timeout=5)
     jobs = Jobs(connection, Store.from_settings(connection, settings), settings)
 
     def release(child: Child, pid: int) -> None:
