@@ -19,18 +19,28 @@ RUN case ",${EXTRAS}," in *,meshopt,*) \
     esac
 RUN python3 -m venv /opt/venv
 WORKDIR /src
-COPY pyproject.toml README.md ./
+COPY pyproject.toml ./
+# the dependencies first, in a layer of their own: read from pyproject.toml alone, so that a change
+# of the code reinstalls only the project (seconds) and not its wheels (minutes)
+RUN --mount=type=secret,id=ca,required=false \
+    if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
+    case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
+    /opt/venv/bin/pip install $binary --upgrade pip \
+    && python3 -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
+extras = [e for e in sys.argv[1].split(",") if e]; \
+wanted = p["dependencies"] + [r for e in extras for r in p["optional-dependencies"][e]]; \
+print("\n".join(r for r in wanted if not r.startswith(p["name"])))' "${EXTRAS}" > /tmp/requirements.txt \
+    && /opt/venv/bin/pip install $binary -r /tmp/requirements.txt
+COPY README.md ./
 COPY shapespectra ./shapespectra
 COPY store ./store
 COPY service ./service
 COPY worker ./worker
 COPY supervisor ./supervisor
-# wheels only, but for meshoptimizer where EXTRAS asks for it
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
-    case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
-    /opt/venv/bin/pip install $binary --upgrade pip \
-    && /opt/venv/bin/pip install $binary ".[${EXTRAS}]" \
+    /opt/venv/bin/pip install --no-deps --only-binary :all: . \
+    && /opt/venv/bin/pip check \
     && /opt/venv/bin/pip uninstall -q -y pip
 
 FROM ${BASE}
