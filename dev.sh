@@ -49,10 +49,10 @@ generate_tls() {
 deploy() {
     # The compose deployment (docker-compose.yml) in containers, detached: the queue's Redis (AOF),
     # the cache's Redis (maxmemory), the API on 127.0.0.1:$API_PORT and $WORKERS worker containers.
-    # Builds the images when missing (deploy/build-image.sh), makes the Redis password (kept in
-    # $DEPLOY_DIR/redis-password, mode 600, unless REDIS_PASSWORD is set) and, with REDIS_TLS=1, a CA
-    # and the servers' certificate ($DEPLOY_DIR/tls: rediss:// everywhere). `down` removes every
-    # container and the network (`down -v` the Redis volumes too).
+    # Builds the images (deploy/build-image.sh; with DEPLOY_BUILD=0 only when missing), makes the
+    # Redis password (kept in $DEPLOY_DIR/redis-password, mode 600, unless REDIS_PASSWORD is set)
+    # and, with REDIS_TLS=1, a CA and the servers' certificate ($DEPLOY_DIR/tls: rediss://
+    # everywhere). `down` removes every container and the network (`down -v` the Redis volumes too).
     # Environment: WORKERS (2), API_PORT (8000), COMPOSE_PROJECT_NAME (shapespectra), ENGINE
     # (podman|docker), IMAGE, REDIS_IMAGE (redis:7 where BASE is set, else Debian's redis-server built
     # here), BASE, DEPLOY_DIR (.deploy), COMPOSE_FILE (docker-compose.yml[:more files]),
@@ -144,7 +144,9 @@ deploy() {
         exit 2
     }
     export REDIS_PASSWORD
-    if ! "$engine" image inspect "$IMAGE" >/dev/null 2>&1; then
+    # the checkout's image, built each time (its layers' cache makes an unchanged one seconds) so
+    # that a deployment never runs older code than the checkout's; DEPLOY_BUILD=0 takes $IMAGE as it is
+    if [[ ${DEPLOY_BUILD:-1} != 0 ]] || ! "$engine" image inspect "$IMAGE" >/dev/null 2>&1; then
         ENGINE=$engine bash deploy/build-image.sh app
     fi
     if [[ $REDIS_IMAGE == localhost/shapespectra-redis:* ]] && ! "$engine" image inspect "$REDIS_IMAGE" >/dev/null 2>&1; then

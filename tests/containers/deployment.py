@@ -62,6 +62,7 @@ class Deployment:
             "PATH": f"{Path(sys.executable).parent}:{os.environ.get('PATH', '')}",  # its podman-compose
             "ENGINE": self.engine,
             "IMAGE": self.image,
+            "DEPLOY_BUILD": "0",  # built by the fixture just before (build_image)
             "COMPOSE_PROJECT_NAME": self.project,
             "API_PORT": str(self.port),
             "WORKERS": str(self.workers if workers is None else workers),
