@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import os
 
-from pydantic import Field, field_validator
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from shapespectra.intake import ReadLimits
@@ -38,6 +38,11 @@ class Settings(BaseSettings):
         None,
         description="PEM file of the CA that signed the Redis servers' TLS certificates, for rediss:// URLs "
         "(unset: the system's CAs)",
+    )
+    redis_password: SecretStr | None = Field(
+        None,
+        description="the password of both Redis servers (AUTH), for URLs that carry none (a password in "
+        "a URL wins): a Kubernetes Secret holds it while the URLs stay in the ConfigMap",
     )
     redis_maxmemory: int = Field(
         default_factory=quarter_of_memory,

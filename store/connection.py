@@ -17,7 +17,8 @@ def redis_client(url: str, ca_cert: str | None = None, **options: Any) -> redis.
     Parameters
     ----------
     url : ``redis://[:password@]host:port/db``, or ``rediss://`` for TLS; a password in the URL
-        is sent with AUTH (``redis://user:password@...`` for an ACL user)
+        is sent with AUTH (``redis://user:password@...`` for an ACL user); a URL without one takes
+        the setting ``REDIS_PASSWORD`` when it is set
     ca_cert : the PEM file of the CA that signed a TLS server's certificate (default the setting
         ``REDIS_CA_CERT``; unset: the system's CAs); ignored for ``redis://``
     **options : passed to :meth:`redis.Redis.from_url` (timeouts, health checks)
@@ -43,4 +44,7 @@ def redis_client(url: str, ca_cert: str | None = None, **options: Any) -> redis.
             if not Path(ca_cert).is_file():
                 raise ValueError(f"REDIS_CA_CERT names {ca_cert!r}, which is not a file")
             options.setdefault("ssl_ca_certs", ca_cert)
+    password = get_settings().redis_password
+    if password is not None and scheme != "unix" and "@" not in url.split("://", 1)[1].split("/", 1)[0]:
+        options.setdefault("password", password.get_secret_value())
     return redis.Redis.from_url(url, **options)

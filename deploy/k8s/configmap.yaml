@@ -16,8 +16,11 @@ data:
   INTAKE_PROCESSES: "2"
   MAX_JOB_MEMORY_BYTES: "3221225472"  # under the worker container's memory limit (workers.yaml)
 ---
-# The API keys accepted as `Authorization: Bearer <key>` (a JSON list; empty list: open). Replace
-# before applying, e.g. kubectl create secret generic shapespectra --from-literal=API_KEYS='["..."]'
+# The API keys accepted as `Authorization: Bearer <key>` (a JSON list; empty list: open) and the
+# password of both Redis servers (redis.yaml's --requirepass; the API and the workers send it to the
+# URLs above, which carry none). Replace both before applying, e.g.
+#   kubectl create secret generic shapespectra --from-literal=API_KEYS='["..."]' \
+#     --from-literal=REDIS_PASSWORD="$(openssl rand -hex 24)"
 apiVersion: v1
 kind: Secret
 metadata:
@@ -26,3 +29,4 @@ metadata:
 type: Opaque
 stringData:
   API_KEYS: '["change-me"]'
+  REDIS_PASSWORD: change-me-too

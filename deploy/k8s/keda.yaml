@@ -20,3 +20,17 @@ spec:
         listName: rq:queue:shapespectra
         listLength: "1"
         databaseIndex: "0"
+      authenticationRef:
+        name: shapespectra-redis
+---
+# The queue Redis's password for the scaler, from the Secret the API and the workers read.
+apiVersion: keda.sh/v1alpha1
+kind: TriggerAuthentication
+metadata:
+  name: shapespectra-redis
+  labels: {app.kubernetes.io/name: shapespectra, app.kubernetes.io/component: worker}
+spec:
+  secretTargetRef:
+    - parameter: password
+      name: shapespectra
+      key: REDIS_PASSWORD

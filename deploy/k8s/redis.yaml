@@ -29,7 +29,11 @@ spec:
       containers:
         - name: redis
           image: redis:7
-          args: ["redis-server", "--appendonly", "yes", "--maxmemory-policy", "noeviction", "--dir", "/data"]
+          args: ["redis-server", "--appendonly", "yes", "--maxmemory-policy", "noeviction", "--dir", "/data",
+                 "--requirepass", "$(REDISCLI_AUTH)"]
+          env:
+            - name: REDISCLI_AUTH  # the password: --requirepass below, and redis-cli's probes read it
+              valueFrom: {secretKeyRef: {name: shapespectra, key: REDIS_PASSWORD}}
           ports:
             - {name: redis, containerPort: 6379}
           readinessProbe:
@@ -81,7 +85,11 @@ spec:
         - name: redis
           image: redis:7
           # maxmemory under the container's memory limit (Redis needs headroom for its own buffers)
-          args: ["redis-server", "--appendonly", "yes", "--maxmemory", "1gb", "--maxmemory-policy", "allkeys-lru", "--dir", "/data"]
+          args: ["redis-server", "--appendonly", "yes", "--maxmemory", "1gb", "--maxmemory-policy", "allkeys-lru", "--dir", "/data",
+                 "--requirepass", "$(REDISCLI_AUTH)"]
+          env:
+            - name: REDISCLI_AUTH  # the password: --requirepass below, and redis-cli's probes read it
+              valueFrom: {secretKeyRef: {name: shapespectra, key: REDIS_PASSWORD}}
           ports:
             - {name: redis, containerPort: 6379}
           readinessProbe:

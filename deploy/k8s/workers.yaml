@@ -26,6 +26,7 @@ spec:
           command: ["python", "-m", "worker"]
           envFrom:
             - configMapRef: {name: shapespectra}
+            - secretRef: {name: shapespectra}  # REDIS_PASSWORD
           livenessProbe:
             exec: {command: ["python", "-m", "worker", "--check"]}
             initialDelaySeconds: 30

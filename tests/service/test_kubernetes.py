@@ -59,6 +59,35 @@ def test_the_scaled_object_is_valid_for_keda_and_scales_the_workers_on_the_rq_qu
     assert int(trigger["metadata"]["listLength"]) >= 1
     host, port = trigger["metadata"]["address"].split(":")
     assert config["REDIS_URL"].startswith(f"redis://{host}:{port}/") and host == "shapespectra-redis-queue"
+    # the queue's Redis has a password: the scaler takes it from the Secret the workers read
+    from cloudcoil.models.keda.v1alpha1 import TriggerAuthentication
+
+    authentication = by_kind("TriggerAuthentication")[trigger["authenticationRef"]["name"]]
+    parsed = TriggerAuthentication.model_validate(authentication)
+    assert parsed.model_dump(by_alias=True, exclude_unset=True, mode="json") == authentication
+    (reference,) = authentication["spec"]["secretTargetRef"]
+    assert reference["parameter"] == "password"
+    assert reference["key"] in by_kind("Secret")[reference["name"]]["stringData"]
+
+
+def test_both_redis_servers_take_the_password_the_api_and_the_workers_send():
+    secret = by_kind("Secret")["shapespectra"]["stringData"]
+    config = by_kind("ConfigMap")["shapespectra"]["data"]
+    assert "REDIS_PASSWORD" in secret and "REDIS_PASSWORD" not in config
+    assert "REDIS_PASSWORD" in {name.upper() for name in Settings.model_fields}
+    for key in ("REDIS_URL", "CACHE_REDIS_URL"):
+        assert "@" not in config[key], "a password in the URL would be in the ConfigMap"
+    for s in by_kind("StatefulSet").values():
+        (c,) = containers(s)
+        variable = c["args"][c["args"].index("--requirepass") + 1]
+        assert variable.startswith("$(") and variable.endswith(")")
+        (env,) = [e for e in c["env"] if e["name"] == variable[2:-1]]
+        assert env["name"] == "REDISCLI_AUTH"  # what redis-cli, the probes' command, sends
+        assert env["valueFrom"]["secretKeyRef"] == {"name": "shapespectra", "key": "REDIS_PASSWORD"}
+        assert c["readinessProbe"]["exec"]["command"][0] == "redis-cli"
+    for name in ("shapespectra-api", "shapespectra-worker"):
+        (c,) = containers(by_kind("Deployment")[name])
+        assert {"secretRef": {"name": "shapespectra"}} in c["envFrom"], name
 
 
 def test_the_settings_come_from_the_config_map_and_the_keys_from_the_secret():
@@ -86,6 +115,7 @@ def test_api_and_workers_run_real_entry_points_with_probes_and_resources():
         assert c["resources"]["requests"] and c["resources"]["limits"]["memory"]
         assert {"configMapRef": {"name": "shapespectra"}} in c["envFrom"]
     assert {"secretRef": {"name": "shapespectra"}} in api["envFrom"]
+    assert {"secretRef": {"name": "shapespectra"}} in worker["envFrom"]
     assert api["readinessProbe"]["httpGet"]["path"] == "/readyz"
     assert api["livenessProbe"]["httpGet"]["path"] == "/healthz"
     assert worker["command"] == ["python", "-m", "worker"] and "readinessProbe" not in worker
