@@ -6,11 +6,14 @@ Debian's chromium at device pixel ratio 2, uploads the mesh (default: nefertiti 
 ``docs/web.png`` (studio light), ``docs/web-split.png`` (original | filtered) and
 ``docs/web-heat.png`` (the displacement heat map); then a textured GLB (the tests' bumpy ball
 with a checker texture) before and after the exaggerate preset: ``docs/asset-before.png`` and
-``docs/asset-after.png``.
+``docs/asset-after.png``. With ``--methods`` only the page's view of the mesh under m1, m3 and
+ntv, each with its defaults and the exaggerate preset: ``docs/web-m1.png``, ``docs/web-m3.png``,
+``docs/web-ntv.png``.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import tempfile
 from pathlib import Path
@@ -25,7 +28,8 @@ from bench.service_process import running_service  # noqa: E402
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
-    mesh = Path(sys.argv[1]) if len(sys.argv) > 1 else MESH_DIR / "nefertiti.obj"
+    args = [a for a in sys.argv[1:] if a != "--methods"]
+    mesh = Path(args[0]) if args else MESH_DIR / "nefertiti.obj"
     with running_service(workers=1) as (base, _), sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox"])
         page = browser.new_context(viewport={"width": 1280, "height": 760}, device_scale_factor=2).new_page()
@@ -33,6 +37,11 @@ def main() -> None:
         page.wait_for_selector("#method option", state="attached")
         page.set_input_files("#file", str(mesh))
         page.wait_for_function("!document.getElementById('decompose').disabled", timeout=120_000)
+        if "--methods" in sys.argv:
+            methods(page)
+            browser.close()
+            print("docs/web-m1.png, docs/web-m3.png, docs/web-ntv.png")
+            return
         page.select_option("#method", "m3")
         page.click("#decompose")
         page.wait_for_function("window.shapespectra.ready === true", timeout=300_000)
@@ -48,6 +57,23 @@ def main() -> None:
         textured(page, Path(tempfile.mkdtemp()))
         browser.close()
     print("docs/web.png, docs/web-split.png, docs/web-heat.png, docs/asset-before.png, docs/asset-after.png")
+
+
+def methods(page) -> None:
+    """The uploaded mesh decomposed by m1, m3 and ntv in turn (defaults), each under the exaggerate
+    preset: the view alone, ``docs/web-<method>.png``."""
+    for name in ("m1", "m3", "ntv"):
+        before = page.evaluate("window.shapespectra.state.dec && window.shapespectra.state.dec.id")
+        page.select_option("#method", name)
+        page.click("#decompose")
+        page.wait_for_function(
+            f"window.shapespectra.ready === true && window.shapespectra.state.dec.id !== {json.dumps(before)}",
+            timeout=300_000,
+        )
+        page.click("[data-preset=exaggerate]")
+        page.wait_for_load_state("networkidle")  # ntv: the service's re-filter of the preset
+        page.wait_for_timeout(1000)
+        page.locator("#view").screenshot(path=str(ROOT / "docs" / f"web-{name}.png"))
 
 
 def textured(page, folder: Path) -> None:

@@ -120,7 +120,10 @@ def test_dockerfile_default_command_is_the_api():
     for package in ("shapespectra", "store", "service", "worker", "supervisor"):
         assert f"COPY {package} ./{package}" in text
     assert "ARG BASE=python:3.11-slim" in text and "FROM ${BASE}" in text
-    assert "--only-binary :all:" in text and '".[${EXTRAS}]"' in text and "ARG EXTRAS=service" in text
+    assert "--only-binary :all:" in text and "ARG EXTRAS=service" in text
+    # the extras' dependencies from pyproject.toml in a layer before the code, then the code alone
+    assert '["optional-dependencies"]' in text and "--no-deps --only-binary :all: ." in text
+    assert text.index("-r /tmp/requirements.txt") < text.index("COPY shapespectra ./shapespectra")
     assert "USER 10001" in text and "/healthz" in text.split("HEALTHCHECK", 1)[1]
     assert "--mount=type=secret,id=ca" in text and "COPY --from=build /opt/venv /opt/venv" in text
 
