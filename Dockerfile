@@ -10,6 +10,17 @@
 #   (`--secret id=ca,src=/etc/ssl/certs/ca-certificates.crt`); used by the install step only.
 ARG BASE=python:3.11-slim
 
+# the dependencies of the project and its EXTRAS, read from pyproject.toml: a stage of its own, so
+# that the layer that installs them is keyed by the list alone (a change of the code, or of
+# pyproject.toml's other tables, reinstalls only the project: seconds, not minutes)
+FROM ${BASE} AS requirements
+ARG EXTRAS=service
+COPY pyproject.toml /src/
+RUN python3 -c 'import sys, tomllib; p = tomllib.load(open("/src/pyproject.toml", "rb"))["project"]; \
+extras = [e for e in sys.argv[1].split(",") if e]; \
+wanted = p["dependencies"] + [r for e in extras for r in p["optional-dependencies"][e]]; \
+print("\n".join(r for r in wanted if not r.startswith(p["name"])))' "${EXTRAS}" > /requirements.txt
+
 FROM ${BASE} AS build
 ARG EXTRAS=service
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
@@ -19,18 +30,14 @@ RUN case ",${EXTRAS}," in *,meshopt,*) \
     esac
 RUN python3 -m venv /opt/venv
 WORKDIR /src
-COPY pyproject.toml ./
-# the dependencies first, in a layer of their own: read from pyproject.toml alone, so that a change
-# of the code reinstalls only the project (seconds) and not its wheels (minutes)
+COPY --from=requirements /requirements.txt /tmp/requirements.txt
+# wheels only, but for meshoptimizer where EXTRAS asks for it
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
     case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
     /opt/venv/bin/pip install $binary --upgrade pip \
-    && python3 -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
-extras = [e for e in sys.argv[1].split(",") if e]; \
-wanted = p["dependencies"] + [r for e in extras for r in p["optional-dependencies"][e]]; \
-print("\n".join(r for r in wanted if not r.startswith(p["name"])))' "${EXTRAS}" > /tmp/requirements.txt \
     && /opt/venv/bin/pip install $binary -r /tmp/requirements.txt
+COPY pyproject.toml ./
 COPY README.md ./
 COPY shapespectra ./shapespectra
 COPY store ./store
