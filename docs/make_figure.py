@@ -61,10 +61,15 @@ def main() -> None:
     fig = plt.figure(figsize=(12, 4.2), dpi=100)
     for i, (V, title) in enumerate(shapes):
         draw(fig.add_subplot(1, 3, i + 1, projection="3d"), V, dec.faces, title, tuple(args.view), args.up)
-    fig.suptitle(f"{Path(args.mesh).name}, method {args.method}, {B} bands", fontsize=11)
+    save(fig, f"{Path(args.mesh).name}, method {args.method}, {B} bands", args.output)
+
+
+def save(fig, title: str, output) -> None:
+    """Title ``fig``, lay it out, write it to ``output`` and print where."""
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(args.output)
-    print(args.output)
+    fig.savefig(output)
+    print(output)
 
 
 if __name__ == "__main__":

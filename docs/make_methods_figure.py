@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt
 import shapespectra as ss
 
 sys.path.insert(0, str(Path(__file__).parent))
-from make_figure import draw  # noqa: E402
+from make_figure import draw, save  # noqa: E402
 
 METHODS = ("m1", "m3", "ntv")
 PRESETS = ("smooth", "exaggerate")
@@ -44,10 +44,7 @@ def main() -> None:
             ax = fig.add_subplot(len(PRESETS), len(METHODS), row * len(METHODS) + column + 1, projection="3d")
             draw(ax, V, dec.faces, f"{method}, {preset}", tuple(args.view), args.up)
         print(f"  {method}", file=sys.stderr, flush=True)
-    fig.suptitle(f"{Path(args.mesh).name}: the page's presets, each method with its defaults", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(args.output)
-    print(args.output)
+    save(fig, f"{Path(args.mesh).name}: the page's presets, each method with its defaults", args.output)
 
 
 if __name__ == "__main__":

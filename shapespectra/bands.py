@@ -210,7 +210,7 @@ class Synthesizer:
     """(n, 3) float64: the all-pass shape in input coordinates."""
 
     def __post_init__(self):
-        self._displacements: dict[int, np.ndarray] = {}
+        self._per_band: dict[int, np.ndarray] = {}  # each band read so far: D_b, or the band (own synthesis)
         self._lock = threading.Lock()
         self._untangler: Untangler | None = None
         self.reconstruction = None
@@ -232,7 +232,7 @@ class Synthesizer:
         untangler once built, a method's own reconstruction."""
         untangler = 0 if self._untangler is None else self._untangler.nbytes
         own = 0 if self.reconstruction is None else self.reconstruction.nbytes + self.f0.nbytes
-        return self.allpass.nbytes + sum(d.nbytes for d in self._displacements.values()) + untangler + own
+        return self.allpass.nbytes + sum(d.nbytes for d in self._per_band.values()) + untangler + own
 
     def untangler(self) -> Untangler:
         """The :class:`~shapespectra.untangle.Untangler` of the all-pass shape, built on first use."""
@@ -256,11 +256,9 @@ class Synthesizer:
                 "displacements to recombine; ask for the filtered mesh instead (POST .../filter)",
             )
         with self._lock:
-            if b not in self._displacements:
-                self._displacements[b] = self.table.displacement(self.band(b), self.direction).astype(
-                    np.float32
-                )
-            return self._displacements[b]
+            if b not in self._per_band:
+                self._per_band[b] = self.table.displacement(self.band(b), self.direction).astype(np.float32)
+            return self._per_band[b]
 
     def vertices(self, gains: np.ndarray, dtype=np.float64) -> np.ndarray:
         """Filtered vertices ``(n, 3)`` for per-band ``gains`` ``(B,)``, reading only bands with a gain not 1."""
@@ -278,8 +276,8 @@ class Synthesizer:
         state = np.asarray(self.f0, np.float64).copy()
         for b in changed:
             with self._lock:
-                if int(b) not in self._displacements:  # (the bands as stored, for this synthesis)
-                    self._displacements[int(b)] = np.asarray(self.band(int(b)), np.float32)
-                band = self._displacements[int(b)]
+                if int(b) not in self._per_band:
+                    self._per_band[int(b)] = np.asarray(self.band(int(b)), np.float32)
+                band = self._per_band[int(b)]
             state += (gains[b] - 1.0) * band
         return self._own(state)

@@ -638,38 +638,44 @@ def test_solo_undo_and_redo(page, api):
     assert page.problems == []
 
 
+def recording_page(browser, base_url: str, query: str = ""):
+    """:func:`open_page` at 1200 x 800, and the list of the URLs it requests from then on."""
+    page = open_page(browser, base_url, 1200, 800, query=query)
+    requested: list[str] = []
+    page.on("request", lambda r: requested.append(r.url))
+    return page.context, page, requested
+
+
+def shows_the_service_filter(page, api, requested: list[str]) -> None:
+    """The page's mesh becomes the service's re-filter of its gains (within meshopt's 16-bit
+    steps of the box), fetched by the page itself at least twice."""
+    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    want = np.asarray(
+        api.post(
+            f"/v1/decompositions/{dec_id}/filter?format=json",
+            json={"gains": page.evaluate("window.shapespectra.state.gains")},
+        ).json()["vertices"]
+    )
+    deadline = 50
+    while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
+        page.wait_for_timeout(100)
+        deadline -= 1
+    assert np.abs(positions(page) - want).max() < 2e-3 * np.ptp(want)
+    assert sum("/filter?compress=meshopt" in url for url in requested) >= 2
+
+
 @pytest.mark.meshopt
 def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_url, api):
     """With the budget below the cow's bands (as a 1M-vertex mesh is below 64 MB) the page never
     downloads the bands and shows the service's re-filter of every change."""
-    context = browser.new_context(viewport={"width": 1200, "height": 800})
-    page = context.new_page()
-    page.problems = []
-    page.on("pageerror", lambda e: page.problems.append(str(e)))
-    requested = []
-    page.on("request", lambda r: requested.append(r.url))
-    page.goto(base_url + "/?bands_budget_mb=0.05")
-    page.wait_for_selector("#method option", state="attached")
+    context, page, requested = recording_page(browser, base_url, "?bands_budget_mb=0.05")
     try:
         decomposed_page(page, steps=6)
         assert "over this page's budget of 0.05 MB" in page.inner_text("#bands-mode")
         assert not any("/bands?" in url or url.endswith("/bands") for url in requested), requested
         page.click("[data-preset=exaggerate]")
-        dec_id = page.evaluate("window.shapespectra.state.dec.id")
-        want = np.asarray(
-            api.post(
-                f"/v1/decompositions/{dec_id}/filter?format=json",
-                json={"gains": page.evaluate("window.shapespectra.state.gains")},
-            ).json()["vertices"]
-        )
         page.wait_for_function("window.shapespectra.latencies !== null && !document.hidden")
-        deadline = 50
-        while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
-            page.wait_for_timeout(100)
-            deadline -= 1
-        # meshopt's quantised positions: within 16-bit steps of the box
-        assert np.abs(positions(page) - want).max() < 2e-3 * np.ptp(want)
-        assert sum("/filter?compress=meshopt" in url for url in requested) >= 2
+        shows_the_service_filter(page, api, requested)
         assert page.problems == []
     finally:
         context.close()
@@ -678,32 +684,14 @@ def test_a_mesh_over_the_band_budget_is_filtered_by_the_service(browser, base_ur
 def test_ntv_is_offered_and_every_change_is_filtered_by_the_service(browser, base_url, api):
     """ntv's synthesis is its own (not a sum of bands): the page offers its parameters, never
     downloads bands and shows the service's re-filter of every change, whatever the budget."""
-    context = browser.new_context(viewport={"width": 1200, "height": 800})
-    page = context.new_page()
-    page.problems = []
-    page.on("pageerror", lambda e: page.problems.append(str(e)))
-    requested = []
-    page.on("request", lambda r: requested.append(r.url))
-    page.goto(base_url + "/")
+    context, page, requested = recording_page(browser, base_url)
     page.wait_for_selector("#method option[value=ntv]", state="attached")
     try:
         decomposed_page(page, method="ntv", components=4, iterations=30)
         assert "synthesis is its own" in page.inner_text("#bands-mode")
         assert not any("/bands?" in url or url.endswith("/bands") for url in requested), requested
         page.click("[data-preset=exaggerate]")
-        dec_id = page.evaluate("window.shapespectra.state.dec.id")
-        want = np.asarray(
-            api.post(
-                f"/v1/decompositions/{dec_id}/filter?format=json",
-                json={"gains": page.evaluate("window.shapespectra.state.gains")},
-            ).json()["vertices"]
-        )
-        deadline = 50
-        while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
-            page.wait_for_timeout(100)
-            deadline -= 1
-        assert np.abs(positions(page) - want).max() < 2e-3 * np.ptp(want)
-        assert sum("/filter?compress=meshopt" in url for url in requested) >= 2
+        shows_the_service_filter(page, api, requested)
         assert page.problems == []
     finally:
         context.close()
