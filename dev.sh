@@ -26,6 +26,11 @@ install() {
         rm -f .venv/.installed-*
         touch "$stamp"
     fi
+    # The checkout's bytecode, written now: where PYTHONDONTWRITEBYTECODE is set (CI images, this
+    # project's machines), an editable install otherwise compiles every module in every process,
+    # 0.16 s of each command's start (bench/README.md, "Cold start"). A fifth of a second when
+    # nothing changed.
+    .venv/bin/python -m compileall -q shapespectra service worker store supervisor >/dev/null
 }
 
 generate_tls() {

@@ -2,11 +2,14 @@
 a first decomposition should take.
 
     .venv/bin/python -m bench.cold_start [--meshes ../shared/meshes] [--runs 3]
+    .venv/bin/python -m bench.cold_start --against REF   # the same, side by side with commit REF
 
 Every figure is the median wall time of ``--runs`` fresh processes (after one run that fills the
-caches: numba's, the page cache):
+caches: numba's, the page cache), each with the checkout's code on its path and no bytecode
+written (as on machines with ``PYTHONDONTWRITEBYTECODE``; ``dev.sh`` writes the checkout's):
 
-* ``import shapespectra``;
+* ``import shapespectra``, and ``from shapespectra import decompose, load_mesh`` (the package
+  imports its modules when a name is first used);
 * ``shapespectra decompose cow.obj -m m3`` (the whole command, read to written);
 * the first decomposition of a fresh process (m1, 20 steps; the import not counted, numba's
   import and cache load counted where it is used), on meshes from the cow's 5,804 faces to
@@ -19,8 +22,10 @@ caches: numba's, the page cache):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -43,8 +48,9 @@ import shapespectra as ss
 data = np.load(sys.argv[1])
 mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
 params = json.loads(sys.argv[3])
+decompose = ss.decompose  # the import of the function, as `from shapespectra import decompose`
 started = time.perf_counter()
-ss.decompose(mesh, method=sys.argv[2], **params)
+decompose(mesh, method=sys.argv[2], **params)
 first = time.perf_counter() - started
 ss.warm_up()  # a process that goes on: numba and the compiled kernels loaded
 times = []
@@ -60,15 +66,22 @@ import sys, time, numpy as np
 import shapespectra as ss
 data = np.load(sys.argv[1])
 mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+decompose = ss.decompose  # the import of the function, as `from shapespectra import decompose`
 started = time.perf_counter()
-ss.decompose(mesh, method="m1", steps=20)
+decompose(mesh, method="m1", steps=20)
 print(time.perf_counter() - started)
 """
 
 
-def wall(argv: list[str], env: dict | None = None) -> float:
+def tree_env(tree: Path, **more: str) -> dict:
+    """This environment with ``tree``'s code first on the path (ahead of the editable install) and
+    no bytecode written, so that a tree without it stays without it."""
+    return {**os.environ, "PYTHONPATH": str(tree), "PYTHONDONTWRITEBYTECODE": "1", **more}
+
+
+def wall(argv: list[str], tree: Path = ROOT) -> float:
     started = time.perf_counter()
-    subprocess.run(argv, check=True, capture_output=True, env=env, cwd=ROOT)
+    subprocess.run(argv, check=True, capture_output=True, env=tree_env(tree), cwd=tree)
     return time.perf_counter() - started
 
 
@@ -77,52 +90,133 @@ def median_of(runs: int, fn) -> float:
     return statistics.median(fn() for _ in range(runs))
 
 
+def printed(script: str, args: list[str], tree: Path = ROOT, **env: str) -> list[float]:
+    """The numbers ``script`` prints on its last line, run in a fresh process of ``tree``."""
+    out = subprocess.run(
+        [sys.executable, "-c", script, *args],
+        check=True,
+        capture_output=True,
+        env=tree_env(tree, **env),
+        cwd=tree,
+        text=True,
+    )
+    return [float(v) for v in out.stdout.strip().splitlines()[-1].split()]
+
+
 def first_call(path: Path, kernels: str, runs: int) -> float:
-    env = {**os.environ, "SHAPESPECTRA_KERNELS": kernels}
-
-    def once() -> float:
-        out = subprocess.run(
-            [sys.executable, "-c", FIRST_CALL, str(path)],
-            check=True,
-            capture_output=True,
-            env=env,
-            cwd=ROOT,
-            text=True,
-        )
-        return float(out.stdout.strip().splitlines()[-1])
-
-    return median_of(runs, once)
+    return median_of(runs, lambda: printed(FIRST_CALL, [str(path)], SHAPESPECTRA_KERNELS=kernels)[0])
 
 
-def import_seconds(runs: int) -> float:
-    """``import shapespectra`` in a fresh process, the median of ``runs``."""
-    return median_of(runs, lambda: wall([sys.executable, "-c", "import shapespectra"]))
+IMPORTS = {
+    "`import shapespectra`": "import shapespectra",
+    "`from shapespectra import decompose, load_mesh`": "from shapespectra import decompose, load_mesh",
+}
+"""The imports timed: the package, and the package with what a first decomposition needs."""
+
+
+def import_once(statement: str = IMPORTS["`import shapespectra`"], tree: Path = ROOT) -> float:
+    return wall([sys.executable, "-c", statement], tree)
+
+
+def import_seconds(runs: int, statement: str = IMPORTS["`import shapespectra`"]) -> float:
+    """``statement`` in a fresh process, the median of ``runs``."""
+    return median_of(runs, lambda: import_once(statement))
+
+
+def command_once(folder: str, tree: Path = ROOT) -> float:
+    """``shapespectra decompose cow.obj -m m3`` (as ``python -m shapespectra``), read to written."""
+    cow = str(tree / "shapespectra" / "data" / "cow.obj")
+    return wall(
+        [sys.executable, "-m", "shapespectra", "decompose", cow, "-m", "m3", "-o", f"{folder}/cow.npz"], tree
+    )
 
 
 def command_line_seconds(runs: int) -> float:
     """``shapespectra decompose cow.obj -m m3``, read to written, the median of ``runs``."""
-    cli = str(Path(sys.executable).with_name("shapespectra"))
     with tempfile.TemporaryDirectory() as folder:
-        cow = str(ROOT / "shapespectra" / "data" / "cow.obj")
-        command = [cli, "decompose", cow, "-m", "m3", "-o", f"{folder}/cow.npz"]
-        return median_of(runs, lambda: wall(command))
+        return median_of(runs, lambda: command_once(folder))
+
+
+def first_and_steady_once(path: Path, method: str, params: dict, tree: Path = ROOT) -> list[float]:
+    """One fresh process of ``tree``: its first decomposition and its steady time after it."""
+    return printed(FIRST_AND_STEADY, [str(path), method, json.dumps(params)], tree)
 
 
 def first_and_steady(path: Path, method: str, params: dict, runs: int) -> tuple[float, float]:
     """A fresh process's first decomposition of the mesh at ``path`` and the steady time of a
     process that goes on (after ``warm_up``), each the median of ``runs`` processes."""
-    measured = []
-    for _ in range(runs):
-        out = subprocess.run(
-            [sys.executable, "-c", FIRST_AND_STEADY, str(path), method, json.dumps(params)],
-            check=True,
-            capture_output=True,
-            cwd=ROOT,
-            text=True,
-        )
-        measured.append([float(v) for v in out.stdout.split()[-2:]])
+    measured = [first_and_steady_once(path, method, params) for _ in range(runs)]
     first, steady = (statistics.median(r[i] for r in measured) for i in (0, 1))
     return first, steady
+
+
+@contextlib.contextmanager
+def worktree(ref: str, compiled: bool):
+    """A checkout of commit ``ref`` in a temporary folder, its bytecode written when ``compiled``
+    (as ``dev.sh`` does for the checkout); removed afterwards."""
+    folder = Path(tempfile.mkdtemp(prefix="cold-start-"))
+    tree = folder / "tree"
+    subprocess.run(
+        ["git", "worktree", "add", "--detach", str(tree), ref], cwd=ROOT, check=True, capture_output=True
+    )
+    try:
+        if compiled:
+            subprocess.run(
+                [sys.executable, "-m", "compileall", "-q", "shapespectra"],
+                cwd=tree,
+                check=True,
+                capture_output=True,
+            )
+        yield tree
+    finally:
+        subprocess.run(
+            ["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False, capture_output=True
+        )
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def side_by_side(ref: str, nefertiti: Path, runs: int) -> None:
+    """Each measure of a cold start, run in turns by fresh processes of ``ref`` as committed (no
+    bytecode: where PYTHONDONTWRITEBYTECODE is set, every module compiles in every process),
+    ``ref`` with its bytecode written, and this checkout (bytecode written); medians of ``runs``
+    turns after one that fills the caches."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", "shapespectra"], cwd=ROOT, check=True, capture_output=True
+    )
+    with (
+        worktree(ref, compiled=False) as source,
+        worktree(ref, compiled=True) as compiled,
+        tempfile.TemporaryDirectory() as out,
+    ):
+        trees = {f"{ref}, no bytecode": source, f"{ref}, bytecode": compiled, "this checkout": ROOT}
+        measures = {
+            label: (lambda tree, s=statement: [import_once(s, tree)]) for label, statement in IMPORTS.items()
+        }
+        measures["`shapespectra decompose cow.obj -m m3`"] = lambda tree: [command_once(out, tree)]
+        for method, params in METHOD_PARAMS.items():
+            if method != "lb":  # (4 s a call: its ratio was 1.08 and no change here touches it)
+                measures[f"{method} first call, 18k v (first s, steady s)"] = (
+                    lambda tree, m=method, p=params: first_and_steady_once(nefertiti, m, p, tree)
+                )
+        print(f"\nmachine: {machine_line()}; medians of {runs} turns of fresh processes\n")
+        print("| measure | " + " | ".join(trees) + " |")
+        print("|---|" + "---:|" * len(trees))
+        for label, measure in measures.items():
+            seen = {name: [] for name in trees}
+            for turn in range(runs + 1):
+                for name, tree in trees.items():
+                    value = measure(tree)
+                    if turn:  # the first turn fills the caches
+                        seen[name].append(value)
+            cells = []
+            for name in trees:
+                medians = [statistics.median(v[i] for v in seen[name]) for i in range(len(seen[name][0]))]
+                cells.append(
+                    f"{medians[0]:.2f}"
+                    if len(medians) == 1
+                    else f"{medians[0]:.3f} / {medians[1]:.3f} = {medians[0] / medians[1]:.2f}x"
+                )
+            print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
 
 
 def main() -> None:
@@ -135,9 +229,18 @@ def main() -> None:
         "--sizes", nargs="+", default=["5k", "10k", "20k", "50k"], help="vertex counts of nefertiti"
     )
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument(
+        "--against",
+        metavar="REF",
+        help="only the side-by-side table: a commit's cold start against this checkout's",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.against:
+        side_by_side(args.against, build_mesh(args.meshes, "18k", args.out), args.runs)
+        return
     imported = import_seconds(args.runs)
+    with_decompose = import_seconds(args.runs, IMPORTS["`from shapespectra import decompose, load_mesh`"])
     decomposed = command_line_seconds(args.runs)
     rows = []
     import shapespectra as ss
@@ -165,6 +268,7 @@ def main() -> None:
     print("| measure | seconds |")
     print("|---|---:|")
     print(f"| `import shapespectra` | {imported:.2f} |")
+    print(f"| `from shapespectra import decompose, load_mesh` | {with_decompose:.2f} |")
     print(f"| `shapespectra decompose cow.obj -m m3` | {decomposed:.2f} |")
     print(
         "\n| first m1 decomposition (20 steps) of a fresh process | faces | NumPy kernels s | compiled kernels s |"

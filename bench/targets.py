@@ -2,8 +2,8 @@
 
     .venv/bin/python -m bench.targets [--meshes ../shared/meshes] [--repeats 5] [--skip-large]
 
-* cold start (:mod:`bench.cold_start`): ``import shapespectra`` and ``shapespectra decompose
-  cow.obj -m m3``, medians of three fresh processes after one that fills the caches; every
+* cold start (:mod:`bench.cold_start`): ``import shapespectra`` (and, beside it, the import of
+  what a decomposition needs) and ``shapespectra decompose cow.obj -m m3``, medians of three fresh processes after one that fills the caches; every
   method's first call on nefertiti at 18k vertices in a fresh process against its steady time in
   a process that goes on;
 * flows on nefertiti decimated to 18k vertices: m1 with 20 steps and m3 with its defaults (3 cMCF
@@ -58,9 +58,16 @@ def row(
 
 def cold_start_rows(mesh_dir: Path, runs: int = 3) -> list[dict]:
     imported = cold_start.import_seconds(runs)
+    statement = "`from shapespectra import decompose, load_mesh`"
+    with_decompose = cold_start.import_seconds(runs, cold_start.IMPORTS[statement])
     command = cold_start.command_line_seconds(runs)
     rows = [
         row("`import shapespectra`, fresh process", "< 0.5 s", f"{imported:.2f} s", met=imported < 0.5),
+        row(
+            f"{statement}, fresh process",
+            "(the package's names import their modules)",
+            f"{with_decompose:.2f} s",
+        ),
         row(
             "`shapespectra decompose cow.obj -m m3`, wall time",
             "< 1.0 s",

@@ -7,64 +7,65 @@ Zero-Homogeneous Flows" (SSVM 2021); conventions in ``docs/method.md``.
 >>> mesh = ss.load_mesh("bunny.obj")                        # doctest: +SKIP
 >>> dec = ss.decompose(mesh, method="m3")                   # doctest: +SKIP
 >>> smooth = dec.synthesize(transfer={"kind": "lowpass", "cutoff": 1e-3})   # doctest: +SKIP
+
+Every name below is imported from its module when it is first used (SciPy's, pydantic's and the
+methods' imports are most of a fresh process's fixed cost: bench/README.md, "Cold start"), so
+``import shapespectra`` and a command that needs a few of them stay quick.
 """
 
-from . import asset_compression, assets, compact, intake, methods, parts
-from .bands import BandTable, Synthesizer
-from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up
-from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError
-from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh
-from .filters import PRESETS, Transfer
-from .flows import Flow, FlowState
-from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh
-from .methods import DEFAULT_METHOD, METHODS, FlowMethod, Method, flow, register, resolve_params
-from .parts import decompose_parts, part_labels
-from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-methods.load_plugins()  # last: a plug-in's module imports this package
+_SUBMODULES = ("asset_compression", "assets", "compact", "intake", "methods", "parts")
+"""Modules of the package reached as attributes (``ss.methods``), imported when first used."""
 
-__all__ = [
-    "ALGORITHM_VERSION",
-    "DEFAULT_METHOD",
-    "DEFAULT_UNTANGLE",
-    "EXPORT_FORMATS",
-    "FORMATS",
-    "METHODS",
-    "PRESETS",
-    "BandTable",
-    "Decomposition",
-    "DecompositionFileError",
-    "Flow",
-    "FlowError",
-    "FlowMethod",
-    "FlowState",
-    "Mesh",
-    "MeshError",
-    "Method",
-    "ParameterError",
-    "ReadLimits",
-    "ShapeSpectraError",
-    "Synthesizer",
-    "Transfer",
-    "Untangled",
-    "Untangler",
-    "asset_compression",
-    "assets",
-    "clean_mesh",
-    "compact",
-    "decompose",
-    "decompose_parts",
-    "export_mesh",
-    "flow",
-    "intake",
-    "load_mesh",
-    "mesh_encoder",
-    "part_labels",
-    "parts",
-    "register",
-    "resolve_params",
-    "warm_up",
-    "write_mesh",
-]
+_NAMES = {
+    "bands": ("BandTable", "Synthesizer"),
+    "decomposition": ("ALGORITHM_VERSION", "Decomposition", "decompose", "warm_up"),
+    "errors": ("DecompositionFileError", "FlowError", "MeshError", "ParameterError", "ShapeSpectraError"),
+    "export": ("EXPORT_FORMATS", "export_mesh", "mesh_encoder", "write_mesh"),
+    "filters": ("PRESETS", "Transfer"),
+    "flows": ("Flow", "FlowState"),
+    "intake": ("FORMATS", "Mesh", "ReadLimits", "clean_mesh", "load_mesh"),
+    "methods": ("DEFAULT_METHOD", "METHODS", "FlowMethod", "Method", "flow", "register", "resolve_params"),
+    "parts": ("decompose_parts", "part_labels"),
+    "untangle": ("DEFAULT_UNTANGLE", "Untangled", "Untangler"),
+}
+"""The public names, by the module that defines them."""
+
+_MODULE_OF = {name: module for module, names in _NAMES.items() for name in names}
+
+__all__ = sorted([*_SUBMODULES, *_MODULE_OF])
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    elif name in _MODULE_OF:
+        value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # once: the next use is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # what a type checker and an editor see, the same names
+    from . import asset_compression, assets, compact, intake, methods, parts  # noqa: F401
+    from .bands import BandTable, Synthesizer  # noqa: F401
+    from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up  # noqa: F401
+    from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError  # noqa: F401
+    from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh  # noqa: F401
+    from .filters import PRESETS, Transfer  # noqa: F401
+    from .flows import Flow, FlowState  # noqa: F401
+    from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh  # noqa: F401
+    from .methods import DEFAULT_METHOD, METHODS, FlowMethod, Method, flow, register, resolve_params  # noqa: F401
+    from .parts import decompose_parts, part_labels  # noqa: F401
+    from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler  # noqa: F401

@@ -238,16 +238,12 @@ def announce_compiling(function) -> None:
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m, 3)`` each face's ``(b - a) x (c - a)``, unnormalised (its length twice the area), in
     ``V``'s type, computed as the compiled loops do."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    u, v = b - a, c - a
-    return np.stack(
-        [
-            u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
-            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
-            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0],
-        ],
-        axis=1,
-    )
+    a = V[F[:, 0]]
+    u = V[F[:, 1]]
+    u -= a
+    v = V[F[:, 2]]
+    v -= a  # (two temporaries fewer than b - a, c - a: a fresh process touches every new page)
+    return np.cross(u, v)
 
 
 def _areas_np(V, F, out):
@@ -296,14 +292,36 @@ def _norms2_np(hat, F, u, out, matrix=None):
 def _pattern_np(F, n, pairs):
     m = len(F)
     p, q = F[:, pairs[:, 0]], F[:, pairs[:, 1]]  # (m, 6)
-    face_keys = (np.minimum(p, q) * n + np.maximum(p, q)).ravel()
-    keys = np.concatenate(
-        [np.arange(n, dtype=np.int64) * (n + 1), face_keys]
-    )  # every diagonal, then the faces'
-    unique, inverse = np.unique(keys, return_inverse=True)
+    keys = np.empty(n + 6 * m, dtype=np.int64)  # every diagonal, then the faces' entries
+    keys[:n] = np.arange(n, dtype=np.int64) * (n + 1)
+    face_keys = keys[n:].reshape(m, 6)
+    np.minimum(p, q, out=face_keys)
+    face_keys *= n
+    face_keys += np.maximum(p, q)
+    unique, inverse = _unique_inverse(keys, n * (n + 1))
     indices = (unique % n).astype(np.int32)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(unique // n, minlength=n))]).astype(np.int32)
     return indptr, indices, inverse[n:].reshape(m, 6), indptr[:-1].astype(np.int64)
+
+
+def _unique_inverse(keys: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, return_inverse=True)`` for non-negative ``keys`` below ``bound``; ``keys``
+    is overwritten. Each key's position packed into its low bits, one sort of the values does
+    what an argsort does, in half the time (bench/README.md, "Cold start")."""
+    bits = len(keys).bit_length()
+    if bound.bit_length() + bits > 63:
+        return np.unique(keys, return_inverse=True)
+    keys <<= bits
+    keys |= np.arange(len(keys), dtype=np.int64)
+    keys.sort()
+    where = keys & ((1 << bits) - 1)
+    keys >>= bits
+    first = np.empty(len(keys), dtype=bool)
+    first[:1] = True
+    np.not_equal(keys[1:], keys[:-1], out=first[1:])
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[where] = np.cumsum(first) - 1
+    return keys[first], inverse
 
 
 def _local_stiffness_np(hat, areas, pairs, out):

@@ -43,14 +43,15 @@ def with_plugin(env: dict, site: Path) -> dict:
 
 
 def test_the_library_loads_an_installed_plugin_and_not_an_absent_one(installed):
-    code = "import shapespectra as ss; print(list(ss.METHODS), ss.methods.PLUGINS)"
+    # asked for by name first: a name the registry does not hold loads the plug-ins
+    code = "import shapespectra as ss; print('plugtoy' in ss.METHODS, list(ss.METHODS), ss.methods.PLUGINS)"
     seen = subprocess.run(
         [sys.executable, "-c", code],
         env=with_plugin(dict(os.environ), installed),
         capture_output=True,
         text=True,
     )
-    assert seen.stdout.strip() == "['m3', 'm1', 'm2', 'naive', 'lb', 'ntv', 'plugtoy'] ['plugtoy']", (
+    assert seen.stdout.strip() == "True ['m3', 'm1', 'm2', 'naive', 'lb', 'ntv', 'plugtoy'] ['plugtoy']", (
         seen.stderr
     )
     assert "plugtoy" not in ss.METHODS  # this process has no such package on its path

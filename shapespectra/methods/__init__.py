@@ -298,12 +298,13 @@ PLUGIN_GROUP = "shapespectra.methods"
 """The entry point group of methods other installed packages add: each names a :class:`Method`
 subclass (registered here, as :func:`register` would) or a module that registers its own."""
 
-PLUGINS: list[str] = []
-"""The methods installed packages added, by name (:func:`load_plugins`)."""
+METHODS.plugins_from(PLUGIN_GROUP, register)
+
+PLUGINS: list[str] = METHODS.plugins
+"""The methods installed packages added, by name, once loaded (:func:`load_plugins`)."""
 
 
 def load_plugins() -> list[str]:
-    """Register the methods of :data:`PLUGIN_GROUP`'s entry points; ``import shapespectra`` calls
-    it once everything is imported (a plug-in imports the library to subclass :class:`Method`)."""
-    PLUGINS.extend(METHODS.discover_plugins(PLUGIN_GROUP, register))
-    return PLUGINS
+    """Register the methods of :data:`PLUGIN_GROUP`'s entry points now, if not yet (listing
+    :data:`METHODS`, or asking it for a name it does not hold, does it by itself)."""
+    return METHODS.load_plugins()

@@ -146,6 +146,20 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
     assert np.abs(ours.bands - reference.bands).max() < 1e-8 * np.abs(reference.bands).max()
 
 
+@pytest.mark.parametrize("bound", [1000, 2**40, 2**62])
+def test_the_patterns_unique_is_numpys(bound):
+    """The pattern's packed sort gives np.unique's values and inverse, repeated keys and zero
+    among them; keys too large to share an int64 with their positions take np.unique itself."""
+    from shapespectra.face_kernels import _unique_inverse
+
+    keys = np.random.default_rng(1).integers(0, bound, 5000)
+    keys[:50] = keys[50:100]  # repeats
+    keys[100] = 0
+    expected = np.unique(keys, return_inverse=True)
+    got = _unique_inverse(keys.copy(), bound)
+    assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, expected, strict=True))
+
+
 @pytest.mark.parametrize("mesh_path", REAL_MESHES, ids=lambda p: p.name)
 def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path):
     """A process without numba takes the NumPy kernels on small meshes (face_kernels.compiled_for):
