@@ -207,21 +207,26 @@ def fresh_python(script: str, **env: str) -> subprocess.CompletedProcess:
 
 
 def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
-    """``import shapespectra`` imports neither trimesh, libigl, numba nor scipy's eigensolvers and
-    dense linear algebra, and a first decomposition of the cow takes the NumPy kernels (numba
-    unloaded); a mesh past COMPILED_FROM_FACES loads it."""
+    """``import shapespectra`` imports none of its dependencies (each public name imports its
+    module when first used, and every one of them does); what a decomposition needs imports
+    neither trimesh, libigl, numba nor scipy's eigensolvers and dense linear algebra, and a first
+    decomposition of the cow takes the NumPy kernels (numba unloaded); a mesh past
+    COMPILED_FROM_FACES loads it."""
     script = (
-        "import sys, shapespectra as ss, numpy as np\n"
+        "import sys, shapespectra as ss\n"
+        "print(sorted(m for m in ('numpy', 'scipy', 'pydantic', 'trimesh', 'igl', 'numba') if m in sys.modules))\n"
+        "from shapespectra import decompose, load_mesh\n"
         "print(sorted(m for m in ('trimesh', 'igl', 'numba', 'matplotlib', 'scipy.sparse.linalg', 'scipy.linalg') if m in sys.modules))\n"
-        f"ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)\n"
+        f"decompose(load_mesh({str(COW)!r}), method='m1', steps=4)\n"
         "print('numba' in sys.modules)\n"
         "import trimesh\n"
         "s = trimesh.creation.icosphere(subdivisions=7)\n"
         "ss.decompose(ss.clean_mesh(s.vertices, s.faces), method='m1', steps=3)\n"
         "print('numba' in sys.modules)\n"
+        "print([name for name in ss.__all__ if getattr(ss, name, None) is None], set(ss.__all__) <= set(dir(ss)))\n"
     )
     out = fresh_python(script)
-    assert out.stdout.split("\n")[:3] == ["[]", "False", "True"], out.stdout
+    assert out.stdout.split("\n")[:5] == ["[]", "[]", "False", "True", "[] True"], out.stdout
 
 
 @pytest.mark.slow
