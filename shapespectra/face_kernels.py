@@ -238,17 +238,43 @@ def announce_compiling(function) -> None:
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m, 3)`` each face's ``(b - a) x (c - a)``, unnormalised (its length twice the area), in
     ``V``'s type, computed as the compiled loops do."""
-    a = V[F[:, 0]]
-    u = V[F[:, 1]]
-    u -= a
-    v = V[F[:, 2]]
-    v -= a  # (two temporaries fewer than b - a, c - a: a fresh process touches every new page)
-    return np.cross(u, v)
+    n = np.empty((len(F), 3), dtype=V.dtype)
+    for d, component in enumerate(_cross_components(V, F)):
+        n[:, d] = component
+    return n
+
+
+def _cross_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three components of each face's ``(b - a) x (c - a)``, ``(m,)`` each. Coordinates and
+    corners are gathered as contiguous columns: 0.6-0.7 times the time of ``np.cross`` on gathered
+    rows, and a fresh process touches fewer new pages."""
+    X, Y, Z = np.ascontiguousarray(V.T)
+    A, B, C = np.ascontiguousarray(F.T)
+    xa, ya, za = X[A], Y[A], Z[A]
+    ux, uy, uz = X[B], Y[B], Z[B]
+    ux -= xa
+    uy -= ya
+    uz -= za
+    vx, vy, vz = X[C], Y[C], Z[C]
+    vx -= xa
+    vy -= ya
+    vz -= za
+    nx, ny, nz = uy * vz, uz * vx, ux * vy
+    nx -= uz * vy
+    ny -= ux * vz
+    nz -= uy * vx
+    return nx, ny, nz
 
 
 def _areas_np(V, F, out):
-    n = face_normals(V, F)
-    out[:] = 0.5 * np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
+    nx, ny, nz = _cross_components(V, F)
+    nx *= nx
+    ny *= ny
+    nz *= nz
+    nx += ny
+    nx += nz
+    np.sqrt(nx, out=out)
+    out *= 0.5
     return out
 
 
