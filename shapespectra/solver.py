@@ -46,6 +46,7 @@ PARDISO_IPARM = {
     1: 1,  # use the values below, not MKL's defaults
     2: 3,  # nested dissection, METIS's parallel version: 6-8 % off m1 and m3 on 18k vertices
     24: 10,  # the improved two-level parallel factorisation (bench/README.md, "Solver choice")
+    25: 2,  # the parallel forward and backward solve: 3 columns in 0.138 s against 0.189 s at 1M vertices
 }
 """PARDISO's ``iparm`` settings (1-based, as MKL's documentation numbers them) for every solver."""
 
