@@ -54,7 +54,7 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    return [*__all__, "__version__"]
 
 
 if TYPE_CHECKING:  # what a type checker and an editor see, the same names

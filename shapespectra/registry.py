@@ -107,9 +107,8 @@ class Registry(Mapping[str, T], Generic[T]):
         try:
             return self._items[name]
         except KeyError:
-            if self._plugin_source is None:
-                raise
-        self.load_plugins()
+            pass
+        self.load_plugins()  # (waits for another thread's loading to finish)
         return self._items[name]
 
     def __iter__(self) -> Iterator[str]:
