@@ -2,6 +2,7 @@
 preconditioned by the previous step's factor, beside the exact solve it would replace.
 
     .venv/bin/python -m bench.factor_reuse [--meshes ../shared/meshes] [--rtol 1e-10]
+    .venv/bin/python -m bench.factor_reuse --size 1m --methods m1   # m1 (32 steps) on 1M vertices
 
 Each method's flow on nefertiti decimated to 18k vertices runs with its exact factorisations (the
 bands are the library's); beside every step, the same system is solved by CG started from and
@@ -23,8 +24,9 @@ import numpy as np
 import scipy.sparse as sp
 
 import shapespectra as ss
-from bench import MESH_DIR
+from bench import MESH_DIR, ROOT
 from bench.machine import machine_line
+from bench.scaling import build_mesh
 from bench.solvers import load_cases
 from shapespectra.methods import METHODS
 from shapespectra.operators import Geometry
@@ -111,11 +113,20 @@ def preconditioned_cg(A, B: np.ndarray, precondition, rtol: float, max_iteration
     return x, max_iterations
 
 
-def measure(mesh_dir: Path, rtol: float) -> list[dict]:
-    mesh = load_cases(mesh_dir)[0][1]
+def measure(mesh_dir: Path, rtol: float, size: str = "18k", methods: list[str] | None = None) -> list[dict]:
+    """Each method of ``methods`` (default all of :data:`FLOWS`) on nefertiti at ``size``
+    vertices: 18k, or another size of :func:`bench.scaling.build_mesh` with each method's
+    defaults (m1: 32 steps)."""
+    if size == "18k":
+        mesh, flows = load_cases(mesh_dir)[0][1], FLOWS
+    else:
+        data = np.load(build_mesh(mesh_dir, size, ROOT / "bench" / "results"))
+        mesh, flows = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8), dict.fromkeys(FLOWS, {})
     ss.warm_up()
     rows = []
-    for method, params in FLOWS.items():
+    for method, params in flows.items():
+        if methods and method not in methods:
+            continue
         geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
         chosen = METHODS.lookup(method)
         channels = 3 if chosen.per_channel else 1
@@ -147,6 +158,10 @@ def main() -> None:
     )
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--rtol", type=float, default=1e-10)
+    parser.add_argument(
+        "--size", default="18k", help="nefertiti's vertex count: 18k (decimated), or 200k, 1m, ..."
+    )
+    parser.add_argument("--methods", nargs="+", choices=list(FLOWS), help="default: every one")
     args = parser.parse_args()
     print(machine_line())
     print(f"\nCG preconditioned by the previous step's factor, to a relative residual of {args.rtol:g}\n")
@@ -154,7 +169,7 @@ def main() -> None:
         "| method | vertices | solves | CG iterations, median (max) | exact step ms | CG step ms | CG / exact | largest difference |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in measure(args.meshes, args.rtol):
+    for r in measure(args.meshes, args.rtol, args.size, args.methods):
         print(
             f"| {r['method']} | {r['vertices']:,} | {r['solves']} | {r['iterations_median']:g} ({r['iterations_max']}) "
             f"| {r['exact_ms']:.1f} | {r['cg_ms']:.1f} | {r['cg_over_exact']:.1f}x | {r['max_error']:.1e} |"

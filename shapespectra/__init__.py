@@ -21,7 +21,8 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 _SUBMODULES = ("asset_compression", "assets", "compact", "intake", "methods", "parts")
-"""Modules of the package reached as attributes (``ss.methods``), imported when first used."""
+"""The modules of the package it lists as its own (every module is reached as an attribute,
+``ss.operators``, imported when first used)."""
 
 _NAMES = {
     "bands": ("BandTable", "Synthesizer"),
@@ -43,10 +44,15 @@ __all__ = sorted([*_SUBMODULES, *_MODULE_OF])
 
 
 def __getattr__(name: str):
-    if name in _SUBMODULES:
-        value = importlib.import_module(f".{name}", __name__)
-    elif name in _MODULE_OF:
+    if name in _MODULE_OF:
         value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
+    elif not name.startswith("_"):  # a module of the package (``ss.methods``, ``ss.operators``)
+        try:
+            value = importlib.import_module(f".{name}", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
     else:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     globals()[name] = value  # once: the next use is a plain attribute

@@ -27,3 +27,15 @@ def test_every_public_name_is_its_modules_own():
             assert value is importlib.import_module(f"shapespectra.{name}")
         else:
             assert value is getattr(importlib.import_module(f"shapespectra.{ss._MODULE_OF[name]}"), name)
+
+
+def test_any_module_of_the_package_is_an_attribute_and_nothing_else_is():
+    import subprocess
+    import sys
+
+    script = (
+        "import shapespectra as ss\n"
+        "print(ss.operators.__name__, ss.filters.__name__, hasattr(ss, 'no_such_module'), hasattr(ss, '_private'))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["shapespectra.operators", "shapespectra.filters", "False", "False"]
