@@ -256,11 +256,14 @@ def test_the_api_container_restarted_serves_a_refilter_again(deployment):
 
 def rendered_for_podman(deployment, manifest: Path, replace_env: dict[str, str]) -> str:
     """A Deployment of deploy/k8s with its settings inline (podman kube play has no ConfigMap or
-    Secret references to resolve here), one replica, the deployment's TLS folder as a volume."""
+    Secret references to resolve here), one replica, the deployment's TLS folder as a volume,
+    and the image this deployment built (the manifest names the one a user pushes; on a machine
+    where none of that name was ever built, kube play would try to pull it)."""
     document = next(d for d in yaml.safe_load_all(manifest.read_text()) if d["kind"] == "Deployment")
     document["spec"]["replicas"] = 1
     pod = document["spec"]["template"]["spec"]
     for container in pod["containers"]:
+        container["image"], container["imagePullPolicy"] = deployment.image, "Never"
         container.pop("envFrom", None)
         container["env"] = [{"name": k, "value": v} for k, v in replace_env.items()]
         container["volumeMounts"] = [{"name": "tls", "mountPath": "/tls", "readOnly": True}]
