@@ -117,13 +117,24 @@ def scene_parts(store: Store, request: dict) -> np.ndarray:
     return parts
 
 
+def causes(exc: BaseException):
+    """``exc`` and the exceptions it was raised from or during, innermost last. rq's time limit
+    is a signal: when it lands inside compiled code (numba's dispatcher loading a kernel), that
+    code reports it as a ``SystemError`` raised from the timeout."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        yield exc
+        exc = exc.__cause__ or exc.__context__
+
+
 def failure(exc: Exception, timeout: int | None) -> tuple[str, str]:
     """The kind of a job's failure and the message a user reads."""
     if isinstance(exc, ss.ShapeSpectraError):
         return "input", str(exc)
     if isinstance(exc, JobInputError):
         return "missing", str(exc)
-    if isinstance(exc, JobTimeoutException):
+    if any(isinstance(e, JobTimeoutException) for e in causes(exc)):
         return "timeout", (
             f"it ran longer than this service's limit of {timeout} s (JOB_TIMEOUT_SECONDS); "
             "ask for fewer steps or bands, or decimate the mesh"

@@ -67,3 +67,26 @@ def test_failure_kinds():
     assert failure(JobInputError("gone"), 60) == ("missing", "gone")
     assert failure(JobTimeoutException("late"), 60)[0] == "timeout"
     assert failure(KeyError("x"), 60) == ("internal", "internal error in the worker (KeyError: 'x')")
+
+
+def test_a_timeout_that_lands_in_compiled_code_is_still_a_timeout():
+    """rq's time limit is a signal: where it landed in numba's dispatcher, loading a kernel, the
+    dispatcher reported a SystemError raised from the timeout (a CI run of the test above). It is
+    a timeout all the same, not an internal error to retry; other errors stay internal."""
+    from rq.timeouts import JobTimeoutException
+
+    from worker.jobs import failure
+
+    def wrapped_timeout():
+        try:
+            raise JobTimeoutException("Task exceeded maximum timeout value (1 seconds)")
+        except JobTimeoutException as timeout:
+            raise SystemError(
+                "CPUDispatcher(<function _norms2_py>) returned a result with an exception set"
+            ) from timeout
+
+    with pytest.raises(SystemError) as raised:
+        wrapped_timeout()
+    kind, message = failure(raised.value, 1)
+    assert kind == "timeout" and "limit of 1 s (JOB_TIMEOUT_SECONDS)" in message
+    assert failure(SystemError("a real internal error"), 1)[0] == "internal"
