@@ -107,18 +107,15 @@ def first_call(path: Path, kernels: str, runs: int) -> float:
     return median_of(runs, lambda: printed(FIRST_CALL, [str(path)], SHAPESPECTRA_KERNELS=kernels)[0])
 
 
-IMPORTS = {
-    "`import shapespectra`": "import shapespectra",
-    "`from shapespectra import decompose, load_mesh`": "from shapespectra import decompose, load_mesh",
-}
+IMPORTS = ("import shapespectra", "from shapespectra import decompose, load_mesh")
 """The imports timed: the package, and the package with what a first decomposition needs."""
 
 
-def import_once(statement: str = IMPORTS["`import shapespectra`"], tree: Path = ROOT) -> float:
+def import_once(statement: str = IMPORTS[0], tree: Path = ROOT) -> float:
     return wall([sys.executable, "-c", statement], tree)
 
 
-def import_seconds(runs: int, statement: str = IMPORTS["`import shapespectra`"]) -> float:
+def import_seconds(runs: int, statement: str = IMPORTS[0]) -> float:
     """``statement`` in a fresh process, the median of ``runs``."""
     return median_of(runs, lambda: import_once(statement))
 
@@ -190,7 +187,7 @@ def side_by_side(ref: str, nefertiti: Path, runs: int) -> None:
     ):
         trees = {f"{ref}, no bytecode": source, f"{ref}, bytecode": compiled, "this checkout": ROOT}
         measures = {
-            label: (lambda tree, s=statement: [import_once(s, tree)]) for label, statement in IMPORTS.items()
+            f"`{statement}`": (lambda tree, s=statement: [import_once(s, tree)]) for statement in IMPORTS
         }
         measures["`shapespectra decompose cow.obj -m m3`"] = lambda tree: [command_once(out, tree)]
         for method, params in METHOD_PARAMS.items():
@@ -240,7 +237,7 @@ def main() -> None:
         side_by_side(args.against, build_mesh(args.meshes, "18k", args.out), args.runs)
         return
     imported = import_seconds(args.runs)
-    with_decompose = import_seconds(args.runs, IMPORTS["`from shapespectra import decompose, load_mesh`"])
+    with_decompose = import_seconds(args.runs, IMPORTS[1])
     decomposed = command_line_seconds(args.runs)
     rows = []
     import shapespectra as ss

@@ -58,13 +58,13 @@ def row(
 
 def cold_start_rows(mesh_dir: Path, runs: int = 3) -> list[dict]:
     imported = cold_start.import_seconds(runs)
-    statement = "`from shapespectra import decompose, load_mesh`"
-    with_decompose = cold_start.import_seconds(runs, cold_start.IMPORTS[statement])
+    statement = cold_start.IMPORTS[1]
+    with_decompose = cold_start.import_seconds(runs, statement)
     command = cold_start.command_line_seconds(runs)
     rows = [
         row("`import shapespectra`, fresh process", "< 0.5 s", f"{imported:.2f} s", met=imported < 0.5),
         row(
-            f"{statement}, fresh process",
+            f"`{statement}`, fresh process",
             "(the package's names import their modules)",
             f"{with_decompose:.2f} s",
         ),

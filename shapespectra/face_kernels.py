@@ -238,10 +238,7 @@ def announce_compiling(function) -> None:
 def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``(m, 3)`` each face's ``(b - a) x (c - a)``, unnormalised (its length twice the area), in
     ``V``'s type, computed as the compiled loops do."""
-    n = np.empty((len(F), 3), dtype=V.dtype)
-    for d, component in enumerate(_cross_components(V, F)):
-        n[:, d] = component
-    return n
+    return np.stack(_cross_components(V, F), axis=1)
 
 
 def _cross_components(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
