@@ -45,8 +45,11 @@ async def readyz(resources: ResourcesDep):
     def check() -> tuple[list, int, list[str]]:
         store.redis.ping()
         store.cache.ping()
+        # the marks first: a worker clears its own only after rq has registered it, so a worker
+        # that registers between the two reads is in one of them (read the other way round, it
+        # could be in neither, and a starting worker was reported as none)
+        starting = resources.jobs.workers_starting()
         workers = resources.jobs.workers()
-        starting = 0 if workers else resources.jobs.workers_starting()
         return workers, starting, eviction_warnings(store)
 
     try:
