@@ -66,8 +66,8 @@ def load(
     return latencies, server, len(latencies) / (time.perf_counter() - start)
 
 
-METHOD_PARAMS = {"m1": {"steps": 33, "bands": 32}, "ntv": {"components": 32, "iterations": 100}}
-"""The decomposition each --method re-filters: 32 bands."""
+METHOD_PARAMS = {"m1": {"steps": 33, "bands": 32}, "ntv": {"components": 31, "iterations": 100}}
+"""The decomposition each --method re-filters: 32 bands (ntv's 31 components and its remainder)."""
 
 
 def measure(

@@ -3,7 +3,9 @@
 .venv/bin/python docs/make_methods_figure.py [MESH] [-o docs/methods.png]
 
 Each method with its defaults and the page's presets (``smooth``: the finer half of the bands
-dropped; ``exaggerate``: the middle bands doubled), as the service returns them (untangled).
+dropped; ``exaggerate``: the middle bands doubled), as the service returns them (untangled). It
+prints, per panel, how far the filter moved the shape (RMS of the vertices' displacement over the
+bounding box's diagonal) and the change of its surface area: the README's reading of the figure.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 
 import shapespectra as ss
+from shapespectra.operators import face_areas
 
 sys.path.insert(0, str(Path(__file__).parent))
 from make_figure import draw, save  # noqa: E402
@@ -36,14 +40,19 @@ def main() -> None:
     parser.add_argument("-o", "--output", default=str(Path(__file__).parent / "methods.png"))
     args = parser.parse_args()
     mesh = ss.load_mesh(args.mesh)
+    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    area = face_areas(mesh.vertices, mesh.faces).sum()
     fig = plt.figure(figsize=(12, 8.4), dpi=100)
+    print("| method | preset | RMS displacement / diagonal | area change |\n|---|---|---|---|")
     for column, method in enumerate(METHODS):
         dec = ss.decompose(mesh, method=method)
         for row, preset in enumerate(PRESETS):
             V = dec.filtered(dec.table.presets()[preset]).vertices
+            moved = np.sqrt(np.mean(np.sum((V - mesh.vertices) ** 2, axis=1))) / diagonal
+            grown = face_areas(V, dec.faces).sum() / area - 1
+            print(f"| {method} | {preset} | {moved:.2%} | {grown:+.1%} |", flush=True)
             ax = fig.add_subplot(len(PRESETS), len(METHODS), row * len(METHODS) + column + 1, projection="3d")
             draw(ax, V, dec.faces, f"{method}, {preset}", tuple(args.view), args.up)
-        print(f"  {method}", file=sys.stderr, flush=True)
     save(fig, f"{Path(args.mesh).name}: the page's presets, each method with its defaults", args.output)
 
 

@@ -32,7 +32,11 @@ def main() -> None:
     mesh = Path(args[0]) if args else MESH_DIR / "nefertiti.obj"
     with running_service(workers=1) as (base, _), sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox"])
-        page = browser.new_context(viewport={"width": 1280, "height": 760}, device_scale_factor=2).new_page()
+        # bypass_csp: the page's Content-Security-Policy (no 'unsafe-eval') would refuse wait_for_function's predicates
+        context = browser.new_context(
+            viewport={"width": 1280, "height": 760}, device_scale_factor=2, bypass_csp=True
+        )
+        page = context.new_page()
         page.goto(base + "/")
         page.wait_for_selector("#method option", state="attached")
         page.set_input_files("#file", str(mesh))

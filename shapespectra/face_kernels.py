@@ -162,15 +162,20 @@ on the NumPy kernels and 1.63 s on the compiled ones (numba's load counted) at 9
 and 2.65 s at 200,000 (bench/README.md, "Cold start")."""
 
 
-def compiled_for(faces: int) -> bool:
+def compiled_for(faces: int, numpy_seconds: float = 0.0) -> bool:
     """Whether a mesh of ``faces`` faces takes the compiled kernels here: a large one, or any once
     this process has loaded numba (a worker after :func:`shapespectra.warm_up`), or has spent
-    :data:`NUMBA_LOAD_SECONDS` on the NumPy ones (:func:`count_numpy_flow`);
+    :data:`NUMBA_LOAD_SECONDS` on the NumPy ones (:func:`count_numpy_flow`), or whose work would
+    take the NumPy kernels ``numpy_seconds`` (an estimate) beyond that;
     ``SHAPESPECTRA_KERNELS=numpy`` or ``compiled`` decides for every mesh."""
     chosen = os.environ.get("SHAPESPECTRA_KERNELS", "auto")
     if chosen in ("numpy", "compiled"):
         return chosen == "compiled"
-    return faces >= COMPILED_FROM_FACES or "numba" in sys.modules or _numpy_seconds[0] >= NUMBA_LOAD_SECONDS
+    return (
+        faces >= COMPILED_FROM_FACES
+        or "numba" in sys.modules
+        or max(_numpy_seconds[0], numpy_seconds) >= NUMBA_LOAD_SECONDS
+    )
 
 
 _kernels: dict[str, object] = {}

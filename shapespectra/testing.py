@@ -283,3 +283,23 @@ def hand(fingers: int = 4, length: float = 8.0, thickness: int = 6, height: int 
     for _ in range(subdivisions):
         V, F = trimesh.remesh.subdivide_loop(V, F)
     return V, F
+
+
+def noisy_icosphere(subdivisions: int = 4, noise: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """A unit icosphere with ``noise`` radial noise (normal, seeded): ``(V, F)``."""
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    return V * (1 + noise * np.random.default_rng(0).standard_normal(len(V)))[:, None], F
+
+
+def normal_error(V: np.ndarray, F: np.ndarray) -> float:
+    """Mean angle in degrees between the face normals of ``V`` and of the unit sphere they lie on."""
+    from .face_kernels import face_normals
+
+    def unit(X):
+        N = face_normals(X, F)
+        return N / np.linalg.norm(N, axis=1)[:, None]
+
+    clean = V / np.linalg.norm(V, axis=1)[:, None]
+    cos = np.einsum("ij,ij->i", unit(V), unit(clean))
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())

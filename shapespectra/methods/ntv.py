@@ -5,28 +5,41 @@ Not a flow of the coordinates: the field of unit face normals ``f`` ``(m, 3)`` i
 inverse-scale-space (Bregman) iteration, from coarse to fine. With ``v_0 = 0``, for
 ``k = 1..K``::
 
-    u_k = argmin_{|u| = 1}  TV(u) + 1/(2 alpha_k) sum_f a_f |u_f - (f_f + v_{k-1,f})|^2
-    v_k = v_{k-1} + f - u_k
+    u_k = argmin_u  TV(u) + 1/(2 alpha_k) sum_f a_f |u_f - (f_f + v_{k-1,f})|^2
+    v_k = (f + v_{k-1} - u_k) alpha_{k+1} / alpha_k
 
 with ``TV(u) = sum_e l_e |u_i - u_j|`` over the interior edges ``e`` between faces ``i`` and
 ``j`` (``l_e`` the edge's length, Euclidean norm over the three channels, so the decomposition
-commutes with rotations), ``a_f`` the face areas and ``alpha_k`` shrinking (``schedule``). Each
-inner problem is solved by Chambolle & Pock's accelerated primal-dual method (their Algorithm 2)
-with the primal iterate projected onto the unit sphere, as Fumero et al. do.
+commutes with rotations), ``a_f`` the face areas and ``alpha_k`` shrinking (``schedule``).
+``(f + v_{k-1} - u_k) / alpha_k`` is the subgradient of TV at ``u_k``; ``v_k`` carries it to the
+next step's alpha (with a constant alpha this is the plain Bregman update ``v += f - u``).
+
+Each inner problem is convex (no unit-length constraint: Fumero et al. project their iterates onto
+the sphere, which makes it non-convex; docs/method.md lists what differs from their code) and is
+solved on its dual, ``max_{|y_e| <= l_e} <D g, y> - alpha/2 sum_f |(D^T y)_f|^2 / a_f``, whose
+solution gives ``u = g - alpha A^-1 D^T y``, by accelerated projected gradient (FISTA) with a
+step per edge (the Jacobi bound of ``D A^-1 D^T``) and adaptive restart. Its primal-dual gap is a
+sum over edges, ``sum_e l_e |(D u)_e| - y_e . (D u)_e >= 0``, and bounds the error: ``u``'s
+area-weighted RMS distance from the exact solution is at most ``sqrt(2 alpha gap / sum_f a_f)``.
+An inner problem stops when that bound is below ``tol`` or after ``iterations``; the next starts
+from its dual (a warm start).
 
 The components are the differences of successive solutions, ``phi_k = u_k - u_{k-1}`` with
-``u_0 = 0``, and the residual is what is left, ``R = f - u_K``: ``sum_k phi_k + R = f`` to rounding.
-Component ``k`` sits at the scale ``t_k = 1 / sum_{j <= k} 1 / alpha_j`` (the inverse of the
-inverse scale space's time, a length in normalised units); the bands are ordered by ``t``, fine
-detail first, as every method's.
+``u_0 = 0``, and the remainder ``R = f - u_K`` is what is finer than the last one:
+``sum_k phi_k + R = f`` to rounding, whatever the inner solver did. Component ``k`` sits at the
+scale ``t_k = 1 / sum_{j <= k} 1 / alpha_j`` (the inverse of the inverse scale space's time, a
+length in normalised units); the bands are ordered by ``t``, fine detail first, as every method's,
+and the remainder is band 0, under a gain like the others (as lb's unspanned remainder: a smoothing
+filter must reach the finest detail), at half the finest scale. The residual is zero.
 
-Synthesis is not affine in the gains: the filtered normals ``N = R + sum_b g_b band_b`` become a
+Synthesis is not affine in the gains: the filtered normals ``N = sum_b g_b band_b`` become a
 shape by a screened Poisson reconstruction (:class:`NormalReconstruction`),
-``min_V sum_f a_f |grad V - W_f|^2 + eps sum_v m_v |V - V0|^2`` where ``W_f`` is the gradient of
-``V0``'s coordinates on face ``f`` projected onto the plane of ``N_f``. Its matrix
-``K(1) + eps M`` does not depend on the gains: it is factorised once per decomposition, and each
-re-filter is one solve. The all-pass normals are ``V0``'s own, whose gradients already lie in
-their planes, so all-pass returns ``V0`` to the solve's precision.
+``min_V sum_f a_f |grad V - W_f|^2 + eps sum_v m_v |V - V0|^2`` where ``W_f = grad V0 (I - N_f N_f^T)``
+maps the face's plane into the plane orthogonal to ``N_f`` (each coordinate's gradient loses its
+part along ``N_f``: a face asked to tilt tilts). Its matrix ``K(1) + eps M`` does not depend on
+the gains: it is factorised once per decomposition, and each re-filter is one solve. The all-pass
+normals are ``V0``'s own, orthogonal to its faces' planes, so all-pass returns ``V0`` to the
+solve's precision.
 """
 
 from __future__ import annotations
@@ -49,6 +62,10 @@ from . import Method, register
 MAX_COMPONENTS = 256
 """The library's largest number of components."""
 
+NUMPY_SECONDS_PER_FACE_ITERATION = 6e-8
+"""What one inner iteration costs the NumPy loop per face (0.4-0.6 ms on bob's 10,688 faces, 3.5-5 times
+the compiled loop's): an upper bound of its work, with every problem at the cap."""
+
 CHECK_EVERY = 10
 """Inner iterations between two convergence checks."""
 
@@ -57,19 +74,16 @@ FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
 quarter off an iteration on nefertiti), not the no-NaN and no-infinity assumptions (its tests of
 sizes stay as written)."""
 
-prange = range
-"""The loops' range (``numba.prange`` would run them in parallel: slower when the cores are shared)."""
-
 
 class NTVParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     alpha: float = Field(
-        0.1,
+        0.05,
         gt=0,
         le=10,
         description="the first (coarsest) scale alpha_1, a length in normalised units (unit total area); "
-        "a closed shape's normals vanish in the inner problem past about its radius",
+        "the first solution of a unit-area sphere is (1 - 2 alpha / r) times its normals, r = 0.28",
     )
     components: int = Field(
         16,
@@ -87,17 +101,17 @@ class NTVParams(BaseModel):
         "(constant: the plain Bregman iteration)",
     )
     iterations: int = Field(
-        300,
+        2000,
         ge=1,
-        le=10000,
-        description="the most primal-dual (Chambolle-Pock) iterations of one inner problem",
+        le=100000,
+        description="the most iterations of one inner problem (accelerated gradient on its dual)",
     )
     tol: float = Field(
-        1e-6,
+        1e-4,
         ge=0,
         le=1,
-        description="an inner problem stops when the area-weighted RMS change of the normals in one "
-        "iteration is below this",
+        description="an inner problem stops when its duality gap bounds the area-weighted RMS error "
+        "of its solution below this (in units of the normals' length)",
     )
     screening: float = Field(
         1e-3,
@@ -192,105 +206,144 @@ def unit_face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
 
 
-# -- the inner problem: Chambolle-Pock with the primal iterate on the sphere ---------------------
+# -- the inner problem: accelerated projected gradient on its dual -----------------------------
 
 
 @dataclass
-class PrimalDual:
-    """One inner problem's state and steps; :func:`primal_dual` iterates it in place.
+class DualState:
+    """One mesh's inner-problem state, carried from one problem to the next (a warm start).
 
     Attributes
     ----------
-    u : (m, 3) primal (unit normals); u_bar : (m, 3) its extrapolation; y : (E, 3) dual
-    tau, sigma : the step sizes (``tau sigma |D|^2 <= 1``)
+    y : (E, 3) the dual field on the interior edges, ``|y_e| <= l_e``
+    z : (E, 3) its extrapolation (scratch); u : (m, 3) the primal solution ``u(y)``
     """
 
-    u: np.ndarray
-    u_bar: np.ndarray
     y: np.ndarray
-    tau: float
-    sigma: float
+    z: np.ndarray
+    u: np.ndarray
 
 
-def _primal_dual_py(first, second, lengths, edge_ptr, edge_of, sign_of, areas, g, alpha, gamma,
-                    u, u_bar, y, tau, sigma, iterations, tol, check_every):  # fmt: skip
-    """The compiled loop (numba): ``iterations`` of Chambolle-Pock's Algorithm 2 at most."""
-    m, E = u.shape[0], y.shape[0]
+def _face_step_py(edge_ptr, edge_of, sign_of, areas, g, alpha, y, u):
+    """``u = g - alpha A^-1 D^T y`` ``(m, 3)``: the primal solution of a dual field ``y``."""
+    for f in range(u.shape[0]):
+        k0 = k1 = k2 = 0.0
+        for slot in range(edge_ptr[f], edge_ptr[f + 1]):
+            e, s = edge_of[slot], sign_of[slot]
+            k0 += s * y[e, 0]
+            k1 += s * y[e, 1]
+            k2 += s * y[e, 2]
+        w = alpha / areas[f]
+        u[f, 0], u[f, 1], u[f, 2] = g[f, 0] - w * k0, g[f, 1] - w * k1, g[f, 2] - w * k2
+
+
+def _gap_py(first, second, lengths, y, u):
+    """The primal-dual gap at ``y`` with ``u = u(y)``: ``sum_e l_e |(D u)_e| - y_e . (D u)_e``."""
+    gap = 0.0
+    for e in range(y.shape[0]):
+        i, j = first[e], second[e]
+        d0, d1, d2 = u[i, 0] - u[j, 0], u[i, 1] - u[j, 1], u[i, 2] - u[j, 2]
+        gap += lengths[e] * np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - (
+            y[e, 0] * d0 + y[e, 1] * d1 + y[e, 2] * d2
+        )
+    return gap
+
+
+def _dual_fista_py(first, second, lengths, edge_ptr, edge_of, sign_of, areas, steps, g, alpha,
+                   y, z, u, iterations, tol, check_every):  # fmt: skip
+    """At most ``iterations`` of FISTA on the dual (module docstring), stopping when the gap
+    certifies ``sqrt(2 alpha gap / sum a) <= tol``; returns (iterations, that bound), ``u = u(y)``."""
+    E = y.shape[0]
     total_area = 0.0
-    for f in range(m):
+    for f in range(u.shape[0]):
         total_area += areas[f]
+    for e in range(E):
+        z[e, 0], z[e, 1], z[e, 2] = y[e, 0], y[e, 1], y[e, 2]
+    t = 1.0
     done = 0
+    bound = np.inf
     for it in range(iterations):
-        for e in prange(E):
+        _face_step(edge_ptr, edge_of, sign_of, areas, g, alpha, z, u)
+        t_next = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+        beta = (t - 1.0) / t_next
+        uphill = 0.0
+        for e in range(E):
             i, j = first[e], second[e]
-            y0 = y[e, 0] + sigma * (u_bar[i, 0] - u_bar[j, 0])
-            y1 = y[e, 1] + sigma * (u_bar[i, 1] - u_bar[j, 1])
-            y2 = y[e, 2] + sigma * (u_bar[i, 2] - u_bar[j, 2])
-            size = np.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
-            s = lengths[e] / size if size > lengths[e] else 1.0
-            y[e, 0], y[e, 1], y[e, 2] = y0 * s, y1 * s, y2 * s
-        theta = 1.0 / np.sqrt(1.0 + 2.0 * gamma * tau)
-        change = 0.0
-        for f in prange(m):
-            k0 = k1 = k2 = 0.0
-            for slot in range(edge_ptr[f], edge_ptr[f + 1]):
-                e, s = edge_of[slot], sign_of[slot]
-                k0 += s * y[e, 0]
-                k1 += s * y[e, 1]
-                k2 += s * y[e, 2]
-            w = tau * areas[f] / alpha
-            n0 = (u[f, 0] - tau * k0 + w * g[f, 0]) / (1.0 + w)
-            n1 = (u[f, 1] - tau * k1 + w * g[f, 1]) / (1.0 + w)
-            n2 = (u[f, 2] - tau * k2 + w * g[f, 2]) / (1.0 + w)
-            size = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-            if size > 0.0:
-                n0, n1, n2 = n0 / size, n1 / size, n2 / size
-            d0, d1, d2 = n0 - u[f, 0], n1 - u[f, 1], n2 - u[f, 2]
-            change += areas[f] * (d0 * d0 + d1 * d1 + d2 * d2)
-            u_bar[f, 0], u_bar[f, 1], u_bar[f, 2] = n0 + theta * d0, n1 + theta * d1, n2 + theta * d2
-            u[f, 0], u[f, 1], u[f, 2] = n0, n1, n2
-        tau, sigma = theta * tau, sigma / theta
+            s = steps[e]
+            c0 = z[e, 0] + s * (u[i, 0] - u[j, 0])
+            c1 = z[e, 1] + s * (u[i, 1] - u[j, 1])
+            c2 = z[e, 2] + s * (u[i, 2] - u[j, 2])
+            # onto the ball of radius l_e, without a branch (which half the edges take either way)
+            r = lengths[e] / max(np.sqrt(c0 * c0 + c1 * c1 + c2 * c2), lengths[e], 1e-300)
+            c0, c1, c2 = c0 * r, c1 * r, c2 * r
+            p0, p1, p2 = c0 - y[e, 0], c1 - y[e, 1], c2 - y[e, 2]
+            uphill += (z[e, 0] - c0) * p0 + (z[e, 1] - c1) * p1 + (z[e, 2] - c2) * p2
+            z[e, 0], z[e, 1], z[e, 2] = c0 + beta * p0, c1 + beta * p1, c2 + beta * p2
+            y[e, 0], y[e, 1], y[e, 2] = c0, c1, c2
+        if uphill > 0.0:  # the momentum points uphill: restart it (O'Donoghue and Candes' rule)
+            for e in range(E):
+                z[e, 0], z[e, 1], z[e, 2] = y[e, 0], y[e, 1], y[e, 2]
+            t = 1.0
+        else:
+            t = t_next
         done = it + 1
-        if (done % check_every == 0) and np.sqrt(change / total_area) < tol:
-            break
-    return done, tau, sigma
+        if done % check_every == 0 or done == iterations:
+            _face_step(edge_ptr, edge_of, sign_of, areas, g, alpha, y, u)
+            gap = _gap(first, second, lengths, y, u)
+            bound = np.sqrt(2.0 * alpha * max(gap, 0.0) / total_area)
+            if bound <= tol:
+                break
+    if done == 0:
+        _face_step(edge_ptr, edge_of, sign_of, areas, g, alpha, y, u)
+    return done, bound
 
 
-def _primal_dual_np(graph: FaceGraph, D: sp.csr_matrix, DT: sp.csr_matrix, areas, g, alpha, gamma,
-                    state: PrimalDual, iterations: int, tol: float, check_every: int) -> int:  # fmt: skip
-    """The same iteration with sparse products and NumPy arrays (meshes in a process without
-    numba; and the reference of ``bench/ntv.py``)."""
-    u, u_bar, y, tau, sigma = state.u, state.u_bar, state.y, state.tau, state.sigma
-    total_area = areas.sum()
-    weight = areas[:, None] / alpha
-    done = 0
+def _dual_fista_np(graph: FaceGraph, D: sp.csr_matrix, DT: sp.csr_matrix, areas, steps, g, alpha,
+                   state: DualState, iterations: int, tol: float, check_every: int) -> tuple[int, float]:  # fmt: skip
+    """The same iteration with scipy's sparse products and NumPy arrays (small meshes, a process
+    without numba, and the plain reference of ``bench/ntv.py``)."""
+    y, lengths = state.y, graph.lengths
+    weight = alpha / areas[:, None]
+    total_area = float(areas.sum())
+
+    def primal(at: np.ndarray) -> np.ndarray:
+        return g - weight * (DT @ at)
+
+    z, t, done, bound = y.copy(), 1.0, 0, np.inf
     for it in range(iterations):
-        y += sigma * (D @ u_bar)
-        size = np.sqrt(np.einsum("ec,ec->e", y, y))
-        y *= np.where(size > graph.lengths, graph.lengths / np.maximum(size, 1e-300), 1.0)[:, None]
-        theta = 1.0 / np.sqrt(1.0 + 2.0 * gamma * tau)
-        w = tau * weight
-        new = (u - tau * (DT @ y) + w * g) / (1.0 + w)
-        size = np.sqrt(np.einsum("fc,fc->f", new, new))[:, None]
-        new = np.divide(new, size, out=new, where=size > 0)
-        step = new - u
-        change = float(areas @ np.einsum("fc,fc->f", step, step))
-        u_bar[:] = new + theta * step
-        u[:] = new
-        tau, sigma = theta * tau, sigma / theta
+        c = z + steps[:, None] * (D @ primal(z))
+        size = np.sqrt(np.einsum("ec,ec->e", c, c))
+        c *= np.where(size > lengths, lengths / np.maximum(size, 1e-300), 1.0)[:, None]
+        t_next = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+        if np.einsum("ec,ec->", z - c, c - y) > 0.0:
+            z, t = c.copy(), 1.0
+        else:
+            z, t = c + ((t - 1.0) / t_next) * (c - y), t_next
+        y[:] = c
         done = it + 1
-        if done % check_every == 0 and np.sqrt(change / total_area) < tol:
-            break
-    state.tau, state.sigma = tau, sigma
-    return done
+        if done % check_every == 0 or done == iterations:
+            state.u[:] = primal(y)
+            Du = D @ state.u
+            gap = float(lengths @ np.sqrt(np.einsum("ec,ec->e", Du, Du)) - np.einsum("ec,ec->", y, Du))
+            bound = float(np.sqrt(2.0 * alpha * max(gap, 0.0) / total_area))
+            if bound <= tol:
+                break
+    if done == 0:
+        state.u[:] = primal(y)
+    return done, bound
 
 
-_compiled_kernel: list = []
+_face_step = _face_step_py
+_gap = _gap_py
+"""The helpers as the compiled loop calls them: numba's dispatchers once :func:`compiled_kernels`
+ran (numba resolves a global when it compiles its caller)."""
+
+_compiled: dict[str, object] = {}
 _compile_lock = threading.Lock()
 
 
 def _poisson_rhs_py(hat, F, areas, gradV0, N, out):
-    """``out = -G^T A (N (N . grad V0))`` ``(n, 3)``, one pass over the faces (numba)."""
+    """``out = -G^T A ((grad V0 . N) N^T)`` ``(n, 3)``, one pass over the faces (numba)."""
     out[:] = 0.0
     for f in range(F.shape[0]):
         n0, n1, n2 = N[f, 0], N[f, 1], N[f, 2]
@@ -298,27 +351,37 @@ def _poisson_rhs_py(hat, F, areas, gradV0, N, out):
         if size == 0.0:
             continue
         n0, n1, n2 = n0 / size, n1 / size, n2 / size
+        # q_d: the derivative along d of the coordinates' component along N
+        q0 = gradV0[f, 0, 0] * n0 + gradV0[f, 0, 1] * n1 + gradV0[f, 0, 2] * n2
+        q1 = gradV0[f, 1, 0] * n0 + gradV0[f, 1, 1] * n1 + gradV0[f, 1, 2] * n2
+        q2 = gradV0[f, 2, 0] * n0 + gradV0[f, 2, 1] * n1 + gradV0[f, 2, 2] * n2
         for k in range(3):
-            s = areas[f] * (hat[f, k, 0] * n0 + hat[f, k, 1] * n1 + hat[f, k, 2] * n2)
+            s = areas[f] * (hat[f, k, 0] * q0 + hat[f, k, 1] * q1 + hat[f, k, 2] * q2)
             v = F[f, k]
-            for c in range(3):
-                along = gradV0[f, 0, c] * n0 + gradV0[f, 1, c] * n1 + gradV0[f, 2, c] * n2
-                out[v, c] -= s * along
+            out[v, 0] -= s * n0
+            out[v, 1] -= s * n1
+            out[v, 2] -= s * n2
     return out
 
 
-def compiled_primal_dual():
-    """The compiled inner loop (numba), compiled on first use (with the Poisson right-hand side's)."""
+def compiled_kernels() -> dict[str, object]:
+    """ntv's compiled loops (numba), compiled or loaded from numba's cache on first use:
+    ``"dual_fista"`` and ``"poisson_rhs"``. Safe to call from several threads."""
     with _compile_lock:
-        if not _compiled_kernel:
+        if not _compiled:
             import numba
 
+            from ..face_kernels import announce_compiling
+
+            announce_compiling(_dual_fista_py)
             # serial: numba's parallel loops took 2.5 times as long on the project's 2-core machine
-            # when it had other work (30 against 12 ms an iteration on nefertiti), and a worker
-            # shares its cores with the factorisations of other jobs
-            _compiled_kernel.append(numba.njit(cache=True, nogil=True, fastmath=FASTMATH)(_primal_dual_py))
-            _compiled_kernel.append(numba.njit(cache=True, nogil=True)(_poisson_rhs_py))
-    return _compiled_kernel[0]
+            # when it had other work, and a worker shares its cores with other jobs' factorisations
+            jit = numba.njit(cache=True, nogil=True, fastmath=FASTMATH)
+            globals()["_face_step"] = jit(_face_step_py)
+            globals()["_gap"] = jit(_gap_py)
+            _compiled["dual_fista"] = jit(_dual_fista_py)
+            _compiled["poisson_rhs"] = numba.njit(cache=True, nogil=True)(_poisson_rhs_py)
+    return _compiled
 
 
 class NormalTV:
@@ -327,49 +390,49 @@ class NormalTV:
     Parameters
     ----------
     V : (n, 3) normalised vertices; F : (m, 3) faces; areas : (m,) face areas
-    compiled : use the compiled loop (default: as the face kernels, :func:`~shapespectra.face_kernels.compiled_for`)
+    compiled : use the compiled loop (default: :func:`compiled_for` the mesh)
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, areas: np.ndarray, compiled: bool | None = None):
         self.graph = FaceGraph.of(V, F)
-        self.areas = np.ascontiguousarray(areas, dtype=np.float64)
+        areas = np.asarray(areas, dtype=np.float64)
+        # a face without area has no data term: a floor keeps its step finite (and its say nil)
+        self.areas = np.maximum(areas, 1e-12 * max(float(areas.max(initial=0.0)), 1e-300))
         self.compiled = compiled_for(len(F)) if compiled is None else compiled
-        # steps balanced at the mesh's own length: the dual lives at the edge lengths' scale
-        rho = float(self.graph.lengths.mean()) if len(self.graph.lengths) else 1.0
-        self.tau0 = 1.0 / (np.sqrt(self.graph.norm2) * rho)
-        self.sigma0 = rho / np.sqrt(self.graph.norm2)
+        gr = self.graph
+        degree = np.diff(gr.edge_ptr).astype(np.float64)
+        # (E,) c_e, the Jacobi bound of D A^-1 D^T per edge (Gershgorin: its rows' absolute sums);
+        # the step of edge e is 1 / (alpha c_e)
+        self.curvature = degree[gr.first] / self.areas[gr.first] + degree[gr.second] / self.areas[gr.second]
         if not self.compiled:
-            self.D = self.graph.matrix()
+            self.D = gr.matrix()
             self.DT = self.D.T.tocsr()
         self.iterations_run = 0
+        self.worst_bound = 0.0
 
-    def start(self, u0: np.ndarray) -> PrimalDual:
-        """A state at ``u0`` ``(m, 3)`` with zero dual and the initial steps."""
-        u = np.array(u0, dtype=np.float64, order="C")
-        return PrimalDual(u, u.copy(), np.zeros((len(self.graph.first), 3)), self.tau0, self.sigma0)
+    def start(self) -> DualState:
+        """A state with zero dual (the first problem's solution starts at ``g``)."""
+        m, E = len(self.areas), len(self.graph.first)
+        return DualState(np.zeros((E, 3)), np.zeros((E, 3)), np.zeros((m, 3)))
 
-    def solve(
-        self, g: np.ndarray, alpha: float, state: PrimalDual, iterations: int, tol: float
-    ) -> np.ndarray:
-        """``argmin_{|u|=1} TV(u) + 1/(2 alpha) sum_f a_f |u_f - g_f|^2`` from ``state`` (updated
-        in place: the next problem starts warm), ``g`` ``(m, 3)``; returns ``state.u``."""
+    def solve(self, g: np.ndarray, alpha: float, state: DualState, iterations: int, tol: float) -> np.ndarray:
+        """``argmin_u TV(u) + 1/(2 alpha) sum_f a_f |u_f - g_f|^2`` for ``g`` ``(m, 3)``, from
+        ``state`` (updated in place: the next problem starts from this one's dual); returns
+        ``state.u``, within ``tol`` of the exact solution unless ``iterations`` ran out first."""
         g = np.ascontiguousarray(g, dtype=np.float64)
-        gamma = float(self.areas.min(initial=0.0)) / alpha  # G's uniform convexity (before the projection)
-        # a warm start keeps the dual; the steps restart, since alpha (G's convexity) changed
-        state.tau, state.sigma = self.tau0, self.sigma0
-        state.u_bar[:] = state.u
+        steps = 1.0 / (alpha * self.curvature)
         if self.compiled:
             gr = self.graph
-            done, state.tau, state.sigma = compiled_primal_dual()(
-                gr.first, gr.second, gr.lengths, gr.edge_ptr, gr.edge_of, gr.sign_of, self.areas, g,
-                float(alpha), gamma, state.u, state.u_bar, state.y, state.tau, state.sigma,
-                int(iterations), float(tol), CHECK_EVERY,
+            done, bound = compiled_kernels()["dual_fista"](
+                gr.first, gr.second, gr.lengths, gr.edge_ptr, gr.edge_of, gr.sign_of, self.areas, steps,
+                g, float(alpha), state.y, state.z, state.u, int(iterations), float(tol), CHECK_EVERY,
             )  # fmt: skip
         else:
-            done = _primal_dual_np(
-                self.graph, self.D, self.DT, self.areas, g, alpha, gamma, state, iterations, tol, CHECK_EVERY
+            done, bound = _dual_fista_np(
+                self.graph, self.D, self.DT, self.areas, steps, g, alpha, state, iterations, tol, CHECK_EVERY
             )
         self.iterations_run += int(done)
+        self.worst_bound = max(self.worst_bound, float(bound))
         return state.u
 
 
@@ -409,50 +472,56 @@ def normal_tv_bands(
     Returns
     -------
     SpectralBands
-        bands ``(B, m, 3)`` and residual ``(m, 3)`` on faces, ordered by scale (finest first),
-        ``base`` the normalised input vertices ``(n, 3)`` (what the reconstruction needs)
+        bands ``(bands + 1, m, 3)`` on faces, ordered by scale (finest first, the remainder band 0),
+        a zero residual ``(m, 3)``, ``base`` the normalised input vertices ``(n, 3)`` (what the
+        reconstruction needs)
     """
     order = face_order(geom.F, geom.n)  # the iterations run on the faces in this order
     F, areas = geom.F[order], geom.areas[order]
     f = unit_face_normals(geom.V, F)
     alpha = alphas(params)
     K = len(alpha)
+    if compiled is None:  # compiled when the NumPy loop would cost more than loading numba
+        work = len(F) * len(alpha) * params["iterations"] * NUMPY_SECONDS_PER_FACE_ITERATION
+        compiled = compiled_for(len(F), work)
     problem = NormalTV(geom.V, F, areas, compiled)
-    state = problem.start(f)
+    state = problem.start()
     v = np.zeros_like(f)
     previous = np.zeros_like(f)
     components = np.empty((K, *f.shape))
     for k in range(K):
-        u = problem.solve(f + v, alpha[k], state, params["iterations"], params["tol"])
+        g = f + v
+        u = problem.solve(g, alpha[k], state, params["iterations"], params["tol"])
         components[k] = u - previous
         previous = u.copy()
-        v += f - u
+        # v_k = alpha_{k+1} p_k, p_k = (g - u_k) / alpha_k the subgradient of TV at u_k
+        following = alpha[k + 1] if k + 1 < K else alpha[k]
+        v = (g - u) * (following / alpha[k])
         if progress is not None:
             progress(k + 1, K)
-    residual = np.empty_like(f)
-    residual[order] = f - previous  # back in the mesh's order (a permutation: exact)
-    unordered = np.empty_like(components)
-    unordered[:, order] = components
-    # fine detail first, as the flows' bands: component K (the smallest alpha) is index 0
-    components = unordered[::-1]
-    times = scales(alpha)[::-1].copy()
-    band_of = band_assignment(K, params["bands"])
-    bands = np.zeros((params["bands"], *f.shape))
+    unordered = np.empty((K + 1, *f.shape))
+    unordered[0, order] = f - previous  # the remainder, finer than every component (as lb's)
+    unordered[1:, order] = components[::-1]  # fine detail first: component K (the smallest alpha)
+    components = unordered
+    times = scales(alpha)[::-1]
+    times = np.concatenate([[times[0] / 2], times])  # the remainder's place: only its order is a fact
+    band_of = np.concatenate([[0], band_assignment(K, params["bands"]) + 1])
+    bands = np.zeros((params["bands"] + 1, *f.shape))
     np.add.at(bands, band_of, components)
-    first = np.array([np.flatnonzero(band_of == b)[0] for b in range(params["bands"])])
-    last = np.array([np.flatnonzero(band_of == b)[-1] for b in range(params["bands"])])
+    first = np.array([np.flatnonzero(band_of == b)[0] for b in range(params["bands"] + 1)])
+    last = np.array([np.flatnonzero(band_of == b)[-1] for b in range(params["bands"] + 1)])
     spectrum = np.linalg.norm(components, axis=2) @ geom.areas
     return SpectralBands(
         bands=bands,
-        residual=residual,
+        residual=np.zeros_like(f),  # everything is in a band: the remainder is band 0
         band_steps=np.column_stack([first, last]),
         spectrum_times=times,
         spectrum=spectrum,
         steps_run=K,
         base=geom.V.copy(),
         start=unit_face_normals(geom.V, geom.F),
-        solver=f"Chambolle-Pock ({'compiled' if problem.compiled else 'NumPy'}, "
-        f"{problem.iterations_run} iterations)",
+        solver=f"dual FISTA ({'compiled' if problem.compiled else 'NumPy'}, "
+        f"{problem.iterations_run} iterations, error bound {problem.worst_bound:.1e})",
     )
 
 
@@ -497,17 +566,16 @@ class NormalReconstruction:
 
     def right_hand_side(self, normals: np.ndarray) -> np.ndarray:
         """``G^T A (W - grad V0)`` ``(n, 3)`` for filtered normals ``(m, 3)``: ``W - grad V0 =
-        -N (N . grad V0)`` with ``N`` normalised (a face whose filtered normal vanishes adds nothing)."""
+        -(grad V0 . N) N^T`` with ``N`` normalised (a face whose filtered normal vanishes adds nothing)."""
         N = np.ascontiguousarray(normals, dtype=np.float64)
         if self.compiled:
-            _ = compiled_primal_dual()
-            return _compiled_kernel[1](
+            return compiled_kernels()["poisson_rhs"](
                 self.hat, self.F, self.areas, self.gradV0, N, np.empty((len(self.V0), 3))
             )
         length = np.linalg.norm(N, axis=1, keepdims=True)
         N = np.divide(N, length, out=np.zeros_like(N), where=length > 0)
-        along = np.einsum("fdc,fd->fc", self.gradV0, N)  # (m, 3): N . grad of coordinate c
-        return -(self.divergence @ (N[:, :, None] * along[:, None, :]).reshape(-1, 3))
+        across = np.einsum("fdc,fc->fd", self.gradV0, N)  # (m, 3): d/dx_d of the coordinates along N
+        return -(self.divergence @ (across[:, :, None] * N[:, None, :]).reshape(-1, 3))
 
     def __call__(self, normals: np.ndarray) -> np.ndarray:
         """Normalised vertices ``(n, 3)`` for filtered normals ``(m, 3)`` (normalised here)."""
@@ -542,7 +610,7 @@ class NTV(Method):
     bands_on = "faces"
     own_synthesis = True
     bytes_per_face = 800
-    seconds_per_face_step = 7.5e-8  # per inner iteration
+    seconds_per_face_step = 2e-8  # per inner iteration, compiled (1.06e-8 on nefertiti)
     time_knob = "iterations"
     memory_knob = "components"
     form = ("alpha", "components", "shrink", "iterations", "screening")
@@ -556,17 +624,20 @@ class NTV(Method):
             )
         return values
 
+    def band_count(self, params):
+        return params["bands"] + 1  # the remainder finer than the last component
+
     def cost_steps(self, params):
         return params["components"] * params["iterations"]
 
     def working_bytes(self, params, vertices, faces):
-        # every component is kept (m x 3 float64) until the bands are summed, besides the inner
-        # problem's state per face and edge
-        return faces * (self.bytes_per_face + 24 * params["components"]) + 100 * vertices
+        # every component and the remainder are kept (m x 3 float64) until the bands are summed,
+        # besides the inner problem's state per face and edge
+        return faces * (self.bytes_per_face + 24 * (params["components"] + 1)) + 100 * vertices
 
     def decompose(self, geom, params, progress=None, solver=None):
         if compiled_for(len(geom.F)):
-            compiled_primal_dual()  # (and the Poisson kernel: loaded with the loop, by a worker's warm-up)
+            compiled_kernels()  # (the inner loop and the Poisson kernel: loaded by a worker's warm-up)
         return normal_tv_bands(geom, params, progress)
 
     def reconstruction(self, base, faces, params, solver=None):

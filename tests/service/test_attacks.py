@@ -794,8 +794,10 @@ def test_every_limit_is_a_422_naming_its_parameter_and_the_connection_stays_open
             )
             answers.append((bound, answer.status_code, answer.text[:160]))
             assert answer.status_code in (202, 422), answer.text
-            if answer.status_code == 422:
-                assert answer.json()["detail"][0]["loc"][-1] in ntv, answer.text
+            if answer.status_code == 422:  # a validation error's location, or a limit's "name: ..."
+                detail = answer.json()["detail"]
+                named = detail.split(":")[0] if isinstance(detail, str) else detail[0]["loc"][-1]
+                assert named in ntv, answer.text
             else:
                 api.delete(f"/v1/decompositions/{answer.json()['id']}")
         for tol in (ntv["tol"].get("minimum", 0), ntv["tol"].get("maximum", 1), 1):

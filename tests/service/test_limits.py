@@ -88,7 +88,7 @@ def test_a_face_heavy_mesh_is_refused_at_upload_and_its_costs_counted_by_faces(s
     with client_for(settings, max_faces_per_vertex=10_000, max_job_seconds=20) as lenient:
         mesh = lenient.post("/v1/meshes", files={"file": ("heavy.ply", face_heavy_ply(40))}).json()
         assert mesh["faces"] == 9_880 and mesh["vertices"] == 40
-        params = {"components": 4, "iterations": 10_000}  # (it ran 137 times its estimate, by vertices)
+        params = {"components": 4, "iterations": 40_000}  # (it ran 137 times its estimate, by vertices)
         answer = lenient.post(
             "/v1/decompositions", json={"mesh_id": mesh["id"], "method": "ntv", "params": params}
         )

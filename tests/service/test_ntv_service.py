@@ -25,17 +25,17 @@ def test_listed_with_its_own_parameters(client):
 
 def test_decomposed_by_a_worker_and_re_filtered_by_the_service(client, run_jobs, cow_id, cow):
     body = decomposed(client, run_jobs, cow_id, "ntv", **PARAMS)
-    assert body["layout"]["recombine"] == "service" and len(body["bands"]) == 4
+    assert body["layout"]["recombine"] == "service" and len(body["bands"]) == 5  # and the remainder
     assert body["layout"]["vertices"] == len(cow.vertices) and body["layout"]["faces"] == len(cow.faces)
     url = f"/v1/decompositions/{body['id']}"
     size = np.ptp(cow.vertices, axis=0).max()
 
-    allpass = client.post(f"{url}/filter?format=json", json={"gains": [1, 1, 1, 1], "untangle": False})
+    allpass = client.post(f"{url}/filter?format=json", json={"gains": [1, 1, 1, 1, 1], "untangle": False})
     assert allpass.status_code == 200, allpass.text
     # float32 bands and input: all-pass is the input to float32's precision, not to 1e-12
     assert np.abs(np.asarray(allpass.json()["vertices"]) - cow.vertices).max() < 1e-5 * size
 
-    gains = [0.0, 2.0, 1.0, 0.5]
+    gains = [0.0, 2.0, 1.0, 0.5, 1.5]
     out = client.post(f"{url}/filter?format=json", json={"gains": gains, "untangle": False})
     expected = ss.decompose(cow, method="ntv", **PARAMS).synthesize(gains)
     got = np.asarray(out.json()["vertices"])
@@ -54,12 +54,12 @@ def test_parts_each_is_refused(client, cow_id):
 
 
 def test_a_batch_of_ntv_filters_every_item(client, run_jobs, cow_id, cow):
-    spec = {"mesh_ids": [cow_id], "method": "ntv", "params": PARAMS, "filter": {"gains": [0, 1, 2, 1]}}
+    spec = {"mesh_ids": [cow_id], "method": "ntv", "params": PARAMS, "filter": {"gains": [0, 1, 2, 1, 1]}}
     response = client.post("/v1/batches", json={**spec, "format": "ply"})
     assert response.status_code == 202, response.text
     run_jobs()
     batch = client.get(f"/v1/batches/{response.json()['id']}").json()
     assert batch["status"] == "finished", batch
     got = ss.load_mesh(client.get(batch["items"][0]["result"]).content, format="ply")
-    expected = ss.decompose(cow, method="ntv", **PARAMS).filtered([0, 1, 2, 1]).vertices
+    expected = ss.decompose(cow, method="ntv", **PARAMS).filtered([0, 1, 2, 1, 1]).vertices
     assert np.abs(got.vertices - expected).max() < 1e-4 * np.ptp(expected)

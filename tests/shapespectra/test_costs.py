@@ -22,6 +22,17 @@ def extremes() -> dict:
     return cost_extremes(scale=0.25)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels():
+    """The children fork from a process with the compiled kernels loaded, as a worker's work
+    horses do from a warmed-up worker (numba's memory is in ``WORKER_BYTES``, not in a job's)."""
+    from shapespectra import face_kernels
+    from shapespectra.methods import ntv
+
+    face_kernels.warm_up()
+    ntv.compiled_kernels()
+
+
 @pytest.mark.parametrize("mesh", ["sphere", "face-heavy", "ribbon", "many parts"])
 def test_each_method_costs_at_most_what_it_is_estimated_to(mesh):
     V, F = extremes()[mesh]

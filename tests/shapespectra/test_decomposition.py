@@ -5,6 +5,7 @@ import pytest
 
 import shapespectra as ss
 from shapespectra.operators import Geometry, face_areas
+from shapespectra.testing import noisy_icosphere, normal_error
 
 
 @pytest.fixture(scope="module")
@@ -135,28 +136,6 @@ def test_lb_smooth_takes_a_noisy_sphere_to_the_sphere():
     kept = dec.table.presets()["smooth"]
     kept[0] = 1.0
     assert normal_error(dec.synthesize(kept), F) > 0.8 * noisy
-
-
-def noisy_icosphere(subdivisions: int = 4, noise: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
-    """A unit icosphere with ``noise`` radial noise (normal, seeded): ``(V, F)``."""
-    import trimesh
-
-    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
-    V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
-    return V * (1 + noise * np.random.default_rng(0).standard_normal(len(V)))[:, None], F
-
-
-def normal_error(V: np.ndarray, F: np.ndarray) -> float:
-    """Mean angle in degrees between the face normals of ``V`` and of the unit sphere they lie on."""
-    from shapespectra.face_kernels import face_normals
-
-    def unit(X):
-        N = face_normals(X, F)
-        return N / np.linalg.norm(N, axis=1)[:, None]
-
-    clean = V / np.linalg.norm(V, axis=1)[:, None]
-    cos = np.einsum("ij,ij->i", unit(V), unit(clean))
-    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
 
 
 def test_raw_arrays_that_need_cleaning_are_refused():

@@ -11,8 +11,9 @@ def test_stored_bytes_by_hand():
     assert stored_bytes("m1", 10, 16, {"bands": 4}) == 10 * 3 * (4 * 4 + 8)
     assert stored_bytes("m1", 10, 16, {"bands": 4}, "float16") == 10 * 3 * (2 * 4 + 8)
     assert stored_bytes("m3", 10, 16, {"bands": 4}) == 10 * (4 * 4 + 8 + 24)
-    # ntv's bands live on the faces: 16 faces' normals, besides the normalised input per vertex
-    assert stored_bytes("ntv", 10, 16, {"bands": 4}) == 16 * 3 * (4 * 4 + 8) + 10 * 12
+    # ntv's bands live on the faces: 16 faces' normals in 4 bands and the remainder, besides the
+    # normalised input per vertex
+    assert stored_bytes("ntv", 10, 16, {"bands": 4}) == 16 * 3 * (5 * 4 + 8) + 10 * 12
 
 
 def test_peak_bytes_reads_each_method_declaration():
@@ -21,11 +22,11 @@ def test_peak_bytes_reads_each_method_declaration():
     assert peak_bytes("lb", 1000, 2000, {"bands": 8, "k": 100}) == OVERHEAD_BYTES + 1000 * (
         9000 + 1600 + 8 * 3 * 9
     )
-    # ntv's grow with the faces: every component kept until the bands are summed
+    # ntv's grow with the faces: every component and the remainder kept until the bands are summed
     ntv = {"bands": 4, "components": 8}
     assert (
         peak_bytes("ntv", 1000, 2000, ntv)
-        == OVERHEAD_BYTES + 2000 * (800 + 24 * 8) + 1000 * 100 + 2000 * 8 * 3 * 4
+        == OVERHEAD_BYTES + 2000 * (800 + 24 * 9) + 1000 * 100 + 2000 * 8 * 3 * 5
     )
 
 
