@@ -3,9 +3,10 @@
 #   docker build -t shapespectra .                                  (python:3.11-slim from a registry)
 #   bash deploy/build-image.sh                                      (a local Debian bookworm base, podman)
 # BASE: any Debian-like image with python3 (3.11+) and its venv module.
-# EXTRAS: the package's extras; `service,meshopt` adds ?compress=meshopt, whose meshoptimizer ships
-#   no wheels: it is compiled in the build stage (apt-get of a C++ compiler there), which the final
-#   image does not carry. Without it the API answers compress=meshopt with a 422 naming the extra.
+# EXTRAS: the package's extras, by default `service,meshopt`: every encoder the service offers.
+#   meshoptimizer ships no wheels: it is compiled in the build stage (apt-get of a C++ compiler
+#   there), which the final image does not carry. With EXTRAS=service the API answers
+#   compress=meshopt with a 422 naming the extra.
 # CA: an optional build secret, the CA bundle pip needs where the registry is behind a proxy
 #   (`--secret id=ca,src=/etc/ssl/certs/ca-certificates.crt`); used by the install step only.
 ARG BASE=python:3.11-slim
@@ -14,7 +15,7 @@ ARG BASE=python:3.11-slim
 # that the layer that installs them is keyed by the list alone (a change of the code, or of
 # pyproject.toml's other tables, reinstalls only the project: seconds, not minutes)
 FROM ${BASE} AS requirements
-ARG EXTRAS=service
+ARG EXTRAS=service,meshopt
 COPY pyproject.toml /src/
 RUN python3 -c 'import sys, tomllib; p = tomllib.load(open("/src/pyproject.toml", "rb"))["project"]; \
 extras = [e for e in sys.argv[1].split(",") if e]; \
@@ -22,7 +23,7 @@ wanted = p["dependencies"] + [r for e in extras for r in p["optional-dependencie
 print("\n".join(r for r in wanted if not r.startswith(p["name"])))' "${EXTRAS}" > /requirements.txt
 
 FROM ${BASE} AS build
-ARG EXTRAS=service
+ARG EXTRAS=service,meshopt
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN case ",${EXTRAS}," in *,meshopt,*) \
         apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \

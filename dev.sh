@@ -58,11 +58,17 @@ deploy() {
     # Redis password (kept in $DEPLOY_DIR/redis-password, mode 600, unless REDIS_PASSWORD is set)
     # and, with REDIS_TLS=1, a CA and the servers' certificate ($DEPLOY_DIR/tls: rediss://
     # everywhere). `down` removes every container and the network (`down -v` the Redis volumes too).
-    # Environment: WORKERS (2), API_PORT (8000), COMPOSE_PROJECT_NAME (shapespectra), ENGINE
-    # (podman|docker), IMAGE, REDIS_IMAGE (redis:7 where BASE is set, else Debian's redis-server built
-    # here), BASE, DEPLOY_DIR (.deploy), COMPOSE_FILE (docker-compose.yml[:more files]),
-    # DEPLOY_TIMEOUT (seconds to wait for the API, 300).
-    local project=${COMPOSE_PROJECT_NAME:-shapespectra} port=${API_PORT:-8000} workers=${WORKERS:-2}
+    # A deployment is this checkout's: its project name, its image tag and its base folder carry
+    # the checkout's id (the first 8 hex digits of the sha256 of its path), so two clones deploy
+    # side by side and each `down` removes its own.
+    # Environment: WORKERS (2), API_PORT (8000; a port in use by anything but this deployment is
+    # refused), COMPOSE_PROJECT_NAME (shapespectra-ID), ENGINE (podman|docker), IMAGE
+    # (localhost/shapespectra-ID:latest), REDIS_IMAGE (redis:7 where BASE is set, else Debian's
+    # redis-server built here), BASE, DEPLOY_DIR (.deploy), COMPOSE_FILE (docker-compose.yml[:more
+    # files]), DEPLOY_TIMEOUT (seconds to wait for the API, 300).
+    local checkout
+    checkout=$(pwd -P | sha256sum | cut -c1-8)
+    local project=${COMPOSE_PROJECT_NAME:-shapespectra-$checkout} port=${API_PORT:-8000} workers=${WORKERS:-2}
     local state=${DEPLOY_DIR:-.deploy}
     [[ $workers =~ ^[0-9]+$ ]] || { echo "dev.sh deploy: WORKERS must be a whole number, not '$workers'" >&2; exit 2; }
     [[ $port =~ ^[0-9]+$ ]] || { echo "dev.sh deploy: API_PORT must be a port number, not '$port'" >&2; exit 2; }
@@ -96,7 +102,8 @@ deploy() {
     fi
     local redis_image=${REDIS_IMAGE:-}
     [[ -z $redis_image ]] && { [[ -n ${BASE:-} ]] && redis_image=redis:7 || redis_image=localhost/shapespectra-redis:bookworm; }
-    export IMAGE=${IMAGE:-shapespectra:latest} REDIS_IMAGE=$redis_image API_PORT=$port
+    export IMAGE=${IMAGE:-localhost/shapespectra-$checkout:latest} REDIS_IMAGE=$redis_image API_PORT=$port
+    export BASE_DIR=${BASE_DIR:-$PWD/$state/base}  # (debootstrap's folder: this checkout's)
     if [[ ${REDIS_TLS:-0} == 1 ]]; then
         generate_tls "$state/tls"
         export REDIS_SCHEME=rediss REDIS_TLS_DIR
@@ -136,6 +143,14 @@ deploy() {
         return
     fi
     [[ -z ${1:-} ]] || { echo "usage: bash dev.sh deploy [down [-v]]" >&2; exit 2; }
+    # the port: free, or this deployment's own API already on it (compose up then recreates it)
+    local ours
+    ours=$("$engine" ps -q --filter "label=com.docker.compose.project=$project" \
+        --filter "label=com.docker.compose.service=api" 2>/dev/null || true)
+    if [[ -z $ours ]] && ! "$python" -c 'import socket, sys; s = socket.socket(); s.bind(("127.0.0.1", int(sys.argv[1])))' "$port" 2>/dev/null; then
+        echo "dev.sh deploy: port $port is in use (another deployment or program: ss -ltnp 'sport = :$port'); set API_PORT to a free one" >&2
+        exit 2
+    fi
 
     mkdir -p "$state" && chmod 700 "$state"
     if [[ -z ${REDIS_PASSWORD:-} ]]; then

@@ -1,6 +1,7 @@
 """Untangling beside the re-filter's synthesis: what it found and did, and what each costs.
 
     .venv/bin/python -m bench.untangling [--only nefertiti.obj michael5.obj ...] [--methods naive m1 ...] [--repeats 15]
+    .venv/bin/python -m bench.untangling --solo --only nefertiti.obj --methods m1 m3
 
 Per mesh, method (its default decomposition) and the page's presets (Smooth, Exaggerate): the
 tangled (turned over) faces found and left, the vertices moved against the budget of three
@@ -11,6 +12,10 @@ displacement kept (L1 over the vertices), the largest spike before and after
 and the median and least of ``--repeats`` runs of the re-filter's synthesis (float32 bands, as
 the service) and of untangling its result, interleaved in this process. The whole folds
 table of every bundled mesh is ``python -m bench.real_meshes --folds-only``.
+
+``--solo``: the page's solo view of every band instead (the input with that band alone doubled,
+every other gain 1), against the solo it replaced (that band alone over the base, every other
+gain 0): the largest share of the vertices untangling moves over the bands, and its band.
 """
 
 from __future__ import annotations
@@ -76,6 +81,28 @@ def rows(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> 
     return out
 
 
+def solo_rows(mesh_dir: Path, names: list[str], methods: list[str]) -> list[dict]:
+    out = []
+    for name in names:
+        mesh = ss.load_mesh(mesh_dir / name)
+        for method in methods:
+            dec = ss.decompose(mesh, method=method)
+            synthesizer = dec.synthesizer()
+            untangler = synthesizer.untangler()
+            shares = {"boosted": [], "alone": []}
+            for b in range(dec.n_bands):
+                boosted, alone = np.ones(dec.n_bands), np.zeros(dec.n_bands)
+                boosted[b], alone[b] = 2.0, 1.0
+                for kind, gains in (("boosted", boosted), ("alone", alone)):
+                    moved = untangler.untangle(synthesizer.vertices(gains, np.float32)).vertices_moved
+                    shares[kind].append(moved / len(mesh.vertices))
+            row = {"mesh": name, "method": method, "bands": dec.n_bands}
+            for kind, values in shares.items():
+                row[kind] = (float(max(values)), int(np.argmax(values)))
+            out.append(row)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -84,7 +111,20 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", default=["michael5.obj", "nefertiti.obj"], metavar="MESH")
     parser.add_argument("--methods", nargs="+", default=["naive", "m1", "m2", "m3", "lb", "ntv"])
     parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--solo", action="store_true", help="the solo view of every band")
     args = parser.parse_args()
+    if args.solo:
+        print(f"machine: {machine_line()}\n")
+        print(
+            "| mesh | method | bands | solo: input, band doubled: most moved (band) | band alone over the base (before) |"
+        )
+        print("|---|---|---:|---:|---:|")
+        for r in solo_rows(args.meshes, args.only, args.methods):
+            (boosted, b1), (alone, b2) = r["boosted"], r["alone"]
+            print(
+                f"| {r['mesh']} | {r['method']} | {r['bands']} | {boosted:.2%} ({b1}) | {alone:.2%} ({b2}) |"
+            )
+        return
     table = rows(args.meshes, args.only, args.methods, args.repeats)
     print(f"machine: {machine_line()}; medians (least) of {args.repeats} interleaved runs\n")
     print(

@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Build the shapespectra image with podman (or docker), from a local Debian bookworm base made with
 # debootstrap when no registry can be pulled from (or from BASE, e.g. python:3.11-slim, when set).
-#   bash deploy/build-image.sh                    shapespectra:latest on localhost/debian-python:bookworm
+#   bash deploy/build-image.sh                    shapespectra:latest on localhost/debian-python:bookworm,
+#                                                 with ?compress=meshopt (meshoptimizer compiled in the
+#                                                 build stage; the final image has no compiler)
 #   BASE=python:3.11-slim bash deploy/build-image.sh
-#   EXTRAS=service,meshopt bash deploy/build-image.sh   with ?compress=meshopt (compiled in the build stage)
+#   EXTRAS=service bash deploy/build-image.sh     without meshopt (no compiler in the build stage either)
 #   bash deploy/build-image.sh redis              localhost/shapespectra-redis:bookworm, Debian's redis-server
 #                                                 on the same base (deploy/redis.Containerfile), for compose
 # Environment: ENGINE (podman|docker), IMAGE (default shapespectra:latest), BASE, EXTRAS (default
-# service), BASE_DIR (where the base's root is debootstrapped, default /var/tmp/shapespectra-base),
+# service,meshopt), BASE_DIR (where the base's root is debootstrapped, default a folder of its own
+# under /var/tmp; the making of the base is locked, so two builds at once make it once),
 # MIRROR (default: the first Debian mirror apt uses here), CA (the CA bundle pip uses: pip's `cert`
 # setting, handed to the install step as a build secret, never copied into the image).
 set -euo pipefail
@@ -32,9 +35,14 @@ if [[ $(basename "$engine") == podman ]]; then
     run_flags=(--runtime runc --ulimit "nofile=$(ulimit -Hn):$(ulimit -Hn)" --ulimit "nproc=4096:4096")
 fi
 
-if [[ $base == "$debian_base" ]] && ! "$engine" image exists "$base" 2>/dev/null \
-    && ! "$engine" image inspect "$base" >/dev/null 2>&1; then
-    dir=${BASE_DIR:-/var/tmp/shapespectra-base}
+has_image() { "$engine" image exists "$1" 2>/dev/null || "$engine" image inspect "$1" >/dev/null 2>&1; }
+if [[ $base == "$debian_base" ]] && ! has_image "$base"; then
+    # one build makes the base, another waits for it and takes it (the lock is the machine's)
+    exec 9>"${TMPDIR:-/tmp}/shapespectra-base.lock"
+    flock 9
+fi
+if [[ $base == "$debian_base" ]] && ! has_image "$base"; then
+    dir=${BASE_DIR:-$(mktemp -d /var/tmp/shapespectra-base.XXXXXX)}
     mirror=${MIRROR:-$(cat /etc/apt/sources.list /etc/apt/sources.list.d/*.sources 2>/dev/null \
         | grep -oE '^(URIs:|deb) +https?://[^ ]+/debian/?( |$)' | head -1 | grep -oE 'https?://[^ ]+' || true)}
     mirror=${mirror:-http://deb.debian.org/debian}
@@ -51,6 +59,7 @@ if [[ $base == "$debian_base" ]] && ! "$engine" image exists "$base" 2>/dev/null
     rm -rf "$dir"
     echo "build-image.sh: base made in $((SECONDS - start)) s" >&2
 fi
+exec 9>&-
 
 ca=${CA:-${PIP_CERT:-}}
 if [[ -z $ca ]] && command -v pip >/dev/null; then
@@ -68,6 +77,6 @@ if [[ $target == redis ]]; then
         -f deploy/redis.Containerfile deploy
 else
     "$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" \
-        --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service}" -t "$image" .
+        --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service,meshopt}" -t "$image" .
 fi
 echo "build-image.sh: $image built in $((SECONDS - start)) s, $("$engine" image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')" >&2

@@ -39,6 +39,11 @@ def main() -> None:
     parser.add_argument("--up", choices=("y", "z"), default="z", help="the file's up axis")
     parser.add_argument("-o", "--output", default=str(Path(__file__).parent / "methods.png"))
     args = parser.parse_args()
+    if not Path(args.mesh).is_file():
+        parser.error(
+            f"{args.mesh} is not here (the README's figure is of nefertiti, in ../shared/meshes beside "
+            "the checkout); give a mesh: docs/make_methods_figure.py shapespectra/data/cow.obj"
+        )
     mesh = ss.load_mesh(args.mesh)
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     area = face_areas(mesh.vertices, mesh.faces).sum()

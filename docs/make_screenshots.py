@@ -30,6 +30,11 @@ def main() -> None:
 
     args = [a for a in sys.argv[1:] if a != "--methods"]
     mesh = Path(args[0]) if args else MESH_DIR / "nefertiti.obj"
+    if not mesh.is_file():
+        sys.exit(
+            f"make_screenshots: {mesh} is not here (the README's pictures are of nefertiti, in "
+            "../shared/meshes beside the checkout); give a mesh: docs/make_screenshots.py shapespectra/data/cow.obj"
+        )
     with running_service(workers=1) as (base, _), sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox"])
         # bypass_csp: the page's Content-Security-Policy (no 'unsafe-eval') would refuse wait_for_function's predicates

@@ -96,6 +96,22 @@ def error_response(exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, status_code=status, headers=headers or None)
 
 
+SEND_JSON = "send a JSON object with content-type: application/json"
+
+
+def validation_message(error: dict, content_type: str | None) -> str:
+    """One validation error as a user can act on it: where, what, and for a body that is not a
+    JSON object (not JSON at all, a form, an array), what to send instead."""
+    place = [str(p) for p in error["loc"] if p != "body"]
+    if error["type"] == "json_invalid":
+        at = f" at character {place[0]}" if place else ""
+        return f"the body is not valid JSON ({error.get('ctx', {}).get('error', 'JSON decode error')}{at}): {SEND_JSON}"
+    if error["loc"] == ("body",) and error["type"] in ("model_attributes_type", "dict_type", "model_type"):
+        return f"the body is not a JSON object (content-type: {content_type or 'none'}): {SEND_JSON}"
+    where = ".".join(place)
+    return f"{where}: {error['msg']}" if where else error["msg"]
+
+
 def install(app: FastAPI) -> None:
     """Register the handlers on ``app``."""
 
@@ -107,10 +123,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError):
-        messages = []
-        for error in exc.errors():
-            where = ".".join(str(p) for p in error["loc"] if p != "body")
-            messages.append(f"{where}: {error['msg']}" if where else error["msg"])
+        messages = [validation_message(error, request.headers.get("content-type")) for error in exc.errors()]
         return JSONResponse({"detail": "; ".join(messages)}, status_code=422)
 
     @app.exception_handler(ClientDisconnect)

@@ -257,8 +257,18 @@ def add_param_flags(p: argparse.ArgumentParser) -> None:
         group.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar=metavar, **options)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """A parser whose mistakes are one line on stderr and exit 2 (argparse prints its whole usage
+    first); its subcommands' parsers are of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from .intake import FORMATS
+
+    parser = OneLineParser(
         prog="shapespectra",
         description="Nonlinear spectral processing of 3D shapes (Brokman & Gilboa, SSVM 2021).",
     )
@@ -266,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     formats = ", ".join(EXPORT_FORMATS)
 
     p = sub.add_parser("decompose", help="decompose a mesh into spectral bands (.npz)")
-    p.add_argument("mesh", help="OBJ, PLY, STL, OFF, GLB or glTF file")
+    p.add_argument("mesh", help=f"a mesh file: {', '.join(FORMATS)}")
     p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
     p.add_argument(
         "--solver", choices=BACKENDS, help="sparse solver backend (default: the fastest installed)"

@@ -44,6 +44,7 @@ export function forgetDecomposition() {
   window.shapespectra.ready = false;
   clearResult();
   $("sliders").innerHTML = "";
+  $("solo-status").hidden = true;
   $("spectrum-section").hidden = true;
   $("result-section").hidden = true;
   $("job-status").textContent = "";
@@ -58,11 +59,21 @@ export function forgetDecomposition() {
 
 // ---------------------------------------------------------------- bands and recombination ----
 
+// Each decomposition has its own gains and history: while the next one loads, state.dec is null,
+// so a slider, preset, solo or undo of the one before changes nothing; its replies are dropped.
 export async function loadBands(dec) {
   const L = dec.layout;
+  state.dec = null;
+  window.shapespectra.ready = false;
   state.gainMax = L.gain_range[1];
-  state.dec = dec;
   state.gains = new Array(L.bands).fill(1);
+  state.undo = [];
+  state.redo = [];
+  state.solo = null;
+  state.soloGains = null;
+  state.lastEdit = null;
+  remoteNext = null;
+  clearTimeout(untangleTimer);
   state.untangleSeq++; // an untangling asked for the decomposition before is not shown on this one
   showUntangled(null);
   // a method whose synthesis is its own (not affine in the gains: ntv) has no bands to recombine here
@@ -71,9 +82,9 @@ export async function loadBands(dec) {
   let filtered;
   if (state.remote) {
     // Too large to recombine here, or not recombinable: the service re-filters every change (meshopt GLB).
-    filtered = await fetchFiltered(state.gains);
+    filtered = await fetchFiltered(state.gains, dec);
     $("bands-mode").textContent = ownSynthesis
-      ? `${state.dec.method}'s synthesis is its own (a reconstruction, not a sum of bands): each change is filtered by the service.`
+      ? `${dec.method}'s synthesis is its own (a reconstruction, not a sum of bands): each change is filtered by the service.`
       : `The bands would be ${(bandsBytes(L) / 1e6).toFixed(0)} MB, over this page's budget of `
         + `${BANDS_BUDGET_MB} MB: each change is filtered by the service instead (slower; the heat map needs the bands).`;
   } else {
@@ -89,12 +100,14 @@ export async function loadBands(dec) {
     filtered = { geometry, matrix: new THREE.Matrix4() };
     $("bands-mode").textContent = `bands downloaded once (${(buffer.byteLength / 1e6).toFixed(1)} MB): every change is recombined here`;
   }
+  state.dec = dec;
   replaceFiltered(filtered);
   if (!state.remote && state.assetKept) await copyAsset(state.mesh);
   if (!state.remote) positionsChanged();
   if (!originalMesh) frame(shapes);
   initCurve();
   buildSliders();
+  syncSolo();
   drawSpectrum();
   $("spectrum-section").hidden = false;
   $("result-section").hidden = false;
@@ -124,8 +137,8 @@ window.addEventListener("resize", () => {
 // quantised positions and normals as they came (no pass over the vertices here: a 1M-vertex
 // mesh must not hold the tab) and the node transform that scales them back. Bare geometry
 // (asset=false): one mesh of the whole shape, even for a kept upload of several primitives.
-async function fetchFiltered(gains) {
-  const response = await api(`/v1/decompositions/${state.dec.id}/filter?compress=${state.glbCompression}&asset=false`, {
+async function fetchFiltered(gains, dec = state.dec) {
+  const response = await api(`/v1/decompositions/${dec.id}/filter?compress=${state.glbCompression}&asset=false`, {
     method: "POST",
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ gains: gains.map((g) => Math.round(g * 1000) / 1000), untangle: $("untangle").checked }),
@@ -146,7 +159,8 @@ const MERGE_MS = 1000;
 let remoteBusy = false;
 let remoteNext = null;
 async function setGains(gains, source = "program", record = "program") {
-  if (!filteredMesh || !state.dec) return;
+  // (a change made for another decomposition, or while the next one loads, is dropped)
+  if (!filteredMesh || !state.dec || gains.length !== state.gains.length) return;
   gains = gains.map((g) => Math.min(state.gainMax, Math.max(0, g)));
   if (gains.every((g, b) => g === state.gains[b])) return;
   const started = performance.now();
@@ -212,12 +226,13 @@ function scheduleUntangle() {
     return;
   }
   const dec = state.dec;
+  const request = filterBody(); // this decomposition's gains, as they are now
   untangleTimer = setTimeout(async () => {
     try {
       const response = await api(`/v1/decompositions/${dec.id}/untangle`, {
         method: "POST",
         headers: { "content-type": "application/json" },
-        body: filterBody(),
+        body: request,
       });
       const body = await response.json();
       if (seq !== state.untangleSeq || dec !== state.dec || !filteredMesh || state.remote) return;
@@ -226,7 +241,7 @@ function scheduleUntangle() {
       positionsChanged();
       showUntangled(body);
     } catch (err) {
-      if (seq === state.untangleSeq) showError(`Untangling failed: ${err.message}`);
+      if (seq === state.untangleSeq && dec === state.dec) showError(`Untangling failed: ${err.message}`);
     }
   }, UNTANGLE_WAIT_MS);
 }
@@ -259,7 +274,7 @@ function updateHistoryButtons() {
 }
 // one step back (from undo to redo) or forward (from redo to undo)
 function travel(from, to) {
-  if (!from.length) return;
+  if (!from.length || !state.dec) return;
   if (state.solo !== null) endSolo(false);
   to.push(state.gains.slice());
   setGains(from.pop(), "program", false);
@@ -276,13 +291,16 @@ window.addEventListener("keydown", (e) => {
   else undo();
 });
 
-// Solo: only band b's contribution over the base (every other gain 0, b's as it was, 1 at least).
+// Solo: the input with band b alone boosted (every other gain 1, b's doubled at least), a shape a
+// person can read; band b's contribution alone over the base is not one (a shattered bust).
+const SOLO_GAIN = 2;
 function solo(b) {
+  if (!state.dec) return;
   if (state.solo === b) return endSolo(true);
   if (state.solo === null) state.soloGains = state.gains.slice();
   state.solo = b;
-  const gains = state.gains.map(() => 0);
-  gains[b] = Math.max(state.soloGains[b], 1);
+  const gains = state.gains.map(() => 1);
+  gains[b] = Math.min(state.gainMax, Math.max(state.soloGains[b], SOLO_GAIN));
   setGains(gains, "program", false);
   syncSolo();
 }
@@ -295,6 +313,12 @@ function endSolo(restore) {
 }
 function syncSolo() {
   for (const button of $("sliders").querySelectorAll("button")) button.classList.toggle("on", Number(button.dataset.band) === state.solo);
+  const status = $("solo-status");
+  status.hidden = state.solo === null;
+  if (state.solo !== null) {
+    status.textContent = `solo: the input with band ${state.solo} alone boosted to `
+      + `${state.gains[state.solo].toFixed(2)} (every other band at 1); S again to go back`;
+  }
 }
 
 // ---------------------------------------------------------------- 3. sliders, presets, curve -
@@ -307,7 +331,7 @@ function buildSliders() {
     row.className = "slider";
     row.innerHTML = `<span title="t ${band.t_start.toPrecision(3)} .. ${band.t_end.toPrecision(3)}">band ${b}</span>`
       + `<input type="range" min="0" max="${state.gainMax}" step="0.05" value="1" data-band="${b}" aria-label="gain of band ${b}">`
-      + `<output>1.00</output><button data-band="${b}" title="show band ${b} alone over the base (again: back)">S</button>`;
+      + `<output>1.00</output><button data-band="${b}" title="solo: the input with band ${b} alone boosted (again: back)">S</button>`;
     row.querySelector("button").onclick = () => solo(b);
     row.querySelector("input").addEventListener("input", (e) => {
       const gains = state.gains.slice();
@@ -330,6 +354,7 @@ function syncSliders() {
 // The presets are the service's (shapespectra.filters.PRESETS); reset is every gain at 1.
 for (const button of document.querySelectorAll("[data-preset]")) {
   button.onclick = () => {
+    if (!state.dec) return;
     setMode("sliders");
     const name = button.dataset.preset;
     setGains(name === "reset" ? state.gains.map(() => 1) : state.dec.presets[name], "program", `preset ${name}`);
@@ -352,14 +377,16 @@ $("mode-curve").onclick = () => {
 };
 
 async function applyCurve(source = "program") {
+  if (!state.dec) return;
   const seq = ++state.curveSeq;
-  const response = await api(`/v1/decompositions/${state.dec.id}/gains`, {
+  const dec = state.dec;
+  const response = await api(`/v1/decompositions/${dec.id}/gains`, {
     method: "POST",
     headers: { "content-type": "application/json" },
     body: JSON.stringify({ transfer: curveTransfer() }),
   });
   const { gains } = await response.json();
-  if (seq === state.curveSeq && state.mode === "curve") await setGains(gains, source, "curve");
+  if (seq === state.curveSeq && state.mode === "curve" && dec === state.dec) await setGains(gains, source, "curve");
 }
 
 // ---------------------------------------------------------------- 4. download and curl -------

@@ -215,6 +215,7 @@ const plotPoint = (e) => {
 
 // The tooltip: the band under the pointer, its t-range, its share of the energy and its gain.
 function showTooltip(e) {
+  if (!state.dec) return; // (the next decomposition loading)
   const G = plotGeometry();
   const [x, y] = plotPoint(e);
   const tip = $("tooltip");
@@ -242,7 +243,7 @@ export function onCurveDragged(fn) {
   curveDragged = fn;
 }
 canvas.addEventListener("pointerdown", (e) => {
-  if (state.mode !== "curve") return;
+  if (state.mode !== "curve" || !state.dec) return;
   const G = plotGeometry();
   const [x, y] = plotPoint(e);
   let best = null;
@@ -256,7 +257,7 @@ canvas.addEventListener("pointerdown", (e) => {
   }
 });
 canvas.addEventListener("pointermove", (e) => {
-  if (dragging === null) return showTooltip(e);
+  if (dragging === null || !state.dec) return showTooltip(e);
   const G = plotGeometry();
   state.curve[dragging].h = G.fromPyH(plotPoint(e)[1]);
   drawSpectrum();

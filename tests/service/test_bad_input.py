@@ -170,6 +170,26 @@ def test_bad_params(client, stored_cow):
     assert client.get("/healthz").status_code == 200
 
 
+@pytest.mark.parametrize(
+    "content, content_type, said",
+    [
+        (
+            b'{"mesh_id": "x", "method": ',
+            "application/json",
+            "the body is not valid JSON (Expecting value at character 27)",
+        ),
+        (b"mesh_id=x&method=m1", "application/x-www-form-urlencoded", "the body is not a JSON object"),
+        (b"[1, 2]", "application/json", "the body is not a JSON object"),
+    ],
+)
+def test_a_body_that_is_not_a_json_object_is_told_what_to_send(client, content, content_type, said):
+    for route in ("/v1/decompositions", "/v1/batches"):
+        response = client.post(route, content=content, headers={"content-type": content_type})
+        detail = response.json()["detail"]
+        assert response.status_code == 422 and detail.startswith(said), detail
+        assert "send a JSON object with content-type: application/json" in detail, detail
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("multipart", [False, True])
 def test_an_upload_cut_off_midway_is_answered_with_a_400(api, base_url, multipart):

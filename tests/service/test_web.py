@@ -516,6 +516,73 @@ def decomposed_page(page, method="m3", path=COW, **params):
     wait_for(page, "window.shapespectra.ready === true", timeout=120_000)
 
 
+OVERLAPS = """() => {
+  const shown = (el) => el.offsetParent !== null && el.getClientRects().length > 0;
+  const boxes = [...document.querySelectorAll("#toolbar > *, #readout, #legend, #split-labels span")]
+    .filter(shown).map((el) => [el.id || el.textContent.trim().slice(0, 20), el.getBoundingClientRect()]);
+  const clash = [];
+  for (let i = 0; i < boxes.length; i++) for (let j = i + 1; j < boxes.length; j++) {
+    const [a, r] = boxes[i], [b, q] = boxes[j];
+    if (r.left < q.right && q.left < r.right && r.top < q.bottom && q.top < r.bottom) clash.push(`${a} / ${b}`);
+  }
+  const bar = [...document.querySelectorAll("#toolbar > *")].map((el) => el.getBoundingClientRect());
+  const oneRow = Math.max(...bar.map((r) => r.top)) < Math.min(...bar.map((r) => r.bottom));
+  return { clash, oneRow };
+}"""
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_at_900_by_700_no_control_overlaps_another(browser, base_url, scale):
+    """The view's toolbar on one row, and the split view's labels and the heat map's legend clear
+    of the toolbar, the readout and each other."""
+    page = open_page(browser, base_url, width=900, height=700, scale=scale)
+    try:
+        decomposed_page(page, steps=6)
+        page.click("[data-preset=exaggerate]")
+        for compare in ("filtered", "split", "heat"):
+            page.select_option("#compare", compare)
+            page.wait_for_timeout(100)
+            layout = page.evaluate(OVERLAPS)
+            assert layout == {"clash": [], "oneRow": True}, (compare, layout)
+        assert page.problems == []
+    finally:
+        page.context.close()
+
+
+def test_each_decomposition_has_its_own_history(page):
+    """m3, Exaggerate, Smooth, then m1, then Undo: m1 starts a history of its own (Undo disabled,
+    nothing of m3's gains put on m1's bands); a slider, a preset and Undo of m3 while m1 loads
+    change nothing; no page error, no error box, one gain per band of the decomposition shown."""
+    decomposed_page(page, steps=8)
+    assert page.locator("#sliders input").count() == 7
+    page.click("[data-preset=exaggerate]")
+    page.click("[data-preset=smooth]")
+    wait_for(page, "!document.getElementById('undo').disabled")
+    page.select_option("#method", "m1")
+    page.fill('[data-name="steps"]', "12")
+    page.click("#decompose")
+    # while m1 is computed and loads: m3's slider, a preset and Undo
+    slider = page.locator('#sliders input[data-band="2"]')
+    slider.focus()
+    page.keyboard.press("ArrowRight")
+    page.click("[data-preset=enhance]")
+    page.click("#undo", force=True)
+    wait_for(
+        page, "window.shapespectra.ready && window.shapespectra.state.dec.method === 'm1'", timeout=120_000
+    )
+    bands = page.evaluate("window.shapespectra.state.dec.bands.length")
+    assert bands != 7 and page.locator("#sliders input").count() == bands
+    assert page.is_disabled("#undo")
+    assert page.evaluate("window.shapespectra.state.gains") == [1] * bands
+    page.click("#undo", force=True)  # nothing to undo: nothing happens
+    page.click("[data-preset=exaggerate]")
+    page.click("#undo")
+    page.wait_for_timeout(300)
+    assert page.evaluate("window.shapespectra.state.gains") == [1] * bands
+    assert page.is_hidden("#error"), page.inner_text("#error")
+    assert page.problems == []
+
+
 @pytest.mark.parametrize("scale", [1, 2])
 def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scale):
     """Each shading and each comparison changes the picture; the heat map's legend states the
@@ -664,11 +731,13 @@ def test_solo_undo_and_redo(page, api):
     assert page.evaluate(gains) == presets["smooth"]
     page.click("#redo")
     assert page.evaluate(gains) == presets["exaggerate"]
-    # solo band 2: only its contribution over the base, as the service filters those gains
+    # solo band 2: the input with band 2 alone boosted (doubled at least), as the service
+    # filters those gains, and the page says so
     page.click('#sliders button[data-band="2"]')
-    alone = [0.0] * B
-    alone[2] = max(presets["exaggerate"][2], 1)
+    alone = [1.0] * B
+    alone[2] = max(presets["exaggerate"][2], 2.0)
     assert page.evaluate(gains) == alone
+    assert "the input with band 2 alone boosted to 2.00" in page.inner_text("#solo-status")
     page.wait_for_timeout(100)
     server = np.asarray(
         api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": alone}).json()["vertices"]
@@ -676,6 +745,7 @@ def test_solo_undo_and_redo(page, api):
     assert np.abs(positions(page) - server).max() < 1e-4 * np.ptp(server)
     page.click('#sliders button[data-band="2"]')  # again: back
     assert page.evaluate(gains) == presets["exaggerate"]
+    assert page.is_hidden("#solo-status")
     assert page.problems == []
 
 

@@ -77,14 +77,18 @@ def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
         (["filter", "dec.npz", "--transfer", "{kind", "-o", "out.glb"], "transfer: is not valid JSON"),
         (["filter", "dec.npz", "--gains", "1,2", "-o", "out.glb"], "gains: needs exactly 3 values"),
         (["decompose", str(COW), "-m", "lb", "--parts", "each"], "eigenvalue ranges"),
+        (["decompose", str(COW), "-m", "m7"], "invalid choice: 'm7'"),
+        (["decompose", str(COW), "--no-such-flag"], "unrecognized arguments: --no-such-flag"),
+        ([], "the following arguments are required: command"),
     ],
 )
 def test_errors_are_one_line(tmp_path, capsys, monkeypatch, cow, args, message):
     (tmp_path / "cloud.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
     ss.decompose(cow, method="m1", steps=4).save(tmp_path / "dec.npz")
     code, _, err = in_process(capsys, monkeypatch, tmp_path, *args)
-    lines = [line for line in err.splitlines() if line.startswith("shapespectra")]
-    assert code == 2 and len(lines) == 1 and message in lines[0], err
+    lines = [line for line in err.splitlines() if line.strip() and "step/s]" not in line]  # (progress bars)
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("shapespectra") and message in lines[0], err
+    assert "usage:" not in err
     assert not (tmp_path / "out.glb").exists()
 
 
