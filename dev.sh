@@ -186,6 +186,14 @@ deploy() {
         fi
         sleep 1
     done
+    if [[ $engine == podman ]]; then
+        # podman runs health checks from systemd timers; where no systemd runs them a container's
+        # health stays "starting": run each one once now, so that `podman ps` says what is true
+        local id
+        for id in $("$engine" ps -q --filter "label=com.docker.compose.project=$project"); do
+            "$engine" healthcheck run "$id" >/dev/null 2>&1 || true
+        done
+    fi
     echo "dev.sh deploy: $project is up with $workers workers ($engine): $url (API docs $url/docs)"
     [[ -s $state/redis-password && $REDIS_PASSWORD == "$(<"$state/redis-password")" ]] \
         && echo "dev.sh deploy: the Redis password is in $state/redis-password (mode 600)"
