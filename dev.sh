@@ -88,8 +88,15 @@ deploy() {
     IFS=: read -r -a files <<<"${COMPOSE_FILE:-docker-compose.yml}"
     if [[ $engine == podman ]]; then
         local podman_compose
+        # the machine's podman-compose where it is 1.2 or newer (the deploy extra's pin: Debian
+        # bookworm's 1.0.3 knows no --in-pod), else the venv's
         podman_compose=$(command -v podman-compose || true)
-        [[ -n $podman_compose ]] || { install && podman_compose=.venv/bin/podman-compose; }
+        local have
+        have=$([[ -n $podman_compose ]] && "$podman_compose" --version 2>/dev/null \
+            | sed -nE 's/^podman-composer? version:? +([0-9][0-9.]*).*/\1/p' | head -1 || true)
+        if [[ -z $have || $(printf '%s\n' 1.2 "$have" | sort -V | head -1) != 1.2 ]]; then
+            install && podman_compose=.venv/bin/podman-compose
+        fi
         local hard_nofile
         hard_nofile=$(ulimit -Hn)
         [[ $hard_nofile == unlimited ]] && hard_nofile=1048576
@@ -126,7 +133,8 @@ deploy() {
             # shellcheck disable=SC2086
             "$engine" rm -f "${depend[@]}" $ids >/dev/null 2>&1 || true
         fi
-        "$engine" network rm "${project}_default" >/dev/null 2>&1 || true
+        local network=""
+        "$engine" network rm "${project}_default" >/dev/null 2>&1 && network=" and its network"
         local volumes=""
         if [[ ${2:-} == -v ]]; then
             volumes=$("$engine" volume ls -q --filter "$label")
@@ -139,15 +147,15 @@ deploy() {
             echo "dev.sh deploy down: $left containers of $project are left: $engine ps -a --filter $label" >&2
             exit 1
         fi
-        echo "dev.sh deploy down: removed the $removed containers of $project and its network$([[ -n $volumes ]] && echo ", and its volumes ($(wc -w <<<"$volumes"))")"
+        echo "dev.sh deploy down: removed the $removed containers of $project$network$([[ -n $volumes ]] && echo ", and its volumes ($(wc -w <<<"$volumes"))")"
         return
     fi
     [[ -z ${1:-} ]] || { echo "usage: bash dev.sh deploy [down [-v]]" >&2; exit 2; }
     # the port: free, or this deployment's own API already on it (compose up then recreates it)
     local ours
-    ours=$("$engine" ps -q --filter "label=com.docker.compose.project=$project" \
-        --filter "label=com.docker.compose.service=api" 2>/dev/null || true)
-    if [[ -z $ours ]] && ! "$python" -c 'import socket, sys; s = socket.socket(); s.bind(("127.0.0.1", int(sys.argv[1])))' "$port" 2>/dev/null; then
+    ours=$("$engine" ps --filter "label=com.docker.compose.project=$project" \
+        --filter "label=com.docker.compose.service=api" --format '{{.Ports}}' 2>/dev/null || true)
+    if [[ $ours != *"127.0.0.1:$port->"* ]] && ! "$python" -c 'import socket, sys; s = socket.socket(); s.bind(("127.0.0.1", int(sys.argv[1])))' "$port" 2>/dev/null; then
         echo "dev.sh deploy: port $port is in use (another deployment or program: ss -ltnp 'sport = :$port'); set API_PORT to a free one" >&2
         exit 2
     fi
@@ -177,6 +185,13 @@ deploy() {
         echo "dev.sh deploy: compose up failed (all of it in $state/up.log)" >&2
         exit 1
     }
+    # fewer workers than the last time: podman-compose's --scale adds containers, never removes them
+    local name index
+    for name in $("$engine" ps -a --filter "label=com.docker.compose.project=$project" \
+        --filter "label=com.docker.compose.service=worker" --format '{{.Names}}'); do
+        index=${name##*_}
+        [[ $index =~ ^[0-9]+$ ]] && ((index > workers)) && "$engine" rm -f "$name" >/dev/null
+    done
     local url=http://127.0.0.1:$port deadline=$((SECONDS + ${DEPLOY_TIMEOUT:-300}))
     until "$python" -c 'import sys, urllib.request; urllib.request.urlopen(sys.argv[1] + "/readyz", timeout=3)' "$url" 2>/dev/null; do
         if ((SECONDS > deadline)); then

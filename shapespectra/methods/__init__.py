@@ -74,6 +74,9 @@ class Method:
     """The parameters a form shows first (the rest keep their defaults)."""
     rank: ClassVar[int] = 100
     """Position in listings, lowest first."""
+    quick_params: ClassVar[dict] = {}
+    """Parameters with which it decomposes a mesh of a few thousand vertices in about a second:
+    what tests and tools run when its defaults would take longer than they need."""
     rotation_invariant: ClassVar[bool] = True
     """Whether filtering commutes with rotations of the input (method.md section 6)."""
     bands_on: ClassVar[str] = "vertices"
@@ -165,6 +168,7 @@ class FlowMethod(Method):
 
     per_channel: ClassVar[bool] = False
     """Each channel has weights and a factorisation of its own (the unpaired flow)."""
+    quick_params: ClassVar[dict] = {"steps": 12}
 
     def weights(self, geom: Geometry, u: np.ndarray, params: dict) -> np.ndarray:
         """Per-face weights ``w(u)``, ``(m,)`` (or ``(m, C)`` with :attr:`per_channel`)."""
@@ -272,9 +276,11 @@ def register(cls: type[Method]) -> type[Method]:
     knobs = [knob for knob in (cls.time_knob, cls.memory_knob) if knob not in cls.Params.model_fields]
     if knobs:
         raise TypeError(f"method {cls.name}: its limits name parameters it does not have: {knobs}")
-    unknown = [name for name in cls.form if name not in cls.Params.model_fields]
+    unknown = [name for name in (*cls.form, *cls.quick_params) if name not in cls.Params.model_fields]
     if unknown:
-        raise TypeError(f"method {cls.name}: form names parameters it does not have: {unknown}")
+        raise TypeError(
+            f"method {cls.name}: form or quick_params name parameters it does not have: {unknown}"
+        )
     METHODS.register(cls())
     return cls
 

@@ -55,6 +55,8 @@ class LB(Method):
     form = ("k", "bands")
     rank = 4
 
+    quick_params = {"k": 40}
+
     def finish_params(self, values, given):
         # (k eigenvectors hold at least k - 1 modes that are not constant: a mesh of one part)
         values["bands"] = values["bands"] or min(DEFAULT_BANDS, values["k"] - 1)

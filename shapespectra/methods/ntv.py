@@ -616,6 +616,8 @@ class NTV(Method):
     form = ("alpha", "components", "shrink", "iterations", "screening")
     rank = 5
 
+    quick_params = {"components": 6, "iterations": 30}
+
     def finish_params(self, values, given):
         values["bands"] = values["bands"] or values["components"]
         if values["bands"] > values["components"]:

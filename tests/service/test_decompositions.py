@@ -226,7 +226,7 @@ def test_submission_errors(client, cow_id):
         (
             {"mesh_id": cow_id, "method": "m4"},
             422,
-            "method: must be one of m3, m1, m2, naive, lb, ntv, got 'm4'",
+            f"method: must be one of {', '.join(ss.METHODS)}, got 'm4'",
         ),
         (
             {"mesh_id": cow_id, "method": "m1", "params": {"dt": -1}},

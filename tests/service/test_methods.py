@@ -9,8 +9,8 @@ import trimesh
 
 import shapespectra as ss
 from store.limits import LIMIT_SETTINGS
+from tests.probe_method import probe_registered
 from tests.service.conftest import client_for, decomposed
-from tests.toy_method import toy_registered
 
 
 def test_every_method_with_its_form_and_schema(client):
@@ -68,25 +68,25 @@ def test_advertised_ranges_are_the_ones_accepted(settings, method, name, kind):
 
 
 def test_a_registered_method_goes_through_the_whole_service(client, run_jobs, cow_id, cow):
-    with toy_registered():
-        entry = client.get("/v1/methods").json()["toy"]
+    with probe_registered():
+        entry = client.get("/v1/methods").json()["probe"]
         assert entry["form"] == ["steps", "stiffness"] and entry["params"]["steps"]["maximum"] == 2000
         assert entry["params"]["stiffness"]["description"].startswith("how strongly")
-        body = decomposed(client, run_jobs, cow_id, "toy", steps=5, stiffness=2.0)
+        body = decomposed(client, run_jobs, cow_id, "probe", steps=5, stiffness=2.0)
         assert body["params"]["stiffness"] == 2.0 and len(body["bands"]) == 4
         gains = [0.0, 1.0, 2.0, 1.0]
         out = client.post(f"/v1/decompositions/{body['id']}/filter?format=json", json={"gains": gains})
-        expected = ss.decompose(cow, method="toy", steps=5, stiffness=2.0).filtered(gains).vertices
+        expected = ss.decompose(cow, method="probe", steps=5, stiffness=2.0).filtered(gains).vertices
         assert np.abs(np.asarray(out.json()["vertices"]) - expected).max() < 1e-5 * np.ptp(cow.vertices)
         refused = client.post(
-            "/v1/decompositions", json={"mesh_id": cow_id, "method": "toy", "params": {"stiffness": 11}}
+            "/v1/decompositions", json={"mesh_id": cow_id, "method": "probe", "params": {"stiffness": 11}}
         )
         assert refused.status_code == 422 and refused.json()["detail"].startswith("stiffness:")
-    assert "toy" not in client.get("/v1/methods").json()
-    gone = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "toy"})
+    assert "probe" not in client.get("/v1/methods").json()
+    gone = client.post("/v1/decompositions", json={"mesh_id": cow_id, "method": "probe"})
     assert (
         gone.status_code == 422
-        and "method: must be one of m3, m1, m2, naive, lb, ntv, got" in gone.json()["detail"]
+        and f"method: must be one of {', '.join(ss.METHODS)}, got" in gone.json()["detail"]
     )
 
 

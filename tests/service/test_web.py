@@ -11,8 +11,8 @@ import pytest
 
 from service.main import create_app
 from tests.conftest import COW, DATA
+from tests.probe_method import probe_registered
 from tests.service.conftest import ALLPASS, ROOT, LiveServer, wait_finished
-from tests.toy_method import toy_registered
 
 pytestmark = pytest.mark.slow
 CHROMIUM = "/usr/bin/chromium"
@@ -154,19 +154,19 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
 
 
 def test_a_registered_method_gets_its_form(page):
-    with toy_registered():
+    with probe_registered():
         page.reload()
-        page.wait_for_selector("#method option[value=toy]", state="attached")
-        page.select_option("#method", "toy")
+        page.wait_for_selector("#method option[value=probe]", state="attached")
+        page.select_option("#method", "probe")
         names = page.eval_on_selector_all(
             "#params [data-name]", "inputs => inputs.map((i) => i.dataset.name)"
         )
         assert names == ["steps", "stiffness"]
         assert page.input_value('[data-name="stiffness"]') == "1"
         # its description on hover and, once it has the focus, below the form
-        assert "how strongly the toy flow smooths" in page.get_attribute('[data-name="stiffness"]', "title")
+        assert "how strongly the probe flow smooths" in page.get_attribute('[data-name="stiffness"]', "title")
         page.focus('[data-name="stiffness"]')
-        assert page.inner_text("#param-help").startswith("stiffness: how strongly the toy flow smooths")
+        assert page.inner_text("#param-help").startswith("stiffness: how strongly the probe flow smooths")
     assert page.problems == []
 
 

@@ -108,7 +108,13 @@ def test_help_names_each_default_and_its_methods(tmp_path, capsys, monkeypatch):
     text = " ".join(out.split())
     assert code == 0
     assert "--eps EPS how much small gradients are rounded off" in text
-    assert "default 0.05 (m3); 0.001 (m1, m2, naive)" in text
+    by_default: dict[float, list[str]] = {}  # every method with an eps, grouped by its default
+    for name in ss.METHODS:
+        field = ss.METHODS[name].Params.model_fields.get("eps")
+        if field is not None:
+            by_default.setdefault(field.default, []).append(name)
+    assert "default " + "; ".join(f"{d:g} ({', '.join(names)})" for d, names in by_default.items()) in text
+    assert "default 0.05 (m3); 0.001 (m1, m2, naive" in text  # the built-in ones
     assert "--k K how many Laplace-Beltrami eigenvectors are computed (k); default 200 (lb)" in text
     assert "--solver {pardiso,qdldl,superlu}" in text
 

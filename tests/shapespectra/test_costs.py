@@ -14,7 +14,7 @@ import shapespectra as ss
 from shapespectra.memory import WORKER_BYTES, peak_bytes
 from shapespectra.testing import cost_extremes, cost_params, measured_cost
 
-METHODS = ("naive", "m1", "m2", "m3", "lb", "ntv")
+METHODS = list(ss.METHODS)
 
 
 @functools.cache

@@ -366,8 +366,10 @@ def test_degenerate_scan_decomposes_exactly_with_every_method():
     """Every method on the scan, the all-pass identity to rounding."""
     mesh = mesh_named("cow+scan")
     for method in ss.METHODS:
-        kw = {"lb": {"k": 60}, "ntv": {"components": 6, "iterations": 40}}.get(method, {})
-        dec = ss.decompose(mesh, method=method, **kw)
+        chosen = ss.METHODS[method]  # the flows at their defaults, the others quick
+        dec = ss.decompose(
+            mesh, method=method, **({} if isinstance(chosen, ss.FlowMethod) else chosen.quick_params)
+        )
         assert np.all(np.isfinite(dec.bands)), method
         assert all_pass_error(dec, mesh) < 1e-12, method
 

@@ -45,7 +45,7 @@ def test_schedules():
 @pytest.mark.parametrize(
     "params, name, message",
     [
-        ({"method": "m4"}, "method", "must be one of m3, m1, m2, naive, lb, ntv, got 'm4'"),
+        ({"method": "m4"}, "method", f"must be one of {', '.join(ss.METHODS)}, got 'm4'"),
         ({"dt": -1.0}, "dt", "greater than 0"),
         ({"steps": 1}, "steps", "greater than or equal to 2"),
         ({"schedule": "log"}, "schedule", "'uniform' or 'geometric'"),

@@ -13,38 +13,40 @@ from shapespectra.cli import main
 from shapespectra.memory import OVERHEAD_BYTES, peak_bytes
 from shapespectra.registry import Registry
 from tests.conftest import COW
-from tests.toy_method import Toy, toy_registered
+from tests.probe_method import Probe, probe_registered
 
 
 @pytest.fixture
-def toy():
-    with toy_registered() as method:
+def probe():
+    with probe_registered() as method:
         yield method
 
 
-def test_a_registered_method_is_everywhere_in_the_library(toy, cow):
-    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "ntv", "toy"]  # by rank: the toy's is 50
-    assert ss.resolve_params("toy", steps=5)["stiffness"] == 1.0
-    dec = ss.decompose(cow, method="toy", steps=6, stiffness=2.0)
+def test_a_registered_method_is_everywhere_in_the_library(probe, cow):
+    others = [name for name in ss.METHODS if name != "probe"]
+    assert list(ss.METHODS) == [*others, "probe"]  # by rank: the probe's is 90, after every other
+    assert others[:6] == ["m3", "m1", "m2", "naive", "lb", "ntv"]  # the built-in methods by their ranks
+    assert ss.resolve_params("probe", steps=5)["stiffness"] == 1.0
+    dec = ss.decompose(cow, method="probe", steps=6, stiffness=2.0)
     assert dec.n_bands == 5 and dec.params["stiffness"] == 2.0
     assert np.abs(dec.synthesize() - cow.vertices).max() < 1e-12 * np.ptp(cow.vertices)
-    states = list(ss.flow(cow, method="toy", steps=3))
+    states = list(ss.flow(cow, method="probe", steps=3))
     assert [s.step for s in states] == [0, 1, 2, 3]
-    assert peak_bytes("toy", 100, 196, {"bands": 2}) == OVERHEAD_BYTES + 100 * (1500 + 8 * 3 * 2)
+    assert peak_bytes("probe", 100, 196, {"bands": 2}) == OVERHEAD_BYTES + 100 * (1500 + 8 * 3 * 2)
     with pytest.raises(ss.ParameterError, match="stiffness"):
-        ss.resolve_params("toy", stiffness=-1)
+        ss.resolve_params("probe", stiffness=-1)
 
 
-def test_a_registered_method_is_on_the_command_line(toy, tmp_path, capsys):
+def test_a_registered_method_is_on_the_command_line(probe, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["decompose", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
-    assert "{m3,m1,m2,naive,lb,ntv,toy}" in help_text and "toy: a toy flow for tests" in help_text
-    assert "--stiffness STIFFNESS" in help_text and "default 1 (toy)" in help_text
-    out = tmp_path / "toy.npz"
+    assert "{m3,m1,m2,naive,lb,ntv,probe}" in help_text and "probe: a probe flow for tests" in help_text
+    assert "--stiffness STIFFNESS" in help_text and "default 1 (probe)" in help_text
+    out = tmp_path / "probe.npz"
     with redirect_stdout(io.StringIO()) as printed:
         assert (
-            main(["decompose", str(COW), "-m", "toy", "--steps", "4", "--stiffness", "3", "-o", str(out)])
+            main(["decompose", str(COW), "-m", "probe", "--steps", "4", "--stiffness", "3", "-o", str(out)])
             == 0
         )
     assert "3 bands" in printed.getvalue()
@@ -52,18 +54,20 @@ def test_a_registered_method_is_on_the_command_line(toy, tmp_path, capsys):
 
 
 def test_the_method_is_gone_once_unregistered(cow):
-    with toy_registered():
+    with probe_registered():
         pass
-    assert "toy" not in ss.METHODS
+    assert "probe" not in ss.METHODS
     with pytest.raises(
-        ss.ParameterError, match="method: must be one of m3, m1, m2, naive, lb, ntv, got 'toy'"
+        ss.ParameterError, match=f"method: must be one of {', '.join(ss.METHODS)}, got 'probe'"
     ):
-        ss.decompose(cow, method="toy")
+        ss.decompose(cow, method="probe")
 
 
 def test_incomplete_declarations_are_refused():
+    registered = list(ss.METHODS)
+
     class NoCost(ss.FlowMethod):
-        name, summary, reference, Params = "x", "x", "x", Toy.Params
+        name, summary, reference, Params = "x", "x", "x", Probe.Params
 
     with pytest.raises(
         TypeError, match="does not declare its cost: seconds_per_vertex_step or seconds_per_face_step"
@@ -79,20 +83,20 @@ def test_incomplete_declarations_are_refused():
     class Open(BaseModel):
         steps: int = 3
 
-    class OpenParams(Toy):
+    class OpenParams(Probe):
         name, Params = "y", Open
 
     with pytest.raises(TypeError, match="extra='forbid'"):
         ss.register(OpenParams)
 
-    class BadForm(Toy):
+    class BadForm(Probe):
         name, form = "z", ("steps", "nope")
 
     with pytest.raises(TypeError, match="nope"):
         ss.register(BadForm)
     with pytest.raises(ValueError, match="registered already"):
-        ss.register(type("M1Again", (Toy,), {"name": "m1"}))
-    assert list(ss.METHODS) == ["m3", "m1", "m2", "naive", "lb", "ntv"]
+        ss.register(type("M1Again", (Probe,), {"name": "m1"}))
+    assert list(ss.METHODS) == registered  # none of them was registered
 
 
 def test_registry_order_and_lookup():

@@ -13,8 +13,7 @@ from tests.conftest import REAL_MESHES
 @pytest.mark.parametrize("method", ss.METHODS)
 def test_all_pass_returns_the_input(path, method):
     mesh = ss.load_mesh(path)
-    params = {"lb": {"k": 40}, "ntv": {"components": 6, "iterations": 30}}.get(method, {"steps": 12})
-    dec = ss.decompose(mesh, method=method, **params)
+    dec = ss.decompose(mesh, method=method, **ss.METHODS[method].quick_params)
     V = dec.synthesize()
     scale = np.abs(mesh.vertices).max()
     assert np.abs(V - mesh.vertices).max() < 1e-10 * scale

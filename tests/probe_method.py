@@ -1,4 +1,4 @@
-"""A toy method, registered by tests to prove that a method is one module: it appears in the
+"""A probe method, registered by tests to prove that a method is one module: it appears in the
 library, the command line, the API and the page without any other change."""
 
 from __future__ import annotations
@@ -13,33 +13,33 @@ import shapespectra as ss
 from shapespectra.params import FlowParams
 
 
-class ToyParams(FlowParams):
+class ProbeParams(FlowParams):
     stiffness: float = Field(
-        1.0, gt=0, le=10, description="how strongly the toy flow smooths (a test parameter)"
+        1.0, gt=0, le=10, description="how strongly the probe flow smooths (a test parameter)"
     )
 
 
-class Toy(ss.FlowMethod):
+class Probe(ss.FlowMethod):
     """Linear heat flow: the same weight on every face."""
 
-    name = "toy"
-    summary = "a toy flow for tests: uniform Laplacian smoothing"
+    name = "probe"
+    summary = "a probe flow for tests: uniform Laplacian smoothing"
     reference = "none (a test)"
-    Params = ToyParams
+    Params = ProbeParams
     bytes_per_vertex = 1500
     seconds_per_vertex_step = 1e-6
     form = ("steps", "stiffness")
-    rank = 50
+    rank = 90
 
     def weights(self, geom, u, params):
         return np.full(len(geom.F), params["stiffness"])
 
 
 @contextmanager
-def toy_registered() -> Iterator[ss.Method]:
-    """The toy method in :data:`shapespectra.METHODS` for the duration of the block."""
-    ss.register(Toy)
+def probe_registered() -> Iterator[ss.Method]:
+    """The probe method in :data:`shapespectra.METHODS` for the duration of the block."""
+    ss.register(Probe)
     try:
-        yield ss.METHODS["toy"]
+        yield ss.METHODS["probe"]
     finally:
-        ss.METHODS.unregister("toy")
+        ss.METHODS.unregister("probe")
