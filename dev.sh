@@ -190,10 +190,11 @@ deploy() {
     for name in $("$engine" ps -a --filter "label=com.docker.compose.project=$project" \
         --filter "label=com.docker.compose.service=worker" --format '{{.Names}}'); do
         index=${name##*_}
-        [[ $index =~ ^[0-9]+$ ]] && ((index > workers)) && "$engine" rm -f "$name" >/dev/null
+        [[ $index =~ ^[0-9]+$ ]] && ((index > workers)) && "$engine" rm -f "$name" >/dev/null 2>&1
     done
     local url=http://127.0.0.1:$port deadline=$((SECONDS + ${DEPLOY_TIMEOUT:-300}))
-    until "$python" -c 'import sys, urllib.request; urllib.request.urlopen(sys.argv[1] + "/readyz", timeout=3)' "$url" 2>/dev/null; do
+    # ready: /readyz answers, with every worker registered (their health checks then pass at once)
+    until "$python" -c 'import json, sys, urllib.request; r = json.load(urllib.request.urlopen(sys.argv[1] + "/readyz", timeout=3)); sys.exit(r.get("workers", 0) < int(sys.argv[2]))' "$url" "$workers" 2>/dev/null; do
         if ((SECONDS > deadline)); then
             "${compose[@]}" logs --tail 20 api >&2 || true
             echo "dev.sh deploy: $url/readyz did not answer in ${DEPLOY_TIMEOUT:-300} s (bash dev.sh deploy down removes it)" >&2

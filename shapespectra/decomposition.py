@@ -311,8 +311,13 @@ def warm_up() -> float:
     # against 0.15-0.16 s (bench.targets); the warm-up takes about 1.2 s instead of 0.7 s
     sphere = trimesh.creation.icosphere(subdivisions=6)
     V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
-    small = trimesh.creation.icosphere(subdivisions=2)  # ntv's compiled loops need no large mesh
-    decompose(np.asarray(small.vertices), np.asarray(small.faces), method="ntv", components=2, iterations=2)
+    # every method once on a small mesh (its quick parameters): whatever it compiles or loads is
+    # loaded before the first job, the forked work horses inherit it
+    small = trimesh.creation.icosphere(subdivisions=2)
+    for method in METHODS:
+        decompose(
+            np.asarray(small.vertices), np.asarray(small.faces), method=method, **METHODS[method].quick_params
+        )
     for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
         dec = decompose(V, F, method=method, **params)
     export_mesh(dec.synthesize(), F, "glb")

@@ -23,14 +23,11 @@ def extremes() -> dict:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def compiled_kernels():
-    """The children fork from a process with the compiled kernels loaded, as a worker's work
-    horses do from a warmed-up worker (numba's memory is in ``WORKER_BYTES``, not in a job's)."""
-    from shapespectra import face_kernels
-    from shapespectra.methods import ntv
-
-    face_kernels.warm_up()
-    ntv.compiled_kernels()
+def warmed_up():
+    """The children fork from a warmed-up process, as a worker's work horses do (numba's memory
+    is in ``WORKER_BYTES``, not in a job's, and its kernels are compiled before the fork: on a
+    fresh install each child would otherwise compile them again)."""
+    ss.warm_up()
 
 
 @pytest.mark.parametrize("mesh", ["sphere", "face-heavy", "ribbon", "many parts"])

@@ -41,7 +41,11 @@ def test_a_registered_method_is_on_the_command_line(probe, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["decompose", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
-    assert "{m3,m1,m2,naive,lb,ntv,probe}" in help_text and "probe: a probe flow for tests" in help_text
+    assert (
+        "{" + ",".join(ss.METHODS) + "}" in help_text
+        and list(ss.METHODS)[-1] == "probe"
+        and "probe: a probe flow for tests" in help_text
+    )
     assert "--stiffness STIFFNESS" in help_text and "default 1 (probe)" in help_text
     out = tmp_path / "probe.npz"
     with redirect_stdout(io.StringIO()) as printed:
