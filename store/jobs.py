@@ -434,6 +434,29 @@ class Jobs:
         self.queue.enqueue_job(job, at_front=True)
         return "requeued"
 
+    def stranded(self, settle_seconds: float = 2.0) -> list[str]:
+        """Jobs rq moved to its intermediate list for a worker that never received them (Redis
+        went away during the dequeue): queued, in no queue, with no execution, and still so after
+        ``settle_seconds`` (a live worker that has just taken one starts it within milliseconds).
+        A worker hands them back (:meth:`hand_back`) when its work loop starts again."""
+
+        def waiting() -> set[str]:
+            found = set()
+            for raw in self.redis.lrange(IntermediateQueue(self.queue.key, connection=self.redis).key, 0, -1):
+                try:
+                    job = Job.fetch(raw.decode(), connection=self.redis, serializer=JSONSerializer)
+                except NoSuchJobError:
+                    continue
+                if job.get_status() == JobStatus.QUEUED and not job.execution_registry.get_executions():
+                    found.add(job.id)
+            return found
+
+        first = waiting()
+        if not first:
+            return []
+        time.sleep(settle_seconds)
+        return sorted(first & waiting())
+
 
 MAX_HAND_BACKS = 3
 """Times a job is queued again after an outage of Redis before rq's retries count it (:meth:`Jobs.hand_back`)."""

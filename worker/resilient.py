@@ -6,7 +6,8 @@ to Redis fails), and its work horse, forked into a process group of its own, out
 * a heartbeat that cannot reach Redis is logged and skipped: the job goes on, and the result is
   stored if Redis is back when it ends (else the job counts as abandoned, and is retried);
 * the job a worker held when its work loop ended on a Redis error is queued again as soon as
-  Redis answers (:meth:`store.Jobs.hand_back`), without using one of its retries;
+  Redis answers (:meth:`store.Jobs.hand_back`), without using one of its retries, and so is a
+  job Redis moved for a worker that never received it (:meth:`store.Jobs.stranded`);
 * the work horse dies with its worker (``PR_SET_PDEATHSIG``), so no computation outlives the
   process that answers for it;
 * :func:`run` loads and runs the library once before it takes jobs
@@ -127,6 +128,10 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
                 done = jobs_of_queue.hand_back(*held)
                 log.warning("worker: job %s, left mid-way by an outage of Redis: %s", held[0], done)
                 held = None
+            if generation > 0:  # the loop ended: a job Redis gave a worker it never reached?
+                for job_id in jobs_of_queue.stranded():
+                    done = jobs_of_queue.hand_back(job_id, "")
+                    log.warning("worker: job %s, taken from the queue as Redis went away: %s", job_id, done)
             worker = ResilientWorker(
                 [settings.queue_name],
                 connection=connect(settings.redis_url),

@@ -111,3 +111,24 @@ def test_a_reservation_is_all_or_nothing(store, jobs, settings):
     with pytest.raises(QuotaExceeded):
         jobs.reserve("c", ["c", "d"])  # 2 + 2 > 3: neither is taken
     assert {m.decode() for m in store.redis.zrange(store.keys.active_jobs("c"), 0, -1)} == {"a", "b"}
+
+
+def test_a_job_redis_moved_for_a_worker_that_never_got_it_is_handed_back(store, jobs, run_jobs, cow):
+    """Redis gone in the middle of rq's dequeue: the job sits in rq's intermediate list, queued,
+    with no execution, for a worker that never received it. It is found (and not a moment too
+    early: a worker that has just taken one starts it within the settling time) and queued
+    again at the front, without a retry; then it runs."""
+    from rq.intermediate_queue import IntermediateQueue
+
+    store.put_mesh(cow)
+    state, _ = jobs.submit(cow.hash, "m1", {"steps": 5})
+    dec_id = state["request"]["id"]
+    intermediate = IntermediateQueue(jobs.queue.key, connection=jobs.redis).key
+    job_id = jobs.redis.lmove(jobs.queue.key, intermediate, "LEFT", "RIGHT").decode()  # rq's dequeue
+    assert jobs.queue.count == 0
+    assert jobs.stranded(settle_seconds=0.1) == [job_id]
+    assert jobs.hand_back(job_id, "") == "requeued"
+    assert jobs.queue.count == 1 and jobs.redis.llen(intermediate) == 0
+    assert jobs.stranded(settle_seconds=0.1) == []
+    run_jobs()
+    assert jobs.state(dec_id)["status"] == "finished"
