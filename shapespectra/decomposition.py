@@ -8,6 +8,7 @@ method with a synthesis of its own (``ntv``), its reconstruction, built on first
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 import zipfile
@@ -315,9 +316,17 @@ def warm_up() -> float:
     # loaded before the first job, the forked work horses inherit it
     small = trimesh.creation.icosphere(subdivisions=2)
     for method in METHODS:
-        decompose(
-            np.asarray(small.vertices), np.asarray(small.faces), method=method, **METHODS[method].quick_params
-        )
+        try:
+            decompose(
+                np.asarray(small.vertices),
+                np.asarray(small.faces),
+                method=method,
+                **METHODS[method].quick_params,
+            )
+        except Exception as exc:  # noqa: BLE001 (a plugin's method that cannot: its first job pays instead)
+            logging.getLogger("shapespectra").warning(
+                "warm_up: %s did not run on a small sphere: %s", method, exc
+            )
     for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
         dec = decompose(V, F, method=method, **params)
     export_mesh(dec.synthesize(), F, "glb")
