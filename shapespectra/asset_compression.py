@@ -46,9 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assets import AssetError, glb_chunks, glb_file, object_nbytes
+from .assets import AssetError, glb_chunks, object_nbytes
 from .errors import ParameterError
 from .export.glb import COMPRESSIONS, grid_step, meshoptimizer_module, position_grid, snorm8, unorm16
+from .glb import glb_file
 
 COMPRESSED = tuple(c for c in COMPRESSIONS if c != "none")
 """The encodings a kept GLB can be written in besides its own (``"quantize"``, ``"meshopt"``)."""

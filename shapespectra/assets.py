@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
+from . import glb
 from .errors import ShapeSpectraError
 from .intake.files import read_member
 from .operators import vertex_normals
@@ -49,9 +50,6 @@ from .operators import vertex_normals
 if TYPE_CHECKING:
     from .asset_compression import GlbCompression
 
-GLB_MAGIC = 0x46546C67
-JSON_CHUNK = 0x4E4F534A
-BIN_CHUNK = 0x004E4942
 FLOAT = 5126
 
 
@@ -204,22 +202,10 @@ def world_matrices(gltf: dict) -> dict[int, np.ndarray]:
 def glb_chunks(source: bytes) -> tuple[dict, memoryview]:
     """A GLB's JSON document, parsed, and its binary chunk, a view of ``source`` (not copied);
     raises :class:`AssetError` for a file that is not a complete GLB with both."""
-    if len(source) < 20:
-        raise AssetError("not a complete GLB file")
-    magic, _, length = struct.unpack_from("<III", source, 0)
-    if magic != GLB_MAGIC or length != len(source):
-        raise AssetError("not a complete GLB file")
-    json_length, json_type = struct.unpack_from("<II", source, 12)
-    if json_type != JSON_CHUNK:
-        raise AssetError("the GLB does not start with its JSON chunk")
-    gltf = json.loads(source[20 : 20 + json_length])
-    offset = 20 + json_length
-    if offset + 8 > len(source):
-        raise AssetError("the GLB has no binary chunk")
-    bin_length, bin_type = struct.unpack_from("<II", source, offset)
-    if bin_type != BIN_CHUNK:
-        raise AssetError("the GLB's second chunk is not its binary chunk")
-    return gltf, memoryview(source)[offset + 8 : offset + 8 + bin_length]
+    try:
+        return glb.chunks(source)
+    except glb.NotAGlb as exc:
+        raise AssetError(str(exc)) from None
 
 
 class GlbAsset:
@@ -472,7 +458,7 @@ class GlbAsset:
         gltf, binary = self._written(filtered)
         if compression is not None:
             return compression.write(gltf, binary)
-        return glb_file(gltf, bytes(binary))
+        return glb.glb_file(gltf, bytes(binary))
 
     def _written(self, filtered: np.ndarray) -> tuple[dict, bytearray]:
         """The JSON and the binary chunk of :meth:`write`, uncompressed."""
@@ -514,23 +500,6 @@ class GlbAsset:
                         written = self._array(binary, target.tangent, 4, "<f4")
                         declared["min"], declared["max"] = _bounds(written)
         return gltf, binary
-
-
-def glb_file(gltf: dict, binary: bytes) -> bytes:
-    """A GLB of a glTF JSON document and its binary chunk (both padded to 4 bytes)."""
-    text = json.dumps(gltf, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)
-    binary += b"\0" * (-len(binary) % 4)
-    length = 12 + 8 + len(text) + 8 + len(binary)
-    return b"".join(
-        [
-            struct.pack("<III", GLB_MAGIC, 2, length),
-            struct.pack("<II", len(text), JSON_CHUNK),
-            text,
-            struct.pack("<II", len(binary), BIN_CHUNK),
-            binary,
-        ]
-    )
 
 
 def _fmt(values: np.ndarray) -> bytes:

@@ -19,12 +19,11 @@ Every output passes the Khronos glTF validator with no errors, warnings or hints
 
 from __future__ import annotations
 
-import json
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import glb
 from ..errors import ParameterError
 from . import EXPORT_FORMATS, ExportFormat
 from .normals import normals_and_bounds
@@ -287,15 +286,9 @@ def _glb(
     }
     if extensions:
         doc["extensionsUsed"] = doc["extensionsRequired"] = extensions
-    header = json.dumps(doc, separators=(",", ":")).encode()
-    header += b" " * (-len(header) % 4)
-    total = 12 + 8 + len(header) + 8 + stored
     return b"".join(
         [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(header), b"JSON"),
-            header,
-            struct.pack("<I4s", stored, b"BIN\x00"),
+            glb.head(glb.json_text(doc), stored),
             *chunks,
         ]
     )

@@ -22,6 +22,7 @@ import struct
 
 import numpy as np
 
+from ... import glb
 from ...errors import MeshError
 from ..files import Files
 from ..images import check_image
@@ -29,9 +30,6 @@ from ..limits import MAX_SCENE_DEPTH, ReadLimits
 from . import READERS, RawMesh, Reader, Source
 from ._trimesh import scene_arrays
 
-GLB_MAGIC = b"glTF"
-JSON_CHUNK = 0x4E4F534A
-BIN_CHUNK = 0x004E4942
 IMAGE_HEAD_BYTES = 1 << 18
 """Bytes of an image read to learn its size (a JPEG's header may follow tens of KB of metadata)."""
 
@@ -51,26 +49,20 @@ def parse_json(text: bytes) -> dict:
 
 def glb_chunks(source: Source) -> tuple[dict, int, int]:
     """A GLB's JSON document and where its binary chunk starts and how long it is (0, 0 without one)."""
-    head = source.head
-    if len(head) < 20 or not head.startswith(GLB_MAGIC):
-        raise MeshError("not a GLB file: it does not start with glTF")
-    _, length = struct.unpack_from("<II", head, 4)
-    json_length, json_type = struct.unpack_from("<II", head, 12)
-    if length > source.size or json_type != JSON_CHUNK or 20 + json_length > source.size:
-        raise MeshError(
-            f"not a complete GLB file: it declares {length:,} bytes and a JSON chunk of {json_length:,}, "
-            f"it has {source.size:,}"
-        )
-    source.stream.seek(20)
+    try:
+        json_length, offset = glb.read_head(source.head, source.size)
+    except glb.NotAGlb as exc:
+        raise MeshError(str(exc)) from None
+    source.stream.seek(glb.HEADER_BYTES + glb.CHUNK_HEADER_BYTES)
     doc = parse_json(source.stream.read(json_length))
-    offset = 20 + json_length + (-json_length % 4)
-    if offset + 8 > source.size:
+    if offset + glb.CHUNK_HEADER_BYTES > source.size:
         return doc, 0, 0
     source.stream.seek(offset)
-    bin_length, bin_type = struct.unpack("<II", source.stream.read(8))
-    if bin_type != BIN_CHUNK:
+    bin_length, bin_type = struct.unpack("<II", source.stream.read(glb.CHUNK_HEADER_BYTES))
+    if bin_type != glb.BIN_CHUNK:
         return doc, 0, 0
-    return doc, offset + 8, min(bin_length, source.size - offset - 8)
+    begin = offset + glb.CHUNK_HEADER_BYTES
+    return doc, begin, min(bin_length, source.size - begin)
 
 
 def check_document(doc: dict, limits: ReadLimits) -> None:
@@ -398,22 +390,10 @@ def read_glb(source: Source, limits: ReadLimits) -> RawMesh:
     check_images(doc, limits, binary_at, source.files)
     dense = without_sparse(doc, view_reader(doc, binary_at, source.files))
     if dense is not None:  # (a GLB of the new document and the same binary chunk)
-        stream = io.BytesIO(glb_file(dense, binary_at(0, bin_length) if bin_length else None))
+        stream = io.BytesIO(glb.glb_file(dense, binary_at(0, bin_length) if bin_length else None))
         return RawMesh(*scene_arrays(stream, "glb", source.files))
     source.stream.seek(0)
     return RawMesh(*scene_arrays(source.stream, "glb", source.files))
-
-
-def glb_file(doc: dict, binary: bytes | None) -> bytes:
-    """A GLB of ``doc`` and its binary chunk (``None``: none)."""
-    text = json.dumps(doc).encode()
-    text += b" " * (-len(text) % 4)
-    chunks = [struct.pack("<II", len(text), JSON_CHUNK), text]
-    if binary is not None:
-        binary += b"\0" * (-len(binary) % 4)
-        chunks += [struct.pack("<II", len(binary), BIN_CHUNK), binary]
-    body = b"".join(chunks)
-    return GLB_MAGIC + struct.pack("<II", 2, 12 + len(body)) + body
 
 
 def read_gltf(source: Source, limits: ReadLimits) -> RawMesh:
@@ -432,7 +412,7 @@ READERS.register(
         "glb",
         "glTF 2.0 binary (GLB)",
         read_glb,
-        lambda head, size: head.startswith(GLB_MAGIC),
+        lambda head, size: head.startswith(glb.MAGIC),
         rank=4,
         sniff_order=0,
     )
