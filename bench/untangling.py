@@ -33,73 +33,72 @@ from bench.machine import machine_line
 from shapespectra.diagnostics import flipped_faces, fold_counts, ring_excess
 
 
-def rows(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
-    out = []
+def decompositions(mesh_dir: Path, names: list[str], methods: list[str]):
+    """``(name, mesh, method, dec, synthesizer, untangler)`` of each mesh's default decomposition by each method."""
     for name in names:
         mesh = ss.load_mesh(mesh_dir / name)
         for method in methods:
             dec = ss.decompose(mesh, method=method)
             synthesizer = dec.synthesizer()
-            untangler = synthesizer.untangler()
-            for preset in ("smooth", "exaggerate"):
-                gains = dec.table.presets()[preset]
-                raw = synthesizer.vertices(gains, np.float32)
-                result = untangler.untangle(raw)  # (and compiled before the clock runs)
-                synthesis, untangling = [], []
-                for _ in range(repeats):
-                    started = time.perf_counter()
-                    synthesizer.vertices(gains, np.float32)
-                    synthesis.append(time.perf_counter() - started)
-                    started = time.perf_counter()
-                    untangler.untangle(raw)
-                    untangling.append(time.perf_counter() - started)
-                folds = fold_counts(mesh.vertices, result.vertices, mesh.faces)
-                V0, filtered, mended = (
-                    mesh.vertices,
-                    raw.astype(np.float64),
-                    result.vertices.astype(np.float64),
-                )
-                turned = flipped_faces(V0, filtered, mesh.faces)
-                displacement = np.linalg.norm(filtered - V0, axis=1).sum()
-                out.append(
-                    {
-                        "mesh": name,
-                        "method": method,
-                        "preset": preset,
-                        **result.summary(),
-                        **folds,
-                        "budget": int(3 * len(np.unique(mesh.faces[turned])) + 0.01 * len(V0)),
-                        "kept": 1
-                        - np.linalg.norm(mended - filtered, axis=1).sum() / max(displacement, 1e-300),
-                        "spike_before": float(ring_excess(V0, filtered, mesh.faces).max()),
-                        "spike_after": float(ring_excess(V0, mended, mesh.faces).max()),
-                        "synthesis_ms": 1e3 * statistics.median(synthesis),
-                        "untangle_ms": 1e3 * statistics.median(untangling),
-                        "untangle_min_ms": 1e3 * min(untangling),
-                    }
-                )
+            yield name, mesh, method, dec, synthesizer, synthesizer.untangler()
+
+
+def rows(mesh_dir: Path, names: list[str], methods: list[str], repeats: int) -> list[dict]:
+    out = []
+    for name, mesh, method, dec, synthesizer, untangler in decompositions(mesh_dir, names, methods):
+        for preset in ("smooth", "exaggerate"):
+            gains = dec.table.presets()[preset]
+            raw = synthesizer.vertices(gains, np.float32)
+            result = untangler.untangle(raw)  # (and compiled before the clock runs)
+            synthesis, untangling = [], []
+            for _ in range(repeats):
+                started = time.perf_counter()
+                synthesizer.vertices(gains, np.float32)
+                synthesis.append(time.perf_counter() - started)
+                started = time.perf_counter()
+                untangler.untangle(raw)
+                untangling.append(time.perf_counter() - started)
+            folds = fold_counts(mesh.vertices, result.vertices, mesh.faces)
+            V0, filtered, mended = (
+                mesh.vertices,
+                raw.astype(np.float64),
+                result.vertices.astype(np.float64),
+            )
+            turned = flipped_faces(V0, filtered, mesh.faces)
+            displacement = np.linalg.norm(filtered - V0, axis=1).sum()
+            out.append(
+                {
+                    "mesh": name,
+                    "method": method,
+                    "preset": preset,
+                    **result.summary(),
+                    **folds,
+                    "budget": int(3 * len(np.unique(mesh.faces[turned])) + 0.01 * len(V0)),
+                    "kept": 1 - np.linalg.norm(mended - filtered, axis=1).sum() / max(displacement, 1e-300),
+                    "spike_before": float(ring_excess(V0, filtered, mesh.faces).max()),
+                    "spike_after": float(ring_excess(V0, mended, mesh.faces).max()),
+                    "synthesis_ms": 1e3 * statistics.median(synthesis),
+                    "untangle_ms": 1e3 * statistics.median(untangling),
+                    "untangle_min_ms": 1e3 * min(untangling),
+                }
+            )
     return out
 
 
 def solo_rows(mesh_dir: Path, names: list[str], methods: list[str]) -> list[dict]:
     out = []
-    for name in names:
-        mesh = ss.load_mesh(mesh_dir / name)
-        for method in methods:
-            dec = ss.decompose(mesh, method=method)
-            synthesizer = dec.synthesizer()
-            untangler = synthesizer.untangler()
-            shares = {"boosted": [], "alone": []}
-            for b in range(dec.n_bands):
-                boosted, alone = np.ones(dec.n_bands), np.zeros(dec.n_bands)
-                boosted[b], alone[b] = 2.0, 1.0
-                for kind, gains in (("boosted", boosted), ("alone", alone)):
-                    moved = untangler.untangle(synthesizer.vertices(gains, np.float32)).vertices_moved
-                    shares[kind].append(moved / len(mesh.vertices))
-            row = {"mesh": name, "method": method, "bands": dec.n_bands}
-            for kind, values in shares.items():
-                row[kind] = (float(max(values)), int(np.argmax(values)))
-            out.append(row)
+    for name, mesh, method, dec, synthesizer, untangler in decompositions(mesh_dir, names, methods):
+        shares = {"boosted": [], "alone": []}
+        for b in range(dec.n_bands):
+            boosted, alone = np.ones(dec.n_bands), np.zeros(dec.n_bands)
+            boosted[b], alone[b] = 2.0, 1.0
+            for kind, gains in (("boosted", boosted), ("alone", alone)):
+                moved = untangler.untangle(synthesizer.vertices(gains, np.float32)).vertices_moved
+                shares[kind].append(moved / len(mesh.vertices))
+        row = {"mesh": name, "method": method, "bands": dec.n_bands}
+        for kind, values in shares.items():
+            row[kind] = (float(max(values)), int(np.argmax(values)))
+        out.append(row)
     return out
 
 

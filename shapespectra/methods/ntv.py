@@ -638,8 +638,6 @@ class NTV(Method):
         return faces * (self.bytes_per_face + 24 * (params["components"] + 1)) + 100 * vertices
 
     def decompose(self, geom, params, progress=None, solver=None):
-        if compiled_for(len(geom.F)):
-            compiled_kernels()  # (the inner loop and the Poisson kernel: loaded by a worker's warm-up)
         return normal_tv_bands(geom, params, progress)
 
     def reconstruction(self, base, faces, params, solver=None):
