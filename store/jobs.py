@@ -438,7 +438,7 @@ class Jobs:
         """Jobs rq moved to its intermediate list for a worker that never received them (Redis
         went away during the dequeue): queued, in no queue, with no execution, and still so after
         ``settle_seconds`` (a live worker that has just taken one starts it within milliseconds).
-        A worker hands them back (:meth:`hand_back`) when its work loop starts again."""
+        Workers hand them back (:meth:`hand_back_stranded`)."""
 
         def waiting() -> set[str]:
             found = set()
@@ -456,6 +456,17 @@ class Jobs:
             return []
         time.sleep(settle_seconds)
         return sorted(first & waiting())
+
+    def hand_back_stranded(self, settle_seconds: float = 2.0) -> list[tuple[str, str]]:
+        """Hand back (:meth:`hand_back`) every :meth:`stranded` job: (job id, what was done) of
+        each. Workers look at their loop's start and at each maintenance; a job goes to the one
+        that claims it first (for ten seconds), so two never queue it twice."""
+        intermediate = IntermediateQueue(self.queue.key, connection=self.redis).key
+        return [
+            (job_id, self.hand_back(job_id, ""))
+            for job_id in self.stranded(settle_seconds)
+            if self.redis.set(f"{intermediate}:handing_back:{job_id}", 1, nx=True, ex=10)
+        ]
 
 
 MAX_HAND_BACKS = 3

@@ -8,8 +8,8 @@ from __future__ import annotations
 import os
 
 # Before NumPy loads: OpenBLAS without its thread pool. rq forks a work horse per job, and a pool
-# the parent had is rebuilt in each horse at its first BLAS call (60-100 ms of every job on the
-# cow; bench/README.md, "Jobs"). The flows run OpenBLAS on one thread anyway; the sparse
+# the parent had is rebuilt in each horse at its first BLAS call (a job's overhead:
+# bench/README.md, "Jobs"). The flows run OpenBLAS on one thread anyway; the sparse
 # factorisations are MKL's, which keeps its threads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

@@ -26,7 +26,8 @@ import shapespectra as ss
 from store import Store, get_settings, redis_client
 
 RESULT_WAIT_SECONDS = 60.0
-"""How long a finished computation waits for Redis to come back to store its result."""
+"""How long a job waits for Redis to come back to read its inputs, and a finished computation to
+store its result."""
 REDIS_ERRORS = (redis.ConnectionError, redis.TimeoutError)
 T = TypeVar("T")
 
@@ -69,10 +70,11 @@ def decompose_job(decomposition_id: str, layout: dict) -> dict:
     store = Store(job.connection, **layout, cache=cache_connection())
     request = None
     try:
-        request = store.request(decomposition_id)
+        # its inputs wait out an outage of either Redis (the queue's may be back before the cache's)
+        request = once_redis_answers(lambda: store.request(decomposition_id))
         if request is None:
             raise JobInputError(f"decomposition {decomposition_id} has no stored request")
-        mesh = store.mesh(request["mesh_id"])
+        mesh = once_redis_answers(lambda: store.mesh(request["mesh_id"]))
         if mesh is None:
             raise JobInputError(f"mesh {request['mesh_id']} is no longer stored; upload it again")
         last = [-1.0]

@@ -7,15 +7,17 @@ to Redis fails), and its work horse, forked into a process group of its own, out
   stored if Redis is back when it ends (else the job counts as abandoned, and is retried);
 * the job a worker held when its work loop ended on a Redis error is queued again as soon as
   Redis answers (:meth:`store.Jobs.hand_back`), without using one of its retries, and so is a
-  job Redis moved for a worker that never received it (:meth:`store.Jobs.stranded`);
+  job Redis moved for a worker that never received it (:meth:`store.Jobs.hand_back_stranded`,
+  when the loop starts again and at each maintenance);
 * the work horse dies with its worker (``PR_SET_PDEATHSIG``), so no computation outlives the
   process that answers for it;
 * :func:`run` loads and runs the library once before it takes jobs
   (:func:`shapespectra.warm_up`): rq forks a work horse per job, and each horse inherits the
   warm parent instead of importing the solver's libraries and analysing its first matrix anew;
 * :func:`run` starts the work loop again, with a new worker, whenever it ends for any reason but
-  a stop asked for (SIGTERM, SIGINT) or the end of a burst: 1 s, then doubling to 30 s between
-  attempts while Redis stays away.
+  a stop asked for (SIGTERM, SIGINT) or the end of a burst: as soon as Redis answers again when
+  the loop ended with Redis away, else after 1 s, doubling to 30 s while the loop keeps ending
+  (a loop that ran a minute starts the count again).
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ from store.processes import alive, die_with_parent
 log = logging.getLogger("shapespectra.worker")
 
 REDIS_ERRORS = (redis.ConnectionError, redis.TimeoutError)
+
+REDIS_POLL_SECONDS = 0.25
+"""How often a worker whose loop ended with Redis away asks whether it is back."""
 
 
 class ResilientWorker(Worker):
@@ -91,6 +96,18 @@ class ResilientWorker(Worker):
             except REDIS_ERRORS:
                 pass  # the mark expires by itself
 
+    jobs: Jobs | None = None
+    """The queue's jobs: each maintenance hands back the jobs Redis moved for a worker that never
+    received them (a worker's dequeue can outlive Redis's restart in redis-py's retry)."""
+
+    def clean_registries(self):
+        if self.jobs is not None:
+            try:
+                hand_back_stranded(self.jobs)
+            except REDIS_ERRORS as exc:
+                self.log.warning("Worker %s: Redis unreachable in maintenance (%s)", self.name, exc)
+        super().clean_registries()
+
     def maintain_heartbeats(self, job, execution):
         try:
             super().maintain_heartbeats(job, execution)
@@ -112,7 +129,7 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
     def stop(signum, frame):
         stopping.append(signum)
 
-    from . import jobs  # noqa: F401  (imported here, the horses inherit it)
+    from . import jobs  # imported here, the horses inherit it
 
     connection = connect(settings.redis_url)
     jobs_of_queue = Jobs(connection, Store.from_settings(connection, settings), settings)
@@ -129,9 +146,7 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
                 log.warning("worker: job %s, left mid-way by an outage of Redis: %s", held[0], done)
                 held = None
             if generation > 0:  # the loop ended: a job Redis gave a worker it never reached?
-                for job_id in jobs_of_queue.stranded():
-                    done = jobs_of_queue.hand_back(job_id, "")
-                    log.warning("worker: job %s, taken from the queue as Redis went away: %s", job_id, done)
+                hand_back_stranded(jobs_of_queue)
             worker = ResilientWorker(
                 [settings.queue_name],
                 connection=connect(settings.redis_url),
@@ -145,6 +160,7 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
                 worker_ttl=15 + max(1, settings.maintenance_seconds),
             )
             worker.started = lambda: jobs_of_queue.mark_started(member)
+            worker.jobs = jobs_of_queue
             worker.heartbeat_grace_seconds = settings.job_heartbeat_grace_seconds
             worker.work(burst=burst)
         except REDIS_ERRORS as exc:  # in its start-up or tear-down, outside rq's own handling
@@ -157,10 +173,31 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
             os.waitpid(worker.horse_pid, 0)  # its job ends, stored or abandoned, before the loop starts again
         if worker is not None and worker.holding is not None:
             held = (worker.holding, worker.name)
+        generation += 1
+        servers = [connection, *filter(None, [jobs.cache_connection()])]
+        if not all(map(answers, servers)):
+            # the outage alone sets the wait: a backoff would oversleep Redis's return by up to 30 s
+            log.warning("worker: the work loop ended; starting it again once Redis answers")
+            while not stopping and not all(map(answers, servers)):
+                time.sleep(REDIS_POLL_SECONDS)
+            continue
         if time.monotonic() - started > 60:
             delay = 1.0
         log.warning("worker: the work loop ended; starting it again in %.0f s", delay)
         deadline = time.monotonic() + delay
         while not stopping and time.monotonic() < deadline:
             time.sleep(0.1)
-        delay, generation = min(2 * delay, 30.0), generation + 1
+        delay = min(2 * delay, 30.0)
+
+
+def hand_back_stranded(jobs: Jobs) -> None:
+    for job_id, done in jobs.hand_back_stranded():
+        log.warning("worker: job %s, taken from the queue as Redis went away: %s", job_id, done)
+
+
+def answers(connection: redis.Redis) -> bool:
+    """Whether Redis answers a ping now (a server still loading its data does not)."""
+    try:
+        return bool(connection.ping())
+    except REDIS_ERRORS:
+        return False

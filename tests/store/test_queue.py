@@ -127,8 +127,8 @@ def test_a_job_redis_moved_for_a_worker_that_never_got_it_is_handed_back(store, 
     job_id = jobs.redis.lmove(jobs.queue.key, intermediate, "LEFT", "RIGHT").decode()  # rq's dequeue
     assert jobs.queue.count == 0
     assert jobs.stranded(settle_seconds=0.1) == [job_id]
-    assert jobs.hand_back(job_id, "") == "requeued"
+    assert jobs.hand_back_stranded(settle_seconds=0.1) == [(job_id, "requeued")]
     assert jobs.queue.count == 1 and jobs.redis.llen(intermediate) == 0
-    assert jobs.stranded(settle_seconds=0.1) == []
+    assert jobs.hand_back_stranded(settle_seconds=0.1) == []  # a second worker's look: nothing twice
     run_jobs()
     assert jobs.state(dec_id)["status"] == "finished"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from datetime import UTC
 
 import httpx
 import pytest
@@ -151,7 +152,9 @@ def test_embedded_redis_killed_with_every_worker_busy(serve):
 def test_both_redis_killed_right_after_a_202_delay_the_job_by_the_outage_alone(serve):
     """SIGKILL of both Redis servers the moment a job is accepted (a worker has just taken it,
     or is about to): the job runs again once they are back, without using up a retry (rq alone
-    left it ``queued`` in no queue for two minutes, then spent a retry on it)."""
+    left it ``queued`` in no queue for two minutes, then spent a retry on it). The delay is the
+    time from the kill to the start of the job's last run: what the job computes, slower on a
+    busy machine, is not the outage's."""
     import redis
     from rq.job import Job
     from rq.serializers import JSONSerializer
@@ -165,18 +168,24 @@ def test_both_redis_killed_right_after_a_202_delay_the_job_by_the_outage_alone(s
             found = processes(serve)
             for which in ("queue", "cache"):
                 os.kill(found[which][0], signal.SIGKILL)
-            killed = time.monotonic()
+            killed, killed_at = time.monotonic(), time.time()
             serve.wait_ready(30)
-            status, seen = wait_status(api, dec_id, {"finished", "failed", "expired"}, 60)
-            outcomes.append((status, seen, time.monotonic() - killed))
+            status, seen = wait_status(api, dec_id, {"finished", "failed", "expired"}, 120)
+            took = time.monotonic() - killed
             assert status == "finished", seen
             queue = redis.Redis(unix_socket_path=str(serve.data_dir / "queue.sock"))
             job_id = f"shapespectra-{dec_id}"
+            delay = took  # a job whose result a hand-back found stored is deleted: all of it counts
             if queue.exists(f"rq:job:{job_id}"):
-                assert Job.fetch(job_id, connection=queue, serializer=JSONSerializer).retries_left == 2
-        assert outcomes[0][2] < 20 and outcomes[1][2] < 30, outcomes
+                rq_job = Job.fetch(job_id, connection=queue, serializer=JSONSerializer)
+                assert rq_job.retries_left == 2
+                started = rq_job.started_at.replace(tzinfo=rq_job.started_at.tzinfo or UTC)
+                delay = started.timestamp() - killed_at
+            outcomes.append((seen, took, delay))
+        assert all(delay < 15 for _, _, delay in outcomes), outcomes
     print(
-        f"\nboth Redis SIGKILLed right after a 202: finished {', '.join(f'{o[2]:.1f} s' for o in outcomes)} later"
+        "\nboth Redis SIGKILLed right after a 202: the jobs' last runs started "
+        f"{', '.join(f'{o[2]:.1f} s' for o in outcomes)} later, finished {', '.join(f'{o[1]:.1f} s' for o in outcomes)} later"
     )
 
 
