@@ -28,8 +28,7 @@ install() {
     fi
     # The checkout's bytecode, written now: where PYTHONDONTWRITEBYTECODE is set (CI images, this
     # project's machines), an editable install otherwise compiles every module in every process,
-    # 0.16 s of each command's start (bench/README.md, "Cold start"). A fifth of a second when
-    # nothing changed.
+    # at each command's start (bench/README.md, "Cold start"). Quick when nothing changed.
     .venv/bin/python -m compileall -q shapespectra service worker store supervisor >/dev/null
 }
 
@@ -238,7 +237,8 @@ case "${1:-}" in
         fi
         .venv/bin/ruff check shapespectra store service worker supervisor tests bench docs
         .venv/bin/ruff format --check shapespectra store service worker supervisor tests bench docs
-        .venv/bin/python -m pytest "${@:2}"
+        # a worker per core, up to 4 (pytest-xdist; tests/conftest.py says which tests share one)
+        .venv/bin/python -m pytest -n auto --maxprocesses 4 --dist loadgroup "${@:2}"
         ;;
     deploy)
         deploy "${@:2}"

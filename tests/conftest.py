@@ -47,10 +47,30 @@ def containers_skip_reason() -> str | None:
     return None
 
 
+def xdist_group(item: pytest.Item) -> str | None:
+    """The group of tests that ``pytest -n`` (``--dist loadgroup``, as ``dev.sh test`` runs it)
+    keeps on one worker: the container tests, which build one image and share a deployment, and
+    each module whose own module-scoped fixture starts something (a server, a browser, a
+    decomposition), which then starts once. Every other test goes to whichever worker is free."""
+    if item.get_closest_marker("containers"):
+        return "containers"
+    module = item.nodeid.split("::", 1)[0]
+    for definitions in item._fixtureinfo.name2fixturedefs.values():
+        if definitions[-1].scope == "module" and definitions[-1].baseid == module:
+            return module
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
-    """Without meshoptimizer, skip the tests that write or read ?compress=meshopt: those marked
-    ``meshopt`` and every case parametrised with ``"meshopt"``. Without a container engine, skip
-    those marked ``containers``, with the reason."""
+    """Group the tests for ``pytest -n`` (:func:`xdist_group`), the slow ones first. Without meshoptimizer, skip the
+    tests that write or read ?compress=meshopt: those marked ``meshopt`` and every case
+    parametrised with ``"meshopt"``. Without a container engine, skip those marked
+    ``containers``, with the reason."""
+    for item in items:
+        if (group := xdist_group(item)) is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    # the slow tests first, so that the last ones a worker takes are short (a stable sort)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     containers = [item for item in items if item.get_closest_marker("containers")]
     reason = containers_skip_reason() if containers else None
     for item in containers:

@@ -170,6 +170,7 @@ def corpus() -> dict[str, ss.Mesh]:
     return robustness_corpus({path.name: ss.load_mesh(path) for path in REAL_MESHES + THIN_MESHES})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", FLOWS)
 def test_the_robustness_corpus_passes_with_this_machines_solver_settings(method):
     """Every flow at its defaults on every mesh of the corpus (the bundled meshes, each with tiny

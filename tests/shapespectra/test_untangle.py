@@ -116,6 +116,7 @@ def body() -> ss.Mesh:
     return ss.load_mesh(DATA / "michael5.zip")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", [*FLOWS, "lb", "ntv"])
 def test_a_body_keeps_its_filter_once_untangled(method):
     """The TOSCA body: Smooth collapses its fingers, toes, ears and eye sockets and turns
