@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from shapespectra.methods import METHODS
+
 
 def _edge_faces(F: np.ndarray) -> dict[tuple[int, int], list[int]]:
     around: dict[tuple[int, int], list[int]] = {}
@@ -192,9 +194,8 @@ def cost_extremes(scale: float = 1.0) -> dict:
 
 
 def cost_params(method: str) -> dict:
-    """What a method runs with on :func:`cost_extremes`: the flows 40 steps, lb 100 pairs, ntv 8
-    components of 100 iterations."""
-    return {"lb": {"k": 100}, "ntv": {"components": 8, "iterations": 100}}.get(method, {"steps": 40})
+    """What a method runs with on :func:`cost_extremes`: its registry entry's ``cost_params``."""
+    return dict(METHODS[method].cost_params)
 
 
 def measured_cost(V: np.ndarray, F: np.ndarray, method: str, params: dict) -> tuple[float, int, str | None]:

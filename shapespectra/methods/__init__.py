@@ -77,6 +77,10 @@ class Method:
     quick_params: ClassVar[dict] = {}
     """Parameters with which it decomposes a mesh of a few thousand vertices in about a second:
     what tests and tools run when its defaults would take longer than they need."""
+    cost_params: ClassVar[dict] = {}
+    """Parameters with which its cost model is checked against measurement on the cost extremes
+    (:func:`shapespectra.testing.cost_extremes`; ``bench.costs`` and the tests): enough work
+    that the time measured is the method's, not its start."""
     rotation_invariant: ClassVar[bool] = True
     """Whether filtering commutes with rotations of the input (method.md section 6)."""
     bands_on: ClassVar[str] = "vertices"
@@ -169,6 +173,7 @@ class FlowMethod(Method):
     per_channel: ClassVar[bool] = False
     """Each channel has weights and a factorisation of its own (the unpaired flow)."""
     quick_params: ClassVar[dict] = {"steps": 12}
+    cost_params: ClassVar[dict] = {"steps": 40}
 
     def weights(self, geom: Geometry, u: np.ndarray, params: dict) -> np.ndarray:
         """Per-face weights ``w(u)``, ``(m,)`` (or ``(m, C)`` with :attr:`per_channel`)."""
@@ -276,10 +281,11 @@ def register(cls: type[Method]) -> type[Method]:
     knobs = [knob for knob in (cls.time_knob, cls.memory_knob) if knob not in cls.Params.model_fields]
     if knobs:
         raise TypeError(f"method {cls.name}: its limits name parameters it does not have: {knobs}")
-    unknown = [name for name in (*cls.form, *cls.quick_params) if name not in cls.Params.model_fields]
+    named = (*cls.form, *cls.quick_params, *cls.cost_params)
+    unknown = [name for name in named if name not in cls.Params.model_fields]
     if unknown:
         raise TypeError(
-            f"method {cls.name}: form or quick_params name parameters it does not have: {unknown}"
+            f"method {cls.name}: form, quick_params or cost_params name parameters it does not have: {unknown}"
         )
     METHODS.register(cls())
     return cls

@@ -56,6 +56,7 @@ class LB(Method):
     rank = 4
 
     quick_params = {"k": 40}
+    cost_params = {"k": 100}
 
     def finish_params(self, values, given):
         # (k eigenvectors hold at least k - 1 modes that are not constant: a mesh of one part)

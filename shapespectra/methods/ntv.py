@@ -617,6 +617,7 @@ class NTV(Method):
     rank = 5
 
     quick_params = {"components": 6, "iterations": 30}
+    cost_params = {"components": 8, "iterations": 100}
 
     def finish_params(self, values, given):
         values["bands"] = values["bands"] or values["components"]
