@@ -32,12 +32,14 @@ RUN case ",${EXTRAS}," in *,meshopt,*) \
 RUN python3 -m venv /opt/venv
 WORKDIR /src
 COPY --from=requirements /requirements.txt /tmp/requirements.txt
+# the versions of deploy/requirements.lock (deploy/lock.sh makes it)
+COPY deploy/requirements.lock /tmp/requirements.lock
 # wheels only, but for meshoptimizer where EXTRAS asks for it
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
     case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
     /opt/venv/bin/pip install $binary --upgrade pip \
-    && /opt/venv/bin/pip install $binary -r /tmp/requirements.txt
+    && /opt/venv/bin/pip install $binary -r /tmp/requirements.txt -c /tmp/requirements.lock
 COPY pyproject.toml ./
 COPY README.md ./
 COPY shapespectra ./shapespectra

@@ -135,3 +135,35 @@ def test_openapi_document_is_current():
     spec = json.loads(DEFAULT_PATH.read_text())
     filter_200 = spec["paths"]["/v1/decompositions/{dec_id}/filter"]["post"]["responses"]["200"]["content"]
     assert filter_200["model/gltf-binary"]["schema"] == {"format": "binary", "type": "string"}
+
+
+def test_the_image_lock_pins_every_requirement_within_its_range():
+    """deploy/requirements.lock holds one version of each distribution the image installs: every
+    requirement of the core and of the image's extras (service, meshopt) is pinned, inside the
+    range pyproject.toml asks for (a requirement added or raised without `deploy/lock.sh` fails)."""
+    import tomllib
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    lines = (ROOT / "deploy" / "requirements.lock").read_text().splitlines()
+    pins = {}
+    for line in lines:
+        if line and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            pins[canonicalize_name(name)] = version
+    assert len(pins) == sum(1 for line in lines if line and not line.startswith("#")), "a name pinned twice"
+    wanted = [
+        Requirement(r)
+        for r in project["dependencies"]
+        + [r for extra in ("service", "meshopt") for r in project["optional-dependencies"][extra]]
+    ]
+    for requirement in wanted:
+        if requirement.marker is not None and not requirement.marker.evaluate():
+            continue
+        name = canonicalize_name(requirement.name)
+        assert name in pins, f"{requirement.name} is not in deploy/requirements.lock: run deploy/lock.sh"
+        assert requirement.specifier.contains(pins[name], prereleases=True), (
+            f"{requirement.name}=={pins[name]} is outside {requirement.specifier}: run deploy/lock.sh"
+        )
