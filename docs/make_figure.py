@@ -1,4 +1,4 @@
-"""Render the README picture: a mesh, smoothed and exaggerated by one decomposition.
+"""Render docs/methods.md's picture of m3: a mesh, smoothed and exaggerated by one decomposition.
 
 .venv/bin/python docs/make_figure.py [MESH] [-m METHOD] [-o docs/filtered.png]
 """

@@ -1,11 +1,12 @@
-"""Render the README's comparison: one mesh smoothed and exaggerated by m1, m3 and ntv.
+"""Render the README's picture: one mesh smoothed and exaggerated by m1, m3 and ntv.
 
 .venv/bin/python docs/make_methods_figure.py [MESH] [-o docs/methods.png]
 
 Each method with its defaults and the page's presets (``smooth``: the finer half of the bands
 dropped; ``exaggerate``: the middle bands doubled), as the service returns them (untangled). It
 prints, per panel, how far the filter moved the shape (RMS of the vertices' displacement over the
-bounding box's diagonal) and the change of its surface area: the README's reading of the figure.
+bounding box's diagonal) and the change of its surface area: the reading of the figure in
+docs/methods.md.
 """
 
 from __future__ import annotations

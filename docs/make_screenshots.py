@@ -1,4 +1,5 @@
-"""The README's screenshots of the web page: ``.venv/bin/python docs/make_screenshots.py [MESH]``.
+"""The screenshots of the web page (README.md, docs/service.md, docs/methods.md):
+``.venv/bin/python docs/make_screenshots.py [MESH]``.
 
 Starts ``shapespectra serve`` on a free port (embedded Redis, one worker), opens the page in
 Debian's chromium at device pixel ratio 2, uploads the mesh (default: nefertiti from
