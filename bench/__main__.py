@@ -28,6 +28,7 @@ from pathlib import Path
 
 from bench import MESH_DIR, MESHES, ROOT, lb_vs_m3, refilter, targets
 from bench.machine import machine, machine_line
+from bench.report import add_write_flag, columns, printed, recorded, write_section
 from bench.scaling import run_case_in_fresh_process
 
 METHODS = {"naive": {}, "m1": {}, "m2": {}, "m3": {}, "lb": {"k": 200}}
@@ -64,6 +65,13 @@ def print_methods(rows: list[dict]) -> None:
         )
 
 
+def methods_headline(rows: list[dict]) -> str:
+    """Every method on the largest mesh: its steps, time and peak memory."""
+    largest = max(rows, key=lambda r: r["n"])["mesh"]
+    table = printed(print_methods, [r for r in rows if r["mesh"] == largest])
+    return columns(table, {"mesh", "method", "steps", "total s", "peak GB"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         prog="python -m bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -75,6 +83,7 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", default=MESHES, metavar="MESH", help="mesh files to use")
     parser.add_argument("--lb-k", nargs="+", type=int, default=[200, 2000], help="eigenvector counts for lb")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "bench.json")
+    add_write_flag(parser)
     args = parser.parse_args()
     report: dict = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "repeats": args.repeats}
     if "methods" in args.sections:
@@ -89,18 +98,29 @@ def main() -> None:
         report["targets"] = targets.measure(args.meshes, max(args.repeats, 5))
 
     print(f"machine: {machine_line()}; medians of {args.repeats} runs\n")
+    tables, headlines = {}, {}  # each part in the section of the bench that runs it alone
     if "methods" in report:
         print("## Every method on every bundled mesh\n")
-        print_methods(report["methods"])
+        with recorded() as tables["suite"]:
+            print_methods(report["methods"])
+        headlines["suite"] = methods_headline(report["methods"])
     if "refilter" in report:
         print("\n## Re-filter over HTTP (nefertiti, 32 bands, 4 gains changed per request)\n")
-        refilter.print_table(report["refilter"], report["glb_encoding"])
+        with recorded() as tables["refilter"]:
+            refilter.print_table(report["refilter"], report["glb_encoding"])
+        headlines["refilter"] = refilter.headline(report["refilter"], report["glb_encoding"])
     if "lb_vs_m3" in report:
         print("\n## m3 against Laplace-Beltrami filtering (the paper's Fig. 6)\n")
-        lb_vs_m3.print_table(report["lb_vs_m3"])
+        with recorded() as tables["lb_vs_m3"]:
+            lb_vs_m3.print_table(report["lb_vs_m3"])
     if "targets" in report:
         print("\n## Speed targets (issues 13 and 23), each with a peer run beside it\n")
-        targets.print_table(report["targets"])
+        with recorded() as tables["targets"]:
+            targets.print_table(report["targets"])
+        headlines["targets"] = targets.headline(report["targets"])
+    if args.write:
+        for name, table in tables.items():
+            write_section(name, table.getvalue(), headlines.get(name))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(f"\n(JSON in {args.out})")

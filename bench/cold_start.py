@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line
 from bench.scaling import build_mesh
 from shapespectra.face_kernels import NUMBA_LOAD_SECONDS
@@ -212,7 +212,6 @@ def side_by_side(ref: str, nefertiti: Path, runs: int) -> None:
                 measures[f"{method} first call, 18k v (first s, steady s)"] = (
                     lambda tree, m=method, p=params: first_and_steady_once(nefertiti, m, p, tree)
                 )
-        print(f"\nmachine: {machine_line()}; medians of {runs} turns of fresh processes\n")
         print("| measure | " + " | ".join(trees) + " |")
         print("|---|" + "---:|" * len(trees))
         for label, measure in measures.items():
@@ -233,6 +232,16 @@ def side_by_side(ref: str, nefertiti: Path, runs: int) -> None:
             print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
 
 
+def print_first_calls(rows: list[tuple[str, dict, float, float]]) -> None:
+    """Each method's first call against its steady time, the peer: the headline of this bench."""
+    print(
+        "| nefertiti 18k, first call of a fresh process against steady (a warmed process) | first s | steady s | ratio |"
+    )
+    print("|---|---:|---:|---:|")
+    for method, params, first, steady in rows:
+        print(f"| {method} {json.dumps(params)} | {first:.3f} | {steady:.3f} | {first / steady:.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -248,10 +257,16 @@ def main() -> None:
         metavar="REF",
         help="only the side-by-side table: a commit's cold start against this checkout's",
     )
+    report.add_write_flag(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.against:
-        side_by_side(args.against, build_mesh(args.meshes, "18k", args.out), args.runs)
+        nefertiti = build_mesh(args.meshes, "18k", args.out)
+        print(f"\nmachine: {machine_line()}; medians of {args.runs} turns of fresh processes\n")
+        with report.recorded() as tables:
+            side_by_side(args.against, nefertiti, args.runs)
+        if args.write:
+            report.write_section("cold_start.against", tables.getvalue())
         return
     imported = import_seconds(args.runs)
     with_decompose = import_seconds(args.runs, IMPORTS[1])
@@ -280,27 +295,26 @@ def main() -> None:
     print(
         f"\nmachine: {machine_line()}; medians of {args.runs} fresh processes after one that fills the caches\n"
     )
-    print("| measure | seconds |")
-    print("|---|---:|")
-    print(f"| `import shapespectra` | {imported:.2f} |")
-    print(f"| `from shapespectra import decompose, load_mesh` | {with_decompose:.2f} |")
-    print(f"| `shapespectra decompose cow.obj -m m3` | {decomposed:.2f} |")
-    print(
-        f"| numba's import and the compiled kernels from its cache (`face_kernels.warm_up`; "
-        f"NUMBA_LOAD_SECONDS = {NUMBA_LOAD_SECONDS}) | {numba_load:.2f} |"
-    )
-    print(
-        "\n| first m1 decomposition (20 steps) of a fresh process | faces | NumPy kernels s | compiled kernels s |"
-    )
-    print("|---|---:|---:|---:|")
-    for label, faces, numpy_s, compiled_s in rows:
-        print(f"| {label} | {faces:,} | {numpy_s:.3f} | {compiled_s:.3f} |")
-    print(
-        "\n| nefertiti 18k, first call of a fresh process against steady (a warmed process) | first s | steady s | ratio |"
-    )
-    print("|---|---:|---:|---:|")
-    for method, params, first, steady in steady_rows:
-        print(f"| {method} {json.dumps(params)} | {first:.3f} | {steady:.3f} | {first / steady:.2f} |")
+    with report.recorded() as tables:
+        print("| measure | seconds |")
+        print("|---|---:|")
+        print(f"| `import shapespectra` | {imported:.2f} |")
+        print(f"| `from shapespectra import decompose, load_mesh` | {with_decompose:.2f} |")
+        print(f"| `shapespectra decompose cow.obj -m m3` | {decomposed:.2f} |")
+        print(
+            f"| numba's import and the compiled kernels from its cache (`face_kernels.warm_up`; "
+            f"NUMBA_LOAD_SECONDS = {NUMBA_LOAD_SECONDS}) | {numba_load:.2f} |"
+        )
+        print(
+            "\n| first m1 decomposition (20 steps) of a fresh process | faces | NumPy kernels s | compiled kernels s |"
+        )
+        print("|---|---:|---:|---:|")
+        for label, faces, numpy_s, compiled_s in rows:
+            print(f"| {label} | {faces:,} | {numpy_s:.3f} | {compiled_s:.3f} |")
+        print()
+        print_first_calls(steady_rows)
+    if args.write:
+        report.write_section("cold_start", tables.getvalue(), report.printed(print_first_calls, steady_rows))
 
 
 if __name__ == "__main__":

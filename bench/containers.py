@@ -19,6 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench import report
 from tests.conftest import DATA, container_engine
 from tests.containers.deployment import Deployment
 
@@ -52,6 +53,7 @@ def main() -> None:
         default=[],
         help="more compose files (the workers' environment, say)",
     )
+    report.add_write_flag(parser)
     args = parser.parse_args()
     engine = container_engine()
     if engine is None:
@@ -89,16 +91,19 @@ def main() -> None:
                 print(f"{workers} workers: {args.jobs} jobs in {seconds:.1f} s", flush=True)
         finally:
             deployment.down()
-    more = f", with {' '.join(map(str, args.compose))}" if args.compose else ""
-    print(
-        f"\n{args.jobs} m1 decompositions of {args.mesh.name}, steps {args.steps}, {os.cpu_count()} cores{more}"
-    )
-    print("| workers | seconds | decompositions / min | speed-up |")
-    print("|---|---|---|---|")
-    for row in rows:
+    with report.recorded() as tables:
+        more = f", with {' '.join(map(str, args.compose))}" if args.compose else ""
         print(
-            f"| {row['workers']} | {row['seconds']:.1f} | {row['per_minute']:.1f} | {rows[0]['seconds'] / row['seconds']:.2f} |"
+            f"\n{args.jobs} m1 decompositions of {args.mesh.name}, steps {args.steps}, {os.cpu_count()} cores{more}"
         )
+        print("| workers | seconds | decompositions / min | speed-up |")
+        print("|---|---|---|---|")
+        for row in rows:
+            print(
+                f"| {row['workers']} | {row['seconds']:.1f} | {row['per_minute']:.1f} | {rows[0]['seconds'] / row['seconds']:.2f} |"
+            )
+    if args.write:
+        report.write_section("containers", tables.getvalue())
     out = Path("bench/results")
     out.mkdir(parents=True, exist_ok=True)
     (out / "containers.json").write_text(json.dumps(rows, indent=2))

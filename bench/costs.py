@@ -19,6 +19,7 @@ import argparse
 import numpy as np
 
 import shapespectra as ss
+from bench import report
 from bench.machine import machine_line
 from shapespectra.memory import OVERHEAD_BYTES, peak_bytes
 from shapespectra.testing import cost_extremes, cost_params, measured_cost
@@ -43,43 +44,65 @@ def fit(rows: list[dict]) -> tuple[float, float, float, float]:
     return (*seconds, *memory)
 
 
+HEADING = (
+    "| mesh | method | vertices | faces | s | estimated s | ratio | MB | estimated MB | ratio |\n"
+    "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+)
+
+
+def headline(runs: list[dict]) -> str:
+    """Per method, the run furthest over the registry's estimate, in time or memory (``ratio``,
+    the larger of the two; ``-inf`` for a run that failed)."""
+    worst = report.worst_per_method(runs, lambda r: r["ratio"])
+    table = "\n".join([HEADING, *(r["line"] for r in worst)])
+    return report.columns(table, {"mesh", "method", "s", "ratio", "MB"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scale", type=float, default=1.0, help="mesh size, 1: about 40,000 faces each")
     parser.add_argument("--methods", nargs="+", default=list(ss.METHODS))
+    report.add_write_flag(parser)
     args = parser.parse_args()
     ss.warm_up()
     print(machine_line())
-    print(f"\n{'mesh':11} {'method':6} {'vertices':>8} {'faces':>8} {'seconds':>8} {'est.':>7} {'ratio':>5}"
-          f" {'MB':>6} {'est.':>6} {'ratio':>5}  error")  # fmt: skip
-    rows = []
-    for name, (V, F) in cost_extremes(args.scale).items():
+    with report.recorded() as tables:
+        print(f"\n{HEADING}")
+        rows, runs = [], []
+        for name, (V, F) in cost_extremes(args.scale).items():
+            for method in args.methods:
+                chosen = ss.METHODS.lookup(method)
+                params = cost_params(method)
+                resolved = chosen.resolve(params)
+                est_seconds, est_bytes = estimate(method, params, len(V), len(F))
+                seconds, added, error = measured_cost(V, F, method, params)
+                sums = (
+                    peak_bytes(method, len(V), len(F), resolved)
+                    - OVERHEAD_BYTES
+                    - chosen.working_bytes(resolved, len(V), len(F))
+                )
+                if error is None:
+                    rows.append(dict(method=method, vertices=len(V), faces=len(F), steps=chosen.cost_steps(resolved),
+                                     seconds=seconds, bytes=added, sums=sums))  # fmt: skip
+                    measured = (
+                        f"{seconds:.2f} | {est_seconds:.2f} | {seconds / est_seconds:.2f} | {added / 2**20:.0f} "
+                        f"| {est_bytes / 2**20:.0f} | {added / est_bytes:.2f}"
+                    )
+                    ratio = max(seconds / est_seconds, added / est_bytes)
+                else:
+                    measured, ratio = f"{error} | | | | |", -np.inf
+                line = f"| {name} | {method} | {len(V):,} | {len(F):,} | {measured} |"
+                runs.append({"method": method, "ratio": ratio, "line": line})
+                print(line, flush=True)
+        print("\n| method, fitted | s/vertex/step | s/face/step | B/vertex | B/face |")
+        print("|---|---:|---:|---:|---:|")
         for method in args.methods:
-            chosen = ss.METHODS.lookup(method)
-            params = cost_params(method)
-            resolved = chosen.resolve(params)
-            est_seconds, est_bytes = estimate(method, params, len(V), len(F))
-            seconds, added, error = measured_cost(V, F, method, params)
-            sums = (
-                peak_bytes(method, len(V), len(F), resolved)
-                - OVERHEAD_BYTES
-                - chosen.working_bytes(resolved, len(V), len(F))
-            )
-            if error is None:
-                rows.append(dict(method=method, vertices=len(V), faces=len(F), steps=chosen.cost_steps(resolved),
-                                 seconds=seconds, bytes=added, sums=sums))  # fmt: skip
-            print(
-                f"{name:11} {method:6} {len(V):8,} {len(F):8,} {seconds:8.2f} {est_seconds:7.2f} "
-                f"{seconds / est_seconds:5.2f} {added / 2**20:6.0f} {est_bytes / 2**20:6.0f} "
-                f"{added / est_bytes:5.2f}  {(error or '')[:60]}",
-                flush=True,
-            )
-    print(f"\n{'method':6} {'s/vertex/step':>14} {'s/face/step':>12} {'B/vertex':>9} {'B/face':>7}  (fitted)")
-    for method in args.methods:
-        own = [r for r in rows if r["method"] == method]
-        if own:
-            sv, sf, bv, bf = fit(own)
-            print(f"{method:6} {sv:14.2e} {sf:12.2e} {bv:9.0f} {bf:7.0f}")
+            own = [r for r in rows if r["method"] == method]
+            if own:
+                sv, sf, bv, bf = fit(own)
+                print(f"| {method} | {sv:.2e} | {sf:.2e} | {bv:.0f} | {bf:.0f} |")
+    if args.write:
+        report.write_section("costs", tables.getvalue(), headline(runs))
 
 
 if __name__ == "__main__":

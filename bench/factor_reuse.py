@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import shapespectra as ss
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line
 from bench.scaling import build_mesh
 from bench.solvers import load_cases
@@ -162,18 +162,22 @@ def main() -> None:
         "--size", default="18k", help="nefertiti's vertex count: 18k (decimated), or 200k, 1m, ..."
     )
     parser.add_argument("--methods", nargs="+", choices=list(FLOWS), help="default: every one")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     print(machine_line())
-    print(f"\nCG preconditioned by the previous step's factor, to a relative residual of {args.rtol:g}\n")
-    print(
-        "| method | vertices | solves | CG iterations, median (max) | exact step ms | CG step ms | CG / exact | largest difference |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in measure(args.meshes, args.rtol, args.size, args.methods):
+    with report.recorded() as tables:
+        print(f"\nCG preconditioned by the previous step's factor, to a relative residual of {args.rtol:g}\n")
         print(
-            f"| {r['method']} | {r['vertices']:,} | {r['solves']} | {r['iterations_median']:g} ({r['iterations_max']}) "
-            f"| {r['exact_ms']:.1f} | {r['cg_ms']:.1f} | {r['cg_over_exact']:.1f}x | {r['max_error']:.1e} |"
+            "| method | vertices | solves | CG iterations, median (max) | exact step ms | CG step ms | CG / exact | largest difference |"
         )
+        print("|---|---:|---:|---:|---:|---:|---:|---:|")
+        for r in measure(args.meshes, args.rtol, args.size, args.methods):
+            print(
+                f"| {r['method']} | {r['vertices']:,} | {r['solves']} | {r['iterations_median']:g} ({r['iterations_max']}) "
+                f"| {r['exact_ms']:.1f} | {r['cg_ms']:.1f} | {r['cg_over_exact']:.1f}x | {r['max_error']:.1e} |"
+            )
+    if args.write:
+        report.write_section("factor_reuse", tables.getvalue())
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import shapespectra as ss
-from bench import MESH_DIR
+from bench import MESH_DIR, report
 from bench.machine import machine_line
 from shapespectra import decomposition, guards
 
@@ -66,6 +66,20 @@ def seconds(mesh: ss.Mesh, method: str) -> float:
     return time.perf_counter() - started
 
 
+HEADING = (
+    "| mesh | vertices | method | with the guards s | without s | ratio | the guards' own time | share |\n"
+    "|---|---:|---|---:|---:|---:|---:|---:|"
+)
+
+
+def headline(rows: list[dict]) -> str:
+    """Per method, the mesh where the guards took the largest share of the run."""
+    worst = report.worst_per_method(rows, lambda r: r["share"])
+    table = "\n".join([HEADING, *(r["line"] for r in worst)])
+    keep = {"mesh", "method", "with the guards s", "without s", "the guards' own time", "share"}
+    return report.columns(table, keep)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -73,30 +87,33 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--only", nargs="+", default=["nefertiti.obj", "michael5.obj"], metavar="MESH")
     parser.add_argument("--repeats", type=int, default=5)
+    report.add_write_flag(parser)
     args = parser.parse_args()
     print(f"machine: {machine_line()}; medians of {args.repeats} alternating runs\n")
-    print(
-        "| mesh | vertices | method | with the guards s | without s | ratio | the guards' own time | share |"
-    )
-    print("|---|---:|---|---:|---:|---:|---:|---:|")
-    for name in args.only:
-        mesh = ss.load_mesh(args.meshes / name)
-        for method in FLOWS:
-            seconds(mesh, method)  # (the first call loads what the others share)
-            on, off = [], []
-            for _ in range(args.repeats):
-                on.append(seconds(mesh, method))
-                with unguarded():
-                    off.append(seconds(mesh, method))
-            spent = [0.0]
-            with timing_the_guards(spent):
-                total = seconds(mesh, method)
-            a, b = statistics.median(on), statistics.median(off)
-            print(
-                f"| {name} | {len(mesh.vertices):,} | {method} | {a:.3f} | {b:.3f} | {a / b:.3f} "
-                f"| {1e3 * spent[0]:.1f} ms | {100 * spent[0] / total:.1f} % |",
-                flush=True,
-            )
+    rows = []
+    with report.recorded() as tables:
+        print(HEADING)
+        for name in args.only:
+            mesh = ss.load_mesh(args.meshes / name)
+            for method in FLOWS:
+                seconds(mesh, method)  # (the first call loads what the others share)
+                on, off = [], []
+                for _ in range(args.repeats):
+                    on.append(seconds(mesh, method))
+                    with unguarded():
+                        off.append(seconds(mesh, method))
+                spent = [0.0]
+                with timing_the_guards(spent):
+                    total = seconds(mesh, method)
+                a, b = statistics.median(on), statistics.median(off)
+                line = (
+                    f"| {name} | {len(mesh.vertices):,} | {method} | {a:.3f} | {b:.3f} | {a / b:.3f} "
+                    f"| {1e3 * spent[0]:.1f} ms | {100 * spent[0] / total:.1f} % |"
+                )
+                rows.append({"method": method, "share": spent[0] / total, "line": line})
+                print(line, flush=True)
+    if args.write:
+        report.write_section("guards", tables.getvalue(), headline(rows))
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from pathlib import Path
 import httpx
 
 import shapespectra as ss
-from bench import MESH_DIR
+from bench import MESH_DIR, report
 from bench.machine import machine_line
 from bench.service_process import running_service
 
@@ -96,12 +96,16 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--mesh", default="cow.obj")
     parser.add_argument("--repeats", type=int, default=7)
+    report.add_write_flag(parser)
     args = parser.parse_args()
     rows = measure(args.meshes / args.mesh, args.repeats)
     print(
         f"machine: {machine_line()}; medians of {args.repeats}, polling every {1e3 * POLL_SECONDS:.0f} ms\n"
     )
-    print_table(rows)
+    with report.recorded() as tables:
+        print_table(rows)
+    if args.write:
+        report.write_section("jobs", tables.getvalue())
 
 
 if __name__ == "__main__":

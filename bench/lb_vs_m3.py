@@ -17,7 +17,7 @@ import igl
 import numpy as np
 
 import shapespectra as ss
-from bench import MESH_DIR, timed
+from bench import MESH_DIR, report, timed
 from bench.machine import machine_line
 
 
@@ -66,10 +66,14 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--k", type=int, nargs="+", default=[200, 2000])
     parser.add_argument("--repeats", type=int, default=3)
+    report.add_write_flag(parser)
     args = parser.parse_args()
     rows = measure(args.meshes, args.k, args.repeats)
     print(f"machine: {machine_line()}\n")
-    print_table(rows)
+    with report.recorded() as tables:
+        print_table(rows)
+    if args.write:
+        report.write_section("lb_vs_m3", tables.getvalue())
 
 
 if __name__ == "__main__":

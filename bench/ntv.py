@@ -33,7 +33,7 @@ import numpy as np
 import trimesh
 
 import shapespectra as ss
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line
 from shapespectra.methods import ntv
 from shapespectra.operators import Geometry
@@ -246,11 +246,33 @@ def reference() -> list[dict]:
     return rows
 
 
+def print_speed(rows: list[dict]) -> None:
+    print(
+        "| mesh | faces | compiled ms/it | scipy ms/it | ratio | max diff | decomposition compiled s | scipy s | ratio | Poisson factor s | re-filter solve ms |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        plain = r["whole_plain_s"]
+        whole = f"{plain:.2f} | {plain / r['whole_compiled_s']:.1f}x" if plain else "- | -"
+        print(
+            f"| {r['mesh']} | {r['faces']:,} | {r['compiled_ms']:.3f} | {r['plain_ms']:.3f} | "
+            f"{r['plain_ms'] / r['compiled_ms']:.1f}x | {r['max_difference']:.1e} | "
+            f"{r['whole_compiled_s']:.2f} | {whole} | {r['poisson_factor_s']:.2f} | {r['poisson_solve_ms']:.1f} |"
+        )
+
+
+def headline(rows: list[dict]) -> str:
+    """The compiled loop against scipy's products, an iteration and a whole decomposition."""
+    keep = {"mesh", "faces", "compiled ms/it", "scipy ms/it", "ratio", "decomposition compiled s", "scipy s"}
+    return report.columns(report.printed(print_speed, rows), keep)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--parts", nargs="+", default=["speed", "first-call", "convergence", "reference"])
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "ntv.json")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     print(machine_line())
     results: dict = {"machine": machine_line()}
@@ -262,54 +284,48 @@ def main() -> None:
             except FileNotFoundError:
                 print(f"skipped {name}: not found", file=sys.stderr)
 
-    if "speed" in args.parts:
-        rows = results["speed"] = [speed(path) for path in meshes(SPEED_MESHES)]
-        print(
-            "| mesh | faces | compiled ms/it | scipy ms/it | ratio | max diff | decomposition compiled s | scipy s | ratio | Poisson factor s | re-filter solve ms |"
-        )
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
-        for r in rows:
-            plain = r["whole_plain_s"]
-            whole = f"{plain:.2f} | {plain / r['whole_compiled_s']:.1f}x" if plain else "- | -"
-            print(
-                f"| {r['mesh']} | {r['faces']:,} | {r['compiled_ms']:.3f} | {r['plain_ms']:.3f} | "
-                f"{r['plain_ms'] / r['compiled_ms']:.1f}x | {r['max_difference']:.1e} | "
-                f"{r['whole_compiled_s']:.2f} | {whole} | {r['poisson_factor_s']:.2f} | {r['poisson_solve_ms']:.1f} |"
-            )
-    if "first-call" in args.parts:
-        from bench.cold_start import first_and_steady
+    with report.recorded() as tables:
+        if "speed" in args.parts:
+            results["speed"] = [speed(path) for path in meshes(SPEED_MESHES)]
+            print_speed(results["speed"])
+        if "first-call" in args.parts:
+            from bench.cold_start import first_and_steady
 
-        bob = ss.load_mesh(find(args.meshes, "bob.off"))
-        saved = args.out.parent / "ntv-bob.npz"
-        saved.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(saved, V=bob.vertices, F=bob.faces)
-        first, steady = first_and_steady(saved, "ntv", {}, 3)
-        results["first_call"] = {"mesh": "bob.off", "first_s": first, "steady_s": steady}
-        print(
-            f"\nbob.off at the defaults: first call of a fresh process {first:.2f} s, steady {steady:.2f} s, {first / steady:.2f}x"
-        )
-    if "convergence" in args.parts:
-        rows = results["convergence"] = [convergence(path) for path in meshes(CONVERGENCE_MESHES)]
-        print("\n| mesh | run | s | problems at the cap | component diff | spectrum diff | share diff |")
-        print("|---|---|---|---|---|---|---|")
-        for r in rows:
-            for name in ("defaults", "4x"):
-                x = r[name]
-                print(
-                    f"| {r['mesh']} | {name} vs ref | {x['seconds']:.1f} | {x['at_cap']} of 16 | "
-                    f"{x['component_difference']:.2%} | {x['spectrum_difference']:.2%} | {x['share_difference']:.4f} |"
-                )
-            x = r["defaults_vs_4x"]
+            bob = ss.load_mesh(find(args.meshes, "bob.off"))
+            saved = args.out.parent / "ntv-bob.npz"
+            saved.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(saved, V=bob.vertices, F=bob.faces)
+            first, steady = first_and_steady(saved, "ntv", {}, 3)
+            results["first_call"] = {"mesh": "bob.off", "first_s": first, "steady_s": steady}
             print(
-                f"| {r['mesh']} | defaults vs 4x | | | {x['component_difference']:.2%} | | {x['share_difference']:.4f} |"
+                f"\nbob.off at the defaults: first call of a fresh process {first:.2f} s, steady {steady:.2f} s, {first / steady:.2f}x"
             )
-            print(f"|  | ref: {r['ref']['solver']} |")
-    if "reference" in args.parts:
-        rows = results["reference"] = reference()
-        print("\n| choice | case | measured |\n|---|---|---|")
-        for r in rows:
-            value = r["value"] if isinstance(r["value"], str) else f"{r['value']:.3f}"
-            print(f"| {r['choice']} | {r['case']} | {value} |")
+        if "convergence" in args.parts:
+            rows = results["convergence"] = [convergence(path) for path in meshes(CONVERGENCE_MESHES)]
+            print("\n| mesh | run | s | problems at the cap | component diff | spectrum diff | share diff |")
+            print("|---|---|---|---|---|---|---|")
+            for r in rows:
+                for name in ("defaults", "4x"):
+                    x = r[name]
+                    print(
+                        f"| {r['mesh']} | {name} vs ref | {x['seconds']:.1f} | {x['at_cap']} of 16 | "
+                        f"{x['component_difference']:.2%} | {x['spectrum_difference']:.2%} | {x['share_difference']:.4f} |"
+                    )
+                x = r["defaults_vs_4x"]
+                print(
+                    f"| {r['mesh']} | defaults vs 4x | | | {x['component_difference']:.2%} | | {x['share_difference']:.4f} |"
+                )
+                print(f"|  | ref: {r['ref']['solver']} |")
+        if "reference" in args.parts:
+            rows = results["reference"] = reference()
+            print("\n| choice | case | measured |\n|---|---|---|")
+            for r in rows:
+                value = r["value"] if isinstance(r["value"], str) else f"{r['value']:.3f}"
+                print(f"| {r['choice']} | {r['case']} | {value} |")
+    if args.write:
+        report.write_section(
+            "ntv", tables.getvalue(), headline(results["speed"]) if "speed" in results else None
+        )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2, default=str))
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line
 from bench.scaling import build_mesh
 
@@ -155,6 +155,27 @@ def verdict(result, truth: tuple[int, float]) -> str:
     return "right" if right else f"wrong: {faces:,} triangles, area {a if a is None else round(a, 4)}"
 
 
+def print_table(rows: list[tuple]) -> None:
+    print(
+        "| file | MB | trimesh.load triangles | readers' table | peak MB | s | replaced path | peak MB | s |"
+    )
+    print("|---|---:|---:|---|---:|---:|---|---:|---:|")
+    for name, mb, ref, new, new_mb, new_s, old, old_mb, old_s in rows:
+        print(
+            f"| {name} | {mb:.0f} | {ref} | {new} | {new_mb:.0f} | {new_s:.2f} | {old} | {old_mb:.0f} | {old_s:.2f} |"
+        )
+
+
+def headline(rows: list[tuple]) -> str:
+    """Per format, the file the replaced path did worst on: wrong or failed first, then slowest."""
+    formats: dict[str, list[tuple]] = {}
+    for r in rows:
+        formats.setdefault(r[0].split()[0], []).append(r)
+    worst = [max(own, key=lambda r: (r[6] != "right", r[8])) for own in formats.values()]
+    table = report.printed(print_table, worst)
+    return report.columns(table, {"file", "readers' table", "peak MB", "s", "replaced path"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -162,6 +183,7 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--size", default="500k")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     data = np.load(build_mesh(args.meshes, args.size, args.out))
@@ -192,14 +214,10 @@ def main() -> None:
         )
         print(f"  {name}: done", flush=True)
     print(f"\nmachine: {machine_line()}; nefertiti at {len(V):,} vertices, {len(F):,} triangles\n")
-    print(
-        "| file | MB | trimesh.load triangles | readers' table | peak MB | s | replaced path | peak MB | s |"
-    )
-    print("|---|---:|---:|---|---:|---:|---|---:|---:|")
-    for name, mb, ref, new, new_mb, new_s, old, old_mb, old_s in rows:
-        print(
-            f"| {name} | {mb:.0f} | {ref} | {new} | {new_mb:.0f} | {new_s:.2f} | {old} | {old_mb:.0f} | {old_s:.2f} |"
-        )
+    with report.recorded() as tables:
+        print_table(rows)
+    if args.write:
+        report.write_section("readers", tables.getvalue(), headline(rows))
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ import scipy.sparse.linalg as spla
 import shapespectra as ss
 from bench import MESH_DIR, MESHES, ROOT
 from bench.machine import machine, machine_line
+from bench.report import add_write_flag, columns, printed, recorded, worst_per_method, write_section
 from shapespectra.diagnostics import count_spikes, fold_counts
 from shapespectra.harmonics import manifold_harmonics
 from shapespectra.operators import Geometry, normalization
@@ -205,6 +206,22 @@ def print_table(rows: list[dict], k: int, steps: int) -> None:
         )
 
 
+def headline(rows: list[dict], k: int, steps: int) -> str:
+    """The hardest cases: the largest mesh as published and as scanned, and any of several parts."""
+    one_part = [r for r in rows if r["components"] == 1]
+    largest = max(one_part, key=lambda r: r["n"])["mesh"].removesuffix(" as scanned") if one_part else None
+    picked = [r for r in rows if r["components"] > 1 or r["mesh"].removesuffix(" as scanned") == largest]
+    keep = {"mesh", "m3", "m3 offset (paper)", "m1", "m3 solver", "m2 solver", "lb / eigsh"}
+    return columns(printed(print_table, picked, k, steps), keep)
+
+
+def fold_headline(rows: list[dict]) -> str:
+    """Per method, the case with the most turned faces as recombined, and what untangling left."""
+    worst = worst_per_method(rows, lambda r: r["flipped"][0])
+    keep = {"mesh", "method", "preset", "flipped (of faces)", "synthesis ms", "synthesis + untangling ms"}
+    return columns(printed(print_fold_table, worst), keep)
+
+
 FLOWS = ("naive", "m1", "m2", "m3")
 
 
@@ -301,6 +318,12 @@ def print_settings_table(rows: list[dict], timed_mesh: Path) -> None:
         print(f"| {r['setting']} | {r['failed']} | {notes} | {r['m1_s']:.3f} | {r['ratio']:.3f} |")
 
 
+def settings_headline(rows: list[dict], timed_mesh: Path) -> str:
+    """Each setting off in turn: the corpus's failures and m1's time against every setting on."""
+    keep = {"PARDISO", "corpus decompositions failed", f"m1 on {timed_mesh.name} s", "/ every setting"}
+    return columns(printed(print_settings_table, rows, timed_mesh), keep)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -319,18 +342,22 @@ def main() -> None:
     parser.add_argument(
         "--timed-mesh", default="nefertiti.obj", help="the mesh m1 is timed on for the settings"
     )
+    add_write_flag(parser)
     args = parser.parse_args()
     if args.corpus_only:
         timed_mesh = args.meshes / args.timed_mesh
         print(f"machine: {machine_line()}\n")
-        print("Robustness corpus, every flow at its defaults:\n")
-        corpus = corpus_rows(args.meshes, args.only)
-        print_corpus_table(corpus)
-        print(
-            f"\nPARDISO settings, each turned off in turn (m1 medians of {args.repeats} alternating runs):\n"
-        )
-        settings = settings_rows(args.meshes, args.only, timed_mesh, args.repeats)
-        print_settings_table(settings, timed_mesh)
+        with recorded() as tables:
+            print("Robustness corpus, every flow at its defaults:\n")
+            corpus = corpus_rows(args.meshes, args.only)
+            print_corpus_table(corpus)
+            print(
+                f"\nPARDISO settings, each turned off in turn (m1 medians of {args.repeats} alternating runs):\n"
+            )
+            settings = settings_rows(args.meshes, args.only, timed_mesh, args.repeats)
+            print_settings_table(settings, timed_mesh)
+        if args.write:
+            write_section("real_meshes.corpus", tables.getvalue(), settings_headline(settings, timed_mesh))
         args.out.parent.mkdir(parents=True, exist_ok=True)
         out = args.out.with_name("robustness_corpus.json")
         out.write_text(json.dumps({"machine": machine(), "corpus": corpus, "settings": settings}, indent=2))
@@ -339,15 +366,25 @@ def main() -> None:
     folds = fold_rows(args.meshes, args.only)
     if args.folds_only:
         print(f"machine: {machine_line()}\n")
-        print("Folds, recombined -> untangled (as /filter returns them):\n")
-        print_fold_table(folds)
+        with recorded() as tables:
+            print("Folds, recombined -> untangled (as /filter returns them):\n")
+            print_fold_table(folds)
+        if args.write:
+            write_section("real_meshes.folds", tables.getvalue(), fold_headline(folds))
         return
     rows = measure(args.meshes, args.only, args.lb_k, args.repeats)
     print(f"machine: {machine_line()}; lb and eigsh medians of {args.repeats} alternating runs\n")
-    print("Spikes: gains 2 on the finest third / exaggerate preset.\n")
-    print_table(rows, args.lb_k, ss.resolve_params("m2")["steps"])
-    print("\nFolds, recombined -> untangled (as /filter returns them):\n")
-    print_fold_table(folds)
+    with recorded() as tables:
+        print("Spikes: gains 2 on the finest third / exaggerate preset.\n")
+        print_table(rows, args.lb_k, ss.resolve_params("m2")["steps"])
+    with recorded() as fold_table:
+        print("\nFolds, recombined -> untangled (as /filter returns them):\n")
+        print_fold_table(folds)
+    if args.write:  # the folds in the section --folds-only writes
+        write_section(
+            "real_meshes", tables.getvalue(), headline(rows, args.lb_k, ss.resolve_params("m2")["steps"])
+        )
+        write_section("real_meshes.folds", fold_table.getvalue(), fold_headline(folds))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     report = {
         "machine": machine(),

@@ -23,7 +23,7 @@ import numpy as np
 import trimesh
 
 import shapespectra as ss
-from bench import MESH_DIR
+from bench import MESH_DIR, report
 from bench.machine import machine_line
 from bench.service_process import running_service
 
@@ -150,6 +150,14 @@ def print_table(rows: list[dict], encoding: dict | None = None) -> None:
         print(f"| GLB encoding, {name}, {e['bytes']:,} bytes | {e['p50_ms']:.1f} | {e['p95_ms']:.1f} | | |")
 
 
+def headline(rows: list[dict], encoding: dict | None = None) -> str:
+    """One client against one and two API processes, and the GLB encoding against trimesh's."""
+    fewest = min(r["clients"] for r in rows)
+    peers = {k: v for k, v in (encoding or {}).items() if k in ("compress=none", "trimesh exporter")}
+    table = report.printed(print_table, [r for r in rows if r["clients"] == fewest], peers)
+    return report.columns(table, {"measure", "p50 ms", "server p50 ms", "requests/s"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -160,6 +168,7 @@ def main() -> None:
     parser.add_argument("--api-processes", nargs="+", type=int, default=[1, 2], help="default: 1 and 2")
     parser.add_argument("--method", choices=sorted(METHOD_PARAMS), default="m1")
     parser.add_argument("--clients", nargs="+", type=int, default=[1, 4, 16])
+    report.add_write_flag(parser)
     args = parser.parse_args()
     mesh_path = args.meshes / "nefertiti.obj"
     rows = [
@@ -173,7 +182,11 @@ def main() -> None:
         f"machine: {machine_line()}; nefertiti, {args.method}, 32 bands, 4 gains changed; medians of "
         f"{args.repeats} rounds\n"
     )
-    print_table(rows, encoding_ms(mesh_path))
+    encoding = encoding_ms(mesh_path)
+    with report.recorded() as tables:
+        print_table(rows, encoding)
+    if args.write:
+        report.write_section("refilter", tables.getvalue(), headline(rows, encoding))
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine, machine_line, memory_mb
 
 CASES = {"m1": {"steps": 32}, "m3": {}}
@@ -125,6 +125,33 @@ def run_case_in_fresh_process(
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
+def print_table(rows: list[dict]) -> None:
+    print("| method | vertices | steps | total s | assembly s | factorisation s | solve s | peak GB |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['method']} | {r['n']:,} | {r['steps']} | {r['seconds']:.2f} | {r['assembly']:.2f} | "
+            f"{r['factorisation']:.2f} | {r['solve']:.2f} | {r['peak_rss_gb']:.2f} |"
+        )
+
+
+def print_growth(rows: list[dict]) -> None:
+    """Each method's fitted exponent: the slope of log(time) against log(n)."""
+    for method in CASES:
+        n = np.array([r["n"] for r in rows if r["method"] == method], float)
+        s = np.array([r["seconds"] for r in rows if r["method"] == method])
+        if len(n) > 1:
+            print(f"{method}: time ~ n^{np.polyfit(np.log(n), np.log(s), 1)[0]:.2f}")
+
+
+def headline(rows: list[dict]) -> str:
+    """Each method at the largest size, and the growth fitted over every size."""
+    largest = max(r["n"] for r in rows)
+    table = report.printed(print_table, [r for r in rows if r["n"] == largest])
+    kept = report.columns(table, {"method", "vertices", "total s", "factorisation s", "peak GB"})
+    return f"{kept}\n{report.printed(print_growth, rows)}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -135,6 +162,7 @@ def main() -> None:
     parser.add_argument("--case", nargs=3, help=argparse.SUPPRESS)  # path, method, params as JSON
     parser.add_argument("--warm", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--repeats", type=int, default=0, help=argparse.SUPPRESS)
+    report.add_write_flag(parser)
     args = parser.parse_args()
     if args.case:
         path, method, params = args.case
@@ -151,19 +179,12 @@ def main() -> None:
                 f"  {method} n={r['n']:,}: {r['seconds']:.1f} s, {r['peak_rss_gb']:.2f} GB", file=sys.stderr
             )
     print(f"machine: {machine_line()}\n")
-    print("| method | vertices | steps | total s | assembly s | factorisation s | solve s | peak GB |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(
-            f"| {r['method']} | {r['n']:,} | {r['steps']} | {r['seconds']:.2f} | {r['assembly']:.2f} | "
-            f"{r['factorisation']:.2f} | {r['solve']:.2f} | {r['peak_rss_gb']:.2f} |"
-        )
-    print()
-    for method in CASES:
-        n = np.array([r["n"] for r in rows if r["method"] == method], float)
-        s = np.array([r["seconds"] for r in rows if r["method"] == method])
-        if len(n) > 1:
-            print(f"{method}: time ~ n^{np.polyfit(np.log(n), np.log(s), 1)[0]:.2f}")
+    with report.recorded() as tables:
+        print_table(rows)
+        print()
+        print_growth(rows)
+    if args.write:
+        report.write_section("scaling", tables.getvalue(), headline(rows))
     (args.out / "scaling.json").write_text(json.dumps({"machine": machine(), "rows": rows}, indent=2))
 
 

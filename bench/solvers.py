@@ -30,7 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 import shapespectra as ss
-from bench import MESH_DIR, timed
+from bench import MESH_DIR, report, timed
 from shapespectra.flows import FlowState
 from shapespectra.operators import Geometry, face_gradient_norms2
 from shapespectra.params import flow_times
@@ -88,44 +88,72 @@ def load_cases(mesh_dir: Path):
     ]
 
 
+HEADING = (
+    "| mesh | method | steps | solver | median s | per step ms | vs spsolve loop |\n"
+    "|---|---|---|---|---:|---:|---:|"
+)
+
+
+def row(case: dict, solver: str, seconds: float) -> dict:
+    """``solver``'s time on ``case`` (its mesh, method, steps and the spsolve loop's time), with its
+    line of the table."""
+    line = (
+        f"| {case['mesh']} | {case['method']} | {case['steps']} | {solver} | {seconds:.3f} | "
+        f"{1e3 * seconds / case['steps']:.1f} | {case['loop_s'] / seconds:.1f}x |"
+    )
+    return {**case, "solver": solver, "seconds": seconds, "line": line}
+
+
+def headline(rows: list[dict]) -> str:
+    """Per mesh, the spsolve loop (its first row) and the fastest backend against it."""
+    picked = []
+    for mesh in dict.fromkeys(r["mesh"] for r in rows):
+        loop, *backends = [r for r in rows if r["mesh"] == mesh]
+        picked += [loop, *sorted(backends, key=lambda r: r["seconds"])[:1]]
+    table = "\n".join([HEADING, *(r["line"] for r in picked)])
+    return report.columns(table, {"mesh", "method", "solver", "median s", "vs spsolve loop"})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=3)
+    report.add_write_flag(parser)
     args = parser.parse_args()
 
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"numpy {np.__version__}, default backend {_fastest_available()}\n"
     )
-    print("| mesh | method | steps | solver | median s | per step ms | vs spsolve loop |")
-    print("|---|---|---|---|---:|---:|---:|")
-    for label, mesh, method, params in load_cases(args.meshes):
+    rows = []
+    with report.recorded() as tables:
+        print(HEADING)
+        for label, mesh, method, params in load_cases(args.meshes):
 
-        def run_baseline(mesh=mesh, method=method, params=params):
-            return baseline(mesh.vertices, mesh.faces, method, **params)
+            def run_baseline(mesh=mesh, method=method, params=params):
+                return baseline(mesh.vertices, mesh.faces, method, **params)
 
-        base_s, base_bands = timed(run_baseline, max(1, args.repeats - 1))
-        resolved = ss.resolve_params(method, **params)
-        steps = resolved["steps"] + resolved.get("base_steps", 0)
-        print(
-            f"| {label} | {method} | {steps} | spsolve loop | {base_s:.3f} | {1e3 * base_s / steps:.1f} | 1.0x |"
-        )
-        for backend in BACKENDS:
-            if backend == "pardiso" and _fastest_available() != "pardiso":
-                continue
-            variants = PARDISO_VARIANTS if backend == "pardiso" else {backend: {}}
-            for label_solver, (seconds, dec) in interleaved(
-                mesh, method, params, backend, variants, args.repeats
-            ):
-                diff = np.abs(dec.bands - base_bands).max() / np.abs(base_bands).max()
-                assert diff < 1e-6, f"{label_solver} disagrees with the baseline by {diff:.2e}"
-                print(
-                    f"| {label} | {method} | {steps} | {label_solver} | {seconds:.3f} | "
-                    f"{1e3 * seconds / steps:.1f} | {base_s / seconds:.1f}x |"
-                )
+            base_s, base_bands = timed(run_baseline, max(1, args.repeats - 1))
+            resolved = ss.resolve_params(method, **params)
+            steps = resolved["steps"] + resolved.get("base_steps", 0)
+            case = {"mesh": label, "method": method, "steps": steps, "loop_s": base_s}
+            rows.append(row(case, "spsolve loop", base_s))
+            print(rows[-1]["line"], flush=True)
+            for backend in BACKENDS:
+                if backend == "pardiso" and _fastest_available() != "pardiso":
+                    continue
+                variants = PARDISO_VARIANTS if backend == "pardiso" else {backend: {}}
+                for label_solver, (seconds, dec) in interleaved(
+                    mesh, method, params, backend, variants, args.repeats
+                ):
+                    diff = np.abs(dec.bands - base_bands).max() / np.abs(base_bands).max()
+                    assert diff < 1e-6, f"{label_solver} disagrees with the baseline by {diff:.2e}"
+                    rows.append(row(case, label_solver, seconds))
+                    print(rows[-1]["line"], flush=True)
+    if args.write:
+        report.write_section("solvers", tables.getvalue(), headline(rows))
 
 
 PARDISO_VARIANTS = {

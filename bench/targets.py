@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT, cold_start, factor_reuse, jobs, refilter
+from bench import MESH_DIR, ROOT, cold_start, factor_reuse, jobs, refilter, report
 from bench.machine import machine_line
 from bench.scaling import build_mesh, run_case_in_fresh_process
 from bench.solvers import baseline, load_cases
@@ -247,15 +247,27 @@ def scaling_rows(mesh_dir: Path) -> list[dict]:
 
 
 def measure(mesh_dir: Path, repeats: int, large: bool = True) -> list[dict]:
-    rows = cold_start_rows(mesh_dir)
-    rows += flow_rows(mesh_dir, repeats)
-    rows += factor_reuse_rows(mesh_dir)
-    rows += job_rows(mesh_dir, max(repeats, 5))
-    rows += refilter_rows(mesh_dir, 3)
-    rows += compress_rows(mesh_dir)
+    """Every target's row, each with the ``part`` of the project it measures."""
+    parts = {
+        "cold start": lambda: cold_start_rows(mesh_dir),
+        "flows": lambda: flow_rows(mesh_dir, repeats),
+        "factor reuse": lambda: factor_reuse_rows(mesh_dir),
+        "jobs": lambda: job_rows(mesh_dir, max(repeats, 5)),
+        "re-filter": lambda: refilter_rows(mesh_dir, 3),
+        "response size": lambda: compress_rows(mesh_dir),
+    }
     if large:
-        rows += scaling_rows(mesh_dir)
-    return rows
+        parts["scaling"] = lambda: scaling_rows(mesh_dir)
+    return [dict(r, part=part) for part, rows_of in parts.items() for r in rows_of()]
+
+
+def headline(rows: list[dict]) -> str:
+    """Each part's first missed target, or its first row with a peer where it met them all."""
+    picked = []
+    for part in dict.fromkeys(r["part"] for r in rows):
+        own = [r for r in rows if r["part"] == part]
+        picked.append(next((r for r in own if r["met"] == "no"), next((r for r in own if r["peer"]), own[0])))
+    return report.printed(print_table, picked)
 
 
 def print_table(rows: list[dict]) -> None:
@@ -272,10 +284,14 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--skip-large", action="store_true", help="leave out the 200k and 1M-vertex runs")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     rows = measure(args.meshes, args.repeats, not args.skip_large)
     print(f"machine: {machine_line()}\n")
-    print_table(rows)
+    with report.recorded() as tables:
+        print_table(rows)
+    if args.write:
+        report.write_section("targets", tables.getvalue(), headline(rows))
 
 
 if __name__ == "__main__":

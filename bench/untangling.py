@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import shapespectra as ss
-from bench import MESH_DIR
+from bench import MESH_DIR, report
 from bench.machine import machine_line
 from shapespectra.diagnostics import flipped_faces, fold_counts, ring_excess
 
@@ -102,6 +102,28 @@ def solo_rows(mesh_dir: Path, names: list[str], methods: list[str]) -> list[dict
     return out
 
 
+def print_table(rows: list[dict]) -> None:
+    print(
+        "| mesh | method | preset | turned faces found, left | vertices moved (budget) | displacement kept "
+        "| largest spike before, after | sharp folds after (input's) | synthesis ms | untangling ms |"
+    )
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['mesh']} | {r['method']} | {r['preset']} | {r['faces_found']:,}, {r['faces_left']} "
+            f"| {r['vertices_moved']:,} ({r['budget']:,}) | {r['kept']:.3f} "
+            f"| {r['spike_before']:.1f}, {r['spike_after']:.1f} | {r['sharp']} ({r['sharp_before']}) "
+            f"| {r['synthesis_ms']:.1f} | {r['untangle_ms']:.1f} ({r['untangle_min_ms']:.1f}) |"
+        )
+
+
+def headline(rows: list[dict]) -> str:
+    """Per method, the slowest untangling, beside the re-filter's synthesis of the same case."""
+    worst = report.worst_per_method(rows, lambda r: r["untangle_ms"])
+    keep = {"mesh", "method", "preset", "synthesis ms", "untangling ms"}
+    return report.columns(report.printed(print_table, worst), keep)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -111,33 +133,29 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=["naive", "m1", "m2", "m3", "lb", "ntv"])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--solo", action="store_true", help="the solo view of every band")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     if args.solo:
         print(f"machine: {machine_line()}\n")
-        print(
-            "| mesh | method | bands | solo: input, band doubled: most moved (band) | band alone over the base (before) |"
-        )
-        print("|---|---|---:|---:|---:|")
-        for r in solo_rows(args.meshes, args.only, args.methods):
-            (boosted, b1), (alone, b2) = r["boosted"], r["alone"]
+        with report.recorded() as tables:
             print(
-                f"| {r['mesh']} | {r['method']} | {r['bands']} | {boosted:.2%} ({b1}) | {alone:.2%} ({b2}) |"
+                "| mesh | method | bands | solo: input, band doubled: most moved (band) | band alone over the base (before) |"
             )
+            print("|---|---|---:|---:|---:|")
+            for r in solo_rows(args.meshes, args.only, args.methods):
+                (boosted, b1), (alone, b2) = r["boosted"], r["alone"]
+                print(
+                    f"| {r['mesh']} | {r['method']} | {r['bands']} | {boosted:.2%} ({b1}) | {alone:.2%} ({b2}) |"
+                )
+        if args.write:
+            report.write_section("untangling.solo", tables.getvalue())
         return
     table = rows(args.meshes, args.only, args.methods, args.repeats)
     print(f"machine: {machine_line()}; medians (least) of {args.repeats} interleaved runs\n")
-    print(
-        "| mesh | method | preset | turned faces found, left | vertices moved (budget) | displacement kept "
-        "| largest spike before, after | sharp folds after (input's) | synthesis ms | untangling ms |"
-    )
-    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in table:
-        print(
-            f"| {r['mesh']} | {r['method']} | {r['preset']} | {r['faces_found']:,}, {r['faces_left']} "
-            f"| {r['vertices_moved']:,} ({r['budget']:,}) | {r['kept']:.3f} "
-            f"| {r['spike_before']:.1f}, {r['spike_after']:.1f} | {r['sharp']} ({r['sharp_before']}) "
-            f"| {r['synthesis_ms']:.1f} | {r['untangle_ms']:.1f} ({r['untangle_min_ms']:.1f}) |"
-        )
+    with report.recorded() as tables:
+        print_table(table)
+    if args.write:
+        report.write_section("untangling", tables.getvalue(), headline(table))
 
 
 if __name__ == "__main__":

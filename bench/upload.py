@@ -23,7 +23,7 @@ import httpx
 import numpy as np
 
 import shapespectra as ss
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line, memory_mb
 from bench.scaling import build_mesh
 from bench.service_process import running_service
@@ -66,6 +66,7 @@ def main() -> None:
     parser.add_argument("--size", default="3m")
     parser.add_argument("--formats", nargs="+", default=["ply", "stl", "glb", "obj"])
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     data = np.load(build_mesh(args.meshes, args.size, args.out))
@@ -86,12 +87,15 @@ def main() -> None:
         f"\nmachine: {machine_line()}; nefertiti "
         f"{len(V):,} vertices, {len(F):,} faces; cleaned arrays (float64 vertices, int64 faces) {arrays_mb:.0f} MB\n"
     )
-    print(
-        "| format | file MB | load_mesh(path) peak MB | load_mesh(bytes) peak MB | upload s | API peak RSS above idle MB |"
-    )
-    print("|---|---:|---:|---:|---:|---:|")
-    for fmt, file_mb, streamed, whole, seconds, api in rows:
-        print(f"| {fmt} | {file_mb:.0f} | {streamed:.0f} | {whole:.0f} | {seconds:.1f} | {api:.0f} |")
+    with report.recorded() as tables:
+        print(
+            "| format | file MB | load_mesh(path) peak MB | load_mesh(bytes) peak MB | upload s | API peak RSS above idle MB |"
+        )
+        print("|---|---:|---:|---:|---:|---:|")
+        for fmt, file_mb, streamed, whole, seconds, api in rows:
+            print(f"| {fmt} | {file_mb:.0f} | {streamed:.0f} | {whole:.0f} | {seconds:.1f} | {api:.0f} |")
+    if args.write:
+        report.write_section("upload", tables.getvalue())
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import MESH_DIR, ROOT
+from bench import MESH_DIR, ROOT, report
 from bench.machine import machine_line
 from bench.service_process import running_service
 
@@ -118,6 +118,7 @@ def main() -> None:
     )
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--skip-large", action="store_true")
+    report.add_write_flag(parser)
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -131,22 +132,27 @@ def main() -> None:
         large = None if args.skip_large else large_mesh(page, args.meshes)
         browser.close()
     print(f"machine: {machine_line()}; headless Chromium, software rendering (SwiftShader)\n")
-    print("| measure | value |")
-    print("|---|---:|")
-    print(f"| page start-up to an upload-ready form, median of {START_UPS} | {started['median_ms']:.0f} ms |")
-    print(f"| page start-up, slowest | {started['max_ms']:.0f} ms |")
-    print(f"| nefertiti slider to frame, median of {slider['count']} | {slider['median_ms']:.1f} ms |")
-    print(f"| nefertiti slider to frame, slowest | {slider['max_ms']:.1f} ms |")
-    if large:
-        print(f"| {large['vertices']:,} v: upload to mesh shown | {large['upload_to_shown_s']:.1f} s |")
+    with report.recorded() as tables:
+        print("| measure | value |")
+        print("|---|---:|")
         print(
-            f"| {large['vertices']:,} v: preset click to filtered mesh shown (by the service) | {large['preset_to_shown_s']:.1f} s |"
+            f"| page start-up to an upload-ready form, median of {START_UPS} | {started['median_ms']:.0f} ms |"
         )
-        print(
-            f"| {large['vertices']:,} v: longest main-thread task meanwhile | {large['longest_task_ms']:.0f} ms |"
-        )
-        print(f"| {large['vertices']:,} v: frame time | {large['frame_ms']:.0f} ms |")
-        print(f"\n{large['mode']}")
+        print(f"| page start-up, slowest | {started['max_ms']:.0f} ms |")
+        print(f"| nefertiti slider to frame, median of {slider['count']} | {slider['median_ms']:.1f} ms |")
+        print(f"| nefertiti slider to frame, slowest | {slider['max_ms']:.1f} ms |")
+        if large:
+            print(f"| {large['vertices']:,} v: upload to mesh shown | {large['upload_to_shown_s']:.1f} s |")
+            print(
+                f"| {large['vertices']:,} v: preset click to filtered mesh shown (by the service) | {large['preset_to_shown_s']:.1f} s |"
+            )
+            print(
+                f"| {large['vertices']:,} v: longest main-thread task meanwhile | {large['longest_task_ms']:.0f} ms |"
+            )
+            print(f"| {large['vertices']:,} v: frame time | {large['frame_ms']:.0f} ms |")
+            print(f"\n{large['mode']}")
+    if args.write:
+        report.write_section("web", tables.getvalue())
 
 
 if __name__ == "__main__":

@@ -3,12 +3,11 @@ gradients, squared gradient norms, and the fixed pattern of ``M + dt K(w)`` with
 
 Every one of these is a loop over faces that reads a face's three corners once. Written with
 NumPy they gather the corners into mesh-sized temporaries several times over (``V[F[:, i]]``,
-``np.cross``, ``np.unique`` for the pattern): on the 18k-vertex bench mesh the fixed operators
-took 61 ms a decomposition and the mass of each cMCF step 3 ms, a third of a short m3 flow
-beside PARDISO's work (bench/README.md, "Speed targets"). Compiled they take a few milliseconds.
-On a 1M-vertex mesh the squared norms alone went from 463 ms a step (``G @ u``: scipy's
-single-threaded ``csr_matvecs`` gathering ``u`` through 18M index entries) to 51 ms, and no
-``G`` (240 MB) is built.
+``np.cross``, ``np.unique`` for the pattern): on a small mesh that is a large share of a short
+m3 flow beside PARDISO's work; on a large one ``G @ u`` for the squared norms (scipy's
+single-threaded ``csr_matvecs`` gathering ``u`` through 18M index entries at 1M vertices) is
+slow, and compiled no ``G`` (240 MB at 1M vertices) is built at all (bench/README.md, "Speed
+targets" and "Scaling").
 
 Each kernel is compiled the first time it is used (or loaded from numba's cache, beside this
 file); :func:`shapespectra.warm_up` does it before a worker takes jobs. A process that has not
@@ -157,9 +156,9 @@ def _scatter_py(slots, local, w, out):
 
 COMPILED_FROM_FACES = 200_000
 """Meshes of this many faces or more use the compiled kernels even in a process that has not
-loaded numba yet; smaller ones, there, the NumPy ones: a fresh process's first m1 flow took 1.19 s
-on the NumPy kernels and 1.63 s on the compiled ones (numba's load counted) at 99,938 faces, 2.58
-and 2.65 s at 200,000 (bench/README.md, "Cold start")."""
+loaded numba yet; smaller ones, there, the NumPy ones: about where a fresh process's first m1
+flow takes as long on the NumPy kernels as on the compiled ones, numba's load counted
+(bench/README.md, "Cold start")."""
 
 
 def compiled_for(faces: int, numpy_seconds: float = 0.0) -> bool:
@@ -200,10 +199,9 @@ def _compiled(name: str):
 
 
 NUMBA_LOAD_SECONDS = 0.9
-"""About what importing numba and loading the kernels from its cache costs a process: 0.7-1.0 s
-with numba 0.68 on the 2-core AMD EPYC (its import 0.3 s; the first kernel 0.6 s, numba's typing
-registries importing scipy.linalg among them), where the Intel Xeon of bench/README.md's earlier
-"Cold start" table took 0.26 s; ``python -m bench.cold_start`` measures it."""
+"""About what importing numba and loading the kernels from its cache costs a process (numba's
+import, and its first kernel, whose typing registries import scipy.linalg among them);
+``python -m bench.cold_start`` measures it (bench/README.md, "Cold start")."""
 
 _numpy_seconds = [0.0]
 
@@ -332,8 +330,8 @@ def hat_columns(hat: np.ndarray) -> np.ndarray:
 
 
 def _norms2_np(hat, F, u, out, columns=None):
-    # per channel, the corners' values gathered as three contiguous columns: 0.6-0.75 times the
-    # time of the sparse gradient's product (csr_matvecs) on 36,000 faces (bench/README.md, "Cold start")
+    # per channel, the corners' values gathered as three contiguous columns: faster than the
+    # sparse gradient's product (csr_matvecs) for a fresh process (bench/README.md, "Cold start")
     H = hat_columns(hat) if columns is None else columns
     corners = np.ascontiguousarray(F.T)
     for c in range(u.shape[1]):
@@ -369,7 +367,7 @@ def _pattern_np(F, n, pairs):
 def _unique_inverse(keys: np.ndarray, bound: int) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(keys, return_inverse=True)`` for non-negative ``keys`` below ``bound``; ``keys``
     is overwritten. Each key's position packed into its low bits, one sort of the values does
-    what an argsort does, in half the time (bench/README.md, "Cold start")."""
+    what an argsort does, and faster (bench/README.md, "Cold start")."""
     bits = len(keys).bit_length()
     if bound.bit_length() + bits > 63:
         return np.unique(keys, return_inverse=True)

@@ -33,7 +33,8 @@ ONE_SOLVE = 200
 pair count (bench/README.md, "m3 against Laplace-Beltrami filtering")."""
 
 SLICE = 100
-"""Pairs per slice: the fastest of the sizes measured (bench/README.md)."""
+"""Pairs per slice: the fastest of the sizes measured (bench/README.md, "m3 against
+Laplace-Beltrami filtering")."""
 
 
 def manifold_harmonics(
@@ -63,8 +64,8 @@ def manifold_harmonics(
 BELOW_ZERO = -1e-5
 """Shift for the smallest pairs, times :func:`spectral_scale`: below 0, as K is only semi-definite
 (constants are in its null space, one per component), and close to it, where shift-invert
-converges fastest: on 44 components, -1e-3 of the scale took 1.3 times as long as -1e-5 or as
-scipy's ``eigsh(..., sigma=-1e-6)``, the same eigenvalues to 1e-8 relative (bench/README.md,
+converges fastest: on 44 components -1e-3 of the scale was slower than -1e-5 or than scipy's
+``eigsh(..., sigma=-1e-6)``, which give the same eigenvalues to 1e-8 relative (bench/README.md,
 "Real meshes"). Much closer still, as -1e-8 of the (then mean) scale, the null space swamped
 shift-invert: with 110 components the first non-zero eigenvalues came out 2.4e-5 off."""
 

@@ -46,9 +46,9 @@ class NotPositiveDefinite(FlowError, ArithmeticError):
 
 PARDISO_IPARM = {
     1: 1,  # use the values below, not MKL's defaults
-    2: 3,  # nested dissection, METIS's parallel version: 6-8 % off m1 and m3 on 18k vertices
-    24: 10,  # the improved two-level parallel factorisation (bench/README.md, "Solver choice")
-    25: 2,  # the parallel forward and backward solve: 3 columns in 0.138 s against 0.189 s at 1M vertices
+    2: 3,  # nested dissection, METIS's parallel version (bench/README.md, "Robustness corpus")
+    24: 10,  # the improved two-level parallel factorisation (bench/README.md, "Robustness corpus")
+    25: 2,  # the parallel forward and backward solve (bench/README.md, "Robustness corpus")
 }
 """PARDISO's ``iparm`` settings (1-based, as MKL's documentation numbers them) for every solver."""
 
@@ -120,8 +120,8 @@ def single_threaded_openblas():
     """Context manager: NumPy's OpenBLAS on one thread while a flow runs.
 
     Its idle threads, woken by the small BLAS calls between steps, spin and take the cores from
-    the sparse factorisation (bench/README.md, "Solver choice": m1 took almost twice as long with
-    them). The flow's own NumPy work is memory-bound and loses nothing.
+    the sparse factorisation (bench/README.md, "Solver choice"). The flow's own NumPy work is
+    memory-bound and loses nothing.
     """
     return _openblas_pools().limit(limits=1)
 

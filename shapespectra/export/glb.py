@@ -2,7 +2,8 @@
 
 Every GLB the project writes comes from here (the re-filter, mesh downloads, the command line,
 batches). The faces never change between re-filters of one decomposition, so :class:`GlbEncoder`
-prepares everything that depends on them once (against trimesh's exporter: bench/README.md).
+prepares everything that depends on them once (against trimesh's exporter: bench/README.md,
+"Re-filter over HTTP").
 Three encodings (:data:`COMPRESSIONS`):
 
 * ``"none"``: float32 positions and normals, uint32 indices; every glTF reader takes it;

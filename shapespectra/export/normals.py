@@ -2,9 +2,9 @@
 
 The GLB of every re-filter carries the normals and the position bounds of the filtered shape, so
 they are computed per request: one pass over the faces (cross products summed into their
-corners) and one over the vertices, 0.7 ms for nefertiti's 100k faces, where NumPy's gathers and
-a sparse product took 6.2 ms and its column-wise min and max 2.2 ms more (bench/README.md,
-"Re-filters"). The normals are the same to the last bit: the sums run in the same order, in
+corners) and one over the vertices, where NumPy would gather the corners and take a sparse
+product and a column-wise min and max (what a re-filter's GLB costs: bench/README.md, "Re-filter
+over HTTP"). The normals are the same to the last bit: the sums run in the same order, in
 float32.
 """
 

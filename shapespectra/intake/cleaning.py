@@ -358,8 +358,8 @@ def _orient(F: np.ndarray, n: int) -> tuple[np.ndarray, int]:
 
     Most meshes already are: no two faces run along a shared edge in the same direction. That is
     checked with a sort of the half-edges and the patches counted from the shared edges, in a
-    fraction of the memory and time of libigl's ``bfs_orient`` (bench/README.md, "Uploads");
-    only a mesh that needs flipping goes through ``bfs_orient``.
+    fraction of the memory and time of libigl's ``bfs_orient`` (cleaning's share of an upload:
+    bench/README.md, "Uploads"); only a mesh that needs flipping goes through ``bfs_orient``.
     """
     tails = F.ravel()
     heads = np.roll(F, -1, axis=1).ravel()  # half-edge 3f + i runs F[f, i] -> F[f, i + 1]
