@@ -16,11 +16,8 @@ ARG BASE=python:3.11-slim
 # pyproject.toml's other tables, reinstalls only the project: seconds, not minutes)
 FROM ${BASE} AS requirements
 ARG EXTRAS=service,meshopt
-COPY pyproject.toml /src/
-RUN python3 -c 'import sys, tomllib; p = tomllib.load(open("/src/pyproject.toml", "rb"))["project"]; \
-extras = [e for e in sys.argv[1].split(",") if e]; \
-wanted = p["dependencies"] + [r for e in extras for r in p["optional-dependencies"][e]]; \
-print("\n".join(r for r in wanted if not r.startswith(p["name"])))' "${EXTRAS}" > /requirements.txt
+COPY pyproject.toml deploy/requirements.py /src/
+RUN python3 /src/requirements.py /src/pyproject.toml "${EXTRAS}" > /requirements.txt
 
 FROM ${BASE} AS build
 ARG EXTRAS=service,meshopt

@@ -13,15 +13,11 @@ import argparse
 import importlib
 
 from shapespectra.cli import add_filter_flags, add_param_flags, filter_spec, method_params
-from shapespectra.errors import ShapeSpectraError
+from shapespectra.errors import MissingExtra
 
 SERVICE_EXTRA = "pip install 'shapespectra[service]'"
 SERVICE_MODULES = ("fastapi", "uvicorn", "pydantic_settings", "python_multipart", "redis", "rq", "httpx")
 """What the service extra installs that the commands import."""
-
-
-class MissingExtra(ShapeSpectraError):
-    """A command needs packages of the service extra that are not installed."""
 
 
 def require_service_extra(command: str) -> None:

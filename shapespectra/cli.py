@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Literal, get_args, get_origin
 
 from .decomposition import Decomposition, decompose
-from .errors import ParameterError, ShapeSpectraError
+from .errors import MissingExtra, ParameterError, ShapeSpectraError
 from .export import EXPORT_FORMATS, write_mesh
 from .intake import load_mesh
 from .methods import DEFAULT_METHOD, METHODS
@@ -153,6 +153,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Decompose the bundled cow with m3 and write it smoothed and exaggerated (the presets)."""
     from .plot import save_spectrum
 
+    def spectrum(path: Path) -> bool:
+        try:
+            save_spectrum(dec.table, path)
+        except MissingExtra as exc:  # a library-only install: the meshes are what the demo is for
+            print(f"{path.name} not drawn: {exc}", file=sys.stderr)
+            return False
+        return True
+
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     mesh = load_mesh(EXAMPLE_MESH)
@@ -169,11 +177,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "cow-exaggerated.glb": lambda path: write_mesh(
             path, dec.filtered(presets["exaggerate"]).vertices, dec.faces
         ),
-        "cow-spectrum.png": lambda path: save_spectrum(dec.table, path),
+        "cow-spectrum.png": spectrum,
     }
     for name, write in written.items():
-        write(out / name)
-        print(out / name)
+        if write(out / name) is not False:
+            print(out / name)
     return 0
 
 

@@ -27,5 +27,10 @@ class FlowError(ShapeSpectraError):
     """A flow could not produce a usable decomposition (it stopped before its second step)."""
 
 
+class MissingExtra(ShapeSpectraError, ImportError):
+    """A part of the library (or a command) needs an optional extra that is not installed; the
+    message names the ``pip install`` that adds it."""
+
+
 class DecompositionFileError(ShapeSpectraError, ValueError):
     """A file is not a readable ShapeSpectra decomposition."""

@@ -8,6 +8,10 @@ import os
 import numpy as np
 
 from .bands import BandTable
+from .errors import MissingExtra
+
+PLOT_EXTRA = "pip install 'shapespectra[plot]'"
+"""What installs matplotlib, which draws the plot (the service extra brings it too)."""
 
 
 def spectrum_figure(table: BandTable):
@@ -17,8 +21,10 @@ def spectrum_figure(table: BandTable):
     ----------
     table : the decomposition's :class:`~shapespectra.bands.BandTable` (``dec.table``)
     """
-    import matplotlib
-
+    try:
+        import matplotlib
+    except ImportError as exc:
+        raise MissingExtra(f"the spectrum plot needs matplotlib: {PLOT_EXTRA}") from exc
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 

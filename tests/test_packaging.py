@@ -136,6 +136,31 @@ def test_service_commands_without_the_extra_say_what_to_install(tmp_path, comman
     assert "pip install 'shapespectra[service]'" in result.stderr and "Traceback" not in result.stderr
 
 
+def check_the_core_alone(venv: Path, folder: Path) -> None:
+    """The library without extras: no MKL and no matplotlib; it decomposes (with qdldl) and the
+    spectrum plot names the extra that draws it, in one line."""
+    code = """
+import importlib.util, pathlib, shapespectra as ss
+from shapespectra import solver
+print([m for m in ("pypardiso", "mkl", "matplotlib") if importlib.util.find_spec(m)], solver.default_backend())
+mesh = ss.load_mesh(pathlib.Path(ss.__file__).parent / "data" / "cow.obj")
+dec = ss.decompose(mesh, method="m1", steps=6)
+print(abs(dec.filtered([1.0] * dec.table.n_bands).vertices - mesh.vertices).max() < 1e-8)
+"""
+    result = subprocess.run([venv / "bin" / "python", "-c", code], cwd=folder, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split("\n")[:2] == ["[] qdldl", "True"], result.stdout
+    npz = folder / "cow.npz"
+    shapespectra = str(venv / "bin" / "shapespectra")
+    cow = ROOT / "shapespectra" / "data" / "cow.obj"
+    subprocess.run([shapespectra, "decompose", cow, "-m", "m1", "--steps", "6", "-o", npz], check=True)
+    result = subprocess.run(
+        [shapespectra, "spectrum", npz, "-o", folder / "s.png"], capture_output=True, text=True
+    )
+    assert result.returncode == 2 and result.stderr.strip().count("\n") == 0, result.stderr
+    assert "pip install 'shapespectra[plot]'" in result.stderr and "Traceback" not in result.stderr
+
+
 @pytest.mark.slow
 def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     """A fresh venv, ``pip install --only-binary :all:`` of the library and of its service extra
@@ -161,6 +186,8 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
             timeout=1800,
         )
         assert result.returncode == 0, result.stderr[-3000:]
+        if spec == str(source):
+            check_the_core_alone(venv, tmp_path)
     code = """
 import shapespectra as ss, service.asgi, worker, store.config, supervisor.serve
 try:

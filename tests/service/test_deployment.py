@@ -122,7 +122,8 @@ def test_dockerfile_default_command_is_the_api():
     assert "ARG BASE=python:3.11-slim" in text and "FROM ${BASE}" in text
     assert "--only-binary :all:" in text and "ARG EXTRAS=service" in text
     # the extras' dependencies from pyproject.toml in a layer before the code, then the code alone
-    assert '["optional-dependencies"]' in text and "--no-deps --only-binary :all: ." in text
+    assert "deploy/requirements.py" in text and "--no-deps --only-binary :all: ." in text
+    assert "-c /tmp/requirements.lock" in text  # the lock's versions
     assert text.index("-r /tmp/requirements.txt") < text.index("COPY shapespectra ./shapespectra")
     assert "USER 10001" in text and "/healthz" in text.split("HEALTHCHECK", 1)[1]
     assert "--mount=type=secret,id=ca" in text and "COPY --from=build /opt/venv /opt/venv" in text
@@ -141,12 +142,12 @@ def test_the_image_lock_pins_every_requirement_within_its_range():
     """deploy/requirements.lock holds one version of each distribution the image installs: every
     requirement of the core and of the image's extras (service, meshopt) is pinned, inside the
     range pyproject.toml asks for (a requirement added or raised without `deploy/lock.sh` fails)."""
-    import tomllib
+    import runpy
 
     from packaging.requirements import Requirement
     from packaging.utils import canonicalize_name
 
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    requirements = runpy.run_path(str(ROOT / "deploy" / "requirements.py"))["requirements"]
     lines = (ROOT / "deploy" / "requirements.lock").read_text().splitlines()
     pins = {}
     for line in lines:
@@ -154,11 +155,8 @@ def test_the_image_lock_pins_every_requirement_within_its_range():
             name, _, version = line.partition("==")
             pins[canonicalize_name(name)] = version
     assert len(pins) == sum(1 for line in lines if line and not line.startswith("#")), "a name pinned twice"
-    wanted = [
-        Requirement(r)
-        for r in project["dependencies"]
-        + [r for extra in ("service", "meshopt") for r in project["optional-dependencies"][extra]]
-    ]
+    wanted = [Requirement(r) for r in requirements(ROOT / "pyproject.toml", ["service", "meshopt"])]
+    assert {"matplotlib", "pypardiso"} <= {canonicalize_name(r.name) for r in wanted}  # through [fast,plot]
     for requirement in wanted:
         if requirement.marker is not None and not requirement.marker.evaluate():
             continue
