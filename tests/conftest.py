@@ -6,6 +6,7 @@ import functools
 import importlib.util
 import os
 import shutil
+import socket
 import subprocess
 from pathlib import Path
 
@@ -95,6 +96,31 @@ def icosphere() -> tuple[np.ndarray, np.ndarray]:
     """A 4-times subdivided icosphere (2,562 vertices)."""
     sphere = trimesh.creation.icosphere(subdivisions=4)
     return np.asarray(sphere.vertices), np.asarray(sphere.faces)
+
+
+def perturbed_cow(seed: int) -> bytes:
+    """The example cow with 1e-3 of noise on its vertices, as a PLY: a new mesh per seed."""
+    mesh = trimesh.load(COW, process=False)
+    mesh.vertices = mesh.vertices + np.random.default_rng(seed).normal(scale=1e-3, size=mesh.vertices.shape)
+    return mesh.export(file_type="ply")
+
+
+def free_port() -> int:
+    """A loopback port free now."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def rss_mb(*pids: int) -> float:
+    """The resident memory of these processes together, MB (a process gone counts 0)."""
+    total = 0
+    for pid in pids:
+        try:
+            total += int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+        except OSError:
+            pass
+    return total / 2**20
 
 
 def random_similarity(seed: int) -> tuple[float, np.ndarray, np.ndarray]:

@@ -22,6 +22,11 @@ from tests.containers.deployment import ROOT, Deployment
 pytestmark = [pytest.mark.containers, pytest.mark.slow]
 
 HOMER = DATA / "homer.obj"
+CUT_SECONDS = 12
+"""How long a worker is cut off or frozen: twice its heartbeat's interval and grace together
+(compose.test.yml's 2 s and 4 s), so that the other worker's maintenance (every 3 s) may take its
+job over."""
+
 LONG_STEPS = 1600
 """m1 steps on homer (6,002 vertices) that make a job of several seconds with the image's compiled
 kernels: long enough to hit mid-job (MAX_STEPS is 2000)."""
@@ -161,19 +166,23 @@ def busy_worker(deployment) -> str:
     raise AssertionError("no worker runs a job")
 
 
-def test_a_worker_cut_off_from_redis_for_30_s_loses_nothing(deployment, homer_id):
-    """The busy worker's container disconnected from the network for 30 s: the other worker takes
-    the job over past the heartbeat grace; the cut-off one comes back and registers again."""
+def test_a_worker_cut_off_from_redis_past_the_grace_loses_nothing(deployment, homer_id):
+    """The busy worker's container disconnected from the network for CUT_SECONDS, past the
+    heartbeat grace (compose.test.yml): the other worker may take the job over; the cut-off one
+    comes back and registers again."""
     deployment.wait_ready(workers=2)
     decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 2)
     worker = busy_worker(deployment)
     cut = time.monotonic()
     deployment.run("network", "disconnect", deployment.network, worker)
     try:
-        while deployment.status(decomposition_id)["status"] != "finished" and time.monotonic() - cut < 30:
+        while (
+            deployment.status(decomposition_id)["status"] != "finished"
+            and time.monotonic() - cut < CUT_SECONDS
+        ):
             time.sleep(0.25)
         finished_while_cut = time.monotonic() - cut
-        time.sleep(max(0.0, 30 - (time.monotonic() - cut)))
+        time.sleep(max(0.0, CUT_SECONDS - (time.monotonic() - cut)))
     finally:
         deployment.run("network", "connect", deployment.network, worker)
     reconnected = time.monotonic()
@@ -185,14 +194,14 @@ def test_a_worker_cut_off_from_redis_for_30_s_loses_nothing(deployment, homer_id
     deployment.wait_ready(workers=2, timeout=120)
     assert deployment.inspect(worker)["State"]["Running"]
     print(
-        f"\nmeasured: the busy worker cut off 30 s mid-job; the job finished {min(finished_while_cut, took):.1f} s "
+        f"\nmeasured: the busy worker cut off {CUT_SECONDS} s mid-job; the job finished {min(finished_while_cut, took):.1f} s "
         f"after the cut (attempts {attempts}); both workers ready {time.monotonic() - reconnected:.1f} s "
         "after reconnecting"
     )
 
 
 def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
-    """The busy worker frozen (cgroup freezer) for 15 s and thawed: its heartbeats stop, the other
+    """The busy worker frozen (cgroup freezer) for CUT_SECONDS and thawed: its heartbeats stop, the other
     worker may take the job over; the thawed one goes on, and nothing is lost."""
     deployment.wait_ready(workers=2)
     decomposition_id = long_job(deployment, homer_id, LONG_STEPS + 3)
@@ -209,13 +218,13 @@ def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
         f"{worker} would not pause in {tries} tries"
     )
     try:
-        time.sleep(15)  # past the heartbeat grace: the other worker may take the job over
+        time.sleep(CUT_SECONDS)  # past the heartbeat grace: the other worker may take the job over
     finally:
         deployment.run("unpause", worker)
     took = finish(deployment, decomposition_id, paused)
     assert deployment.inspect(worker)["State"]["Running"]
     print(
-        f"\nmeasured: the busy worker paused 15 s mid-job ({tries} pause tries); the job finished {took:.1f} s after the pause "
+        f"\nmeasured: the busy worker paused {CUT_SECONDS} s mid-job ({tries} pause tries); the job finished {took:.1f} s after the pause "
         f"(attempts {deployment.attempts(decomposition_id, JOB_RETRIES)})"
     )
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -22,7 +21,7 @@ from fastapi.testclient import TestClient
 from service.main import create_app
 from store import Settings
 from store.processes import die_with_parent
-from tests.conftest import COW, cleanup, own_settings
+from tests.conftest import COW, cleanup, free_port, own_settings
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -126,12 +125,6 @@ def stop_worker(proc: subprocess.Popen) -> None:
             proc.wait(timeout=wait)
         except subprocess.TimeoutExpired:
             continue
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class LiveServer:

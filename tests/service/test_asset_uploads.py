@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-import json
-import struct
-
 import numpy as np
 import pytest
 
 import shapespectra as ss
 from tests import gltf_decode
 from tests.conftest import COW
+from tests.gltf_decode import chunks
 from tests.gltf_validator import validate_glb
 from tests.samples import textured_glb
 from tests.service.conftest import ALLPASS, decomposed
-
-
-def chunks(glb: bytes) -> tuple[dict, bytes]:
-    length = struct.unpack_from("<I", glb, 12)[0]
-    return json.loads(glb[20 : 20 + length]), glb[28 + length :]
 
 
 def accessor_bytes(gltf: dict, binary: bytes, index: int) -> bytes:

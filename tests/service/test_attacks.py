@@ -12,13 +12,12 @@ import socket
 import threading
 import time
 import zipfile
-from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
 
-from tests.conftest import COW
+from tests.conftest import COW, rss_mb
 from tests.samples import (
     CUBE_QUADS,
     CUBE_STRIPS,
@@ -66,19 +65,9 @@ def serve(tmp_path_factory):
     running.stop()
 
 
-def rss_mb(pids: list[int]) -> float:
-    total = 0
-    for pid in pids:
-        try:
-            total += int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-        except OSError:
-            pass
-    return total / 2**20
-
-
 def api_rss_mb(serve) -> float:
     """The API's memory: serve's own process (the API runs in it)."""
-    return rss_mb([serve.proc.pid])
+    return rss_mb(serve.proc.pid)
 
 
 def readers(serve) -> list[int]:
@@ -232,7 +221,7 @@ def test_a_small_upload_is_served_beside_a_node_bomb_and_a_slow_scene(serve):
     small = upload(serve.url, COW.read_bytes(), "cow.obj", C)
     small_seconds = time.monotonic() - small_started
     while any(thread.is_alive() for thread in threads):
-        peak[0] = max(peak[0], rss_mb([serve.proc.pid, *readers(serve)]))
+        peak[0] = max(peak[0], rss_mb(serve.proc.pid, *readers(serve)))
         time.sleep(0.1)
     assert small.status_code in (200, 201) and small_seconds < 3, small_seconds
     status, detail, seconds = results["bomb"]
@@ -865,7 +854,7 @@ def test_face_heavy_uploads_are_refused_by_their_faces_a_vertex(serve):
         answer = upload(serve.url, data, "heavy.ply", A)
         answers.append((vertices, len(data), answer.status_code, time.monotonic() - started))
         assert answer.status_code == 422 and "MAX_FACES_PER_VERTEX" in answer.json()["detail"], answer.text
-        peak = max(peak, rss_mb([serve.proc.pid, *descendants(serve.proc.pid)]))
+        peak = max(peak, rss_mb(serve.proc.pid, *descendants(serve.proc.pid)))
     assert peak < 3000
     print(
         "\nface-heavy uploads: "

@@ -12,30 +12,16 @@ import threading
 import time
 
 import httpx
-import numpy as np
 import pytest
 import trimesh
 
-from tests.conftest import COW
+from tests.conftest import COW, perturbed_cow, rss_mb
 from tests.service.conftest import ALLPASS, ROOT, child, free_port, wait_finished, worker_env
 
 pytestmark = pytest.mark.slow
 SECONDS = float(os.environ.get("SOAK_SECONDS", 10))
 CLIENTS = 50
 DOCUMENTED = {200, 201, 202, 409, 429}
-
-
-def rss_mb(pid: int) -> float:
-    for line in open(f"/proc/{pid}/status"):
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
-
-
-def perturbed_cow(seed: int) -> bytes:
-    mesh = trimesh.load(COW, process=False)
-    mesh.vertices = mesh.vertices + np.random.default_rng(seed).normal(scale=1e-3, size=mesh.vertices.shape)
-    return mesh.export(file_type="ply")
 
 
 def test_fifty_clients_at_once(live_settings, workers):

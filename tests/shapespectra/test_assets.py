@@ -11,23 +11,10 @@ import pytest
 
 import shapespectra as ss
 from shapespectra.assets import AssetError, GlbAsset
+from tests.gltf_decode import chunks
+from tests.gltf_decode import raw_accessor as accessor
 from tests.gltf_validator import validate_glb
 from tests.samples import skinned_morphed_glb, textured_glb
-
-
-def chunks(glb: bytes) -> tuple[dict, bytes]:
-    length = struct.unpack_from("<I", glb, 12)[0]
-    return json.loads(glb[20 : 20 + length]), glb[28 + length :]
-
-
-def accessor(gltf: dict, binary: bytes, index: int) -> np.ndarray:
-    a = gltf["accessors"][index]
-    view = gltf["bufferViews"][a["bufferView"]]
-    width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[a["type"]]
-    dtype = {5126: "<f4", 5125: "<u4"}[a["componentType"]]
-    return np.frombuffer(binary, dtype, a["count"] * width, view.get("byteOffset", 0)).reshape(
-        a["count"], width
-    )
 
 
 @pytest.fixture(scope="module")

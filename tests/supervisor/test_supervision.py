@@ -14,7 +14,7 @@ from datetime import UTC
 import httpx
 import pytest
 
-from tests.conftest import COW
+from tests.conftest import COW, perturbed_cow
 from tests.service.conftest import ALLPASS, ServeProcess, cmdline, descendants, stat_fields
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
@@ -321,15 +321,6 @@ def test_a_second_serve_on_the_same_folder_is_refused_unless_told(tmp_path):
         assert first.ready()  # the adopter left the first's Redis running
     finally:
         first.stop()
-
-
-def perturbed_cow(seed: int) -> bytes:
-    import numpy as np
-    import trimesh
-
-    mesh = trimesh.load(COW, process=False)
-    mesh.vertices = mesh.vertices + np.random.default_rng(seed).normal(scale=1e-3, size=mesh.vertices.shape)
-    return mesh.export(file_type="ply")
 
 
 def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_path):
