@@ -117,18 +117,19 @@ def body() -> ss.Mesh:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [*FLOWS, "lb", "ntv"])
+@pytest.mark.parametrize("method", list(ss.METHODS))
 def test_a_body_keeps_its_filter_once_untangled(method):
     """The TOSCA body: Smooth collapses its fingers, toes, ears and eye sockets and turns
     hundreds to thousands of their faces over (4 % to 14 % of its vertices hold one). What the
     service returns (float32, untangled) has at most 0.1 % of its faces turned, keeps 90 % of the
     filter's displacement (L1 over the vertices), changes at most three times the vertices of
-    the turned faces (and 1 % of the mesh), and grows no spike past 5 mean edge lengths."""
+    the turned faces (and 1 % of the mesh), and grows no spike past 5 mean edge lengths. The
+    flows run their defaults, the other methods their quick parameters: lb's 40 pairs turn
+    26,819 faces under Smooth (7,676 with its default 200), ntv's 6 components 418."""
     mesh = body()
     V0, F = mesh.vertices, mesh.faces
-    dec = ss.decompose(
-        mesh, method=method, **({"components": 4, "iterations": 60} if method == "ntv" else {})
-    )
+    params = {} if method in FLOWS else ss.METHODS[method].quick_params
+    dec = ss.decompose(mesh, method=method, **params)
     synthesizer = dec.synthesizer()
     for preset in ("smooth", "exaggerate"):
         gains = dec.table.presets()[preset]
