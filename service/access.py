@@ -10,7 +10,12 @@ one tenant and no check.
 
 from __future__ import annotations
 
-from .deps import Resources
+from typing import Annotated
+
+from fastapi import Depends
+
+from .auth import ClientDep
+from .deps import Resources, ResourcesDep
 
 
 def claim(resources: Resources, kind: str, ident: str, client: str) -> None:
@@ -30,3 +35,26 @@ def release(resources: Resources, kind: str, ident: str, client: str) -> bool:
     if not resources.settings.api_keys:
         return False
     return resources.store.remove_owner(kind, ident, client) > 0
+
+
+def owned_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep) -> str:
+    """The path's ``mesh_id``, once :func:`check` has passed: a route's access, as a dependency."""
+    check(resources, "mesh", mesh_id, client)
+    return mesh_id
+
+
+def owned_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep) -> str:
+    """The path's ``dec_id``, once :func:`check` has passed."""
+    check(resources, "decomposition", dec_id, client)
+    return dec_id
+
+
+def owned_batch(batch_id: str, resources: ResourcesDep, client: ClientDep) -> str:
+    """The path's ``batch_id``, once :func:`check` has passed."""
+    check(resources, "batch", batch_id, client)
+    return batch_id
+
+
+OwnedMesh = Annotated[str, Depends(owned_mesh)]
+OwnedDecomposition = Annotated[str, Depends(owned_decomposition)]
+OwnedBatch = Annotated[str, Depends(owned_batch)]

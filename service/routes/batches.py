@@ -108,9 +108,8 @@ def _public(resources: Resources, record: dict, offset: int = 0, limit: int = MA
 
 @router.get("/{batch_id}", response_model=BatchPublic)
 def get_batch(
-    batch_id: str,
+    batch_id: access.OwnedBatch,
     resources: ResourcesDep,
-    client: ClientDep,
     _: HeavyDep,
     offset: Annotated[int, Query(ge=0, description="the first item listed")] = 0,
     limit: Annotated[
@@ -120,7 +119,6 @@ def get_batch(
     """The batch's status and progress over all its items, and the items ``offset`` to
     ``offset + limit`` (all of them by default). A read of a thousand items' states is a heavy
     request, bounded as the re-filters are (MAX_CONCURRENT_REFILTERS)."""
-    access.check(resources, "batch", batch_id, client)
     return _public(resources, resources.store.batch(batch_id), offset, limit)
 
 
@@ -129,12 +127,15 @@ def get_batch(
     response_class=Response,
     responses={200: MESH_FILE_RESPONSE, 409: {"description": "the item is not finished"}},
 )
-def batch_result(batch_id: str, index: int, resources: ResourcesDep, client: ClientDep, _: HeavyDep):
-    access.check(resources, "batch", batch_id, client)
+def batch_result(
+    batch_id: access.OwnedBatch, index: int, resources: ResourcesDep, client: ClientDep, _: HeavyDep
+):
     record = resources.store.batch(batch_id)
     if not 0 <= index < len(record["items"]):
         raise NotFound("batch item", f"{batch_id}/{index}")
-    cached = finished(resources, record["items"][index]["decomposition_id"], client)
+    dec_id = record["items"][index]["decomposition_id"]
+    access.check(resources, "decomposition", dec_id, client)  # (a key may have withdrawn it since)
+    cached = finished(resources, dec_id)
     spec = FilterRequest(**record["filter"])
     gains = cached.table.gains(batch_gains(spec, cached.table), spec.transfer)
     content, filtered = cached.encode(gains, record["format"], untangle=spec.untangle)

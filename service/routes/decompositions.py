@@ -84,9 +84,9 @@ def public(state: dict) -> DecompositionPublic:
     return DecompositionPublic(**body)
 
 
-def finished(resources: Resources, dec_id: str, client: str):
-    """The finished decomposition ``dec_id`` ready to re-filter (raises while it is not finished)."""
-    access.check(resources, "decomposition", dec_id, client)
+def finished(resources: Resources, dec_id: str):
+    """The finished decomposition ``dec_id`` ready to re-filter (raises while it is not finished);
+    the caller has checked its access."""
     meta = resources.jobs.finished_meta(dec_id)
     cached, hit = resources.refilter.get(dec_id, meta)
     resources.metrics.cache.labels("refilter", "hit" if hit else "miss").inc()
@@ -119,17 +119,15 @@ def create_decomposition(body: DecompositionCreate, resources: ResourcesDep, cli
 
 
 @router.get("/{dec_id}", response_model=DecompositionPublic)
-def get_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep):
-    access.check(resources, "decomposition", dec_id, client)
+def get_decomposition(dec_id: access.OwnedDecomposition, resources: ResourcesDep):
     return public(resources.jobs.state(dec_id))
 
 
 @router.delete("/{dec_id}", response_model=DecompositionPublic, responses={404: {"description": "unknown"}})
-def cancel_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep):
+def cancel_decomposition(dec_id: access.OwnedDecomposition, resources: ResourcesDep, client: ClientDep):
     """Cancel a queued or running decomposition (its state after: canceled; finished stays finished).
     POST it again to run it. With API keys, a decomposition other keys asked for too goes on for
     them; for this key it is withdrawn."""
-    access.check(resources, "decomposition", dec_id, client)
     if access.release(resources, "decomposition", dec_id, client):
         state = resources.jobs.state(dec_id)
         if state["status"] in ("queued", "running"):  # answered as a cancel is, whoever else waits for it
@@ -148,7 +146,7 @@ def cancel_decomposition(dec_id: str, resources: ResourcesDep, client: ClientDep
     },
 )
 def filter_decomposition(
-    dec_id: str,
+    dec_id: access.OwnedDecomposition,
     body: FilterRequest,
     resources: ResourcesDep,
     client: ClientDep,
@@ -157,7 +155,7 @@ def filter_decomposition(
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
-    cached = finished(resources, dec_id, client)
+    cached = finished(resources, dec_id)
     own = cached.asset_format(client)
     wanted, as_kept = choose_output(format, own, asset, compress)
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
@@ -205,12 +203,12 @@ def untangled_header(filtered: ss.Untangled) -> dict[str, str]:
     responses={409: {"description": "not finished"}, 422: {"description": "a bad filter"}},
 )
 def untangle_filter(
-    dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep, _: HeavyDep
+    dec_id: access.OwnedDecomposition, body: FilterRequest, resources: ResourcesDep, _: HeavyDep
 ) -> UntangleResult:
     """What untangling moves in the filtered mesh: the vertices it moved and where to (input
     units), for a client that recombines the bands itself (the page) to show what
     ``/filter`` returns."""
-    cached = finished(resources, dec_id, client)
+    cached = finished(resources, dec_id)
     gains, _ = requested_gains(cached.table, body)
     raw = cached.synthesizer.vertices(gains, np.float32)
     filtered = ss.untangle.untangled(raw, gains, cached.synthesizer.untangler, body.untangle)
@@ -228,10 +226,9 @@ def untangle_filter(
     response_model=Gains,
     responses={409: {"description": "not finished"}, 422: {"description": "a bad transfer function"}},
 )
-def filter_gains(dec_id: str, body: FilterRequest, resources: ResourcesDep, client: ClientDep) -> Gains:
+def filter_gains(dec_id: access.OwnedDecomposition, body: FilterRequest, resources: ResourcesDep) -> Gains:
     """The per-band gains a filter implies: a transfer function's gain for a band is the mean of H
     over the band's steps (the rule the re-filter applies)."""
-    access.check(resources, "decomposition", dec_id, client)
     table = Store.table(resources.jobs.finished_meta(dec_id))
     return Gains(gains=requested_gains(table, body)[0].tolist())
 
@@ -257,13 +254,12 @@ ENCODING_QUERY = Query(
     },
 )
 def get_bands(
-    dec_id: str,
+    dec_id: access.OwnedDecomposition,
     resources: ResourcesDep,
-    client: ClientDep,
     _: HeavyDep,
     encoding: BandEncoding = ENCODING_QUERY,
 ):
-    cached = finished(resources, dec_id, client)
+    cached = finished(resources, dec_id)
     synth = cached.synthesizer
     displacements = [synth.displacement(b) for b in range(cached.table.n_bands)]
     if encoding == "int16":
@@ -283,7 +279,6 @@ def get_bands(
     response_class=Response,
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-def spectrum_plot(dec_id: str, resources: ResourcesDep, client: ClientDep, _: HeavyDep):
-    access.check(resources, "decomposition", dec_id, client)
+def spectrum_plot(dec_id: access.OwnedDecomposition, resources: ResourcesDep, _: HeavyDep):
     table = Store.table(resources.jobs.finished_meta(dec_id))
     return Response(figure_png(spectrum_figure(table)), media_type="image/png")

@@ -183,14 +183,13 @@ def bare_format(wanted: str) -> str:
 
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
-def get_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
-    access.check(resources, "mesh", mesh_id, client)
+def get_mesh(mesh_id: access.OwnedMesh, resources: ResourcesDep, client: ClientDep):
     return public(resources.store.require_mesh_view(mesh_id, client))
 
 
 @router.get("/{mesh_id}/file", response_class=Response, responses={200: MESH_FILE_RESPONSE})
 def get_mesh_file(
-    mesh_id: str,
+    mesh_id: access.OwnedMesh,
     resources: ResourcesDep,
     client: ClientDep,
     _: HeavyDep,
@@ -198,7 +197,6 @@ def get_mesh_file(
     compress: str = COMPRESS_QUERY,
     asset: bool = ASSET_QUERY,
 ):
-    access.check(resources, "mesh", mesh_id, client)
     own = resources.store.kept_format(resources.store.require_mesh_view(mesh_id, client))
     wanted, as_kept = choose_output(format, own, asset, compress)
     if as_kept:
@@ -219,11 +217,10 @@ def get_mesh_file(
     "/{mesh_id}/asset-map",
     responses={404: {"description": "unknown mesh, or none of its asset is kept"}},
 )
-def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep, _: HeavyDep) -> dict:
+def get_asset_map(mesh_id: access.OwnedMesh, resources: ResourcesDep, client: ClientDep, _: HeavyDep) -> dict:
     """For a mesh whose uploaded GLB this client keeps: per primitive of it (mesh and primitive
     index), the cleaned vertex each of its vertices takes its position from (-1: none, kept as it
     was). A client that recombines the bands itself moves a textured copy of the asset with it."""
-    access.check(resources, "mesh", mesh_id, client)
     mesh = resources.store.require_mesh(mesh_id)
     source, plan = resources.store.mesh_asset(mesh_id, client)
     if source is None or resources.store.kept_asset(mesh_id, client)[0] != "glb":
@@ -232,10 +229,9 @@ def get_asset_map(mesh_id: str, resources: ResourcesDep, client: ClientDep, _: H
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)
-def delete_mesh(mesh_id: str, resources: ResourcesDep, client: ClientDep):
+def delete_mesh(mesh_id: access.OwnedMesh, resources: ResourcesDep, client: ClientDep):
     """Delete this client's upload of a mesh (its record and kept file); the geometry goes with
     the last client that claims it."""
-    access.check(resources, "mesh", mesh_id, client)
     if access.release(resources, "mesh", mesh_id, client):
         resources.store.delete_upload(mesh_id, client)
     else:
