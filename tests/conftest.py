@@ -5,6 +5,11 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+
+if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
+    # a test process (and what it starts) per core: MKL's threads would only contend, spinning, as
+    # a deployment's workers do with as many workers as cores (docs/deployment.md)
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
 import shutil
 import socket
 import subprocess
