@@ -45,7 +45,7 @@ def start_up(browser, base: str) -> dict:
         context = browser.new_context(viewport={"width": 1280, "height": 800})
         page = context.new_page()
         page.goto(base + "/")
-        page.wait_for_function("window.shapespectra.startedMs !== undefined", timeout=60_000)
+        page.wait_for_function("window.shapespectra.startedMs !== null", timeout=60_000)
         times.append(page.evaluate("window.shapespectra.startedMs"))
         context.close()
     return {"median_ms": statistics.median(times), "max_ms": max(times)}

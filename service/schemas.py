@@ -63,6 +63,11 @@ class MeshPublic(BaseModel):
     cleaned: dict[str, int] = Field(
         default_factory=dict, description="the cleaning steps that changed the mesh, with their counts"
     )
+    answer_format: str = Field(
+        "glb",
+        description="the format its /file and its decompositions' /filter answer in without ?format=: the "
+        "upload's own when it is kept (report.asset), else glb",
+    )
 
 
 Parts = Annotated[

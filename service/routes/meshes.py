@@ -87,7 +87,12 @@ def mesh_file(
 def public(view: dict) -> MeshPublic:
     """A client's view of a mesh (:meth:`store.Store.mesh_view`) as the API shows it."""
     fields = {k: view[k] for k in MeshPublic.model_fields if k in view}
-    return MeshPublic(**fields, cleaned=cleaned_counts(view["report"]), scene_meshes=Store.scene_meshes(view))
+    return MeshPublic(
+        **fields,
+        cleaned=cleaned_counts(view["report"]),
+        scene_meshes=Store.scene_meshes(view),
+        answer_format=choose_output(None, Store.kept_format(view), True, "none")[0],
+    )
 
 
 @router.post(

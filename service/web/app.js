@@ -16,7 +16,7 @@ import * as THREE from "three";
 import { api, loader, showError } from "./api.js";
 import { bandsBytes, decodeBands, moveBy } from "./bands.js";
 import { curveTransfer, drawSpectrum, initCurve, onCurveDragged } from "./plot.js";
-import { renderParams } from "./forms.js";
+import { handleDecompositions, renderParams } from "./forms.js";
 import { $, hooks, state } from "./state.js";
 import {
   applyCompare, clearResult, copyAsset, filteredMesh, frame, meanEdge,
@@ -29,7 +29,7 @@ const BANDS_BUDGET_MB = Number(new URLSearchParams(location.search).get("bands_b
 
 // A new mesh drops everything of the last one: its decomposition, bands, gains, curve, plot,
 // sliders and result; replies still on their way for it are ignored (the sequence numbers).
-export function forgetDecomposition() {
+function forgetDecomposition() {
   state.dec = null;
   state.displacements = null;
   state.allpass = null;
@@ -61,7 +61,7 @@ export function forgetDecomposition() {
 
 // Each decomposition has its own gains and history: while the next one loads, state.dec is null,
 // so a slider, preset, solo or undo of the one before changes nothing; its replies are dropped.
-export async function loadBands(dec) {
+async function loadBands(dec) {
   const L = dec.layout;
   state.dec = null;
   window.shapespectra.ready = false;
@@ -397,16 +397,10 @@ function filterBody() {
   return JSON.stringify(body);
 }
 
-// The answer's format, by the service's rule: the upload's own when it is kept, else GLB.
-function answerFormat() {
-  const asset = state.mesh?.report?.asset;
-  return asset?.kept ? asset.format : "glb";
-}
-
 function updateCurl() {
   if (!state.dec) return;
   $("curl").textContent = `curl -X POST ${location.origin}/v1/decompositions/${state.dec.id}/filter `
-    + `-H 'content-type: application/json' -d '${filterBody()}' -o filtered.${answerFormat()}`;
+    + `-H 'content-type: application/json' -d '${filterBody()}' -o filtered.${state.mesh?.answer_format || "glb"}`;
 }
 
 $("download").onclick = async () => {
@@ -449,6 +443,7 @@ $("copy-curl").onclick = async () => {
 
 hooks.setGains = (gains) => setGains(gains);
 onCurveDragged(applyCurve);
+handleDecompositions({ forget: forgetDecomposition, load: loadBands });
 
 async function start() {
   try {

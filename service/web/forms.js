@@ -1,13 +1,20 @@
 // The forms: the mesh upload (file picker and drop), the method's parameters (from /v1/methods)
 // and the decomposition's job, polled until its bands are loaded.
 import { api, showError } from "./api.js";
-import { forgetDecomposition, loadBands } from "./app.js";
 import { $, state } from "./state.js";
 import { clearOriginal, loadOriginal } from "./view.js";
 
+// What the page does with a decomposition: app.js says (handleDecompositions), so that the forms
+// do not import the app that imports them.
+const decompositions = { forget: () => {}, load: async () => {} };
+
+export function handleDecompositions({ forget, load }) {
+  Object.assign(decompositions, { forget, load });
+}
+
 async function upload(file) {
   $("error").hidden = true;
-  forgetDecomposition();
+  decompositions.forget();
   state.mesh = null;
   showParts();
   clearOriginal();
@@ -127,7 +134,7 @@ async function decompose() {
     if (body.status !== "finished") throw new Error(`the decomposition ${body.status}${body.error ? ": " + body.error : ""}`);
     $("progress-bar").style.width = "100%";
     $("job-status").textContent = `finished: ${body.bands.length} bands${body.stop_reason ? " (" + body.stop_reason + ")" : ""}`;
-    await loadBands(body);
+    await decompositions.load(body);
   } catch (err) {
     $("job-status").textContent = "";
     showError(`Decomposition failed: ${err.message}`);

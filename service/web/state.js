@@ -25,6 +25,11 @@ export const state = {
   curveSeq: 0,
   recombined: null, // allpass + sum (g_b - 1) D_b here, Float64Array (shown as float32); what is shown is this untangled
   untangleSeq: 0,
+  meanEdge: 0, // the input's mean edge length (the heat legend's unit)
+  lastEdit: null, // the control the last gain edit came from, and when (edits in a row merge in the history)
+  lastEditAt: 0,
+  gltf: null, // the upload as three.js loaded it (view.js), for a kept asset's textured copy
+  assetKept: false, // the service keeps the upload as a GLB: the filtered mesh is shown textured
 };
 // Exposed for tests and for measuring: the filtered mesh and the slider-to-frame latencies.
 window.shapespectra = {
@@ -39,6 +44,8 @@ window.shapespectra = {
   plotLabels: [], // the band labels drawn on the plot, [x0, x1] in CSS px
   plotText: [], // every text of the plot: {text, x0, x1, y0, y1} in CSS px
   frameMs: 0,
+  untangleShown: null, // the untangling request whose answer is shown (state.untangleSeq then)
+  startedMs: null, // when the form took uploads, from navigation
 };
 
 export const hooks = window.shapespectra;

@@ -233,7 +233,7 @@ def test_an_obj_with_uvs_and_materials_comes_back_as_itself(client, run_jobs):
     mesh, body, gains = upload_and_filter(client, run_jobs, "ball.obj", source)
     assert mesh["report"]["asset"] == {"format": "obj", "kept": True, "notes": []}
     out = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
-    assert out.headers["x-asset"] == "kept" and out.headers["x-format"] == "obj"
+    assert out.headers["x-asset"] == "kept" and out.headers["x-format"] == "obj" == mesh["answer_format"]
     kept = [line for line in source.splitlines() if not line.startswith((b"v ", b"vn "))]
     assert [line for line in out.content.splitlines() if not line.startswith((b"v ", b"vn "))] == kept
     want = np.asarray(
@@ -309,7 +309,7 @@ def test_a_coloured_ply_keeps_its_colours(client, run_jobs, binary):
     mesh, body, gains = upload_and_filter(client, run_jobs, "ball.ply", source)
     assert mesh["report"]["asset"]["kept"] is True
     out = client.post(f"/v1/decompositions/{body['id']}/filter", json={"gains": gains})
-    assert out.headers["x-format"] == "ply" and out.headers["x-asset"] == "kept"
+    assert out.headers["x-format"] == "ply" == mesh["answer_format"] and out.headers["x-asset"] == "kept"
     end = source.index(b"end_header\n") + len(b"end_header\n")
     assert out.content[:end] == source[:end]
     if binary:  # the same bytes but for x y z

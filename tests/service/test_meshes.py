@@ -22,6 +22,8 @@ def test_upload_answers_201_then_200_with_the_same_id(client, cow):
     assert body["id"] == cow.hash
     assert body["vertices"] == 2903 and body["faces"] == 5804 and body["components"] == 1
     assert body["area"] == pytest.approx(cow.area)
+    # a plain OBJ is not kept: its answers are GLB, as /file says
+    assert body["answer_format"] == "glb" == client.get(f"/v1/meshes/{cow.hash}/file").headers["x-format"]
     assert first.headers["location"] == f"/v1/meshes/{cow.hash}"
     again = client.post("/v1/meshes?format=obj", content=COW.read_bytes())
     assert again.status_code == 200 and again.json()["id"] == cow.hash
