@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import uuid
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-import shapespectra as ss
 from store import NotFound
 
-from .. import access
+from .. import access, batches
 from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
@@ -22,59 +20,15 @@ from .meshes import MESH_FILE_RESPONSE, mesh_file
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 
 
-def batch_gains(spec: FilterRequest, table: ss.BandTable) -> list[float] | None:
-    """The gains of a batch's filter for one item's bands.
-
-    A batch's explicit gains are checked against the planned band count before anything is
-    queued; a flow that stopped early (m2 collapsing) has fewer bands, and its gains are the
-    first ones given.
-    """
-    if spec.gains is not None and table.stop_reason and len(spec.gains) > table.n_bands:
-        return spec.gains[: table.n_bands]
-    return spec.gains
-
-
 @router.post(
     "", response_model=BatchPublic, status_code=202, responses={404: {"description": "an unknown mesh"}}
 )
 def create_batch(body: BatchCreate, resources: ResourcesDep, client: ClientDep):
-    # every item is checked (mesh, parameters, limits, gains) before any of it is queued
-    for mesh_id in body.mesh_ids:
-        access.check(resources, "mesh", mesh_id, client)
-    requests = [
-        resources.jobs.prepare(mesh_id, body.method, body.params, parts=body.parts, client=client)
-        for mesh_id in body.mesh_ids
-    ]
-    planned = ss.METHODS.lookup(body.method).band_count(requests[0]["params"])
-    if body.filter.gains is not None and len(body.filter.gains) != planned:
-        raise ss.ParameterError(
-            "filter.gains",
-            f"needs exactly {planned} values (one per band of {body.method}), got {len(body.filter.gains)}",
-        )
-    ids = [request["id"] for request in requests]
-    resources.jobs.reserve(client, ids)  # the whole batch within the quota, or none of it
-    items = []
-    try:
-        for mesh_id in body.mesh_ids:
-            state, _ = resources.jobs.submit(mesh_id, body.method, body.params, client, parts=body.parts)
-            access.claim(resources, "decomposition", state["request"]["id"], client)
-            items.append({"mesh_id": mesh_id, "decomposition_id": state["request"]["id"]})
-    except BaseException:
-        resources.jobs.release(client, ids[len(items) :])
-        raise
-    batch_id = uuid.uuid4().hex
-    record = {
-        "id": batch_id,
-        "items": items,
-        "filter": body.filter.model_dump(mode="json"),
-        "format": body.format,
-    }
-    resources.store.put_batch(batch_id, record)
-    access.claim(resources, "batch", batch_id, client)
+    record = batches.create(resources, body, client)
     return JSONResponse(
         _public(resources, record).model_dump(mode="json"),
         status_code=202,
-        headers={"Location": f"/v1/batches/{batch_id}"},
+        headers={"Location": f"/v1/batches/{record['id']}"},
     )
 
 
@@ -137,6 +91,6 @@ def batch_result(
     access.check(resources, "decomposition", dec_id, client)  # (a key may have withdrawn it since)
     cached = finished(resources, dec_id)
     spec = FilterRequest(**record["filter"])
-    gains = cached.table.gains(batch_gains(spec, cached.table), spec.transfer)
+    gains = cached.table.gains(batches.item_gains(spec, cached.table), spec.transfer)
     content, filtered = cached.encode(gains, record["format"], untangle=spec.untangle)
     return mesh_file(content, record["format"], headers=untangled_header(filtered))
