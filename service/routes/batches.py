@@ -13,9 +13,9 @@ from .. import access, batches
 from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
+from ..output import MESH_FILE_RESPONSE, mesh_file
 from ..schemas import MAX_BATCH_ITEMS, BatchCreate, BatchItem, BatchPublic, FilterRequest
 from .decompositions import finished, untangled_header
-from .meshes import MESH_FILE_RESPONSE, mesh_file
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 

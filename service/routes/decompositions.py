@@ -16,8 +16,7 @@ from .. import access
 from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import Resources, ResourcesDep
-from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains, UntangleResult
-from .meshes import (
+from ..output import (
     ASSET_QUERY,
     COMPRESS_QUERY,
     MESH_FILE_RESPONSE,
@@ -27,6 +26,7 @@ from .meshes import (
     kept_headers,
     mesh_file,
 )
+from ..schemas import DecompositionCreate, DecompositionPublic, FilterRequest, Gains, UntangleResult
 
 router = APIRouter(prefix="/v1/decompositions", tags=["decompositions"])
 

@@ -19,42 +19,20 @@ from ..admission import HeavyDep
 from ..auth import ClientDep
 from ..deps import ResourcesDep
 from ..errors import UnsupportedFormat
-from ..schemas import DEFAULT_FORMAT, MeshPublic
+from ..output import (
+    ASSET_QUERY,
+    COMPRESS_QUERY,
+    MESH_FILE_RESPONSE,
+    OUTPUT_FORMAT_QUERY,
+    bare_format,
+    choose_output,
+    kept_headers,
+    mesh_file,
+)
+from ..schemas import MeshPublic
 from ..upload import Upload, read_upload
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
-
-MESH_FILE_RESPONSE = {
-    "description": "the mesh file",
-    "content": {
-        f.media_type: {"schema": {"type": "string", "format": "binary"}} for f in ss.EXPORT_FORMATS.values()
-    },
-}
-"""The 200 response of every route that answers a mesh file, one content type per export format."""
-
-ASSET_QUERY = Query(
-    True,
-    description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ, PLY or zip with "
-    "more than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and "
-    "other properties kept, with the positions (and normals) of the result; a kept GLB is compressed as "
-    "compress asks, a kept OBJ, PLY or zip only uncompressed (another compress is a 422); false: bare "
-    "geometry. Applies when the format is the upload's own (the X-Asset header says when it did)",
-)
-OUTPUT_FORMAT_QUERY = Query(
-    None,
-    description=f"the file format: {', '.join(ss.EXPORT_FORMATS)} (or zip, for an OBJ uploaded in a zip with "
-    "its MTL and textures); default the upload's own when it is kept (see asset), else glb",
-)
-COMPRESS_QUERY = Query(
-    "none",
-    description="the encoding, for GLB: none (float32, every reader), quantize (KHR_mesh_quantization, "
-    "half the bytes) or meshopt (EXT_meshopt_compression over quantize, a quarter; needs a meshopt decoder, "
-    "as three.js's MeshoptDecoder). A kept GLB keeps its materials, textures and nodes and has its "
-    "geometry compressed: positions on a uint16 grid of each mesh's box (the dequantisation in a child "
-    "node added under each node of the mesh), normals and tangents int8, UVs in [0, 1] uint16, indices "
-    "uint16 where they fit, images byte for byte; a skinned or morphed mesh keeps float32 positions, "
-    "which the X-Compression-Notes header says",
-)
 
 
 def _format_of(explicit: str | None, upload: Upload) -> str:
@@ -71,17 +49,6 @@ def _format_of(explicit: str | None, upload: Upload) -> str:
     if fmt not in FORMATS:
         raise UnsupportedFormat(f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
     return fmt
-
-
-def mesh_file(
-    content: bytes, format: str, filename: str | None = None, headers: dict | None = None
-) -> Response:
-    """A response carrying a mesh file of ``format`` (its media type from the export registry)."""
-    headers = {"X-Format": format, **(headers or {})}
-    if filename:
-        headers["Content-Disposition"] = f'attachment; filename="{filename}"'
-    media = ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else "application/zip"
-    return Response(content, media_type=media, headers=headers)
 
 
 def public(view: dict) -> MeshPublic:
@@ -156,35 +123,6 @@ async def upload_mesh(
         status_code=201 if created else 200,
         headers={"Location": f"/v1/meshes/{result.mesh.hash}"},
     )
-
-
-def choose_output(format: str | None, own: str | None, asset: bool, compress: str) -> tuple[str, bool]:
-    """The format of a result and whether it is the kept upload itself: the format asked for,
-    else the upload's own ``own`` (when it is kept), else glb; the kept upload when that is its
-    own format and ``asset`` is on (the caller falls back to bare geometry if the kept file is
-    gone). A kept GLB is compressed as asked (:mod:`shapespectra.asset_compression`); for a kept
-    file of another format a ``compress`` other than none is refused."""
-    wanted = (format or own or DEFAULT_FORMAT).lower()
-    kept = bool(asset and own is not None and wanted == own)
-    if kept and compress != "none" and own != "glb":
-        raise ss.ParameterError(
-            "compress",
-            f"this mesh's upload is kept as {own.upper()} (its materials, textures and layout), which is "
-            "written uncompressed: only a kept GLB is compressed; ask for format=glb&asset=false for bare "
-            "geometry compressed as asked",
-        )
-    return wanted, kept
-
-
-def kept_headers(notes: list[str]) -> dict[str, str]:
-    """The headers of an answer that is the kept upload: ``X-Asset: kept`` and, where a
-    compression left part of it as it was, ``X-Compression-Notes`` (the notes, ``; `` apart)."""
-    return {"X-Asset": "kept", **({"X-Compression-Notes": "; ".join(notes)} if notes else {})}
-
-
-def bare_format(wanted: str) -> str:
-    """The export format of a bare result for a wanted format (a zip's OBJ is an OBJ)."""
-    return "obj" if wanted == "zip" else wanted
 
 
 @router.get("/{mesh_id}", response_model=MeshPublic)
