@@ -15,7 +15,7 @@ from collections.abc import Callable, Collection, Iterable, Iterator
 from pathlib import Path
 
 from bench import ROOT
-from bench.machine import machine_line
+from bench.machine import machine, machine_line
 
 README = ROOT / "bench" / "README.md"
 TABLES = ROOT / "bench" / "tables"
@@ -37,8 +37,8 @@ def write_section(
     name: str, body: str, headline: str | None = None, readme: Path = README, tables: Path = TABLES
 ) -> None:
     """Write ``body`` into bench/tables/NAME.md and ``headline`` into the section ``name`` of
-    ``readme``, each with a line naming the machine and the commit; the README's ends with a link
-    to the whole table. Only the marked part of either file changes; a file or section not there
+    ``readme``, each with a line naming the machine and the commit (the README's the processor
+    and its cores, ending with a link to the whole table). Only the marked part of either file changes; a file or section not there
     yet is made.
 
     Parameters
@@ -55,11 +55,12 @@ def write_section(
     """
     hash_ = commit()
     where = f"at commit {hash_} on" if hash_ else "on"
-    measured = f"Measured {where} {machine_line()}."
     full = tables / f"{name}.md"
     link = Path(os.path.relpath(full, readme.parent)).as_posix()
-    _replace(full, name, f"{body.strip()}\n\n{measured}")
-    _replace(readme, name, f"{(headline or body).strip()}\n\n{measured} In full: [{link}]({link}).")
+    _replace(full, name, f"{body.strip()}\n\nMeasured {where} {machine_line()}.")
+    cpu = machine()  # the README names the processor; the whole table the libraries and solver too
+    short = f"Measured {where} {cpu['cpu']}, {cpu['cores']} cores."
+    _replace(readme, name, f"{(headline or body).strip()}\n\n{short} In full: [{link}]({link}).")
 
 
 def _replace(path: Path, name: str, inner: str) -> None:

@@ -1,0 +1,154 @@
+"""A flow step against its floor: each part of a step of m1 and m3, timed on its own, beside one
+numeric factorisation and one three-column solve of the same system with the library's solver.
+
+    .venv/bin/python -m bench.floor [--meshes ../shared/meshes] [--repeats 7] [--write]
+
+Cases: m1 with 20 steps and m3 with its defaults, on nefertiti (50k vertices) and on nefertiti
+decimated by libigl to 18k vertices; each in this process, after one whole decomposition that
+loads and compiles what it needs (steady). The parts are timed on the state halfway through the
+flow, each the median of ``--repeats`` calls with NumPy's BLAS on one thread, as the flow runs it:
+
+* the floor: ``factorisation`` (numeric, the symbolic analysis done) plus ``solve (3 columns)``;
+* a step's other parts: the weights ``w(u)``, the mass ``M(u)`` (m2's alone evolves), the
+  system's values in the fixed pattern, the right-hand side ``M u``, the step's own solve (m3's
+  one column, with the bounds check the flow applies), the component means and the copy of the
+  state the flow yields;
+* ``flow step``: the median time between two states the flow yields (all of the above), and
+  ``decomposition per step``: a whole decomposition (its start and the band bookkeeping too)
+  over its steps.
+
+The share column is each figure over the floor; the issue's target is a flow step within 1.3x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import igl
+import numpy as np
+
+import shapespectra as ss
+from bench import MESH_DIR, report, timed
+from bench.machine import machine_line
+from shapespectra.guards import PartBounds
+from shapespectra.operators import Geometry
+from shapespectra.solver import single_threaded_openblas
+
+CASES = (("m1", {"steps": 20}), ("m3", {}))
+
+
+def meshes(mesh_dir: Path) -> list[tuple[str, ss.Mesh]]:
+    """nefertiti and its 18k-vertex decimation (as ``bench.solvers`` makes it)."""
+    nef = ss.load_mesh(mesh_dir / "nefertiti.obj")
+    V, F, *_ = igl.decimate(
+        np.asfortranarray(nef.vertices), np.asfortranarray(nef.faces.astype(np.int32)), 36000
+    )
+    small = ss.clean_mesh(np.asarray(V), np.asarray(F))
+    return [
+        (f"nefertiti decimated ({len(small.vertices):,} v)", small),
+        (f"nefertiti ({len(nef.vertices):,} v)", nef),
+    ]
+
+
+def step_times(flow) -> list[float]:
+    """Seconds between the states a flow yields (its steps, as the flow takes them)."""
+    stamps = []
+    for _ in flow:
+        stamps.append(time.perf_counter())
+    return list(np.diff(stamps))
+
+
+def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, float]:
+    """Milliseconds of each part of a step of ``method`` on ``mesh`` (module docstring)."""
+    spec = ss.METHODS[method]
+    params = ss.resolve_params(method, **given)
+    geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
+    decomposition, _ = timed(lambda: ss.decompose(mesh, method=method, **given), 2)
+    flow = spec.flow(geom, params)
+    steps = step_times(flow)
+    states = list(spec.flow(geom, params))
+    k = len(states) // 2
+    u = states[k].u
+    dt = float(flow.times[k + 1] - flow.times[k])
+    asm, solver = geom.assembler, geom.solver()
+    bounds = PartBounds(geom.parts, geom.V, flow.u0, geom.parts.total(geom.mass))
+    w = spec.weights(geom, u, params)
+    mass = spec.mass(geom, u, params)
+    data = asm.system_data(mass, dt, w)
+    rhs = np.multiply(mass[:, None], u, order="F")
+    three = np.asfortranarray(np.repeat(rhs[:, :1], 3, axis=1)) if rhs.shape[1] == 1 else rhs
+    solver.factor(data)
+    out = solver.solve(rhs)
+
+    def ms(fn) -> float:
+        with single_threaded_openblas():  # as the flow runs them
+            return 1e3 * timed(fn, repeats)[0]
+
+    found = {
+        "factorisation": ms(lambda: solver.factor(data)),
+        "solve (3 columns)": ms(lambda: solver.solve(three)),
+        "weights w(u)": ms(lambda: spec.weights(geom, u, params)),
+        "mass M(u)": ms(lambda: spec.mass(geom, u, params)),
+        "system values": ms(lambda: asm.system_data(mass, dt, w)),
+        "right-hand side": ms(lambda: np.multiply(mass[:, None], u, order="F")),
+        f"the step's solve ({rhs.shape[1]} col.) and bounds": ms(
+            lambda: solver.solve(rhs, lambda x: bounds.violation(x, held=None))
+        ),
+        "component means": ms(lambda: geom.keep_component_means(mass, u, out.copy())),
+        "copy of the state": ms(lambda: u.copy()),
+        "flow step": 1e3 * statistics.median(steps),
+        "decomposition per step": 1e3 * decomposition / params["steps"],
+    }
+    solver.close()
+    return found
+
+
+def table(name: str, method: str, found: dict[str, float]) -> str:
+    floor = found["factorisation"] + found["solve (3 columns)"]
+    lines = [
+        f"**{method} on {name}**: floor {floor:.2f} ms; flow step {found['flow step'] / floor:.2f}x the floor\n",
+        "| part | ms | share of the floor |",
+        "|---|---:|---:|",
+    ]
+    lines += [f"| {part} | {value:.2f} | {value / floor:.2f} |" for part, value in found.items()]
+    return "\n".join(lines)
+
+
+def headline(rows: list[tuple[str, str, dict]]) -> str:
+    lines = [
+        "| mesh | method | floor ms | flow step ms | ratio | decomposition per step ms |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for name, method, found in rows:
+        floor = found["factorisation"] + found["solve (3 columns)"]
+        lines.append(
+            f"| {name} | {method} | {floor:.2f} | {found['flow step']:.2f} | {found['flow step'] / floor:.2f} "
+            f"| {found['decomposition per step']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--meshes", type=Path, default=MESH_DIR)
+    parser.add_argument("--repeats", type=int, default=7)
+    report.add_write_flag(parser)
+    args = parser.parse_args()
+    print(f"machine: {machine_line()}; medians of {args.repeats}\n")
+    rows = [
+        (name, method, parts(mesh, method, given, args.repeats))
+        for name, mesh in meshes(args.meshes)
+        for method, given in CASES
+    ]
+    with report.recorded() as printed:
+        for name, method, found in rows:
+            print(table(name, method, found) + "\n")
+    if args.write:
+        report.write_section("floor", printed.getvalue(), headline=headline(rows))
+
+
+if __name__ == "__main__":
+    main()
