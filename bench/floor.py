@@ -4,9 +4,10 @@ numeric factorisation and one three-column solve of the same system with the lib
     .venv/bin/python -m bench.floor [--meshes ../shared/meshes] [--repeats 7] [--write]
 
 Cases: m1 with 20 steps and m3 with its defaults, on nefertiti (50k vertices) and on nefertiti
-decimated by libigl to 18k vertices; each in this process, after one whole decomposition that
-loads and compiles what it needs (steady). The parts are timed on the state halfway through the
-flow, each the median of ``--repeats`` calls with NumPy's BLAS on one thread, as the flow runs it:
+decimated by libigl to 18k vertices; each in this process, warmed up as a worker is
+(``shapespectra.warm_up``: the compiled kernels loaded) and after a whole decomposition
+(steady). The parts are timed on the state halfway through the flow, each the median of
+``--repeats`` calls with NumPy's BLAS on one thread, as the flow runs it:
 
 * the floor: ``factorisation`` (numeric, the symbolic analysis done) plus ``solve (3 columns)``;
 * a step's other parts: the weights ``w(u)``, the mass ``M(u)`` (m2's alone evolves), the
@@ -138,6 +139,7 @@ def main() -> None:
     report.add_write_flag(parser)
     args = parser.parse_args()
     print(f"machine: {machine_line()}; medians of {args.repeats}\n")
+    ss.warm_up()
     rows = [
         (name, method, parts(mesh, method, given, args.repeats))
         for name, mesh in meshes(args.meshes)

@@ -245,6 +245,16 @@ class PartCollapse:
         return reason
 
 
+def summed_channels(grad2: np.ndarray) -> np.ndarray:
+    """``grad2`` ``(m, C)`` summed over its channels ``(m,)``: the same sums in the same order as
+    ``grad2.sum(axis=1)`` (for C below 8), a pass per channel instead of a reduction per row,
+    which took 15 times as long (bench.floor's weights)."""
+    total = grad2[:, 0].copy()
+    for c in range(1, grad2.shape[1]):
+        total += grad2[:, c]
+    return total
+
+
 def tv_weights(grad2: np.ndarray, eps: float, regularization: str = "smooth") -> np.ndarray:
     """The regularised total-variation weight of squared gradient norms ``grad2``, elementwise.
 
@@ -253,5 +263,9 @@ def tv_weights(grad2: np.ndarray, eps: float, regularization: str = "smooth") ->
     differ by up to a factor ``sqrt(2)`` near ``|grad u| = eps``.
     """
     if regularization == "authors":
-        return 1.0 / (np.sqrt(grad2) + eps)
-    return 1.0 / np.sqrt(grad2 + eps * eps)
+        w = np.sqrt(grad2)
+        w += eps
+    else:
+        w = grad2 + eps * eps
+        np.sqrt(w, out=w)
+    return np.divide(1.0, w, out=w)  # (in place: the values of 1 / (...), one array)

@@ -9,7 +9,7 @@ radius r is an eigenfunction with ``lambda = sqrt(2) / r^2``: a unit-area sphere
 
 from __future__ import annotations
 
-from ..flows import tv_weights
+from ..flows import summed_channels, tv_weights
 from ..params import TVParams
 from . import FlowMethod, register
 
@@ -33,4 +33,6 @@ class M1(FlowMethod):
 
     def weights(self, geom, u, params):
         """``(m,)``: the TV weight of ``sum_c |grad u_c|^2`` (:func:`~shapespectra.flows.tv_weights`)."""
-        return tv_weights(geom.face_gradient_norms2(u).sum(axis=1), params["eps"], params["regularization"])
+        return tv_weights(
+            summed_channels(geom.face_gradient_norms2(u)), params["eps"], params["regularization"]
+        )

@@ -24,6 +24,7 @@ from typing import Literal
 from pydantic import Field
 
 from ..errors import ParameterError
+from ..flows import summed_channels
 from ..operators import lumped_mass
 from ..params import FlowParams, finish_schedule, t_end_field
 from . import FlowMethod, register
@@ -77,7 +78,7 @@ class M2(FlowMethod):
 
     def weights(self, geom, u, params):
         """``(m,)``: ``(sum_c |grad u_c|^2 + eps^2)^((P - 2) / 2)``."""
-        grad2 = geom.face_gradient_norms2(u).sum(axis=1)
+        grad2 = summed_channels(geom.face_gradient_norms2(u))
         return (grad2 + params["eps"] ** 2) ** ((params["p"] - 2) / 2.0)
 
     def mass(self, geom, u, params):
