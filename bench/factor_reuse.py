@@ -67,9 +67,9 @@ class ReuseProbe(SPDSolver):
         upper = self._current._upper
         self._matrix = (upper + upper.T - sp.diags(upper.diagonal())).tocsr()
 
-    def solve(self, B: np.ndarray) -> np.ndarray:
+    def solve(self, B: np.ndarray, accept=None) -> np.ndarray:
         started = time.perf_counter()
-        exact = self._current.solve(B)
+        exact = self._current.solve(B, accept)  # (the flow's bounds, as the solver it stands for takes them)
         exact_s = self._factor_s + time.perf_counter() - started
         if self._has_previous:
             started = time.perf_counter()
