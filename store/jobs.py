@@ -30,6 +30,7 @@ import redis
 from rq import Queue, Retry, Worker
 from rq.command import send_stop_job_command
 from rq.exceptions import DuplicateJobError, InvalidJobOperation, NoSuchJobError
+from rq.executions import Execution
 from rq.intermediate_queue import IntermediateQueue
 from rq.job import Job, JobStatus
 from rq.registry import StartedJobRegistry
@@ -412,8 +413,7 @@ class Jobs:
             job = Job.fetch(job_id, connection=self.redis, serializer=JSONSerializer)
         except NoSuchJobError:
             return "left"
-        executions = job.execution_registry.get_executions()
-        others = [e for e in executions if e.worker_name and e.worker_name != worker_name]
+        others = [e for e in live_executions(job) if e.worker_name and e.worker_name != worker_name]
         if (
             job.get_status() not in (JobStatus.QUEUED, JobStatus.STARTED)
             or others
@@ -447,7 +447,7 @@ class Jobs:
                     job = Job.fetch(raw.decode(), connection=self.redis, serializer=JSONSerializer)
                 except NoSuchJobError:
                     continue
-                if job.get_status() == JobStatus.QUEUED and not job.execution_registry.get_executions():
+                if job.get_status() == JobStatus.QUEUED and not live_executions(job):
                     found.add(job.id)
             return found
 
@@ -467,6 +467,20 @@ class Jobs:
             for job_id in self.stranded(settle_seconds)
             if self.redis.set(f"{intermediate}:handing_back:{job_id}", 1, nx=True, ex=10)
         ]
+
+
+def live_executions(job: Job) -> list[Execution]:
+    """The executions of ``job`` whose records are still in Redis. rq's registry of a job's
+    executions can list one whose record went with its worker (SIGKILLed, its keys expired), and
+    rq's own ``get_executions`` then raises ValueError: a worker that asked it crashed at its start,
+    and every worker after it."""
+    found = []
+    for execution_id in job.execution_registry.get_execution_ids():
+        try:
+            found.append(Execution.fetch(id=execution_id, job_id=job.id, connection=job.connection))
+        except ValueError:  # (rq's "Execution ... not found in Redis")
+            continue
+    return found
 
 
 MAX_HAND_BACKS = 3

@@ -191,7 +191,17 @@ def run(settings: Settings, name: str | None = None, burst: bool = False) -> Non
 
 
 def hand_back_stranded(jobs: Jobs) -> None:
-    for job_id, done in jobs.hand_back_stranded():
+    """:meth:`store.Jobs.hand_back_stranded`, each job logged. A failure of its own is logged
+    with its traceback and the worker goes on: a look for stranded jobs that raised at every
+    start once kept every worker from taking any job."""
+    try:
+        handed = jobs.hand_back_stranded()
+    except REDIS_ERRORS:
+        raise
+    except Exception:
+        log.exception("worker: the look for jobs stranded by an outage of Redis failed")
+        return
+    for job_id, done in handed:
         log.warning("worker: job %s, taken from the queue as Redis went away: %s", job_id, done)
 
 

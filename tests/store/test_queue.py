@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from rq.job import Job
 from rq.serializers import JSONSerializer
@@ -132,3 +134,24 @@ def test_a_job_redis_moved_for_a_worker_that_never_got_it_is_handed_back(store, 
     assert jobs.hand_back_stranded(settle_seconds=0.1) == []  # a second worker's look: nothing twice
     run_jobs()
     assert jobs.state(dec_id)["status"] == "finished"
+
+
+def test_a_stranded_job_whose_dead_execution_is_still_listed_is_handed_back(store, jobs, cow):
+    """A worker SIGKILLed mid-job leaves its execution's id in the job's registry after the
+    execution's own record is gone; rq's get_executions then raises, and so did every worker
+    that looked for stranded jobs at its start (the job waited for ever). The dead execution
+    counts as none: the job is found and handed back."""
+    from rq.intermediate_queue import IntermediateQueue
+    from rq.job import Job
+    from rq.serializers import JSONSerializer
+
+    store.put_mesh(cow)
+    jobs.submit(cow.hash, "m1", {"steps": 5})
+    intermediate = IntermediateQueue(jobs.queue.key, connection=jobs.redis).key
+    job_id = jobs.redis.lmove(jobs.queue.key, intermediate, "LEFT", "RIGHT").decode()
+    job = Job.fetch(job_id, connection=jobs.redis, serializer=JSONSerializer)
+    jobs.redis.zadd(job.execution_registry.key, {"a-dead-execution": time.time() + 600})
+    with pytest.raises(ValueError):
+        job.execution_registry.get_executions()  # rq's own reading of it
+    assert jobs.hand_back_stranded(settle_seconds=0.1) == [(job_id, "requeued")]
+    assert jobs.queue.count == 1
