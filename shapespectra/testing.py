@@ -201,7 +201,12 @@ def cost_params(method: str) -> dict:
 def measured_cost(V: np.ndarray, F: np.ndarray, method: str, params: dict) -> tuple[float, int, str | None]:
     """A decomposition of ``(V, F)`` run in a child process forked from this one (as a worker
     forks its work horse): its seconds, the memory it added to the process (peak resident bytes
-    past those at its start), and the error it raised, if any (Linux: ``/proc``)."""
+    past those at its start), and the error it raised, if any (Linux: ``/proc``).
+
+    The seconds are the smaller of its wall time and its CPU time (every thread's): what the
+    work takes with the cores it asks for. A machine busy with other work (a second test process)
+    stretches the wall time and not the CPU time; threads on idle cores add CPU time and not
+    wall time."""
     import multiprocessing
     import time
 
@@ -217,13 +222,14 @@ def measured_cost(V: np.ndarray, F: np.ndarray, method: str, params: dict) -> tu
             refs.write("5")  # the peak starts from here
         start = resident("VmRSS")
         mesh = clean_mesh(V, F)
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         error = None
         try:
             decompose(mesh, method=method, **params)
         except Exception as exc:
             error = f"{type(exc).__name__}: {exc}"
-        conn.send((time.perf_counter() - began, resident("VmHWM") - start, error))
+        seconds = min(time.perf_counter() - began, time.process_time() - began_cpu)
+        conn.send((seconds, resident("VmHWM") - start, error))
 
     ours, theirs = multiprocessing.Pipe()
     child = multiprocessing.get_context("fork").Process(target=run, args=(theirs,))

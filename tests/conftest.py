@@ -7,9 +7,11 @@ import importlib.util
 import os
 
 if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
-    # a test process (and what it starts) per core: MKL's threads would only contend, spinning, as
-    # a deployment's workers do with as many workers as cores (docs/deployment.md)
+    # a test process (and what it starts) per core: MKL's and OpenBLAS's threads would only
+    # contend, spinning, as a deployment's workers do with as many workers as cores
+    # (docs/deployment.md; lb's eigensolver took 4.21 s instead of 0.65 on test_costs' sphere)
     os.environ.setdefault("MKL_NUM_THREADS", "1")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import shutil
 import socket
 import subprocess
