@@ -180,7 +180,7 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     python = str(venv / "bin" / "python")
     for spec in (str(source), f"{source}[service]"):
         result = subprocess.run(
-            [python, "-m", "pip", "install", "-q", "--only-binary", ":all:", spec],
+            [python, "-m", "pip", "install", "-q", "--no-compile", "--only-binary", ":all:", spec],
             capture_output=True,
             text=True,
             timeout=1800,
