@@ -22,7 +22,7 @@ import shapespectra as ss
 from bench import report
 from bench.machine import machine_line
 from shapespectra.memory import OVERHEAD_BYTES, peak_bytes
-from shapespectra.testing import cost_extremes, cost_params, measured_cost
+from shapespectra.testing import cost_extremes, measured_cost
 
 
 def estimate(method: str, params: dict, vertices: int, faces: int) -> tuple[float, int]:
@@ -72,7 +72,7 @@ def main() -> None:
         for name, (V, F) in cost_extremes(args.scale).items():
             for method in args.methods:
                 chosen = ss.METHODS.lookup(method)
-                params = cost_params(method)
+                params = chosen.cost_params
                 resolved = chosen.resolve(params)
                 est_seconds, est_bytes = estimate(method, params, len(V), len(F))
                 seconds, added, error = measured_cost(V, F, method, params)

@@ -28,12 +28,12 @@ import statistics
 import time
 from pathlib import Path
 
-import igl
 import numpy as np
 
 import shapespectra as ss
 from bench import MESH_DIR, report, timed
 from bench.machine import machine_line
+from bench.solvers import load_cases
 from shapespectra.guards import PartBounds
 from shapespectra.operators import Geometry
 from shapespectra.solver import single_threaded_openblas
@@ -42,24 +42,8 @@ CASES = (("m1", {"steps": 20}), ("m3", {}))
 
 
 def meshes(mesh_dir: Path) -> list[tuple[str, ss.Mesh]]:
-    """nefertiti and its 18k-vertex decimation (as ``bench.solvers`` makes it)."""
-    nef = ss.load_mesh(mesh_dir / "nefertiti.obj")
-    V, F, *_ = igl.decimate(
-        np.asfortranarray(nef.vertices), np.asfortranarray(nef.faces.astype(np.int32)), 36000
-    )
-    small = ss.clean_mesh(np.asarray(V), np.asarray(F))
-    return [
-        (f"nefertiti decimated ({len(small.vertices):,} v)", small),
-        (f"nefertiti ({len(nef.vertices):,} v)", nef),
-    ]
-
-
-def step_times(flow) -> list[float]:
-    """Seconds between the states a flow yields (its steps, as the flow takes them)."""
-    stamps = []
-    for _ in flow:
-        stamps.append(time.perf_counter())
-    return list(np.diff(stamps))
+    """nefertiti's 18k-vertex decimation and nefertiti, as ``bench.solvers`` makes them."""
+    return [(name, mesh) for name, mesh, *_ in load_cases(mesh_dir)]
 
 
 def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, float]:
@@ -69,8 +53,11 @@ def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, fl
     geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
     decomposition, _ = timed(lambda: ss.decompose(mesh, method=method, **given), 2)
     flow = spec.flow(geom, params)
-    steps = step_times(flow)
-    states = list(spec.flow(geom, params))
+    states, stamps = [], []
+    for state in flow:  # the states, and the time between them: the steps as the flow takes them
+        states.append(state)
+        stamps.append(time.perf_counter())
+    steps = np.diff(stamps)
     k = len(states) // 2
     u = states[k].u
     dt = float(flow.times[k + 1] - flow.times[k])

@@ -13,8 +13,6 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from shapespectra.methods import METHODS
-
 
 def _edge_faces(F: np.ndarray) -> dict[tuple[int, int], list[int]]:
     around: dict[tuple[int, int], list[int]] = {}
@@ -191,11 +189,6 @@ def cost_extremes(scale: float = 1.0) -> dict:
         "ribbon": ribbon(int(40000 * scale)),
         "many parts": many_parts(int(500 * scale)),
     }
-
-
-def cost_params(method: str) -> dict:
-    """What a method runs with on :func:`cost_extremes`: its registry entry's ``cost_params``."""
-    return dict(METHODS[method].cost_params)
 
 
 def measured_cost(V: np.ndarray, F: np.ndarray, method: str, params: dict) -> tuple[float, int, str | None]:

@@ -4,19 +4,12 @@ from __future__ import annotations
 
 import json
 
-import redis
-
 from .errors import NotFound
-from .keys import Keys
+from .records import Records
 
 
-class Batches:
+class Batches(Records):
     """A batch's record: its items, filter and format."""
-
-    redis: redis.Redis
-    cache: redis.Redis
-    keys: Keys
-    ttl: int
 
     def put_batch(self, batch_id: str, record: dict) -> None:
         self.redis.set(self.keys.batch(batch_id), json.dumps(record), ex=self.ttl)

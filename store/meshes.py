@@ -13,22 +13,15 @@ import json
 import time
 
 import numpy as np
-import redis
 
 import shapespectra as ss
 
 from .errors import MeshEvicted, NotFound
-from .keys import Keys
-from .records import ANONYMOUS, REQUEST_TTL_FACTOR, raw_bytes
+from .records import ANONYMOUS, REQUEST_TTL_FACTOR, Records, raw_bytes
 
 
-class MeshRecords:
+class MeshRecords(Records):
     """A mesh's geometry, shared, and each client's upload of it."""
-
-    redis: redis.Redis
-    cache: redis.Redis
-    keys: Keys
-    ttl: int
 
     def put_mesh(
         self,

@@ -2,20 +2,12 @@
 
 from __future__ import annotations
 
-import redis
-
 from .errors import NotFound
-from .keys import Keys
-from .records import REQUEST_TTL_FACTOR
+from .records import REQUEST_TTL_FACTOR, Records
 
 
-class Owners:
+class Owners(Records):
     """The clients that claim a mesh, decomposition or batch."""
-
-    redis: redis.Redis
-    cache: redis.Redis
-    keys: Keys
-    ttl: int
 
     def add_owner(self, kind: str, ident: str, client: str) -> None:
         """Let ``client`` see the ``kind`` (mesh, decomposition, batch) ``ident``."""

@@ -8,8 +8,11 @@ import hashlib
 import json
 
 import numpy as np
+import redis
 
 import shapespectra as ss
+
+from .keys import Keys
 
 STORE_VERSION = 4
 """Changes whenever this layout changes; part of every decomposition id, so old entries are never misread."""
@@ -57,3 +60,13 @@ def decomposition_id(
 def raw_bytes(array: np.ndarray, dtype: str) -> memoryview:
     """The bytes of ``array`` as ``dtype`` (a view when it already is)."""
     return memoryview(np.ascontiguousarray(array, dtype=dtype)).cast("B")
+
+
+class Records:
+    """What each resource's part of :class:`store.Store` reads: the bookkeeping Redis, the cache
+    Redis, the key layout and the data's lifetime (set by ``Store.__init__``)."""
+
+    redis: redis.Redis
+    cache: redis.Redis
+    keys: Keys
+    ttl: int

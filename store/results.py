@@ -6,22 +6,15 @@ import json
 import time
 
 import numpy as np
-import redis
 
 import shapespectra as ss
 
 from .errors import NotFound, ResultExpired
-from .keys import Keys
-from .records import BAND_DTYPES, REQUEST_TTL_FACTOR
+from .records import BAND_DTYPES, REQUEST_TTL_FACTOR, Records
 
 
-class DecompositionRecords:
+class DecompositionRecords(Records):
     """What was asked for (the request), and the bands, tables and arrays computed for it."""
-
-    redis: redis.Redis
-    cache: redis.Redis
-    keys: Keys
-    ttl: int
 
     def put_request(self, dec_id: str, request: dict) -> None:
         self.redis.set(

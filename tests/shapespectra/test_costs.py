@@ -12,7 +12,7 @@ import pytest
 
 import shapespectra as ss
 from shapespectra.memory import WORKER_BYTES, peak_bytes
-from shapespectra.testing import cost_extremes, cost_params, measured_cost
+from shapespectra.testing import cost_extremes, measured_cost
 
 METHODS = list(ss.METHODS)
 
@@ -36,8 +36,8 @@ def test_each_method_costs_at_most_what_it_is_estimated_to(mesh):
     report = []
     for method in METHODS:
         chosen = ss.METHODS.lookup(method)
-        params = chosen.resolve(cost_params(method))
-        seconds, added, error = measured_cost(V, F, method, cost_params(method))
+        params = chosen.resolve(chosen.cost_params)
+        seconds, added, error = measured_cost(V, F, method, chosen.cost_params)
         if error is not None:  # refused before any work: the service refuses it at POST as well
             components = ss.clean_mesh(V, F).report["components"]
             with pytest.raises(ss.ParameterError):
