@@ -28,7 +28,7 @@ from bench.machine import machine_line, memory_mb
 from bench.scaling import build_mesh
 from bench.service_process import running_service
 from shapespectra.cli import EXAMPLE_MESH
-from shapespectra.export import write_mesh
+from shapespectra.formats import write_mesh
 
 
 def traced_peak_mb(fn, *args) -> float:

@@ -93,7 +93,7 @@ class IntakeDenied(ss.MeshError):
 def read_upload_file(stream, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
     """Read, clean and examine one upload from a binary ``stream`` (what a reader process does)."""
     mesh = ss.load_mesh(stream, fmt, limits=limits)
-    asset, plan, groups = ss.assets.examine(stream, mesh.report, mesh.vertices, mesh.faces)
+    asset, plan, groups = ss.formats.examine(stream, mesh.report, mesh.vertices, mesh.faces)
     parts = None if groups is None else ss.part_labels(mesh.faces, len(mesh.vertices), groups)
     return IntakeResult(mesh, mesh.summary(), asset, None if plan is None else plan.to_bytes(), parts)
 

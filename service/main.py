@@ -6,7 +6,7 @@ from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 import shapespectra as ss
-from shapespectra.export.normals import compile_now
+from shapespectra.formats.gltf.normals import compile_now
 from shapespectra.untangle import compile_now as compile_untangling
 from store import Settings, get_settings
 

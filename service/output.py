@@ -7,6 +7,7 @@ from __future__ import annotations
 from fastapi import Query, Response
 
 import shapespectra as ss
+from shapespectra.formats import KEEPERS
 
 from .schemas import DEFAULT_FORMAT
 
@@ -20,16 +21,19 @@ MESH_FILE_RESPONSE = {
 
 ASSET_QUERY = Query(
     True,
-    description="for a mesh whose upload is kept (mesh.report.asset.kept: a GLB, or an OBJ, PLY or zip with "
-    "more than geometry): the uploaded file in its own layout, materials, textures, UVs, colours, nodes and "
-    "other properties kept, with the positions (and normals) of the result; a kept GLB is compressed as "
-    "compress asks, a kept OBJ, PLY or zip only uncompressed (another compress is a 422); false: bare "
-    "geometry. Applies when the format is the upload's own (the X-Asset header says when it did)",
+    description="for a mesh whose upload is kept (mesh.report.asset.kept: an upload of "
+    f"{', '.join(KEEPERS)} with more than geometry): the uploaded file in its own layout, materials, textures, "
+    "UVs, colours, nodes and other properties kept, with the positions (and normals) of the result; a kept "
+    f"{', '.join(n for n, k in KEEPERS.items() if k.compress)} is compressed as compress asks, the others only "
+    "uncompressed (another compress is a 422); false: bare geometry. Applies when the format is the upload's "
+    "own (the X-Asset header says when it did)",
 )
 OUTPUT_FORMAT_QUERY = Query(
     None,
-    description=f"the file format: {', '.join(ss.EXPORT_FORMATS)} (or zip, for an OBJ uploaded in a zip with "
-    "its MTL and textures); default the upload's own when it is kept (see asset), else glb",
+    description=f"the file format: {', '.join(ss.EXPORT_FORMATS)} (or "
+    f"{', '.join(n for n, k in KEEPERS.items() if n not in ss.EXPORT_FORMATS)}, for a kept upload of it, such "
+    "as an OBJ uploaded in a zip with its MTL and textures); default the upload's own when it is kept (see "
+    "asset), else glb",
 )
 COMPRESS_QUERY = Query(
     "none",
@@ -50,7 +54,7 @@ def mesh_file(
     headers = {"X-Format": format, **(headers or {})}
     if filename:
         headers["Content-Disposition"] = f'attachment; filename="{filename}"'
-    media = ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else "application/zip"
+    media = ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else KEEPERS[format].media_type
     return Response(content, media_type=media, headers=headers)
 
 
@@ -58,11 +62,12 @@ def choose_output(format: str | None, own: str | None, asset: bool, compress: st
     """The format of a result and whether it is the kept upload itself: the format asked for,
     else the upload's own ``own`` (when it is kept), else glb; the kept upload when that is its
     own format and ``asset`` is on (the caller falls back to bare geometry if the kept file is
-    gone). A kept GLB is compressed as asked (:mod:`shapespectra.asset_compression`); for a kept
-    file of another format a ``compress`` other than none is refused."""
+    gone). A kept file whose format compresses kept files (its keeper's ``compress``: GLB) is
+    compressed as asked; for a kept file of another format a ``compress`` other than none is
+    refused."""
     wanted = (format or own or DEFAULT_FORMAT).lower()
     kept = bool(asset and own is not None and wanted == own)
-    if kept and compress != "none" and own != "glb":
+    if kept and compress != "none" and KEEPERS[own].compress is None:
         raise ss.ParameterError(
             "compress",
             f"this mesh's upload is kept as {own.upper()} (its materials, textures and layout), which is "
@@ -79,5 +84,6 @@ def kept_headers(notes: list[str]) -> dict[str, str]:
 
 
 def bare_format(wanted: str) -> str:
-    """The export format of a bare result for a wanted format (a zip's OBJ is an OBJ)."""
-    return "obj" if wanted == "zip" else wanted
+    """The export format of a bare result for a wanted format (its keeper's ``bare``: a zip's OBJ
+    is an OBJ)."""
+    return (KEEPERS[wanted].bare or wanted) if wanted in KEEPERS else wanted

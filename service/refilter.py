@@ -12,10 +12,12 @@ import hashlib
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 import shapespectra as ss
+from shapespectra.formats import KEEPERS
 from store import Store
 
 ASSETS_PER_DECOMPOSITION = 4
@@ -27,21 +29,21 @@ their own file; the most recently used are held)."""
 class KeptFile:
     """A client's kept upload, ready to write, and its compressions (one per encoding asked for:
     what is per file, the new layout and the bytes of every view a filter does not change, is
-    made once, :class:`shapespectra.asset_compression.GlbCompression`)."""
+    made once, by its format's keeper: :class:`shapespectra.formats.gltf.compression.GlbCompression`)."""
 
     asset: ss.assets.KeptAsset
-    compressions: dict[str, ss.asset_compression.GlbCompression] = field(default_factory=dict)
+    compressions: dict[str, Any] = field(default_factory=dict)
 
     @property
     def nbytes(self) -> int:
         return self.asset.nbytes + sum(c.nbytes for c in list(self.compressions.values()))
 
-    def compression(self, compress: str) -> ss.asset_compression.GlbCompression:
-        """The kept GLB's compression ``compress``, made on first use (two requests that race
+    def compression(self, compress: str) -> Any:
+        """The kept file's compression ``compress``, made on first use (two requests that race
         both make it; one is kept)."""
         made = self.compressions.get(compress)
         if made is None:
-            made = ss.asset_compression.GlbCompression.for_asset(self.asset, compress)
+            made = KEEPERS[self.asset.format].compression(self.asset, compress)
             made = self.compressions.setdefault(compress, made)
         return made
 
@@ -55,7 +57,7 @@ class CachedDecomposition:
         self.meta = meta
         self.synthesizer = store.synthesizer(dec_id, meta)
         self.faces = self.synthesizer.faces
-        self._encoders: dict[tuple[str, str], ss.export.MeshEncoder] = {}
+        self._encoders: dict[tuple[str, str], ss.formats.MeshEncoder] = {}
         self._lock = threading.Lock()
         self._store = store
         self._assets: OrderedDict[str, KeptFile] = OrderedDict()
@@ -96,7 +98,7 @@ class CachedDecomposition:
         if source is None or hashlib.sha256(source).hexdigest() != sha:
             return None, None  # evicted, or replaced between the two reads: bare geometry this time
         try:  # read at upload, in a reader process: here only its plan is loaded
-            asset = ss.assets.asset_from_plan(source, plan, self.faces)
+            asset = ss.formats.asset_from_plan(source, plan, self.faces)
         except ss.assets.AssetError:
             return None, None  # bare geometry if it ever fails here
         with self._lock:
@@ -113,11 +115,11 @@ class CachedDecomposition:
         compress: str = "none",
     ) -> tuple[bytes, str, ss.Untangled, list[str]] | None:
         """``client``'s kept upload with the filtered positions for ``gains`` ``(B,)``, encoded
-        as ``compress`` (a GLB's: :mod:`shapespectra.asset_compression`), its format, what
+        as ``compress`` (where its format's keeper compresses: GLB), its format, what
         untangling did and what the compression left as it was (notes), or ``None`` (none kept,
         or a kept file of a format that is not compressed)."""
         kept, own = self._kept_file(client)
-        if kept is None or (compress != "none" and own != "glb"):
+        if kept is None or (compress != "none" and KEEPERS[own].compression is None):
             return None
         compression = kept.compression(compress) if compress != "none" else None
         filtered = self.synthesizer.filtered(gains, untangle=untangle)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-_SUBMODULES = ("asset_compression", "assets", "compact", "intake", "methods", "parts")
+_SUBMODULES = ("assets", "compact", "formats", "intake", "methods", "parts")
 """The modules of the package it lists as its own (every module is reached as an attribute,
 ``ss.operators``, imported when first used)."""
 
@@ -28,10 +28,10 @@ _NAMES = {
     "bands": ("BandTable", "Synthesizer"),
     "decomposition": ("ALGORITHM_VERSION", "Decomposition", "decompose", "warm_up"),
     "errors": ("DecompositionFileError", "FlowError", "MeshError", "ParameterError", "ShapeSpectraError"),
-    "export": ("EXPORT_FORMATS", "export_mesh", "mesh_encoder", "write_mesh"),
     "filters": ("PRESETS", "Transfer"),
     "flows": ("Flow", "FlowState"),
-    "intake": ("FORMATS", "Mesh", "ReadLimits", "clean_mesh", "load_mesh"),
+    "formats": ("EXPORT_FORMATS", "FORMATS", "READERS", "export_mesh", "mesh_encoder", "write_mesh"),
+    "intake": ("Mesh", "ReadLimits", "clean_mesh", "load_mesh"),
     "methods": ("DEFAULT_METHOD", "METHODS", "FlowMethod", "Method", "flow", "register", "resolve_params"),
     "parts": ("decompose_parts", "part_labels"),
     "untangle": ("DEFAULT_UNTANGLE", "Untangled", "Untangler"),
@@ -64,14 +64,14 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # what a type checker and an editor see, the same names
-    from . import asset_compression, assets, compact, intake, methods, parts  # noqa: F401
+    from . import assets, compact, formats, intake, methods, parts  # noqa: F401
     from .bands import BandTable, Synthesizer  # noqa: F401
     from .decomposition import ALGORITHM_VERSION, Decomposition, decompose, warm_up  # noqa: F401
     from .errors import DecompositionFileError, FlowError, MeshError, ParameterError, ShapeSpectraError  # noqa: F401
-    from .export import EXPORT_FORMATS, export_mesh, mesh_encoder, write_mesh  # noqa: F401
     from .filters import PRESETS, Transfer  # noqa: F401
     from .flows import Flow, FlowState  # noqa: F401
-    from .intake import FORMATS, Mesh, ReadLimits, clean_mesh, load_mesh  # noqa: F401
+    from .formats import EXPORT_FORMATS, FORMATS, READERS, export_mesh, mesh_encoder, write_mesh  # noqa: F401
+    from .intake import Mesh, ReadLimits, clean_mesh, load_mesh  # noqa: F401
     from .methods import DEFAULT_METHOD, METHODS, FlowMethod, Method, flow, register, resolve_params  # noqa: F401
     from .parts import decompose_parts, part_labels  # noqa: F401
     from .untangle import DEFAULT_UNTANGLE, Untangled, Untangler  # noqa: F401

@@ -17,7 +17,7 @@ from typing import Literal, get_args, get_origin
 
 from .decomposition import Decomposition, decompose
 from .errors import MissingExtra, ParameterError, ShapeSpectraError
-from .export import EXPORT_FORMATS, write_mesh
+from .formats import EXPORT_FORMATS, READERS, write_mesh
 from .intake import load_mesh
 from .methods import DEFAULT_METHOD, METHODS
 from .parts import check_method, decompose_parts, glb_parts
@@ -274,8 +274,6 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .intake import FORMATS
-
     parser = OneLineParser(
         prog="shapespectra",
         description="Nonlinear spectral processing of 3D shapes (Brokman & Gilboa, SSVM 2021).",
@@ -284,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     formats = ", ".join(EXPORT_FORMATS)
 
     p = sub.add_parser("decompose", help="decompose a mesh into spectral bands (.npz)")
-    p.add_argument("mesh", help=f"a mesh file: {', '.join(FORMATS)}")
+    p.add_argument("mesh", help=f"a mesh file: {', '.join(READERS)}")
     p.add_argument("-o", "--output", help="output .npz (default: MESH.METHOD.npz here)")
     p.add_argument(
         "--solver", choices=BACKENDS, help="sparse solver backend (default: the fastest installed)"

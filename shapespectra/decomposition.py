@@ -302,7 +302,7 @@ def warm_up() -> float:
     """
     import trimesh
 
-    from .export import export_mesh
+    from .formats import export_mesh
 
     started = time.perf_counter()
     face_kernels.warm_up()  # numba and the compiled kernels first: every flow of this process takes them

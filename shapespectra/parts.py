@@ -56,7 +56,7 @@ def glb_parts(source: bytes, mesh: Mesh) -> np.ndarray:
     """``(n,)`` the part of each vertex of ``mesh``, read from the GLB ``source`` it was cleaned
     from: each mesh of the scene with the meshes that touch it (:func:`part_labels`); raises
     :class:`~shapespectra.assets.AssetError` for a GLB whose layout cannot be read back."""
-    from .assets import GlbAsset
+    from .formats.gltf.keeping import GlbAsset
 
     groups = GlbAsset(source, mesh.vertices, mesh.faces).mesh_of_vertices()
     return part_labels(mesh.faces, len(mesh.vertices), groups)

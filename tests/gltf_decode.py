@@ -9,7 +9,7 @@ import struct
 
 import numpy as np
 
-from shapespectra.assets import world_matrices
+from shapespectra.formats.gltf.keeping import world_matrices
 from tests.gltf_validator import validate_glb
 
 UPLOADS_OWN = {("UNUSED_MESH_TANGENT", "/meshes/0/primitives/1/attributes/TANGENT")}

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 import shapespectra as ss
-from shapespectra.intake import READERS
+from shapespectra.formats import READERS
 
 from ..schemas import FormatsPublic, WrittenFormat
 

@@ -10,7 +10,8 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 
 import shapespectra as ss
-from shapespectra.intake import FORMATS, HEAD_BYTES, cleaned_counts, sniff_format
+from shapespectra.formats import HEAD_BYTES, KEEPERS, READERS, sniff_format
+from shapespectra.intake import cleaned_counts
 from store import Store
 from store.errors import NotFound
 
@@ -43,11 +44,11 @@ def _format_of(explicit: str | None, upload: Upload) -> str:
         upload.file.seek(0)
     if not fmt:
         raise UnsupportedFormat(
-            f"cannot tell the mesh format; name it with ?format= (one of {', '.join(FORMATS)})"
+            f"cannot tell the mesh format; name it with ?format= (one of {', '.join(READERS)})"
         )
     fmt = fmt.lower()
-    if fmt not in FORMATS:
-        raise UnsupportedFormat(f"unsupported mesh format {fmt!r}; use one of {', '.join(FORMATS)}")
+    if fmt not in READERS:
+        raise UnsupportedFormat(f"unsupported mesh format {fmt!r}; use one of {', '.join(READERS)}")
     return fmt
 
 
@@ -93,7 +94,7 @@ async def upload_mesh(
     resources: ResourcesDep,
     client: ClientDep,
     format: str | None = Query(
-        None, description=f"one of {', '.join(FORMATS)}; default from the file name or content"
+        None, description=f"one of {', '.join(READERS)}; default from the file name or content"
     ),
 ):
     """Read the upload in a reader process (:mod:`service.intake`), keep the file when its layout
@@ -146,8 +147,8 @@ def get_mesh_file(
         source, _ = resources.store.mesh_asset(mesh_id, client)
         if source is not None:
             notes = []
-            if compress != "none":  # choose_output let only a kept GLB through
-                source, notes = ss.asset_compression.compress_glb(source, compress)
+            if compress != "none":  # choose_output let only a format that compresses kept files through
+                source, notes = KEEPERS[own].compress(source, compress)
             return mesh_file(source, own, filename=f"{mesh_id[:12]}.{own}", headers=kept_headers(notes))
     chosen = ss.EXPORT_FORMATS.lookup(bare_format(wanted))
     chosen.check_compress(compress)
@@ -168,7 +169,7 @@ def get_asset_map(mesh_id: access.OwnedMesh, resources: ResourcesDep, client: Cl
     source, plan = resources.store.mesh_asset(mesh_id, client)
     if source is None or resources.store.kept_asset(mesh_id, client)[0] != "glb":
         raise NotFound("kept GLB of mesh", mesh_id)
-    return {"primitives": ss.assets.asset_from_plan(source, plan, mesh.faces).vertex_map}
+    return {"primitives": ss.formats.asset_from_plan(source, plan, mesh.faces).vertex_map}
 
 
 @router.delete("/{mesh_id}", status_code=204, response_class=Response)

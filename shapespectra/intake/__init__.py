@@ -3,10 +3,10 @@
 One path for every format and every caller (the library, the command line, the service's
 upload readers):
 
-1. the source (a path, bytes or a binary stream) becomes a :class:`~.formats.Source`; what the
+1. the source (a path, bytes or a binary stream) becomes a :class:`shapespectra.formats.Source`; what the
    file may refer to is only what it carries (:mod:`.files`): a path's own folder for a path the
    caller named, nothing outside bytes or a stream, the other members of a zip;
-2. its reader (:data:`~.formats.READERS`, one module per format) checks what it declares against
+2. its reader (:data:`shapespectra.formats.READERS`, one module per format) checks what it declares against
    the :class:`~.limits.ReadLimits` and returns vertices and polygons;
 3. every polygon becomes triangles the same way, by its shape (:func:`~.polygons.triangulate`);
 4. the mesh is cleaned and hashed (:mod:`.cleaning`, :mod:`.mesh`).
@@ -21,30 +21,22 @@ from typing import BinaryIO
 import numpy as np
 
 from ..errors import MeshError
+from ..formats import RawMesh, Source, read_source
 from .cleaning import as_mesh, clean_mesh
 from .files import DirectoryFiles, NoFiles
-from .formats import HEAD_BYTES, READERS, RawMesh, Reader, Source, read_source, sniff_format
 from .limits import DEFAULT_MAX_VERTICES, ReadLimits, max_vertices_default
 from .mesh import CLEANING_STEPS, Mesh, cleaned_counts, geometry_hash, triangle_areas
 from .polygons import Ragged, triangulate
 from .up_axis import guess_up_axis
-
-FORMATS = tuple(READERS)
-"""Every readable format's name."""
 
 SourceLike = str | os.PathLike | bytes | bytearray | memoryview | BinaryIO
 
 __all__ = [
     "CLEANING_STEPS",
     "DEFAULT_MAX_VERTICES",
-    "FORMATS",
-    "HEAD_BYTES",
-    "READERS",
     "Mesh",
     "Ragged",
-    "RawMesh",
     "ReadLimits",
-    "Reader",
     "as_mesh",
     "clean_mesh",
     "cleaned_counts",
@@ -54,7 +46,6 @@ __all__ = [
     "max_vertices_default",
     "read_arrays",
     "read_raw",
-    "sniff_format",
     "triangle_areas",
     "triangulate",
 ]
@@ -75,7 +66,7 @@ def load_mesh(
     Parameters
     ----------
     source : a path, the file's bytes, or a seekable binary file object (read from its start)
-    format : one of :data:`FORMATS`; default from the path's suffix, or sniffed from the content
+    format : a readable format's name (:data:`shapespectra.formats.READERS`); default from the path's suffix, or sniffed from the content
     max_vertices : refuse meshes with more vertices (default :data:`DEFAULT_MAX_VERTICES`)
     limits : the other limits of the read (:class:`ReadLimits`; ``max_vertices`` wins over its own)
 

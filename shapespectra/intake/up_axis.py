@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..formats import FORMATS
+
 FLAT_BASE_SHARE = 0.02
 """A flat base: faces facing straight down (within 2.5 degrees) of at least this share of the area."""
 
@@ -11,7 +13,7 @@ FLAT_BASE_SHARE = 0.02
 def guess_up_axis(V: np.ndarray, F: np.ndarray, format: str | None = None) -> str:
     """The axis that is most likely up for a viewer, ``"y"`` or ``"z"``.
 
-    glTF is Y-up by its specification. Other files follow no rule: scans (busts, statues on a
+    glTF is Y-up by its specification (its format's ``y_up``). Other files follow no rule: scans (busts, statues on a
     cut base) are often Z-up, models from modelling tools Y-up. A mesh with a flat base facing
     -Z (faces within 2.5 degrees of straight down covering :data:`FLAT_BASE_SHARE` of the area,
     more than face -Y) is taken as Z-up, any other as Y-up.
@@ -20,7 +22,7 @@ def guess_up_axis(V: np.ndarray, F: np.ndarray, format: str | None = None) -> st
     ----------
     V : (n, 3) vertices; F : (m, 3) faces; format : the file's format (``"glb"``, ``"obj"``, ...)
     """
-    if format in ("glb", "gltf"):
+    if format in FORMATS and FORMATS[format].y_up:
         return "y"
     normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     areas = np.linalg.norm(normals, axis=1)

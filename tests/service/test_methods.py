@@ -95,7 +95,7 @@ def test_formats_list_what_is_read_and_written_in_which_encodings(client, cow_id
     read, every one written with the encodings it answers (meshopt only where meshoptimizer is)."""
     import importlib.util
 
-    from shapespectra.intake import FORMATS
+    from shapespectra.formats import READERS as FORMATS
 
     body = client.get("/v1/formats").json()
     assert list(body["read"]) == list(FORMATS) and "zip" in body["read"]

@@ -933,7 +933,7 @@ def test_a_zipped_asset_is_offered_picked_and_downloaded_as_a_zip(page, tmp_path
     import io
     import zipfile
 
-    from shapespectra.intake import FORMATS
+    from shapespectra.formats import READERS as FORMATS
     from tests.samples import textured_obj
 
     accept = page.get_attribute("#file", "accept")

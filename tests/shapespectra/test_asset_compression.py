@@ -1,4 +1,4 @@
-"""Kept GLBs compressed (shapespectra.asset_compression): the geometry quantised (and meshopt
+"""Kept GLBs compressed (shapespectra.formats.gltf.compression): the geometry quantised (and meshopt
 encoded), everything else as the upload had it, read back by the tests' own decoder."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import shapespectra as ss
-from shapespectra.asset_compression import GlbCompression, compress_glb
-from shapespectra.assets import GlbAsset
+from shapespectra.formats.gltf.compression import GlbCompression, compress_glb
+from shapespectra.formats.gltf.keeping import GlbAsset
 from tests.gltf_decode import (
     accessor,
     assert_valid,

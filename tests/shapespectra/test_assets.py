@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import shapespectra as ss
-from shapespectra.assets import AssetError, GlbAsset
+from shapespectra.assets import AssetError
+from shapespectra.formats.gltf.keeping import GlbAsset
 from tests.gltf_decode import chunks
 from tests.gltf_decode import raw_accessor as accessor
 from tests.gltf_validator import validate_glb
@@ -178,7 +179,7 @@ def test_a_compressed_asset_is_refused_clearly(asset):
 
 
 def test_an_obj_keeps_its_uvs_materials_and_face_layout():
-    from shapespectra.assets import ObjAsset
+    from shapespectra.formats.obj import ObjAsset
     from tests.samples import textured_obj
 
     source, _, _ = textured_obj()
@@ -210,7 +211,7 @@ def test_an_obj_keeps_its_uvs_materials_and_face_layout():
 
 @pytest.mark.parametrize("binary", [True, False])
 def test_a_ply_keeps_its_colours_and_other_properties(binary):
-    from shapespectra.assets import PlyAsset
+    from shapespectra.formats.ply import PlyAsset
     from tests.samples import coloured_ply
 
     source = coloured_ply(binary)
@@ -273,11 +274,11 @@ def test_a_writer_made_from_its_plan_counts_what_it_holds(kind):
 
     source, fmt = kept_files()[kind]
     mesh = ss.load_mesh(source, fmt)
-    entry, plan, _ = ss.assets.examine(io.BytesIO(source), mesh.report, mesh.vertices, mesh.faces)
+    entry, plan, _ = ss.formats.examine(io.BytesIO(source), mesh.report, mesh.vertices, mesh.faces)
     assert entry["kept"], entry
     plan = plan.to_bytes()
     tracemalloc.start()
-    writer = ss.assets.asset_from_plan(source, plan, mesh.faces)
+    writer = ss.formats.asset_from_plan(source, plan, mesh.faces)
     allocated = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     held = allocated + len(source) + len(plan)
@@ -287,6 +288,6 @@ def test_a_writer_made_from_its_plan_counts_what_it_holds(kind):
     )  # (a few KB of header objects aside)
     # and it writes what a writer that read the file writes
     filtered = mesh.vertices * 1.01
-    assert writer.write(filtered) == ss.assets.ASSET_WRITERS[fmt](source, mesh.vertices, mesh.faces).write(
+    assert writer.write(filtered) == ss.formats.KEEPERS[fmt].asset(source, mesh.vertices, mesh.faces).write(
         filtered
     )

@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from shapespectra.export.normals import normals_and_bounds
+from shapespectra.formats.gltf.normals import normals_and_bounds
 from tests.conftest import REAL_MESHES
 from tests.gltf_validator import assert_clean, validate_glb
 
@@ -159,7 +159,7 @@ def test_every_glb_encoding_reads_back_and_is_clean(cow, tmp_path, compress):
     doc, positions, normals, faces = read_glb(data)
     plain = read_glb(ss.export_mesh(V, dec.faces, "glb"))
     side = np.ptp(V, axis=0).max()
-    tolerance = 0 if compress == "none" else side / ss.export.glb.GRID / 2 + 1e-6 * side
+    tolerance = 0 if compress == "none" else side / ss.formats.gltf.writing.GRID / 2 + 1e-6 * side
     assert np.abs(positions - V.astype(np.float32)).max() <= tolerance
     assert np.abs(normals - plain[2]).max() <= (1e-7 if compress == "none" else 1 / 127)
     assert canonical_triangles(faces) == canonical_triangles(dec.faces)
@@ -185,7 +185,7 @@ def test_compression_is_glbs_only():
 def test_the_writers_normals_in_numpy_are_the_compiled_ones_to_the_last_bit(mesh_path):
     """Small meshes in a process without numba take the NumPy normals: the same float32 sums in
     the same order, so the same GLB; a face without area and a vertex no face uses among them."""
-    from shapespectra.export import normals
+    from shapespectra.formats.gltf import normals
 
     mesh = ss.load_mesh(mesh_path)
     V = np.vstack([mesh.vertices, mesh.vertices[:1] * 2]).astype(np.float32)

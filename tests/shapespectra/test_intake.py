@@ -19,7 +19,8 @@ import pytest
 import trimesh
 
 import shapespectra as ss
-from shapespectra.intake import READERS, ReadLimits, read_raw, triangle_areas, triangulate
+from shapespectra.formats import READERS
+from shapespectra.intake import ReadLimits, read_raw, triangle_areas, triangulate
 from shapespectra.intake.polygons import Ragged, strip_triangles
 from tests.samples import (
     CUBE_QUADS,
@@ -383,7 +384,8 @@ def test_a_ply_element_of_more_records_than_its_file_holds_is_refused_before_its
 
 
 def test_every_format_is_in_the_readers_table():
-    assert list(READERS) == list(ss.FORMATS) == ["obj", "ply", "stl", "off", "glb", "gltf", "zip"]
+    assert list(READERS) == [name for name, f in ss.FORMATS.items() if f.reader is not None]
+    assert list(READERS) == ["glb", "gltf", "obj", "ply", "stl", "off", "zip"]
     for name, reader in READERS.items():
         assert reader.name == name and reader.description
 
@@ -603,7 +605,7 @@ def test_a_zip_directory_of_more_records_than_its_end_record_declares_is_refused
 def test_zipfile_reads_no_more_of_a_directory_than_was_checked(monkeypatch):
     """Should a Python's zipfile find another directory than the one checked, its read of more
     than that is refused."""
-    from shapespectra.intake.formats import zip as zip_reader
+    from shapespectra.formats import zip as zip_reader
     from tests.samples import lying_directory_zip
 
     cube = polygon_file("obj", CUBE_V, CUBE_QUADS.tolist())
@@ -739,10 +741,10 @@ def test_a_zip_member_that_lies_about_its_size_is_unpacked_no_further():
     seconds, peak = time.perf_counter() - started, tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert mesh.faces.shape == (12, 3) and peak < 50e6 and seconds < 2, (peak, seconds)
-    entry, plan, _ = ss.assets.examine(io.BytesIO(bomb), mesh.report, mesh.vertices, mesh.faces)
+    entry, plan, _ = ss.formats.examine(io.BytesIO(bomb), mesh.report, mesh.vertices, mesh.faces)
     assert entry["kept"]
     tracemalloc.start()
-    writer = ss.assets.asset_from_plan(bomb, plan, mesh.faces)  # as the API makes it
+    writer = ss.formats.asset_from_plan(bomb, plan, mesh.faces)  # as the API makes it
     written = writer.write(mesh.vertices)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()

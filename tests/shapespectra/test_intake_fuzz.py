@@ -201,7 +201,7 @@ def test_mutated_files_read_or_are_refused(seed, steps, named):
 
 
 @settings(max_examples=EXAMPLES, deadline=None, database=None)
-@given(data=st.binary(max_size=4096), fmt=st.sampled_from([None, *ss.FORMATS]))
+@given(data=st.binary(max_size=4096), fmt=st.sampled_from([None, *ss.READERS]))
 def test_random_bytes_are_refused_or_read(data, fmt):
     check_read(data, fmt)
 

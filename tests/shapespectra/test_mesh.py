@@ -257,7 +257,7 @@ def test_non_utf8_comments_and_tiny_meshes_are_read():
 @pytest.mark.parametrize("fmt", ["ply", "stl", "glb", "obj"])
 def test_paths_file_objects_and_bytes_read_alike(cow, tmp_path, fmt):
     path = tmp_path / f"cow.{fmt}"
-    ss.export.write_mesh(path, cow.vertices, cow.faces)
+    ss.write_mesh(path, cow.vertices, cow.faces)
     from_path = ss.load_mesh(path)
     with path.open("rb") as stream:
         stream.read(7)  # a file object is read from its start wherever it stands

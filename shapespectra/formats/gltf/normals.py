@@ -44,7 +44,7 @@ def _normals_and_bounds_py(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np
 
 def _normals_and_bounds_np(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The same in NumPy, the sums in the same order (face by face, corner by corner), in float32."""
-    from ..face_kernels import face_normals
+    from ...face_kernels import face_normals
 
     n = face_normals(V, F)
     N = np.zeros((V.shape[0], 3), np.float32)
@@ -65,7 +65,7 @@ def _kernel():
     costs a process 0.3 s and 80 MB, which only the writers need."""
     import numba
 
-    from ..face_kernels import announce_compiling
+    from ...face_kernels import announce_compiling
 
     announce_compiling(_normals_and_bounds_py)
     return numba.njit(cache=True, nogil=True)(_normals_and_bounds_py)
@@ -76,7 +76,7 @@ def normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.nda
     the area-weighted unit normals ``(n, 3)`` float32, ``(0, 0, 1)`` at a vertex whose faces have
     no area (or that has none), and the per-axis minimum and maximum ``(3,)`` of ``V``; compiled,
     or in NumPy for a small mesh in a process without numba (:func:`..face_kernels.compiled_for`)."""
-    from ..face_kernels import compiled_for
+    from ...face_kernels import compiled_for
 
     return _kernel()(V, F) if compiled_for(len(F)) else _normals_and_bounds_np(V, F)
 

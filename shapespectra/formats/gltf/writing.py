@@ -2,8 +2,7 @@
 
 Every GLB the project writes comes from here (the re-filter, mesh downloads, the command line,
 batches). The faces never change between re-filters of one decomposition, so :class:`GlbEncoder`
-prepares everything that depends on them once (against trimesh's exporter: bench/README.md,
-"Re-filter over HTTP").
+prepares everything that depends on them once.
 Three encodings (:data:`COMPRESSIONS`):
 
 * ``"none"``: float32 positions and normals, uint32 indices; every glTF reader takes it;
@@ -24,13 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import glb
-from ..errors import ParameterError
-from . import EXPORT_FORMATS, ExportFormat
+from ...errors import ParameterError
+from . import container as glb
+from .container import ARRAY_BUFFER, BYTE, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT, UNSIGNED_SHORT
 from .normals import normals_and_bounds
-
-_BYTE, _UINT16, _UINT32, _FLOAT = 5120, 5123, 5125, 5126
-_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 MATERIAL = {
     "name": "shapespectra",
@@ -133,7 +129,7 @@ class GlbEncoder:
             F = reordered.astype(np.int32).reshape(-1, 3)
         self.faces = F
         small = compress != "none" and (not F.size or F.max() < 65535)
-        self.index_type = _UINT16 if small else _UINT32
+        self.index_type = UNSIGNED_SHORT if small else UNSIGNED_INT
         indices = F.astype("<u2" if small else "<u4").ravel()
         if compress == "meshopt":
             meshoptimizer.encode_index_version(1)
@@ -163,7 +159,7 @@ class GlbEncoder:
                     View(_raw(positions), positions.nbytes, 12, n),
                     View(_raw(normals), normals.nbytes, 12, n),
                 ],
-                [_FLOAT, _FLOAT],
+                [FLOAT, FLOAT],
                 self.indices,
                 self.index_type,
                 (low.tolist(), high.tolist()),
@@ -188,7 +184,7 @@ class GlbEncoder:
             views = [View(_raw(a), a.nbytes, a.itemsize * 4, n) for a in views]
         return _glb(
             views,
-            [_UINT16, _BYTE],
+            [UNSIGNED_SHORT, BYTE],
             self.indices,
             self.index_type,
             ([0, 0, 0], top),
@@ -222,14 +218,14 @@ def _glb(
 ) -> bytes:
     """A GLB of one primitive: POSITION and NORMAL ``attributes`` of component ``types``, indices."""
     compressed = indices.mode is not None
-    quantized = types[0] != _FLOAT
+    quantized = types[0] != FLOAT
     chunks, views, stored, fallback = [], [], 0, 0
     for view, target in zip(
-        [*attributes, indices], (_ARRAY_BUFFER, _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER), strict=True
+        [*attributes, indices], (ARRAY_BUFFER, ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER), strict=True
     ):
         entry = {"buffer": 1 if compressed else 0, "byteOffset": fallback if compressed else stored}
         entry.update(byteLength=view.length, target=target)
-        if view.stride is not None and target == _ARRAY_BUFFER and quantized:
+        if view.stride is not None and target == ARRAY_BUFFER and quantized:
             entry["byteStride"] = view.stride
         if compressed:
             entry["extensions"] = {
@@ -293,17 +289,3 @@ def _glb(
             *chunks,
         ]
     )
-
-
-EXPORT_FORMATS.register(
-    ExportFormat(
-        "glb",
-        "model/gltf-binary",
-        "binary glTF 2.0 with normals",
-        GlbEncoder,
-        rank=0,
-        vertex_dtype="float32",
-        compressions=COMPRESSIONS,
-        needs=(("meshopt", "meshoptimizer"),),
-    )
-)

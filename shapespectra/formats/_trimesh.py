@@ -1,18 +1,21 @@
-"""trimesh's format loaders, called directly, under the lock its readers and writers share."""
+"""trimesh's format loaders and exporters, called directly, under the lock they share."""
 
 from __future__ import annotations
 
 import threading
-from typing import BinaryIO
+from collections.abc import Callable
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
-from ..files import Files
+if TYPE_CHECKING:
+    from ..intake.files import Files
+    from ._writing import MeshEncoder
 
 TRIMESH_LOCK = threading.Lock()
 """trimesh's readers are not thread-safe (concurrent PLY reads in one process raised
 "AST constructor recursion depth mismatch" in the service's soak test): one read or write at a
-time (:mod:`shapespectra.export` takes it too)."""
+time."""
 
 
 def _resolver(files: Files):
@@ -87,3 +90,27 @@ def arrays_of(kwargs: dict) -> tuple[np.ndarray, np.ndarray]:
     V = np.zeros((0, 3)) if V is None else np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.zeros((0, 3), np.int64) if F is None else F
     return V, F
+
+
+def trimesh_encoder(file_type: str, **options) -> Callable[[np.ndarray], MeshEncoder]:
+    """An ``encoder(faces)`` that writes ``file_type`` with trimesh (under its lock).
+
+    ``options`` go to trimesh's exporter; a callable option is called with the vertices first.
+    """
+
+    def encoder(faces: np.ndarray) -> MeshEncoder:
+        F = np.asarray(faces)
+
+        def encode(V: np.ndarray) -> bytes:
+            import trimesh  # (imported when a file is written: `import shapespectra` stays quick)
+
+            V = np.asarray(V, dtype=np.float64)
+            mesh = trimesh.Trimesh(V, F, process=False)
+            given = {k: (v(V) if callable(v) else v) for k, v in options.items()}
+            with TRIMESH_LOCK:
+                data = mesh.export(file_type=file_type, **given)
+            return data.encode() if isinstance(data, str) else data
+
+        return encode
+
+    return encoder

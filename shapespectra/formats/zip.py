@@ -1,27 +1,34 @@
 """A zip holding one mesh file and what it refers to: an OBJ with its MTL and textures, a glTF
-with its buffers and images, or any one mesh file alone.
+with its buffers and images, or any one mesh file alone. A zip of an OBJ is kept (:class:`ZippedObjAsset`): its OBJ written
+back as :class:`~.obj.ObjAsset` does, every other member copied as it is.
 
 Before anything is unpacked, the zip is checked against the read's limits: its members, declared
 by its end record and counted in its central directory before ``zipfile`` parses it
 (:func:`check_directory`), and their unpacked sizes all together (the service counts them against
 its upload limit); each image's pixels, from its header. Members are stored or deflated (what
 zip tools write), and are unpacked a chunk at a time, never past the size they declare
-(:func:`~..files.read_member`): a member that lies about its size gets no further. They are read
-from the zip only, through :class:`~..files.ZipFiles`; nothing is written anywhere.
+(:func:`~shapespectra.intake.files.read_member`): a member that lies about its size gets no further. They are read
+from the zip only, through :class:`~shapespectra.intake.files.ZipFiles`; nothing is written anywhere.
 """
 
 from __future__ import annotations
 
+import io
 import struct
 import zipfile
 from dataclasses import dataclass
 from pathlib import PurePosixPath
+from typing import BinaryIO
 
-from ...errors import MeshError
-from ..files import UNPACKED, ZipFiles, read_member
-from ..images import check_image
-from ..limits import ReadLimits
-from . import READERS, RawMesh, Reader, Source, read_source
+import numpy as np
+
+from ..assets import AssetError, Plan, object_nbytes
+from ..errors import MeshError
+from ..intake.files import UNPACKED, ZipFiles, read_member
+from ..intake.images import check_image
+from ..intake.limits import ReadLimits
+from . import FORMATS, READERS, Format, Keeper, RawMesh, Reader, Source, read_source
+from .obj import ObjAsset
 
 ZIP_MAGIC = b"PK\x03\x04"
 END_RECORD = b"PK\x05\x06"
@@ -220,13 +227,155 @@ def sniff(head: bytes, size: int) -> bool:
     return head.startswith(ZIP_MAGIC)
 
 
-READERS.register(
-    Reader(
+class ZippedObjAsset:
+    """A zip of one OBJ with its MTL and textures: the OBJ written back as :class:`ObjAsset` does,
+    every other member copied as it is, compressed bytes and all (a texture is never unpacked
+    or packed again), in the members' order, names and compression.
+
+    Parameters
+    ----------
+    source : the zip's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+
+    format = "zip"
+    scene_meshes = 1
+    """One mesh: the file is one shape."""
+
+    def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
+        self.source = bytes(source)
+        self.member = obj_member(self.source)
+        self._layout = _ZipLayout(self.source, self.member)
+        with zipfile.ZipFile(io.BytesIO(self.source)) as archive:
+            self.obj = ObjAsset(read_member(archive, archive.getinfo(self.member)), cleaned, faces)
+        self.notes = self.obj.notes
+        self.plan = Plan("zip", {"member": self.member, "obj": self.obj.plan.meta}, self.obj.plan.arrays)
+
+    @classmethod
+    def from_plan(cls, source: bytes, plan: Plan, faces: np.ndarray) -> ZippedObjAsset:
+        asset = cls.__new__(cls)
+        asset.source = bytes(source)
+        asset.member = plan.meta["member"]
+        asset._layout = _ZipLayout(asset.source, asset.member)
+        with zipfile.ZipFile(io.BytesIO(asset.source)) as archive:  # unpacked a bounded chunk at a time
+            member = read_member(archive, archive.getinfo(asset.member))
+        asset.obj = ObjAsset.from_plan(member, Plan("obj", plan.meta["obj"], plan.arrays), faces)
+        asset.notes = asset.obj.notes
+        asset.plan = plan
+        return asset
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held: the zip, its directory's records, its OBJ unpacked and the OBJ's spans."""
+        return len(self.source) + self._layout.nbytes + self.obj.nbytes
+
+    def write(self, filtered: np.ndarray) -> bytes:
+        return self._layout.with_member(self.obj.write(filtered))
+
+
+class _ZipLayout:
+    """Where a zip's records are, so that one member is replaced and every other one copied raw.
+
+    A zip is its members' local records (header, data, descriptor) one after the other, then a
+    central directory of one record per member pointing at its local record, then an end record:
+    the replaced member gets a new local and central record, every other local record is copied
+    and its central record's pointer moved. ZIP64 archives are not written back this way.
+    """
+
+    def __init__(self, source: bytes, member: str):
+        end = source.rfind(b"PK\x05\x06")
+        if end < 0 or end + 22 > len(source):
+            raise AssetError("not a readable zip: no end-of-directory record")
+        _, _, _, entries, size, offset, _ = struct.unpack_from("<HHHHIIH", source, end + 4)
+        if 0xFFFFFFFF in (size, offset) or entries == 0xFFFF:
+            raise AssetError("a ZIP64 archive is written back as bare geometry")
+        self.source, self.end, self.directory = source, end, offset
+        with zipfile.ZipFile(io.BytesIO(source)) as archive:
+            infos = archive.infolist()
+        # (name, date and time, attributes, system, local header offset, the central record's
+        # bytes), in directory order
+        self.records: list[tuple] = []
+        at = offset
+        for info in infos:
+            if source[at : at + 4] != b"PK\x01\x02":
+                raise AssetError("not a readable zip: its central directory is broken")
+            names, extras, comments = struct.unpack_from("<HHH", source, at + 28)
+            local = struct.unpack_from("<I", source, at + 42)[0]
+            length = 46 + names + extras + comments
+            attributes = (info.filename, info.date_time, info.external_attr, info.create_system)
+            self.records.append((*attributes, local, source[at : at + length]))
+            at += length
+        if member not in {record[0] for record in self.records}:
+            raise AssetError(f"the zip has no member {member!r}")
+        self.member = member
+        self.nbytes = object_nbytes(self.records)
+
+    def with_member(self, data: bytes) -> bytes:
+        """The zip with ``data`` as the member's content (deflated, fast), the rest as it was."""
+        name, date_time, attributes, system, _, _ = next(r for r in self.records if r[0] == self.member)
+        single = io.BytesIO()
+        with zipfile.ZipFile(single, "w") as archive:
+            written = zipfile.ZipInfo(name, date_time)
+            written.external_attr, written.create_system = attributes, system
+            archive.writestr(written, data, compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
+        single = single.getvalue()
+        end = single.rfind(b"PK\x05\x06")
+        size, offset = struct.unpack_from("<II", single, end + 12)
+        new_local, new_central = single[:offset], single[offset : offset + size]
+        starts = sorted(record[4] for record in self.records) + [self.directory]
+        extent = dict(zip(starts[:-1], starts[1:], strict=True))
+        view = memoryview(self.source)
+        pieces, moved, position = [view[: starts[0]]], {}, starts[0]
+        for name, *_, local, _ in sorted(self.records, key=lambda record: record[4]):
+            moved[name] = position
+            piece = new_local if name == self.member else view[local : extent[local]]
+            pieces.append(piece)
+            position += len(piece)
+        directory_start = position
+        for name, *_, central in self.records:
+            central = new_central if name == self.member else central
+            pieces.append(central[:42] + struct.pack("<I", moved[name]) + central[46:])
+            position += len(central)
+        record = bytearray(self.source[self.end :])
+        struct.pack_into("<II", record, 12, position - directory_start, directory_start)
+        pieces.append(record)
+        return b"".join(pieces)
+
+
+def obj_member(source: bytes) -> str:
+    """The name of the one OBJ in a zip; raises :class:`AssetError` for none or several."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(bytes(source))) as archive:
+            found = [
+                info
+                for info in archive.infolist()
+                if info.filename.lower().endswith(".obj") and not info.filename.startswith("__MACOSX/")
+            ]
+    except zipfile.BadZipFile as exc:
+        raise AssetError(f"not a readable zip: {exc}") from None
+    if len(found) != 1:
+        raise AssetError(f"a zip upload must hold exactly one .obj file, this one holds {len(found)}")
+    return found[0].filename
+
+
+
+def declines(stream: BinaryIO, report: dict) -> str | None:
+    """A zip is kept when its mesh is an OBJ (with its MTL and textures: a zip holds more than the
+    bare geometry); a zipped mesh of another format is not, as that format says."""
+    member = (report.get("zip_member") or {}).get("format")
+    if member == "obj":
+        return None
+    if member in FORMATS and FORMATS[member].keeper is None:
+        return FORMATS[member].not_kept
+    return f"a zipped {str(member).upper()} is written back as bare geometry"
+
+
+FORMATS.register(
+    Format(
         "zip",
-        "a zip of one mesh file with what it refers to (MTL, textures, buffers)",
-        read,
-        sniff,
         rank=6,
-        sniff_order=0,
+        reader=Reader(
+            "zip", "a zip of one mesh file with what it refers to (MTL, textures, buffers)", read, sniff, sniff_order=0
+        ),
+        keeper=Keeper(ZippedObjAsset, declines, media_type="application/zip", bare="obj"),
     )
 )

@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 
-from ...errors import MeshError
+from ..errors import MeshError
 
 _SPACE = np.zeros(256, dtype=bool)
 _SPACE[[9, 10, 11, 12, 13, 32]] = True

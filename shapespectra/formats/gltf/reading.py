@@ -5,7 +5,7 @@ Before any buffer is decoded, the document is checked against the read's limits:
 primitives, accessors and images, the primitives as the scene places them (instancing counts
 each placement) and the vertices and faces they come to, every accessor within its buffer view
 and all of them decoding to no more than the upload limit, the node hierarchy (a forest of at
-most :data:`~..limits.MAX_SCENE_DEPTH` levels, no node with two parents, no cycle) and the
+most :data:`~shapespectra.intake.limits.MAX_SCENE_DEPTH` levels, no node with two parents, no cycle) and the
 pixels each embedded image declares (an image of no known format is refused).
 
 The geometry's sparse accessors (a POSITION or indices accessor whose ``sparse`` substitution
@@ -22,13 +22,14 @@ import struct
 
 import numpy as np
 
-from ... import glb
 from ...errors import MeshError
-from ..files import Files
-from ..images import check_image
-from ..limits import MAX_SCENE_DEPTH, ReadLimits
-from . import READERS, RawMesh, Reader, Source
-from ._trimesh import scene_arrays
+from ...intake.files import Files
+from ...intake.images import check_image
+from ...intake.limits import MAX_SCENE_DEPTH, ReadLimits
+from .._reading import RawMesh, Source
+from .._trimesh import scene_arrays
+from . import container as glb
+from .container import COMPONENT_DTYPES, UNSIGNED_BYTE, UNSIGNED_INT, UNSIGNED_SHORT
 
 IMAGE_HEAD_BYTES = 1 << 18
 """Bytes of an image read to learn its size (a JPEG's header may follow tens of KB of metadata)."""
@@ -115,7 +116,7 @@ def check_document(doc: dict, limits: ReadLimits) -> None:
     limits.check_declared("the glTF's scene places", corners, faces=faces)
 
 
-COMPONENT_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+COMPONENT_BYTES = {component: int(dtype[-1]) for component, dtype in COMPONENT_DTYPES.items()}
 TYPE_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
@@ -242,7 +243,7 @@ def _count(accessors: list, index) -> int:
     return count if isinstance(count, int) and count > 0 else 0
 
 
-SPARSE_INDICES = {5121: "<u1", 5123: "<u2", 5125: "<u4"}
+SPARSE_INDICES = {component: COMPONENT_DTYPES[component] for component in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)}
 """The component types a sparse accessor's indices may have (glTF 2.0, 3.6.2.3)."""
 
 
@@ -405,25 +406,3 @@ def read_gltf(source: Source, limits: ReadLimits) -> RawMesh:
     if dense is not None:
         data = json.dumps(dense).encode()
     return RawMesh(*scene_arrays(io.BytesIO(data), "gltf", source.files))
-
-
-READERS.register(
-    Reader(
-        "glb",
-        "glTF 2.0 binary (GLB)",
-        read_glb,
-        lambda head, size: head.startswith(glb.MAGIC),
-        rank=4,
-        sniff_order=0,
-    )
-)
-READERS.register(
-    Reader(
-        "gltf",
-        "glTF 2.0 JSON (buffers as data: URIs, or files of its zip)",
-        read_gltf,
-        lambda head, size: head[:512].lstrip().startswith(b"{"),
-        rank=5,
-        sniff_order=10,
-    )
-)

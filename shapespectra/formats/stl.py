@@ -1,12 +1,13 @@
-"""STL: a triangle soup, binary (float32 corners, read straight into arrays) or ASCII."""
+"""STL: a triangle soup, binary (float32 corners, read straight into arrays) or ASCII; written
+binary by trimesh's exporter. It holds nothing but geometry: nothing to keep."""
 
 from __future__ import annotations
 
 import io
 
-from ..limits import ReadLimits
-from . import READERS, RawMesh, Reader, Source
-from ._trimesh import arrays_of, loader_kwargs
+from ..intake.limits import ReadLimits
+from . import FORMATS, ExportFormat, Format, RawMesh, Reader, Source
+from ._trimesh import arrays_of, loader_kwargs, trimesh_encoder
 
 
 def is_binary(head: bytes, size: int) -> bool:
@@ -32,4 +33,13 @@ def sniff(head: bytes, size: int) -> bool:
     return is_binary(head, size) or head[:512].lstrip().startswith(b"solid")
 
 
-READERS.register(Reader("stl", "STL, binary or ASCII triangle soup", read, sniff, rank=2, sniff_order=20))
+FORMATS.register(
+    Format(
+        "stl",
+        rank=4,
+        reader=Reader("stl", "STL, binary or ASCII triangle soup", read, sniff, sniff_order=20),
+        writer=ExportFormat(
+            "stl", "model/stl", "STL, binary triangle soup", trimesh_encoder("stl"), vertex_dtype="float32"
+        ),
+    )
+)

@@ -7,11 +7,11 @@ import re
 
 import numpy as np
 
-from ...errors import MeshError
-from ..limits import ReadLimits
-from ..polygons import Ragged
-from . import READERS, RawMesh, Reader, Source
-from .text_numbers import numbers_by_line
+from ..errors import MeshError
+from ..intake.limits import ReadLimits
+from ..intake.polygons import Ragged
+from . import FORMATS, Format, RawMesh, Reader, Source
+from ._text_numbers import numbers_by_line
 
 _KEYWORD = re.compile(rb"\s*(ST)?C?N?(?P<dim>4|n)?OFF(?![A-Za-z])")
 _COMMENT = re.compile(rb"#[^\n]*")
@@ -73,6 +73,11 @@ def sniff(head: bytes, size: int) -> bool:
     return _KEYWORD.match(head[:512]) is not None
 
 
-READERS.register(
-    Reader("off", "OFF (Object File Format), ASCII", read, sniff, rank=3, sniff_order=10, declared=declared)
+FORMATS.register(
+    Format(
+        "off",
+        rank=5,
+        reader=Reader("off", "OFF (Object File Format), ASCII", read, sniff, sniff_order=10, declared=declared),
+        not_kept="an OFF file's colours, if any, are not kept: results are bare geometry",
+    )
 )

@@ -1,7 +1,7 @@
 """JSON: ``{"vertices": [[x, y, z], ...], "faces": [[i, j, k], ...]}``, for scripts and tests.
 
 Written by orjson from the arrays themselves: ten times faster than ``json.dumps`` of their
-lists (14 ms against 143 for 50k vertices), which held the interpreter for the whole dump, so
+lists, which held the interpreter for the whole dump, so
 that a service answering JSON re-filters starved its own event loop (its readiness probe
 answered a false 503 under that load). Positions are written as float64 (a float32 vertex's
 exact value, as ``json`` wrote it).
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import orjson
 
-from . import EXPORT_FORMATS, ExportFormat, MeshEncoder
+from . import FORMATS, ExportFormat, Format, MeshEncoder
 
 
 def json_encoder(faces: np.ndarray) -> MeshEncoder:
@@ -25,6 +25,10 @@ def json_encoder(faces: np.ndarray) -> MeshEncoder:
     return encode
 
 
-EXPORT_FORMATS.register(
-    ExportFormat("json", "application/json", "vertices and faces as JSON lists", json_encoder, rank=4)
+FORMATS.register(
+    Format(
+        "json",
+        rank=7,
+        writer=ExportFormat("json", "application/json", "vertices and faces as JSON lists", json_encoder),
+    )
 )

@@ -1,16 +1,10 @@
-"""Writing meshes, one module per format; :data:`EXPORT_FORMATS` is their registry.
+"""Writing a format: its :class:`ExportFormat`, and :func:`export_mesh` for every caller.
 
-A format is an :class:`ExportFormat` registered by its module: a name, a media type and an
-``encoder(faces)`` that prepares what depends on the faces once and returns ``encode(vertices)``
-(a re-filter encodes many vertex sets of one face list); a format with encodings other than its
-plain one (GLB: ``"quantize"``, ``"meshopt"``) lists them in ``compressions`` and takes
-``encoder(faces, compress)``. The command line, the library and every
-route of the service write through :func:`export_mesh` or :func:`mesh_encoder`; adding a format
-is one module here.
-
->>> import shapespectra as ss
->>> list(ss.EXPORT_FORMATS)
-['glb', 'obj', 'ply', 'stl', 'json']
+A writer has a media type and an ``encoder(faces)`` that prepares what depends on the faces once
+and returns ``encode(vertices)`` (a re-filter encodes many vertex sets of one face list); a format
+with encodings other than its plain one (GLB: ``"quantize"``, ``"meshopt"``) lists them in
+``compressions`` and takes ``encoder(faces, compress)``. The command line, the library and every
+route of the service write through :func:`export_mesh` or :func:`mesh_encoder`.
 """
 
 from __future__ import annotations
@@ -23,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
-from ..registry import Registry
+from ._table import Parts
 
 MeshEncoder = Callable[[np.ndarray], bytes]
 """``encode(vertices)``: file bytes of vertices ``(n, 3)`` with the faces it was made for."""
@@ -31,15 +25,14 @@ MeshEncoder = Callable[[np.ndarray], bytes]
 
 @dataclass(frozen=True)
 class ExportFormat:
-    """An export format.
+    """How a format is written.
 
     Attributes
     ----------
-    name : the format's name and file suffix (``"glb"``)
+    name : its format's name
     media_type : its HTTP content type
     description : one line for listings and help
     encoder : ``encoder(faces)`` for faces ``(m, 3)`` -> a :data:`MeshEncoder`
-    rank : position in listings, lowest first
     vertex_dtype : the precision the format keeps (a caller may compute vertices in it)
     compressions : the encodings it offers, the plain one (``"none"``) first
     needs : the module each encoding needs that may not be installed (an optional extra's)
@@ -49,7 +42,6 @@ class ExportFormat:
     media_type: str
     description: str
     encoder: Callable[[np.ndarray], MeshEncoder]
-    rank: int = 100
     vertex_dtype: str = "float64"
     compressions: tuple[str, ...] = ("none",)
     needs: tuple[tuple[str, str], ...] = ()
@@ -73,8 +65,8 @@ class ExportFormat:
         return self.encoder(faces) if compress == "none" else self.encoder(faces, compress)
 
 
-EXPORT_FORMATS: Registry[ExportFormat] = Registry("format")
-"""Every export format by name, in listing order."""
+EXPORT_FORMATS: Parts[ExportFormat] = Parts("writer")
+"""The writer of every written format, by name, in listing order (a view of :data:`FORMATS`)."""
 
 
 def mesh_encoder(faces: np.ndarray, format: str = "glb", compress: str = "none") -> MeshEncoder:
@@ -98,5 +90,3 @@ def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray)
     with open(path, "wb") as fh:
         fh.write(data)
 
-
-EXPORT_FORMATS.discover(__name__)

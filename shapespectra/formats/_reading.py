@@ -1,16 +1,13 @@
-"""Mesh file formats, one module per format; :data:`READERS` is their registry.
+"""Reading a format: its :class:`Reader`, the :class:`Source` it reads and the :class:`RawMesh` it finds.
 
-A format is a :class:`Reader` registered by its module: a name, a one-line description, how to
-recognise its first bytes, and ``read(source, limits)``, which checks what the file declares
-against the :class:`~..limits.ReadLimits` before it parses anything and returns a :class:`RawMesh`
-(vertices, and the faces as polygons: every reader's polygons are triangulated alike afterwards,
-:mod:`..polygons`). A reader opens nothing but its :class:`Source`: what a file refers to comes
-from ``source.files`` (:mod:`..files`). :func:`read_source` runs a reader and turns whatever a
-parser raises into a :class:`~shapespectra.errors.MeshError` that says what is wrong.
-
->>> from shapespectra.intake.formats import READERS
->>> list(READERS)
-['obj', 'ply', 'stl', 'off', 'glb', 'gltf', 'zip']
+A reader has a one-line description, a way to recognise a file's first bytes, and
+``read(source, limits)``, which checks what the file declares against the
+:class:`~shapespectra.intake.limits.ReadLimits` before it parses anything and returns a
+:class:`RawMesh` (vertices, and the faces as polygons: every reader's polygons are triangulated
+alike afterwards, :mod:`shapespectra.intake.polygons`). A reader opens nothing but its
+:class:`Source`: what a file refers to comes from ``source.files``
+(:mod:`shapespectra.intake.files`). :func:`read_source` runs a reader and turns whatever a parser
+raises into a :class:`~shapespectra.errors.MeshError` that says what is wrong.
 """
 
 from __future__ import annotations
@@ -18,15 +15,17 @@ from __future__ import annotations
 import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
-from ...errors import MeshError
-from ...registry import Registry
-from ..files import Files
-from ..limits import ReadLimits
-from ..polygons import FaceList
+from ..errors import MeshError
+from ._table import Parts
+
+if TYPE_CHECKING:
+    from ..intake.files import Files
+    from ..intake.limits import ReadLimits
+    from ..intake.polygons import FaceList
 
 HEAD_BYTES = 1 << 20
 """How much of a file is read to tell its format and check its header."""
@@ -41,7 +40,7 @@ class Source:
     stream : positioned anywhere; readers seek to 0
     size : its length in bytes
     head : its first :data:`HEAD_BYTES` (all of it when smaller)
-    files : where the names it refers to are looked up (:mod:`..files`)
+    files : where the names it refers to are looked up (:mod:`shapespectra.intake.files`)
     """
 
     stream: BinaryIO
@@ -76,7 +75,7 @@ class RawMesh:
     Attributes
     ----------
     vertices : (n, 3) float64
-    faces : the polygons, ``(m, k)`` or :class:`~..polygons.Ragged`
+    faces : the polygons, ``(m, k)`` or :class:`~shapespectra.intake.polygons.Ragged`
     report : entries for the mesh's report (``format``, and a zip's ``zip_member``)
     """
 
@@ -87,15 +86,14 @@ class RawMesh:
 
 @dataclass(frozen=True)
 class Reader:
-    """A mesh file format.
+    """How a format is read.
 
     Attributes
     ----------
-    name : the format's name and usual file suffix (``"ply"``)
+    name : its format's name
     description : one line for listings and help
     read : ``read(source, limits)`` -> :class:`RawMesh`
     sniff : ``sniff(head, size)``: whether a file of ``size`` bytes starting ``head`` is one
-    rank : position in listings, lowest first
     sniff_order : the order in which formats are tried when none is named (formats recognised
         by a magic number first, then by their structure, then by a guess)
     declared : ``declared(source)``: the ``(vertices, polygons)`` its header promises, or
@@ -106,13 +104,12 @@ class Reader:
     description: str
     read: Callable[[Source, ReadLimits], RawMesh]
     sniff: Callable[[bytes, int], bool]
-    rank: int = 100
     sniff_order: int = 100
     declared: Callable[[Source], tuple[int, int] | None] | None = None
 
 
-READERS: Registry[Reader] = Registry("format")
-"""Every readable format by name, in listing order."""
+READERS: Parts[Reader] = Parts("reader")
+"""The reader of every readable format, by name, in listing order (a view of :data:`FORMATS`)."""
 
 
 def sniff_format(head: bytes, size: int | None = None) -> str | None:
@@ -172,5 +169,3 @@ def read_source(source: Source, format: str | None, limits: ReadLimits) -> RawMe
     raw.report.setdefault("format", reader.name)
     return raw
 
-
-READERS.discover(__name__)

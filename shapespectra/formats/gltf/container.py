@@ -1,7 +1,7 @@
 """The GLB container (glTF 2.0's binary form), in one place: its magic, its two chunk types, the
-writer of a container and the reader of one in memory. The reader of an upload, which reads a
-stream it must not load whole (:mod:`.intake.formats.gltf`), the exporter (:mod:`.export.glb`)
-and the kept assets (:mod:`.assets`, :mod:`.asset_compression`) use these.
+writer of a container and the reader of one in memory, and the accessors' component types. The
+reader of an upload, which reads a stream it must not load whole (:mod:`.reading`), the writer
+(:mod:`.writing`) and the kept GLB (:mod:`.keeping`, :mod:`.compression`) use these.
 
 A GLB is a 12-byte header (``glTF``, version 2, total length), then chunks of ``(length, type)``
 and their bytes, each padded to 4 bytes: the JSON document first (padded with spaces), then the
@@ -21,6 +21,20 @@ BIN_CHUNK = 0x004E4942
 """The binary chunk's type (``b"BIN\\0"`` little-endian)."""
 HEADER_BYTES = 12
 CHUNK_HEADER_BYTES = 8
+
+BYTE, UNSIGNED_BYTE, SHORT, UNSIGNED_SHORT, UNSIGNED_INT, FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
+"""An accessor's component types (``componentType``)."""
+COMPONENT_DTYPES = {
+    BYTE: "i1",
+    UNSIGNED_BYTE: "u1",
+    SHORT: "<i2",
+    UNSIGNED_SHORT: "<u2",
+    UNSIGNED_INT: "<u4",
+    FLOAT: "<f4",
+}
+"""The NumPy type of each component type, little-endian as glTF stores it."""
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+"""A buffer view's targets: vertex attributes, indices."""
 
 
 class NotAGlb(ValueError):

@@ -7,6 +7,9 @@ every list has the same length, as in a file of triangles or of quads; record by
 they differ, as in a file of triangles, quads and n-gons, which trimesh's binary reader cannot
 read). ASCII files go through trimesh's reader, their polygons taken as the file lists them
 (:func:`_ascii_polygons`).
+
+Written by trimesh's exporter (binary little-endian, float32 positions); an upload with vertex
+properties beyond x, y, z or elements beyond vertices and faces is kept (:class:`PlyAsset`).
 """
 
 from __future__ import annotations
@@ -15,14 +18,17 @@ import io
 import re
 import struct
 from dataclasses import dataclass
+from typing import BinaryIO
 
 import numpy as np
 
-from ...errors import MeshError
-from ..limits import ReadLimits
-from ..polygons import Ragged, strip_triangles, triangulate
-from . import READERS, RawMesh, Reader, Source
-from ._trimesh import arrays_of, loader_kwargs
+from ..assets import AssetError, FromPlan, Plan, VertexLocator, unused_notes
+from ..errors import MeshError, ShapeSpectraError
+from ..intake.limits import ReadLimits
+from ..intake.polygons import Ragged, strip_triangles, triangulate
+from ..operators import vertex_normals
+from . import FORMATS, ONLY_GEOMETRY, ExportFormat, Format, Keeper, RawMesh, Reader, Source
+from ._trimesh import arrays_of, loader_kwargs, trimesh_encoder
 
 PLY_TYPES = {
     "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -309,14 +315,129 @@ def sniff(head: bytes, size: int) -> bool:
     return head.startswith(b"ply")
 
 
-READERS.register(
-    Reader(
+class PlyAsset(FromPlan):
+    """A PLY file ready to take filtered vertices: ``x y z`` (and ``nx ny nz``, recomputed) of its
+    vertex element rewritten in place; colours, other vertex properties, faces and other elements
+    stay as they were, byte for byte. The vertex element must come first and hold no lists.
+
+    Parameters
+    ----------
+    source : the PLY's bytes; cleaned : (n, 3) the cleaned mesh's vertices; faces : (m, 3) its faces
+    """
+
+    format = "ply"
+    scene_meshes = 1
+    """One mesh: the file is one shape."""
+
+    def __init__(self, source: bytes, cleaned: np.ndarray, faces: np.ndarray):
+        source = bytes(source)
+        self._load(source, Plan("ply", {"notes": []}, {}), faces)
+        if self.encoding == "ascii":
+            rows = source[self.body_start :].split(b"\n", self.count)[: self.count]
+            if len(rows) < self.count:
+                raise AssetError("the PLY is shorter than its vertex element")
+            columns = [self.names.index(c) for c in "xyz"]
+            positions = np.array([[float(row.split()[c]) for c in columns] for row in rows])
+        else:
+            table = np.frombuffer(source, self.dtype, self.count, self.body_start)
+            positions = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+        where = VertexLocator(cleaned).locate(positions)
+        self.notes = unused_notes(where)
+        self.plan = Plan("ply", {"notes": self.notes}, {"where": where.astype(np.int32)})
+        self._where = self.plan.arrays["where"]
+
+    def _load(self, source: bytes, plan: Plan, faces: np.ndarray) -> None:
+        try:
+            header = parse_header(source[: source.find(b"end_header") + 64])
+        except ShapeSpectraError as exc:
+            raise AssetError(str(exc)) from None
+        if not header.elements or header.elements[0].name != "vertex":
+            raise AssetError("the PLY's first element is not its vertices")
+        vertex = header.elements[0]
+        if any(p.count_kind for p in vertex.properties):
+            raise AssetError("the PLY's vertex element holds lists")
+        self.names = [p.name for p in vertex.properties]
+        if not {"x", "y", "z"} <= set(self.names):
+            raise AssetError("the PLY's vertices have no x, y, z")
+        self.encoding, self.count, self.body_start = header.encoding, vertex.count, header.body_start
+        if self.encoding in ("binary_little_endian", "binary_big_endian"):
+            order = "<" if self.encoding == "binary_little_endian" else ">"
+            self.dtype = np.dtype([(p.name, order + PLY_TYPES[p.kind]) for p in vertex.properties])
+            if self.body_start + self.count * self.dtype.itemsize > len(source):
+                raise AssetError("the PLY is shorter than its vertex element")
+        elif self.encoding != "ascii":
+            raise AssetError(f"unknown PLY encoding {self.encoding!r}")
+        self.source = source
+        self.plan = plan
+        self.notes = list(plan.meta["notes"])
+        self.faces = np.asarray(faces)
+        self._where = plan.arrays.get("where")
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.source) + self.plan.nbytes
+
+    def write(self, filtered: np.ndarray) -> bytes:
+        """The PLY with the filtered cleaned vertices ``filtered`` ``(n, 3)``."""
+        filtered = np.asarray(filtered, np.float64)
+        normals = vertex_normals(filtered, self.faces) if "nx" in self.names else None
+        found = self._where >= 0
+        at = np.where(found, self._where, 0)
+        if self.encoding == "ascii":
+            body = self.source[self.body_start :].split(b"\n", self.count)
+            rows, rest = body[: self.count], body[self.count :]
+            columns = {c: self.names.index(c) for c in ("x", "y", "z", "nx", "ny", "nz") if c in self.names}
+            for i in np.nonzero(found)[0]:
+                words = rows[i].split()
+                for k, c in enumerate("xyz"):
+                    words[columns[c]] = b"%.9g" % filtered[at[i], k]
+                if normals is not None:
+                    for k, c in enumerate(("nx", "ny", "nz")):
+                        words[columns[c]] = b"%.9g" % normals[at[i], k]
+                rows[i] = b" ".join(words) + (b"\r" if rows[i].endswith(b"\r") else b"")
+            return self.source[: self.body_start] + b"\n".join(rows + rest)
+        out = bytearray(self.source)
+        table = np.ndarray((self.count,), self.dtype, out, self.body_start)
+        for k, c in enumerate("xyz"):
+            table[c][found] = filtered[at[found], k]
+        if normals is not None:
+            for k, c in enumerate(("nx", "ny", "nz")):
+                if c in self.names:
+                    table[c][found] = normals[at[found], k]
+        return bytes(out)
+
+
+
+def declines(stream: BinaryIO, report: dict) -> str | None:
+    """A PLY is kept when its header (in its first MiB) declares vertex properties beyond x, y, z
+    or elements beyond vertices and faces."""
+    head = stream.read(1 << 20)
+    lines = bytes(head[: max(head.find(b"end_header"), 0)]).decode("ascii", "replace").splitlines()
+    elements, extra = [], False
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["element"]:
+            elements.append(words[1])
+        elif words[:1] == ["property"] and elements and elements[-1] == "vertex":
+            extra |= words[-1] not in ("x", "y", "z")
+    return None if extra or any(e not in ("vertex", "face") for e in elements) else ONLY_GEOMETRY
+
+
+FORMATS.register(
+    Format(
         "ply",
-        "PLY, ASCII or binary (faces of any size, triangle strips)",
-        read,
-        sniff,
-        rank=1,
-        sniff_order=0,
-        declared=declared,
+        rank=3,
+        reader=Reader(
+            "ply",
+            "PLY, ASCII or binary (faces of any size, triangle strips)",
+            read,
+            sniff,
+            sniff_order=0,
+            declared=declared,
+        ),
+        writer=ExportFormat(
+            "ply", "application/x-ply", "Stanford PLY, binary, float32", trimesh_encoder("ply"), vertex_dtype="float32"
+        ),
+        keeper=Keeper(PlyAsset, declines),
     )
 )

@@ -46,18 +46,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assets import AssetError, glb_chunks, object_nbytes
-from .errors import ParameterError
-from .export.glb import COMPRESSIONS, grid_step, meshoptimizer_module, position_grid, snorm8, unorm16
-from .glb import glb_file
+from ...assets import AssetError, object_nbytes
+from ...errors import ParameterError
+from .container import (
+    ARRAY_BUFFER,
+    BYTE,
+    COMPONENT_DTYPES,
+    ELEMENT_ARRAY_BUFFER,
+    FLOAT,
+    UNSIGNED_BYTE,
+    UNSIGNED_INT,
+    UNSIGNED_SHORT,
+    glb_file,
+)
+from .keeping import glb_chunks
+from .writing import COMPRESSIONS, grid_step, meshoptimizer_module, position_grid, snorm8, unorm16
 
 COMPRESSED = tuple(c for c in COMPRESSIONS if c != "none")
 """The encodings a kept GLB can be written in besides its own (``"quantize"``, ``"meshopt"``)."""
 
-_BYTE, _UBYTE, _SHORT, _USHORT, _UINT, _FLOAT = 5120, 5121, 5122, 5123, 5125, 5126
-_DTYPES = {_BYTE: "i1", _UBYTE: "u1", _SHORT: "<i2", _USHORT: "<u2", _UINT: "<u4", _FLOAT: "<f4"}
 _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
-_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _QUANTIZED = {"position", "normal", "tangent"}
 """The kinds of accessor whose types only ``KHR_mesh_quantization`` allows."""
 
@@ -100,7 +108,7 @@ def _layout(gltf: dict, index: int) -> tuple[int, int, int, int]:
     """An accessor's first byte in the binary chunk, its stride, its element size and its count."""
     accessor = gltf["accessors"][index]
     view = gltf["bufferViews"][accessor["bufferView"]]
-    size = np.dtype(_DTYPES[accessor["componentType"]]).itemsize * _WIDTHS[accessor["type"]]
+    size = np.dtype(COMPONENT_DTYPES[accessor["componentType"]]).itemsize * _WIDTHS[accessor["type"]]
     start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
     return start, view.get("byteStride", size), size, accessor["count"]
 
@@ -109,7 +117,7 @@ def _values(gltf: dict, binary, index: int) -> np.ndarray:
     """Accessor ``index`` as ``(count, width)`` of its own type, a view into ``binary``."""
     accessor = gltf["accessors"][index]
     start, stride, _, count = _layout(gltf, index)
-    dtype = np.dtype(_DTYPES[accessor["componentType"]])
+    dtype = np.dtype(COMPONENT_DTYPES[accessor["componentType"]])
     shape = (count, _WIDTHS[accessor["type"]])
     return np.ndarray(shape, dtype, binary, start, (stride, dtype.itemsize))
 
@@ -201,7 +209,7 @@ class GlbCompression:
             elif any(nodes[n].get("extensions") for n in users[m]):
                 why = "a node using it has extensions the grid's transform would change"
             elif not all(
-                i in movable and uses[i] == {("POSITION", m)} and _is(a, _FLOAT, "VEC3")
+                i in movable and uses[i] == {("POSITION", m)} and _is(a, FLOAT, "VEC3")
                 for i, a in zip(positions, accessors, strict=True)
             ):
                 why = "its positions are shared with another mesh or use, sparse, or not float32"
@@ -218,10 +226,10 @@ class GlbCompression:
         meshopt = self.compress == "meshopt"
         if names == {"indices"}:
             top = int(_values(gltf, binary, index).max()) if accessor["count"] else 0
-            if component == _UBYTE and not meshopt:
-                kind_type = (_UBYTE, "u1")
+            if component == UNSIGNED_BYTE and not meshopt:
+                kind_type = (UNSIGNED_BYTE, "u1")
             else:
-                kind_type = (_USHORT, "<u2") if top < 65535 else (_UINT, "<u4")
+                kind_type = (UNSIGNED_SHORT, "<u2") if top < 65535 else (UNSIGNED_INT, "<u4")
             triangles = modes == {4} and accessor["count"] % 3 == 0
             return Moved(
                 index,
@@ -230,22 +238,22 @@ class GlbCompression:
                 False,
                 kind_type[1],
                 1,
-                _ELEMENT_ARRAY_BUFFER,
+                ELEMENT_ARRAY_BUFFER,
                 "TRIANGLES" if triangles else "INDICES",
                 dynamic,
             )
-        raw = not accessor.get("normalized") and component == _FLOAT
-        attribute = dict(target=_ARRAY_BUFFER, mode="ATTRIBUTES", dynamic=dynamic)
+        raw = not accessor.get("normalized") and component == FLOAT
+        attribute = dict(target=ARRAY_BUFFER, mode="ATTRIBUTES", dynamic=dynamic)
         if len(roles) == 1 and next(iter(roles))[1] in self._gridded and names == {"POSITION"}:
-            return Moved(index, "position", _USHORT, False, "<u2", 4, mesh=next(iter(roles))[1], **attribute)
+            return Moved(index, "position", UNSIGNED_SHORT, False, "<u2", 4, mesh=next(iter(roles))[1], **attribute)
         if names == {"NORMAL"} and raw and width == 3:
-            return Moved(index, "normal", _BYTE, True, "i1", 4, **attribute)
+            return Moved(index, "normal", BYTE, True, "i1", 4, **attribute)
         if names == {"TANGENT"} and raw and width == 4:
-            return Moved(index, "tangent", _BYTE, True, "i1", 4, **attribute)
+            return Moved(index, "tangent", BYTE, True, "i1", 4, **attribute)
         if names == {"TEXCOORD"} and raw and width == 2 and not dynamic:
             uv = _values(gltf, binary, index)
             if np.all((uv >= 0) & (uv <= 1)):  # NaN fails both
-                return Moved(index, "uv", _USHORT, True, "<u2", 2, **attribute)
+                return Moved(index, "uv", UNSIGNED_SHORT, True, "<u2", 2, **attribute)
         size = _layout(gltf, index)[2]
         return Moved(
             index, "copy", component, bool(accessor.get("normalized")), "u1", -(-size // 4) * 4, **attribute
@@ -281,7 +289,7 @@ class GlbCompression:
                 accessor.pop("min", None)
                 accessor.pop("max", None)
             view = {"buffer": 0, "byteLength": m.stride * accessor["count"], "target": m.target}
-            if m.target == _ARRAY_BUFFER:
+            if m.target == ARRAY_BUFFER:
                 view["byteStride"] = m.stride
             new_views.append(view)
         gltf["bufferViews"] = new_views
@@ -336,7 +344,7 @@ class GlbCompression:
         if self.compress != "meshopt":
             return array.tobytes()
         meshopt = self._meshopt
-        if m.target == _ARRAY_BUFFER:
+        if m.target == ARRAY_BUFFER:
             meshopt.encode_vertex_version(0)  # EXT_meshopt_compression's vertex codec
             return meshopt.encode_vertex_buffer(
                 array.view(np.uint8).reshape(len(array), -1), len(array), m.stride
@@ -499,12 +507,12 @@ def _movable(gltf: dict, binary, index: int, roles: set, outside: set[int]) -> b
     accessor = gltf["accessors"][index]
     if index in outside or accessor.get("sparse") or "bufferView" not in accessor:
         return False
-    if accessor.get("componentType") not in _DTYPES or accessor.get("type") not in _WIDTHS:
+    if accessor.get("componentType") not in COMPONENT_DTYPES or accessor.get("type") not in _WIDTHS:
         return False
     if {name for name, _ in roles} & {"indices"} and len({name for name, _ in roles}) > 1:
         return False
     if "indices" in {name for name, _ in roles} and (
-        accessor["type"] != "SCALAR" or accessor["componentType"] not in (_UBYTE, _USHORT, _UINT)
+        accessor["type"] != "SCALAR" or accessor["componentType"] not in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
     ):
         return False
     view = gltf["bufferViews"][accessor["bufferView"]]
