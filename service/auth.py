@@ -13,6 +13,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from store import ANONYMOUS
 
 from .errors import NotAuthenticated
+from .settings import ServiceSettings
 
 bearer = HTTPBearer(auto_error=False, description="an API key, when the service has API_KEYS set")
 
@@ -46,7 +47,7 @@ def identify(scope, keys: list[str]) -> str:
     return "key-" + hashlib.sha256(given).hexdigest()[:16]
 
 
-def metrics_keys(settings) -> list[str]:
+def metrics_keys(settings: ServiceSettings) -> list[str]:
     """The keys that open ``/metrics``: ``METRICS_KEY``, else the API keys (none: open)."""
     if settings.metrics_key is not None:
         return [settings.metrics_key.get_secret_value()]

@@ -8,17 +8,18 @@ from typing import Annotated
 import redis
 from fastapi import Depends, Request
 
-from store import Jobs, Settings, Store, redis_client
+from store import Jobs, Store, redis_client
 
 from .errors import NotConfigured
 from .intake import IntakePool, ThreadIntake, intake_pool
 from .metrics import Metrics
 from .refilter import RefilterCache
+from .settings import ServiceSettings
 
 
 @dataclass
 class Resources:
-    settings: Settings
+    settings: ServiceSettings
     redis: redis.Redis
     store: Store
     jobs: Jobs
@@ -28,7 +29,7 @@ class Resources:
     """The upload readers (:class:`ThreadIntake` with ``INTAKE_PROCESSES=0``)."""
 
     @classmethod
-    def create(cls, settings: Settings) -> Resources:
+    def create(cls, settings: ServiceSettings) -> Resources:
         if not settings.redis_url:
             raise NotConfigured("REDIS_URL is not set (shapespectra serve starts an embedded Redis)")
         connection = connect(settings.redis_url)
@@ -66,8 +67,8 @@ async def get_resources(request: Request) -> Resources:
 ResourcesDep = Annotated[Resources, Depends(get_resources)]
 
 
-async def get_app_settings(request: Request) -> Settings:
+async def get_app_settings(request: Request) -> ServiceSettings:
     return request.app.state.settings
 
 
-SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+SettingsDep = Annotated[ServiceSettings, Depends(get_app_settings)]

@@ -8,7 +8,6 @@ from fastapi.middleware.cors import CORSMiddleware
 import shapespectra as ss
 from shapespectra.export.normals import compile_now
 from shapespectra.untangle import compile_now as compile_untangling
-from store import Settings, get_settings
 
 from . import errors
 from .admission import Admission
@@ -17,6 +16,7 @@ from .deps import Resources
 from .middleware import ApiKeyGuard, BodyGuard, HeadAsGet, InternalErrors, LatencyRecorder, SecurityHeaders
 from .page import Page
 from .routes import batches, decompositions, formats, health, meshes, methods
+from .settings import ServiceSettings, get_service_settings
 
 
 def metrics_of(scope):
@@ -30,9 +30,9 @@ def is_upload(scope) -> bool:
     return scope["method"] == "POST" and scope["path"].rstrip("/") == "/v1/meshes"
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     """The API; ``settings`` default to the environment's."""
-    settings = settings or get_settings()
+    settings = settings or get_service_settings()
     app = FastAPI(
         title="ShapeSpectra",
         version=ss.__version__,

@@ -9,15 +9,14 @@ import json
 import sys
 from pathlib import Path
 
-from store import Settings
-
 from .main import create_app
+from .settings import ServiceSettings
 
 DEFAULT_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
 
 
 def openapi_document() -> str:
-    app = create_app(Settings(redis_url=None))
+    app = create_app(ServiceSettings(redis_url=None))
     return json.dumps(app.openapi(), indent=2, sort_keys=True) + "\n"
 
 

@@ -24,7 +24,7 @@ import json
 
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
-from store import get_settings
+from .settings import get_service_settings
 
 PROBES = (b"/healthz", b"/readyz")
 """Paths served whatever the number of open connections."""
@@ -51,8 +51,8 @@ class HttpProtocol(HttpToolsProtocol):
     complete one in the same read was counted with the first, then forgotten when it
     completed: a 70 kB header passed)."""
 
-    header_timeout: float = float(get_settings().request_header_timeout_seconds)
-    max_header_bytes: int = int(get_settings().max_header_bytes)
+    header_timeout: float = float(get_service_settings().request_header_timeout_seconds)
+    max_header_bytes: int = int(get_service_settings().max_header_bytes)
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         self._header_timer: asyncio.TimerHandle | None = None

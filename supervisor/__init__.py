@@ -7,5 +7,6 @@
 * :mod:`supervisor.embedded_redis`: the embedded ``redis-server`` processes and their sockets;
 * :mod:`supervisor.api`: the API in a thread of serve, or in N supervised processes on one socket;
 * :mod:`supervisor.api_process`: one of those API processes (``python -m supervisor.api_process``);
-* :mod:`supervisor.commands`: ``serve`` on the ``shapespectra`` command line (an entry point).
+* :mod:`supervisor.commands`: ``serve`` on the ``shapespectra`` command line (an entry point);
+* :mod:`supervisor.settings`: serve's settings (workers, API processes, the embedded Redis).
 """

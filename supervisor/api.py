@@ -20,6 +20,8 @@ from pathlib import Path
 
 import uvicorn
 
+from service.settings import ServiceSettings
+
 from .api_process import api_config
 from .children import Child, Supervisor
 
@@ -47,7 +49,9 @@ class RunningApi:
         self.stop()
 
 
-def serve_api_in_a_thread(supervisor: Supervisor, settings, host: str, port: int) -> RunningApi:
+def serve_api_in_a_thread(
+    supervisor: Supervisor, settings: ServiceSettings, host: str, port: int
+) -> RunningApi:
     server = uvicorn.Server(api_config(settings, host=host, port=port))
     api = threading.Thread(target=server.run, name="api", daemon=True)
 
@@ -64,7 +68,13 @@ def serve_api_in_a_thread(supervisor: Supervisor, settings, host: str, port: int
 
 
 def serve_api_in_processes(
-    supervisor: Supervisor, settings, env: dict[str, str], host: str, port: int, count: int, data_dir: Path
+    supervisor: Supervisor,
+    settings: ServiceSettings,
+    env: dict[str, str],
+    host: str,
+    port: int,
+    count: int,
+    data_dir: Path,
 ) -> RunningApi:
     """``count`` supervised API processes accepting on one socket bound here."""
     metrics_dir = data_dir / "metrics"

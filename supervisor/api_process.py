@@ -15,10 +15,10 @@ import uvicorn
 
 from service.main import create_app
 from service.protocol import protocol_with
-from store import Settings, get_settings
+from service.settings import ServiceSettings, get_service_settings
 
 
-def api_config(settings: Settings, **where) -> uvicorn.Config:
+def api_config(settings: ServiceSettings, **where) -> uvicorn.Config:
     """uvicorn's configuration of the API with ``settings``; ``where`` is ``host=`` and ``port=``
     (ignored when the server is given sockets)."""
     return uvicorn.Config(
@@ -36,7 +36,7 @@ def main() -> None:
     parser.add_argument("--fd", type=int, required=True, help="the inherited listening socket")
     args = parser.parse_args()
     listener = socket.socket(fileno=args.fd)
-    uvicorn.Server(api_config(get_settings())).run(sockets=[listener])
+    uvicorn.Server(api_config(get_service_settings())).run(sockets=[listener])
 
 
 if __name__ == "__main__":

@@ -29,12 +29,13 @@ import socket
 import sys
 from pathlib import Path
 
-from store import Jobs, Store, get_settings, redis_client
+from store import Jobs, Store, redis_client
 from store.processes import alive
 
 from .api import serve_api_in_a_thread, serve_api_in_processes
 from .children import Child, Supervisor
 from .embedded_redis import AdoptionRefused, embedded_redis, private_data_dir, wait_for_redis
+from .settings import SupervisorSettings
 
 log = logging.getLogger("shapespectra.serve")
 
@@ -47,7 +48,7 @@ def serve(
     api_processes: int | None = None,
 ) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    settings = get_settings()
+    settings = SupervisorSettings()
     supervisor = Supervisor()
     redis_children: list[Child] = []
     data_dir = Path(settings.data_dir).resolve()  # Redis changes to its --dir before it binds the socket

@@ -170,10 +170,11 @@ def redis_url(tmp_path_factory):
 
 
 def own_settings(redis_url: str, **overrides):
-    """Settings with a key prefix and a queue of their own (and no retries, small uploads)."""
+    """The API's settings (a store's too) with a key prefix and a queue of their own (and no retries,
+    small uploads)."""
     import uuid
 
-    from store import Settings
+    from service.settings import ServiceSettings
 
     tag = uuid.uuid4().hex[:10]
     base = {
@@ -183,7 +184,7 @@ def own_settings(redis_url: str, **overrides):
         "max_upload_bytes": 5_000_000,
         "job_retries": 0,
     }
-    return Settings(**{**base, **overrides})
+    return ServiceSettings(**{**base, **overrides})
 
 
 def cleanup(connection, settings) -> None:

@@ -1,5 +1,6 @@
-# The settings of the API and the workers (store/config.py: each an environment variable of the
-# same name). Change the Redis URLs if the Redis are elsewhere; every other setting has a default.
+# The settings of the API and the workers (store/config.py, and the API's own in service/settings.py:
+# each an environment variable of the same name). Change the Redis URLs if the Redis are elsewhere;
+# every other setting has a default.
 apiVersion: v1
 kind: ConfigMap
 metadata:

@@ -4,7 +4,7 @@ A reader counts what a file declares (a PLY header's elements, an OBJ's ``v`` an
 glTF's nodes, instances and accessors, a zip's members and their unpacked sizes, an image's
 pixels) and refuses past these limits before it parses or expands anything, so a small file
 cannot make the reader build a large one. :class:`ReadLimits` holds them; the service fills one
-from its settings (``store/config.py``), whose defaults are the ones here.
+from its settings (``service/settings.py``), whose defaults are the ones here.
 """
 
 from __future__ import annotations

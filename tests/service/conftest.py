@@ -19,7 +19,7 @@ import uvicorn
 from fastapi.testclient import TestClient
 
 from service.main import create_app
-from store import Settings
+from service.settings import ServiceSettings
 from store.processes import die_with_parent
 from tests.conftest import COW, cleanup, free_port, own_settings
 
@@ -39,7 +39,7 @@ def client(settings):
         yield client
 
 
-def client_for(settings: Settings, **overrides) -> TestClient:
+def client_for(settings: ServiceSettings, **overrides) -> TestClient:
     """Another API on the same Redis, prefix and queue, with other settings."""
     return TestClient(create_app(settings.model_copy(update=overrides)))
 
@@ -80,7 +80,7 @@ def child(argv: list[str], **kwargs) -> subprocess.Popen:
     return subprocess.Popen(argv, preexec_fn=lambda: die_with_parent(parent, signal.SIGTERM), **kwargs)
 
 
-def worker_env(settings: Settings) -> dict:
+def worker_env(settings: ServiceSettings) -> dict:
     env = dict(os.environ)
     env.update(REDIS_URL=settings.redis_url, KEY_PREFIX=settings.key_prefix, QUEUE_NAME=settings.queue_name)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")

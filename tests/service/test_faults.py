@@ -11,7 +11,8 @@ import pytest
 import redis
 
 from service.main import create_app
-from store import Keys, Settings
+from service.settings import ServiceSettings
+from store import Keys
 from tests.conftest import COW
 from tests.service.conftest import (
     ALLPASS,
@@ -73,7 +74,7 @@ class PrivateRedis:
 def stack(tmp_path):
     server = PrivateRedis(tmp_path)
     server.start()
-    settings = Settings(redis_url=server.url, key_prefix="faults:", queue_name="faults", job_retries=0)
+    settings = ServiceSettings(redis_url=server.url, key_prefix="faults:", queue_name="faults", job_retries=0)
     worker = child([sys.executable, "-m", "worker"], cwd=ROOT, env=worker_env(settings))
     try:
         with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
@@ -147,7 +148,7 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
 
     server = PrivateRedis(tmp_path)
     server.start()
-    settings = Settings(
+    settings = ServiceSettings(
         redis_url=server.url,
         key_prefix="kill:",
         queue_name="kill",
@@ -211,7 +212,7 @@ def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
     server.command += ["--maxmemory", "100mb", "--maxmemory-policy", "allkeys-lru"]
     server.start()
     try:
-        settings = Settings(redis_url=server.url, key_prefix="warn:", queue_name="warn")
+        settings = ServiceSettings(redis_url=server.url, key_prefix="warn:", queue_name="warn")
         from fastapi.testclient import TestClient
 
         from store import Jobs, Store

@@ -9,7 +9,7 @@ import service.errors
 import store
 from service.errors import STATUS, ServiceError, status_of
 from service.main import create_app
-from store import Settings
+from service.settings import ServiceSettings
 from tests.conftest import COW
 
 
@@ -32,7 +32,7 @@ def test_health_ready_and_metrics(client, cow_id):
 
 
 def test_without_redis_the_api_says_so():
-    with TestClient(create_app(Settings(redis_url=None))) as client:
+    with TestClient(create_app(ServiceSettings(redis_url=None))) as client:
         response = client.get("/v1/meshes/x")
         assert response.status_code == 503 and "REDIS_URL" in response.json()["detail"]
         assert client.get("/v1/methods").status_code == 200  # needs no Redis
@@ -142,7 +142,7 @@ def test_request_bodies_past_the_limit_are_413(settings, cow_id):
 
 def test_empty_api_keys_are_refused_at_start_up():
     with pytest.raises(ValueError, match="API_KEYS holds an empty key"):
-        Settings(api_keys=[""])
+        ServiceSettings(api_keys=[""])
 
 
 @pytest.mark.slow

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from store.config import Settings
+from service.settings import ServiceSettings
+from store import Settings
 from tests.service.test_deployment import check_command
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,14 +93,14 @@ def test_both_redis_servers_take_the_password_the_api_and_the_workers_send():
 
 def test_the_settings_come_from_the_config_map_and_the_keys_from_the_secret():
     config = by_kind("ConfigMap")["shapespectra"]["data"]
-    fields = {name.upper() for name in Settings.model_fields}
+    fields = {name.upper() for name in ServiceSettings.model_fields}  # the API's: the workers' and more
     assert set(config) <= fields, set(config) - fields
     assert {"REDIS_URL", "CACHE_REDIS_URL", "KEY_PREFIX", "QUEUE_NAME"} <= set(config)
     assert "API_KEYS" not in config and "API_KEYS" in by_kind("Secret")["shapespectra"]["stringData"]
     for key in ("REDIS_URL", "CACHE_REDIS_URL"):
         host = config[key].split("//")[1].split(":")[0]
         assert host in by_kind("Service"), key
-    settings = Settings(**{k.lower(): v for k, v in config.items()})  # they parse
+    settings = ServiceSettings(**{k.lower(): v for k, v in config.items()})  # they parse
     assert settings.queue_name == config["QUEUE_NAME"]
 
 
