@@ -127,6 +127,18 @@ def cmd_spectrum(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_paper(args: argparse.Namespace) -> int:
+    from .paper import FIGURES, run_figures
+
+    for name in args.figures:
+        if name != "all":
+            FIGURES.lookup(name)
+    results = run_figures(args.figures, args.out, args.mesh, smoke=args.smoke)
+    for name, result in results.items():
+        print(f"{name}: {result['seconds']:.1f} s, {Path(args.out) / name}.json")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     dec = Decomposition.load(args.decomposition)
     n, C = dec.n_vertices, dec.residual.shape[1]
@@ -318,6 +330,17 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", default="shapespectra-demo", help="output folder (default shapespectra-demo)"
     )
     p.set_defaults(run=cmd_demo)
+
+    p = sub.add_parser("paper", help="the paper's figures, drawn and their claims measured (PNG and JSON)")
+    p.add_argument(
+        "figures", nargs="*", default=["all"], metavar="FIGURE", help="fig1 ... fig6, or all (default)"
+    )
+    p.add_argument("-o", "--out", required=True, help="output folder")
+    p.add_argument("--mesh", help="run every figure on this mesh instead of the paper's")
+    p.add_argument(
+        "--smoke", action="store_true", help="every figure small, in seconds (the test suite's run)"
+    )
+    p.set_defaults(run=cmd_paper)
 
     for entry in entry_points(group="shapespectra.commands"):
         entry.load()(sub)
