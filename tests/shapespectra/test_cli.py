@@ -1,7 +1,7 @@
-"""The command line: end to end on the bundled cow in a real subprocess, its errors in this process."""
-
-import subprocess
-import sys
+"""The command line, by its ``main`` in this process: end to end on the bundled cow, and its
+errors. (``tests/test_readme.py`` runs the installed ``shapespectra`` command as written, and
+``shapespectra serve`` runs as ``python -m shapespectra`` in the service tests: a process of its
+own adds nothing here but Python's start-up and the imports, at each call.)"""
 
 import numpy as np
 import pytest
@@ -12,48 +12,9 @@ from shapespectra.cli import main
 from tests.conftest import COW
 
 
-def run(*args: str, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "shapespectra", *args], cwd=cwd, capture_output=True, text=True, timeout=300
-    )
-
-
-@pytest.mark.slow
-def test_decompose_filter_spectrum_info(tmp_path, cow):
-    result = run("decompose", str(COW), "-m", "m3", "-o", "dec.npz", "--steps", "8", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert "wrote dec.npz: 7 bands" in result.stdout
-    assert "100%" in result.stderr  # the progress bar ran to the end
-
-    result = run("filter", "dec.npz", "--gains", "0,0,0,1,1,1,1", "-o", "smooth.glb", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    glb = trimesh.load(tmp_path / "smooth.glb", force="mesh", process=False)
-    dec = ss.Decomposition.load(tmp_path / "dec.npz")
-    expected = dec.filtered([0, 0, 0, 1, 1, 1, 1]).vertices  # untangled, as the service's
-    assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
-    raw = run("filter", "dec.npz", "--gains", "0,0,0,1,1,1,1", "--no-untangle", "-o", "raw.glb", cwd=tmp_path)
-    assert raw.returncode == 0, raw.stderr
-    glb = trimesh.load(tmp_path / "raw.glb", force="mesh", process=False)
-    assert np.abs(np.asarray(glb.vertices) - dec.synthesize([0, 0, 0, 1, 1, 1, 1])).max() < 1e-5 * np.ptp(
-        expected
-    )
-
-    for flag in (["--lowpass", "1e-4"], ["--exaggerate", "1e-4", "1e-2", "2"], ["--bandpass", "0", "1e-3"]):
-        result = run("filter", "dec.npz", *flag, "-o", "out.obj", cwd=tmp_path)
-        assert result.returncode == 0, result.stderr
-        assert len(ss.load_mesh(tmp_path / "out.obj").vertices) == len(cow.vertices)
-
-    result = run("spectrum", "dec.npz", "-o", "spectrum.png", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    assert (tmp_path / "spectrum.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-    result = run("info", "dec.npz", cwd=tmp_path)
-    assert result.returncode == 0 and "method      m3" in result.stdout
-    assert result.stdout.count("\n") >= 7 + 5  # header plus one line per band
-
-
 def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
-    """``shapespectra args`` run by its ``main`` in this process: exit code, stdout, stderr."""
+    """``shapespectra args`` run by its ``main`` in this process, in the folder ``cwd``: exit code,
+    stdout, stderr."""
     monkeypatch.chdir(cwd)
     try:
         code = main(list(args))
@@ -61,6 +22,43 @@ def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
         code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err
+
+
+@pytest.mark.slow
+def test_decompose_filter_spectrum_info(tmp_path, capsys, monkeypatch, cow):
+    def run(*args: str) -> tuple[int, str, str]:
+        return in_process(capsys, monkeypatch, tmp_path, *args)
+
+    code, out, err = run("decompose", str(COW), "-m", "m3", "-o", "dec.npz", "--steps", "8")
+    assert code == 0, err
+    assert "wrote dec.npz: 7 bands" in out
+    assert "100%" in err  # the progress bar ran to the end
+
+    code, _, err = run("filter", "dec.npz", "--gains", "0,0,0,1,1,1,1", "-o", "smooth.glb")
+    assert code == 0, err
+    glb = trimesh.load(tmp_path / "smooth.glb", force="mesh", process=False)
+    dec = ss.Decomposition.load(tmp_path / "dec.npz")
+    expected = dec.filtered([0, 0, 0, 1, 1, 1, 1]).vertices  # untangled, as the service's
+    assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
+    code, _, err = run("filter", "dec.npz", "--gains", "0,0,0,1,1,1,1", "--no-untangle", "-o", "raw.glb")
+    assert code == 0, err
+    glb = trimesh.load(tmp_path / "raw.glb", force="mesh", process=False)
+    assert np.abs(np.asarray(glb.vertices) - dec.synthesize([0, 0, 0, 1, 1, 1, 1])).max() < 1e-5 * np.ptp(
+        expected
+    )
+
+    for flag in (["--lowpass", "1e-4"], ["--exaggerate", "1e-4", "1e-2", "2"], ["--bandpass", "0", "1e-3"]):
+        code, _, err = run("filter", "dec.npz", *flag, "-o", "out.obj")
+        assert code == 0, err
+        assert len(ss.load_mesh(tmp_path / "out.obj").vertices) == len(cow.vertices)
+
+    code, _, err = run("spectrum", "dec.npz", "-o", "spectrum.png")
+    assert code == 0, err
+    assert (tmp_path / "spectrum.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    code, out, _ = run("info", "dec.npz")
+    assert code == 0 and "method      m3" in out
+    assert out.count("\n") >= 7 + 5  # header plus one line per band
 
 
 @pytest.mark.parametrize(
@@ -120,9 +118,9 @@ def test_help_names_each_default_and_its_methods(tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.slow
-def test_demo_writes_every_file(tmp_path):
-    result = run("demo", "-o", "out", cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
+def test_demo_writes_every_file(tmp_path, capsys, monkeypatch):
+    code, _, err = in_process(capsys, monkeypatch, tmp_path, "demo", "-o", "out")
+    assert code == 0, err
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == [
         "cow-exaggerated.glb",
