@@ -1,11 +1,12 @@
 """`shapespectra batch` (service/batch_client.py) and the batches API against a real
-`shapespectra serve` with its embedded Redis, as processes."""
+`shapespectra serve` with its embedded Redis, as a process; the command itself by its ``main``
+in this process (its entry point, the service's ``add`` of ``shapespectra.commands``, loaded as
+the installed command loads it)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
+from dataclasses import dataclass
 
 import httpx
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 import trimesh
 
 import shapespectra as ss
+from shapespectra.cli import main
 from tests.conftest import COW, DATA
 from tests.service.conftest import ServeProcess, free_port
 
@@ -27,13 +29,32 @@ def served(tmp_path_factory):
     serve.stop()
 
 
-def run_batch(url: str, *args, cwd) -> subprocess.CompletedProcess:
-    """``shapespectra batch --server url args...`` in a subprocess."""
-    command = [sys.executable, "-m", "shapespectra", "batch", "--server", url, *map(str, args)]
-    return subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=cwd)
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_batch_cli_writes_one_result_per_input(served, tmp_path):
+@pytest.fixture
+def run_batch(capsys, monkeypatch):
+    """``run_batch(url, *args, cwd=...)``: ``shapespectra batch --server url args...`` run by its
+    ``main`` in this process, in the folder ``cwd``; its exit code and output."""
+
+    def run(url: str, *args, cwd) -> Ran:
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()  # only this command's output
+        try:
+            code = main(["batch", "--server", url, *map(str, args)])
+        except SystemExit as exc:  # argparse's own errors
+            code = exc.code
+        out = capsys.readouterr()
+        return Ran(code, out.out, out.err)
+
+    return run
+
+
+def test_batch_cli_writes_one_result_per_input(served, run_batch, tmp_path):
     url = served[0]
     out = tmp_path / "out"
     result = run_batch(
@@ -61,7 +82,7 @@ def test_batch_cli_writes_one_result_per_input(served, tmp_path):
         assert np.abs(np.asarray(glb.vertices) - expected).max() < 1e-5 * np.ptp(expected)
 
 
-def test_batch_with_an_unusable_mesh_fails_clearly(served, tmp_path):
+def test_batch_with_an_unusable_mesh_fails_clearly(served, run_batch, tmp_path):
     cloud = tmp_path / "cloud.obj"
     cloud.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
     result = run_batch(served[0], cloud, "--allpass", "--out", tmp_path, cwd=tmp_path)
@@ -87,7 +108,7 @@ def test_batch_with_an_unusable_mesh_fails_clearly(served, tmp_path):
         ),
     ],
 )
-def test_batch_checks_before_anything_is_uploaded(served, tmp_path, args, message):
+def test_batch_checks_before_anything_is_uploaded(served, run_batch, tmp_path, args, message):
     url = served[0]
     before = httpx.get(f"{url}/metrics").text.count('route="/v1/meshes"')
     result = run_batch(url, *args, "--out", tmp_path / "out", cwd=tmp_path)
@@ -98,7 +119,7 @@ def test_batch_checks_before_anything_is_uploaded(served, tmp_path, args, messag
     assert not (tmp_path / "out").exists()
 
 
-def test_batch_against_a_server_that_is_down(tmp_path):
+def test_batch_against_a_server_that_is_down(run_batch, tmp_path):
     result = run_batch(f"http://127.0.0.1:{free_port()}", COW, "--allpass", "--out", tmp_path, cwd=tmp_path)
     assert result.returncode == 2 and result.stderr.count("\n") == 1
     assert (
