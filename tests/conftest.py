@@ -15,7 +15,10 @@ if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
 import shutil
 import socket
 import subprocess
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -110,6 +113,25 @@ def perturbed_cow(seed: int) -> bytes:
     mesh = trimesh.load(COW, process=False)
     mesh.vertices = mesh.vertices + np.random.default_rng(seed).normal(scale=1e-3, size=mesh.vertices.shape)
     return mesh.export(file_type="ply")
+
+
+T = TypeVar("T")
+
+
+def wait_until(
+    condition: Callable[[], T], seconds: float, what: str | Callable[[], str], every: float = 0.05
+) -> T:
+    """Poll ``condition()`` every ``every`` seconds until it returns something true, and return
+    that; after ``seconds``, fail with ``what`` (what was awaited; a function of no arguments for
+    a message built at the failure, with what was seen then). Waits for an event this way, not
+    for a guess of how long it takes: as short as it can be on a fast machine, as long as it needs
+    (up to the bound) on a loaded one."""
+    deadline = time.monotonic() + seconds
+    while not (value := condition()):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not within {seconds:g} s: {what() if callable(what) else what}")
+        time.sleep(every)
+    return value
 
 
 def free_port() -> int:

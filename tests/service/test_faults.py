@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -12,7 +13,7 @@ import redis
 
 from service.main import create_app
 from store import Keys, Settings
-from tests.conftest import COW
+from tests.conftest import COW, wait_until
 from tests.service.conftest import (
     ALLPASS,
     ROOT,
@@ -20,6 +21,7 @@ from tests.service.conftest import (
     child,
     descendants,
     free_port,
+    stat_fields,
     stop_worker,
     wait_finished,
     worker_env,
@@ -56,13 +58,13 @@ class PrivateRedis:
 
     def start(self) -> None:
         self.proc = child(self.command, stdout=subprocess.DEVNULL)
-        for _ in range(100):
-            try:
-                redis.Redis.from_url(self.url).ping()
-                return
-            except redis.ConnectionError:
-                time.sleep(0.05)
-        raise RuntimeError("redis-server did not start")
+        wait_until(self.answers, 10, f"redis-server answering on port {self.port}")
+
+    def answers(self) -> bool:
+        try:
+            return redis.Redis.from_url(self.url).ping()
+        except redis.ConnectionError:
+            return False
 
     def stop(self) -> None:
         self.proc.terminate()  # SIGTERM: redis flushes its append-only file and exits
@@ -77,10 +79,8 @@ def stack(tmp_path):
     worker = child([sys.executable, "-m", "worker"], cwd=ROOT, env=worker_env(settings))
     try:
         with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
-            deadline = time.time() + 30
-            while api.get("/readyz").status_code != 200 and time.time() < deadline:
-                time.sleep(0.2)
-            yield api, server
+            wait_until(lambda: api.get("/readyz").status_code == 200, 30, "/readyz 200 (a worker listening)")
+            yield api, server, worker
     finally:
         stop_worker(worker)
         if server.proc.poll() is None:
@@ -88,7 +88,7 @@ def stack(tmp_path):
 
 
 def test_redis_stopped_answers_503_and_recovers_without_restarts(stack):
-    api, server = stack
+    api, server, _ = stack
     mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
     dec_id = api.post(
         "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m1", "params": {"steps": 4}}
@@ -115,10 +115,12 @@ def test_redis_stopped_answers_503_and_recovers_without_restarts(stack):
     server.start()  # same port, same append-only file
     assert api.get(f"/v1/meshes/{mesh_id}").status_code == 200  # nothing accepted was lost
     assert api.post(f"/v1/decompositions/{dec_id}/filter", json=ALLPASS).status_code == 200
-    deadline = time.time() + 60
-    while api.get("/readyz").status_code != 200 and time.time() < deadline:
-        time.sleep(0.5)  # the worker reconnects by itself
-    assert api.get("/readyz").status_code == 200
+    wait_until(
+        lambda: api.get("/readyz").status_code == 200,
+        60,
+        "/readyz 200 again: the worker reconnected to the restarted Redis by itself",
+        every=0.2,
+    )
     again = api.post(
         "/v1/decompositions", json={"mesh_id": mesh_id, "method": "m1", "params": {"steps": 5}}
     ).json()
@@ -166,17 +168,18 @@ def test_worker_killed_mid_job_is_picked_up_again(tmp_path):
     }
     try:
         with LiveServer(create_app(settings)) as url, httpx.Client(base_url=url, timeout=30) as api:
-            deadline = time.time() + 30
-            while api.get("/readyz").json().get("workers") != 2 and time.time() < deadline:
-                time.sleep(0.2)
+            wait_until(lambda: api.get("/readyz").json().get("workers") == 2, 30, "both workers listening")
             mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
             request = {"mesh_id": mesh_id, "method": "naive", "params": {"steps": 400, "bands": 8}}
             dec_id = api.post("/v1/decompositions", json=request).json()["id"]
             connection = redis.Redis.from_url(server.url)
             job_id = Keys(settings.key_prefix, settings.queue_name).job_id(dec_id)
             job = Job.fetch(job_id, connection=connection, serializer=JSONSerializer)
-            while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05:
-                time.sleep(0.1)
+            wait_until(
+                lambda: api.get(f"/v1/decompositions/{dec_id}").json()["progress"] >= 0.05,
+                60,
+                "the decomposition running (progress 0.05)",
+            )
             victim = Job.fetch(job.id, connection=connection, serializer=JSONSerializer).worker_name
             assert victim in workers
             kill_tree(workers[victim].pid)  # the worker and its work horse (rq forks one per job)
@@ -236,21 +239,42 @@ def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
         server.stop()
 
 
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a process so far (0 once it is gone)."""
+    fields = stat_fields(pid)
+    return 0.0 if fields is None else (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def idle(pid: int, seconds: float = 0.5) -> bool:
+    """Whether ``pid`` sleeps now and used (next to) no CPU for ``seconds``: it waits for
+    something. (Its state too, not the CPU time alone: on a loaded machine a process still
+    computing can get little CPU for a while, but it stays runnable, R, not S.)"""
+    before = cpu_seconds(pid)
+    time.sleep(seconds)
+    return cpu_seconds(pid) - before < 0.05 and (stat_fields(pid) or ["gone"])[0] == "S"
+
+
 def test_a_busy_standalone_worker_rides_out_a_redis_restart(stack):
     """`python -m worker` alone (no serve to restart it): Redis goes away while the worker runs a
-    job, for longer than the job's computation (about 3 s on the cow): the job waits for Redis to
-    store its result, and finishes once Redis is back."""
-    api, server = stack
+    job, and stays away until the job waits for it (its work horse asleep, neither computing nor
+    answered); the job finishes once Redis is back."""
+    api, server, worker = stack
     mesh_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
     dec_id = api.post(
         "/v1/decompositions",
         json={"mesh_id": mesh_id, "method": "naive", "params": {"steps": 900, "bands": 8}},
     ).json()["id"]
-    deadline = time.time() + 30
-    while api.get(f"/v1/decompositions/{dec_id}").json()["progress"] < 0.05 and time.time() < deadline:
-        time.sleep(0.1)
+    wait_until(
+        lambda: api.get(f"/v1/decompositions/{dec_id}").json()["progress"] >= 0.05,
+        30,
+        "the decomposition running (progress 0.05)",
+    )
+    (horse,) = descendants(worker.pid)  # rq forks a work horse per job
     server.stop()
-    time.sleep(8)
+    # the horse meets the outage at its next progress update or at storing the result (redis-py's
+    # retries, worker/jobs.py's once_redis_answers): it then sleeps between tries
+    wait_until(lambda: idle(horse), 120, "the work horse waiting for Redis", every=0)
+    assert api.get(f"/v1/decompositions/{dec_id}").status_code == 503  # Redis was away all along
     server.start()
     body, _ = wait_finished(api, dec_id, timeout=120)
     assert body["status"] == "finished", body
