@@ -5,7 +5,6 @@ the installed command loads it)."""
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import httpx
@@ -15,7 +14,7 @@ import trimesh
 
 import shapespectra as ss
 from shapespectra.cli import main
-from tests.conftest import COW, DATA
+from tests.conftest import COW, DATA, wait_until
 from tests.service.conftest import ServeProcess, free_port
 
 pytestmark = pytest.mark.slow
@@ -142,10 +141,13 @@ def test_batch_api_reports_items(served):
             },
         )
         assert response.status_code == 202, response.text
-        batch = response.json()
-        while batch["status"] == "running":
-            time.sleep(0.2)
-            batch = api.get(f"/v1/batches/{batch['id']}").json()
+        batch_id = response.json()["id"]
+        batch = wait_until(
+            lambda: (b := api.get(f"/v1/batches/{batch_id}").json())["status"] != "running" and b,
+            120,
+            "the batch done",
+            every=0.2,
+        )
         assert batch["status"] == "finished" and batch["progress"] == 1.0
         item = batch["items"][0]
         obj = api.get(item["result"])

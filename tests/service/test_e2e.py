@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 import concurrent.futures
-import time
 
 import httpx
 import numpy as np
 import pytest
 import redis
-from rq import Worker
+from rq import Queue, Worker
 
 import shapespectra as ss
-from tests.conftest import COW
+from tests.conftest import COW, wait_until
 from tests.service.conftest import wait_finished
 
 pytestmark = pytest.mark.slow
@@ -57,8 +56,11 @@ def test_twenty_concurrent_identical_requests_make_one_job(base_url, api, live_s
     ids = {r.json()["id"] for r in responses}
     assert len(ids) == 1
     assert wait_finished(api, ids.pop())[0]["status"] == "finished"
-    time.sleep(0.5)  # the worker updates its counters right after the job
-    assert done_jobs() - before == 1
+    # the worker counts the job right after its result is stored, in the pipeline that takes it
+    # from the queue's started jobs: then no other job of it is waiting or running
+    wait_until(lambda: done_jobs() > before, 30, "the worker counting its finished job")
+    queue = Queue(live_settings.queue_name, connection=connection)
+    assert done_jobs() - before == 1 and queue.count == 0 and queue.started_job_registry.count == 0
 
 
 def test_ready_with_workers_and_metrics(api):

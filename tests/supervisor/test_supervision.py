@@ -14,7 +14,7 @@ from datetime import UTC
 import httpx
 import pytest
 
-from tests.conftest import COW, perturbed_cow
+from tests.conftest import COW, perturbed_cow, wait_until
 from tests.service.conftest import ALLPASS, ServeProcess, cmdline, descendants, stat_fields
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
@@ -205,8 +205,12 @@ def test_a_running_job_is_canceled(serve):
         wait_running(api, dec_id)
         response = api.delete(f"/v1/decompositions/{dec_id}")
         assert response.status_code == 200 and response.json()["status"] == "canceled", response.text
-        time.sleep(1)
-        assert processes(serve)["horse"] == [] and serve.ready()  # the horse is gone, the worker listens
+        # the horse is gone, the worker listens
+        wait_until(
+            lambda: processes(serve)["horse"] == [] and serve.ready(),
+            10,
+            lambda: f"the canceled job's horse gone and serve ready: {processes(serve)}",
+        )
         assert api.post("/v1/decompositions", json={"mesh_id": upload_cow(api), **LONG_JOB}).json()[
             "status"
         ] in (
