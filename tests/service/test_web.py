@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 import shutil
 import time
 
@@ -74,8 +76,69 @@ def wait_for(page, expression: str, arg=None, timeout: float = 30_000) -> None:
         page.wait_for_timeout(50)
 
 
+def until(page, condition, what: str, timeout: float = 30) -> None:
+    """Wait until ``condition()`` (Python, reading the page) is true, letting the page run
+    meanwhile (``wait_for_timeout``: the sync API delivers the page's events while it waits)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"not within {timeout:g} s: {what} (problems: {page.problems})")
+        page.wait_for_timeout(50)
+
+
 def positions(page) -> np.ndarray:
     return np.array(page.evaluate("Array.from(window.shapespectra.positions())")).reshape(-1, 3)
+
+
+CURL = re.compile(
+    r"curl -X POST \S+/v1/decompositions/(?P<id>\w+)/filter -H 'content-type: application/json' "
+    r"-d '(?P<body>[^']*)' -o filtered\.\w+"
+)
+
+
+def shown_curl(page) -> tuple[str, dict]:
+    """The decomposition id and the filter request of the curl command the page shows below the
+    result: what a user copies, and what the page itself sends for a download (its gains to
+    1e-3, see :func:`as_sent`)."""
+    text = page.text_content("#curl")
+    found = CURL.fullmatch(text)
+    assert found, f"the page shows no curl command of a filter: {text!r}"
+    return found["id"], json.loads(found["body"])
+
+
+def shown_dec_id(page) -> str:
+    return shown_curl(page)[0]
+
+
+def shown_gains(page) -> list[float]:
+    return shown_curl(page)[1]["gains"]
+
+
+def as_sent(gains: list[float]) -> list[float]:
+    """``gains`` as the page writes them into a request (app.js, filterBody: JavaScript's
+    ``Math.round(g * 1000) / 1000``, the same float operations)."""
+    return [math.floor(g * 1000 + 0.5) / 1000 for g in gains]
+
+
+def gains_replies(page) -> list:
+    """The page's requests for the gains of its transfer curve (POST .../gains), in order, from now
+    on; each ``.response()`` once answered."""
+    asked = []
+    page.on("request", lambda r: r.url.endswith("/gains") and asked.append(r))
+    return asked
+
+
+def curve_settled(page, asked: list) -> list[float]:
+    """Once every request of ``asked`` is answered and the page shows the last one's gains (the
+    newest wins, app.js applyCurve): those gains, as the service answered them."""
+
+    def settled() -> bool:
+        if not asked or any(r.response() is None for r in asked):
+            return False
+        return shown_gains(page) == as_sent(asked[-1].response().json()["gains"])
+
+    until(page, settled, "the page showing the service's gains for its curve")
+    return asked[-1].response().json()["gains"]
 
 
 def test_upload_decompose_move_a_slider(page, api, tmp_path):
@@ -95,7 +158,8 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     for _ in range(10):  # a real user's keyboard moves: 10 steps of 0.05
         page.keyboard.press("ArrowRight")
     wait_for(page, "window.shapespectra.latencies.length >= 10")
-    # the service's untangling of the last gains shown on top (what /filter returns)
+    # the service's untangling of the last gains shown on top (what /filter returns); a state
+    # read: an untangling that finds no tangled face shows nothing, and this one may find none
     wait_for(page, "window.shapespectra.untangleShown === window.shapespectra.state.untangleSeq")
     after = positions(page)
     assert after.shape == before.shape == (2903, 3)
@@ -104,26 +168,25 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     assert page.input_value('#sliders input[data-band="3"]') == "1.5"
 
     # the browser's recombination agrees with the server's re-filter of the same gains
-    dec_id = page.evaluate("window.shapespectra.state.dec.id")
-    gains = page.evaluate("window.shapespectra.state.gains")
+    dec_id, gains = shown_dec_id(page), shown_gains(page)
     assert gains == [1, 1, 1, 1.5, 1, 1, 1]
     server = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains}).json()
     assert np.abs(np.asarray(server["vertices"]) - after).max() < 1e-4 * np.ptp(after)
 
     # the transfer curve starts from the gains as they were (nothing changes by itself); drag its
     # point of band 3 up with the mouse: the gains follow H, as the service computes them for it
+    asked = gains_replies(page)
     page.click("#mode-curve")
     assert page.is_visible("#curve-help")
-    page.wait_for_timeout(300)  # the service's gains for the curve
-    assert page.evaluate("window.shapespectra.state.gains") == [1, 1, 1, 1.5, 1, 1, 1]
-    x, y = page.evaluate("window.shapespectra.state.gains.length && window.shapespectra.curvePoint(3)")
+    assert curve_settled(page, asked) == [1, 1, 1, 1.5, 1, 1, 1]
+    assert shown_gains(page) == [1, 1, 1, 1.5, 1, 1, 1]
+    x, y = page.evaluate("window.shapespectra.curvePoint(3)")  # where the canvas draws the point
+    asked.clear()
     page.mouse.move(x, y)
     page.mouse.down()
     page.mouse.move(x, y - 40, steps=5)
     page.mouse.up()
-    wait_for(page, "Math.max(...window.shapespectra.state.gains) > 1.3")
-    page.wait_for_timeout(300)  # the last reply of the drag
-    curved = page.evaluate("window.shapespectra.state.gains")
+    curved = curve_settled(page, asked)  # the last reply of the drag
     assert max(curved) > 1.3 and min(curved) >= 1 and curved[0] == 1, curved
     transfer = page.evaluate("JSON.parse(JSON.stringify(window.shapespectra.curveTransfer()))")
     assert (
@@ -132,11 +195,7 @@ def test_upload_decompose_move_a_slider(page, api, tmp_path):
     assert np.abs(positions(page) - after).max() > 0
     page.click("[data-preset=exaggerate]")
     presets = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]
-    wait_for(
-        page,
-        "(want) => JSON.stringify(window.shapespectra.state.gains) === JSON.stringify(want)",
-        arg=presets["exaggerate"],
-    )
+    until(page, lambda: shown_gains(page) == presets["exaggerate"], "the exaggerate preset's gains shown")
     assert np.abs(positions(page) - after).max() > 0
     page.select_option("#compare", "original")
     page.select_option("#compare", "filtered")
@@ -444,11 +503,10 @@ def test_the_form_the_halves_a_resize_and_the_curve_keep_what_matters_in_view(br
         page.set_viewport_size({"width": 900, "height": 700})
         assert_view_fits(page)
         assert page.evaluate(VISIBLE_SLIDER_ROWS) >= 3
-        dec_id = page.evaluate("window.shapespectra.state.dec.id")
-        preset = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]["exaggerate"]
+        preset = api.get(f"/v1/decompositions/{shown_dec_id(page)}").json()["presets"]["exaggerate"]
+        asked = gains_replies(page)
         page.click("#mode-curve")
-        page.wait_for_timeout(500)  # the service's gains for the curve
-        assert page.evaluate("window.shapespectra.state.gains") == preset
+        assert curve_settled(page, asked) == preset and shown_gains(page) == preset
         help_box, sliders_box = (
             page.locator("#curve-help").bounding_box(),
             page.locator("#sliders").bounding_box(),
@@ -460,7 +518,7 @@ def test_the_form_the_halves_a_resize_and_the_curve_keep_what_matters_in_view(br
         page.context.close()
 
 
-def test_a_second_upload_starts_afresh(page):
+def test_a_second_upload_starts_afresh(page, api):
     page.set_input_files("#file", str(COW))
     wait_for(page, "!document.getElementById('decompose').disabled", timeout=60_000)
     page.select_option("#method", "m3")
@@ -475,7 +533,7 @@ def test_a_second_upload_starts_afresh(page):
         page, "document.getElementById('mesh-info').textContent.startsWith('homer.obj:')", timeout=60_000
     )
     wait_for(page, "!document.getElementById('decompose').disabled", timeout=60_000)
-    assert page.evaluate("window.shapespectra.state.dec") is None
+    assert page.text_content("#curl") == ""  # no decomposition to filter
     assert page.is_hidden("#spectrum-section") and page.is_hidden("#result-section")
     assert page.locator("#sliders input").count() == 0
     assert page.evaluate("window.shapespectra.positions()") is None  # the old result left the scene
@@ -485,15 +543,18 @@ def test_a_second_upload_starts_afresh(page):
     page.fill('[data-name="steps"]', "4")
     page.click("#decompose")
     wait_for(page, "window.shapespectra.ready === true", timeout=120_000)
-    mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
-    assert page.evaluate("window.shapespectra.state.dec.mesh_id") == mesh_id
+    # homer's id: the service answers an upload of it again with the same
+    mesh_id = api.post("/v1/meshes", files={"file": (homer.name, homer.read_bytes())}).json()["id"]
+    assert api.get(f"/v1/decompositions/{shown_dec_id(page)}").json()["mesh_id"] == mesh_id
     page.click("[data-preset=smooth]")
     with page.expect_download() as download:
         page.click("#download")
     assert download.value.suggested_filename == f"{mesh_id[:12]}-m3.glb"
     data = download.value.path().read_bytes()
     header = json.loads(data[20 : 20 + int.from_bytes(data[12:16], "little")])
-    vertices = page.evaluate("window.shapespectra.state.mesh.vertices")
+    vertices = int(
+        re.match(r"homer\.obj: ([\d,]+) vertices", page.inner_text("#mesh-info"))[1].replace(",", "")
+    )
     assert header["accessors"][0]["count"] == vertices == len(positions(page))
     assert page.problems == []
 
@@ -549,7 +610,7 @@ def test_at_900_by_700_no_control_overlaps_another(browser, base_url, scale):
         page.context.close()
 
 
-def test_each_decomposition_has_its_own_history(page):
+def test_each_decomposition_has_its_own_history(page, api):
     """m3, Exaggerate, Smooth, then m1, then Undo: m1 starts a history of its own (Undo disabled,
     nothing of m3's gains put on m1's bands); a slider, a preset and Undo of m3 while m1 loads
     change nothing; no page error, no error box, one gain per band of the decomposition shown."""
@@ -558,6 +619,7 @@ def test_each_decomposition_has_its_own_history(page):
     page.click("[data-preset=exaggerate]")
     page.click("[data-preset=smooth]")
     wait_for(page, "!document.getElementById('undo').disabled")
+    m3_id = shown_dec_id(page)
     page.select_option("#method", "m1")
     page.fill('[data-name="steps"]', "12")
     page.click("#decompose")
@@ -567,18 +629,22 @@ def test_each_decomposition_has_its_own_history(page):
     page.keyboard.press("ArrowRight")
     page.click("[data-preset=enhance]")
     page.click("#undo", force=True)
-    wait_for(
-        page, "window.shapespectra.ready && window.shapespectra.state.dec.method === 'm1'", timeout=120_000
+    until(
+        page,
+        lambda: CURL.fullmatch(curl := page.text_content("#curl")) and m3_id not in curl,
+        "m1's decomposition shown",
+        timeout=120,
     )
-    bands = page.evaluate("window.shapespectra.state.dec.bands.length")
+    bands = len(api.get(f"/v1/decompositions/{shown_dec_id(page)}").json()["bands"])
+    assert page.inner_text("#job-status").startswith(f"finished: {bands} bands")
     assert bands != 7 and page.locator("#sliders input").count() == bands
     assert page.is_disabled("#undo")
-    assert page.evaluate("window.shapespectra.state.gains") == [1] * bands
+    assert shown_gains(page) == [1] * bands
     page.click("#undo", force=True)  # nothing to undo: nothing happens
     page.click("[data-preset=exaggerate]")
     page.click("#undo")
-    page.wait_for_timeout(300)
-    assert page.evaluate("window.shapespectra.state.gains") == [1] * bands
+    page.wait_for_timeout(300)  # nothing arrives late: a fixed time, since nothing is awaited
+    assert shown_gains(page) == [1] * bands
     assert page.is_hidden("#error"), page.inner_text("#error")
     assert page.problems == []
 
@@ -610,7 +676,7 @@ def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scal
         assert page.is_visible("#legend")
         allpass = np.asarray(
             api.post(
-                f"/v1/decompositions/{page.evaluate('window.shapespectra.state.dec.id')}/filter?format=json",
+                f"/v1/decompositions/{shown_dec_id(page)}/filter?format=json",
                 json=ALLPASS,
             ).json()["vertices"]
         )
@@ -682,9 +748,9 @@ def test_the_spectrum_plot_labels_never_overlap_and_its_tooltip_names_the_band(p
     page.wait_for_selector("#tooltip", state="visible")
     text = page.inner_text("#tooltip")
     band = int(text.split(":")[0].split()[1])
-    t_range = page.evaluate(
-        f"(b => `t ${{b.t_start.toPrecision(3)}} .. ${{b.t_end.toPrecision(3)}}`)(window.shapespectra.state.dec.bands[{band}])"
-    )
+    # the band's times as its slider's label gives them on hover
+    t_range = page.get_attribute(f"#sliders .slider:nth-child({band + 1}) span", "title")
+    assert t_range.startswith("t ") and " .. " in t_range
     assert text.startswith(f"band {band}: {t_range} ·"), text
     assert "energy" in text and "gain 1.00" in text
     page.mouse.move(box["x"] - 20, box["y"])
@@ -697,14 +763,15 @@ def test_five_hundred_slider_moves_do_not_drift_from_the_services_filter(page, a
     they are the service's re-filter of the gains they ended at, to 1e-5 of the mesh's size."""
     decomposed_page(page, steps=6)
     page.uncheck("#untangle")  # the bare recombination, as the service's with untangle off
-    B = page.evaluate("window.shapespectra.state.gains.length")
+    B = page.locator("#sliders input").count()
     rng = np.random.default_rng(7)
     moves = [[float(g) for g in rng.choice([1.0, rng.uniform(0, 3)], size=B)] for _ in range(500)]
     # each move recombines at once (only the frame that shows it is awaited): all 500 in one task
     page.evaluate("(moves) => Promise.all(moves.map((gains) => window.shapespectra.setGains(gains)))", moves)
+    # a state read: the exact gains, which the sliders (0.05) and the curl command (1e-3) round
     gains = page.evaluate("window.shapespectra.state.gains")
     assert gains == moves[-1]
-    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    dec_id = shown_dec_id(page)
     server = api.post(
         f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains, "untangle": False}
     ).json()
@@ -716,27 +783,26 @@ def test_five_hundred_slider_moves_do_not_drift_from_the_services_filter(page, a
 
 def test_solo_undo_and_redo(page, api):
     decomposed_page(page, steps=6)
-    dec_id = page.evaluate("window.shapespectra.state.dec.id")
-    B = page.evaluate("window.shapespectra.state.gains.length")
+    dec_id = shown_dec_id(page)
+    B = page.locator("#sliders input").count()
     presets = api.get(f"/v1/decompositions/{dec_id}").json()["presets"]
-    gains = "window.shapespectra.state.gains"
     page.click("[data-preset=smooth]")
     page.click("[data-preset=exaggerate]")
-    assert page.evaluate(gains) == presets["exaggerate"]
+    assert shown_gains(page) == presets["exaggerate"]
     page.click("#undo")
-    assert page.evaluate(gains) == presets["smooth"]
+    assert shown_gains(page) == presets["smooth"]
     page.keyboard.press("Control+z")
-    assert page.evaluate(gains) == [1] * B and page.is_disabled("#undo")
+    assert shown_gains(page) == [1] * B and page.is_disabled("#undo")
     page.keyboard.press("Control+Shift+z")
-    assert page.evaluate(gains) == presets["smooth"]
+    assert shown_gains(page) == presets["smooth"]
     page.click("#redo")
-    assert page.evaluate(gains) == presets["exaggerate"]
+    assert shown_gains(page) == presets["exaggerate"]
     # solo band 2: the input with band 2 alone boosted (doubled at least), as the service
     # filters those gains, and the page says so
     page.click('#sliders button[data-band="2"]')
     alone = [1.0] * B
     alone[2] = max(presets["exaggerate"][2], 2.0)
-    assert page.evaluate(gains) == alone
+    assert shown_gains(page) == alone
     assert "the input with band 2 alone boosted to 2.00" in page.inner_text("#solo-status")
     page.wait_for_timeout(100)
     server = np.asarray(
@@ -744,7 +810,7 @@ def test_solo_undo_and_redo(page, api):
     )
     assert np.abs(positions(page) - server).max() < 1e-4 * np.ptp(server)
     page.click('#sliders button[data-band="2"]')  # again: back
-    assert page.evaluate(gains) == presets["exaggerate"]
+    assert shown_gains(page) == presets["exaggerate"]
     assert page.is_hidden("#solo-status")
     assert page.problems == []
 
@@ -760,12 +826,11 @@ def recording_page(browser, base_url: str, query: str = ""):
 def shows_the_service_filter(page, api, requested: list[str]) -> None:
     """The page's mesh becomes the service's re-filter of its gains (within meshopt's 16-bit
     steps of the box), fetched by the page itself at least twice."""
-    dec_id = page.evaluate("window.shapespectra.state.dec.id")
+    dec_id, body = shown_curl(page)  # the gains as the page sends them
     want = np.asarray(
-        api.post(
-            f"/v1/decompositions/{dec_id}/filter?format=json",
-            json={"gains": page.evaluate("window.shapespectra.state.gains")},
-        ).json()["vertices"]
+        api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": body["gains"]}).json()[
+            "vertices"
+        ]
     )
     deadline = 50
     while deadline and np.abs(positions(page) - want).max() > 2e-3 * np.ptp(want):
@@ -831,15 +896,11 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
     path = tmp_path / "ball.glb"
     path.write_bytes(textured_glb())
     decomposed_page(page, path=path, steps=6)
-    assert (
-        page.evaluate(
-            "(() => { let maps = 0; window.shapespectra.state.gltf.scene.traverse((n) => n.isMesh && n.material.map && maps++); return maps; })()"
-        )
-        == 2
-    )
+    assert page.evaluate(TEXTURED_MESHES) == 2
     page.click("[data-preset=exaggerate]")
     page.wait_for_timeout(200)
-    mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
+    # the ball's id: the service answers an upload of it again with the same
+    mesh_id = api.post("/v1/meshes", files={"file": (path.name, path.read_bytes())}).json()["id"]
     mapped = api.get(f"/v1/meshes/{mesh_id}/asset-map").json()["primitives"]
     filtered = positions(page)
     copies = page.evaluate("window.shapespectra.assetPositions()")
@@ -856,6 +917,8 @@ def test_a_textured_glb_is_shown_textured_and_downloaded_whole(page, api, tmp_pa
     assert page.problems == []
 
 
+# state reads: which of the scene's meshes have a texture, and in what array three.js holds their
+# positions, are seen in the canvas only as pixels
 TEXTURED_MESHES = """(() => {
   let maps = 0;
   window.shapespectra.state.gltf.scene.traverse((n) => n.isMesh && n.material.map && maps++);
@@ -893,12 +956,12 @@ def test_a_large_textured_glb_is_shown_compressed_and_its_copy_follows_the_slide
             decomposed_page(page, path=path, steps=6)
             assert page.evaluate(TEXTURED_MESHES) == 2
             assert page.evaluate(POSITION_ARRAYS) == ["Uint16Array"] * 2  # the kept GLB, quantised
-            assert page.evaluate("window.shapespectra.state.remote") is remote
+            said = "each change is filtered by the service" if remote else "every change is recombined here"
+            assert said in page.inner_text("#bands-mode")
             page.click("[data-preset=exaggerate]")
             page.wait_for_timeout(200)
-            mesh_id = page.evaluate("window.shapespectra.state.mesh.id")
-            dec_id = page.evaluate("window.shapespectra.state.dec.id")
-            gains = page.evaluate("window.shapespectra.state.gains")
+            mesh_id = api.post("/v1/meshes", files={"file": (path.name, path.read_bytes())}).json()["id"]
+            dec_id, gains = shown_dec_id(page), shown_gains(page)
             filtered = positions(page)
             want = np.asarray(
                 api.post(
@@ -972,11 +1035,11 @@ def test_a_scene_of_several_meshes_can_be_decomposed_each_on_its_own(page, api, 
     page.fill('[data-name="steps"]', "6")
     page.click("#decompose")
     wait_for(page, "window.shapespectra.ready === true", timeout=120_000)
-    dec = page.evaluate("window.shapespectra.state.dec")
+    dec = api.get(f"/v1/decompositions/{shown_dec_id(page)}").json()
     assert dec["parts"] == "each"
     page.click("[data-preset=exaggerate]")
     page.wait_for_timeout(300)
-    gains = page.evaluate("window.shapespectra.state.gains")
+    gains = shown_gains(page)
     served = api.post(f"/v1/decompositions/{dec['id']}/filter?format=json&asset=false", json={"gains": gains})
     want = np.asarray(served.json()["vertices"])
     assert np.abs(positions(page) - want).max() < 1e-4 * np.ptp(want, axis=0).max()
@@ -991,15 +1054,11 @@ def test_the_view_shows_the_untangled_mesh_the_download_gets(page, api):
     recombination with the service's untangling on top), says how many faces it untangled, and
     with the box unchecked shows and downloads the raw recombination."""
     decomposed_page(page, method="naive", steps=16)
-    dec_id = page.evaluate("window.shapespectra.state.dec.id")
-    seq = page.evaluate("window.shapespectra.state.untangleSeq")
+    dec_id = shown_dec_id(page)
     page.click("[data-preset=smooth]")
-    wait_for(
-        page,
-        f"window.shapespectra.state.untangleSeq > {seq} && "
-        "window.shapespectra.untangleShown === window.shapespectra.state.untangleSeq",
-    )
-    gains = page.evaluate("window.shapespectra.state.gains")
+    # the one untangling asked for (every gain was 1 before: nothing to untangle), said on the page
+    until(page, lambda: page.inner_text("#untangle-status").startswith("untangled "), "the untangling shown")
+    gains = shown_gains(page)
     untangled = api.post(f"/v1/decompositions/{dec_id}/filter?format=json", json={"gains": gains})
     found = int(untangled.headers["x-untangled"].split(";")[0].split("=")[1])
     assert found > 0 and page.evaluate("window.shapespectra.untangled.faces_found") == found
