@@ -259,6 +259,21 @@ def stat_fields(pid: int) -> list[str] | None:
         return None
 
 
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a process so far (0 once it is gone)."""
+    fields = stat_fields(pid)
+    return 0.0 if fields is None else (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def idle(pid: int, seconds: float = 0.5) -> bool:
+    """Whether ``pid`` sleeps now and used (next to) no CPU for ``seconds``: it waits for
+    something. (Its state too, not the CPU time alone: on a loaded machine a process still
+    computing can get little CPU for a while, but it stays runnable, R, not S.)"""
+    before = cpu_seconds(pid)
+    time.sleep(seconds)
+    return cpu_seconds(pid) - before < 0.05 and (stat_fields(pid) or ["gone"])[0] == "S"
+
+
 def descendants(pid: int) -> list[int]:
     """Pids of every process below ``pid``, from /proc, each after its parent."""
     found = []

@@ -17,7 +17,7 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.conftest import COW, rss_mb
+from tests.conftest import COW, rss_mb, wait_until
 from tests.samples import (
     CUBE_QUADS,
     CUBE_STRIPS,
@@ -28,7 +28,7 @@ from tests.samples import (
     strips_ply,
     textured_glb,
 )
-from tests.service.conftest import ServeProcess, cmdline, descendants, stat_fields
+from tests.service.conftest import ServeProcess, cmdline, cpu_seconds, descendants, idle
 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
@@ -72,6 +72,16 @@ def api_rss_mb(serve) -> float:
 
 def readers(serve) -> list[int]:
     return [pid for pid in descendants(serve.proc.pid) if "service.intake" in cmdline(pid)]
+
+
+def readers_ready(serve) -> list[int]:
+    """The serve's two readers, once both are there and idle (their libraries imported, waiting
+    for an upload): what a test that stopped one leaves the next."""
+    wait_until(lambda: len(readers(serve)) == 2, 10, "two readers")
+    pids = readers(serve)
+    for pid in pids:
+        wait_until(lambda pid=pid: idle(pid), 30, f"reader {pid} done importing, waiting", every=0)
+    return pids
 
 
 def upload(
@@ -212,11 +222,12 @@ def test_a_small_upload_is_served_beside_a_node_bomb_and_a_slow_scene(serve):
         )
 
     before = readers(serve)
+    cpu = {pid: cpu_seconds(pid) for pid in before}
     peak = [0.0]
     threads = [threading.Thread(target=send, args=args) for args in (("bomb", bomb, B), ("slow", slow, A))]
     for thread in threads:
         thread.start()
-    time.sleep(0.3)
+    wait_until(lambda: busy_readers(cpu), 10, "a reader at work on the large uploads")
     small_started = time.monotonic()
     small = upload(serve.url, COW.read_bytes(), "cow.obj", C)
     small_seconds = time.monotonic() - small_started
@@ -247,29 +258,25 @@ def test_a_reader_that_dies_is_replaced_and_the_next_upload_is_answered_on_its_m
     thread = threading.Thread(target=lambda: answer.update(r=upload(serve.url, slow, "slow.gltf", A)))
     before = {pid: cpu_seconds(pid) for pid in readers(serve)}
     thread.start()
-    busy = []
-    deadline = time.monotonic() + 5
-    while not busy and time.monotonic() < deadline:  # the reader whose CPU time grows
-        time.sleep(0.3)
-        busy = [pid for pid, seconds in before.items() if cpu_seconds(pid) > seconds + 0.2]
-    assert busy, "no reader took the upload"
+    busy = wait_until(lambda: busy_readers(before), 5, "a reader at work on the upload")
     os.kill(busy[0], signal.SIGKILL)
     thread.join(30)
     died = answer["r"]
     assert died.status_code == 422 and "died (signal 9)" in died.json()["detail"], died.text
     good = upload(serve.url, COW.read_bytes(), "cow.obj", A)
     assert good.status_code in (200, 201), good.text  # not told it ran out of memory
+    readers_ready(serve)
 
 
 def test_an_idle_reader_that_dies_is_replaced_before_the_next_upload_needs_it(serve):
-    before = readers(serve)
+    before = readers_ready(serve)
     os.kill(before[0], signal.SIGKILL)
     deadline = time.monotonic() + 10
     while (len(readers(serve)) < 2 or before[0] in readers(serve)) and time.monotonic() < deadline:
         time.sleep(0.1)
     after = readers(serve)
     assert len(after) == 2 and before[0] not in after and before[1] in after
-    time.sleep(2)  # the new reader has imported its libraries
+    readers_ready(serve)  # the new one has imported its libraries
     for _ in range(4):  # whichever reader takes it, none is the dead one
         started = time.monotonic()
         good = upload(serve.url, COW.read_bytes(), "cow.obj", A)
@@ -277,16 +284,15 @@ def test_an_idle_reader_that_dies_is_replaced_before_the_next_upload_needs_it(se
         assert time.monotonic() - started < 1.5  # (a reader started for it would take its import's second)
 
 
-def cpu_seconds(pid: int) -> float:
-    fields = stat_fields(pid)
-    if fields is None:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+def busy_readers(before: dict[int, float]) -> list[int]:
+    """The readers of ``before`` (pid: CPU seconds then) that have used 0.2 s of CPU since."""
+    return [pid for pid, seconds in before.items() if cpu_seconds(pid) > seconds + 0.2]
 
 
 def test_a_client_that_hangs_up_frees_its_reader(serve):
     slow = instanced_gltf(10_000, subdivisions=2)
-    before = set(readers(serve))
+    cpu = {pid: cpu_seconds(pid) for pid in readers(serve)}
+    before = set(cpu)
     body = (
         b'--B\r\nContent-Disposition: form-data; name="file"; filename="slow.gltf"\r\n\r\n'
         + slow
@@ -301,7 +307,7 @@ def test_a_client_that_hangs_up_frees_its_reader(serve):
             + b"\r\n\r\n"
             + body
         )
-        time.sleep(1.0)  # the reader is at work
+        wait_until(lambda: busy_readers(cpu), 10, "a reader at work on the upload")
     hung_up = time.monotonic()
     deadline = hung_up + 3
     while set(readers(serve)) & before == before and time.monotonic() < deadline:
@@ -311,6 +317,7 @@ def test_a_client_that_hangs_up_frees_its_reader(serve):
     print(
         f"\nthe reader of a hung-up upload was stopped {time.monotonic() - hung_up:.2f} s after the client left"
     )
+    readers_ready(serve)
 
 
 def test_an_obj_padded_with_comments_does_not_grow_the_api(serve):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -21,7 +20,7 @@ from tests.service.conftest import (
     child,
     descendants,
     free_port,
-    stat_fields,
+    idle,
     stop_worker,
     wait_finished,
     worker_env,
@@ -237,21 +236,6 @@ def test_readyz_warns_when_the_queue_redis_may_evict(tmp_path):
         )
     finally:
         server.stop()
-
-
-def cpu_seconds(pid: int) -> float:
-    """User and system CPU time of a process so far (0 once it is gone)."""
-    fields = stat_fields(pid)
-    return 0.0 if fields is None else (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def idle(pid: int, seconds: float = 0.5) -> bool:
-    """Whether ``pid`` sleeps now and used (next to) no CPU for ``seconds``: it waits for
-    something. (Its state too, not the CPU time alone: on a loaded machine a process still
-    computing can get little CPU for a while, but it stays runnable, R, not S.)"""
-    before = cpu_seconds(pid)
-    time.sleep(seconds)
-    return cpu_seconds(pid) - before < 0.05 and (stat_fields(pid) or ["gone"])[0] == "S"
 
 
 def test_a_busy_standalone_worker_rides_out_a_redis_restart(stack):
