@@ -54,7 +54,9 @@ def mesh_file(
     headers = {"X-Format": format, **(headers or {})}
     if filename:
         headers["Content-Disposition"] = f'attachment; filename="{filename}"'
-    media = ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else KEEPERS[format].media_type
+    media = (
+        ss.EXPORT_FORMATS[format].media_type if format in ss.EXPORT_FORMATS else KEEPERS[format].media_type
+    )
     return Response(content, media_type=media, headers=headers)
 
 

@@ -123,7 +123,6 @@ class VertexLocator:
         return np.where(distance <= self.tolerance, index, -1)
 
 
-
 class FromPlan:
     """A writer that its plan and the file make again: ``_load(source, plan, faces)`` is all it needs."""
 

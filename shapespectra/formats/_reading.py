@@ -168,4 +168,3 @@ def read_source(source: Source, format: str | None, limits: ReadLimits) -> RawMe
         )
     raw.report.setdefault("format", reader.name)
     return raw
-

@@ -89,4 +89,3 @@ def write_mesh(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray)
     data = export_mesh(vertices, faces, suffix or "glb")
     with open(path, "wb") as fh:
         fh.write(data)
-

@@ -97,7 +97,6 @@ def _fmt(values: np.ndarray) -> bytes:
     return b" ".join(b"%.9g" % v for v in values)
 
 
-
 _OBJ_LINE = re.compile(rb"(?:\A|(?<=[\r\n]))[ \t]*(v|vn|f)[ \t]")
 """The start of a ``v``, ``vn`` or ``f`` line (lines end with LF, CRLF or CR)."""
 _THREE = re.compile(rb"[ \t]*(\S+)[ \t]+(\S+)[ \t]+([^\s]+)")
@@ -196,7 +195,6 @@ class ObjAsset(FromPlan):
         return b"".join(pieces)
 
 
-
 _MORE_THAN_GEOMETRY = re.compile(rb"(?:\A|[\r\n])[ \t]*(vt|vn|mtllib|usemtl)[ \t]")
 
 
@@ -210,7 +208,9 @@ FORMATS.register(
         "obj",
         rank=2,
         reader=Reader("obj", "Wavefront OBJ (text)", read, sniff, sniff_order=30),
-        writer=ExportFormat("obj", "model/obj", "Wavefront OBJ, text", trimesh_encoder("obj", digits=decimals)),
+        writer=ExportFormat(
+            "obj", "model/obj", "Wavefront OBJ, text", trimesh_encoder("obj", digits=decimals)
+        ),
         keeper=Keeper(ObjAsset, declines),
     )
 )

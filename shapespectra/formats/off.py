@@ -77,7 +77,9 @@ FORMATS.register(
     Format(
         "off",
         rank=5,
-        reader=Reader("off", "OFF (Object File Format), ASCII", read, sniff, sniff_order=10, declared=declared),
+        reader=Reader(
+            "off", "OFF (Object File Format), ASCII", read, sniff, sniff_order=10, declared=declared
+        ),
         not_kept="an OFF file's colours, if any, are not kept: results are bare geometry",
     )
 )

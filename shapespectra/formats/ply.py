@@ -407,7 +407,6 @@ class PlyAsset(FromPlan):
         return bytes(out)
 
 
-
 def declines(stream: BinaryIO, report: dict) -> str | None:
     """A PLY is kept when its header (in its first MiB) declares vertex properties beyond x, y, z
     or elements beyond vertices and faces."""
@@ -436,7 +435,11 @@ FORMATS.register(
             declared=declared,
         ),
         writer=ExportFormat(
-            "ply", "application/x-ply", "Stanford PLY, binary, float32", trimesh_encoder("ply"), vertex_dtype="float32"
+            "ply",
+            "application/x-ply",
+            "Stanford PLY, binary, float32",
+            trimesh_encoder("ply"),
+            vertex_dtype="float32",
         ),
         keeper=Keeper(PlyAsset, declines),
     )

@@ -357,7 +357,6 @@ def obj_member(source: bytes) -> str:
     return found[0].filename
 
 
-
 def declines(stream: BinaryIO, report: dict) -> str | None:
     """A zip is kept when its mesh is an OBJ (with its MTL and textures: a zip holds more than the
     bare geometry); a zipped mesh of another format is not, as that format says."""
@@ -374,7 +373,11 @@ FORMATS.register(
         "zip",
         rank=6,
         reader=Reader(
-            "zip", "a zip of one mesh file with what it refers to (MTL, textures, buffers)", read, sniff, sniff_order=0
+            "zip",
+            "a zip of one mesh file with what it refers to (MTL, textures, buffers)",
+            read,
+            sniff,
+            sniff_order=0,
         ),
         keeper=Keeper(ZippedObjAsset, declines, media_type="application/zip", bare="obj"),
     )

@@ -245,7 +245,9 @@ class GlbCompression:
         raw = not accessor.get("normalized") and component == FLOAT
         attribute = dict(target=ARRAY_BUFFER, mode="ATTRIBUTES", dynamic=dynamic)
         if len(roles) == 1 and next(iter(roles))[1] in self._gridded and names == {"POSITION"}:
-            return Moved(index, "position", UNSIGNED_SHORT, False, "<u2", 4, mesh=next(iter(roles))[1], **attribute)
+            return Moved(
+                index, "position", UNSIGNED_SHORT, False, "<u2", 4, mesh=next(iter(roles))[1], **attribute
+            )
         if names == {"NORMAL"} and raw and width == 3:
             return Moved(index, "normal", BYTE, True, "i1", 4, **attribute)
         if names == {"TANGENT"} and raw and width == 4:
@@ -512,7 +514,8 @@ def _movable(gltf: dict, binary, index: int, roles: set, outside: set[int]) -> b
     if {name for name, _ in roles} & {"indices"} and len({name for name, _ in roles}) > 1:
         return False
     if "indices" in {name for name, _ in roles} and (
-        accessor["type"] != "SCALAR" or accessor["componentType"] not in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
+        accessor["type"] != "SCALAR"
+        or accessor["componentType"] not in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
     ):
         return False
     view = gltf["bufferViews"][accessor["bufferView"]]

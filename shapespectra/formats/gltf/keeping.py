@@ -388,4 +388,3 @@ class GlbAsset:
                         written = self._array(binary, target.tangent, 4, "<f4")
                         declared["min"], declared["max"] = _bounds(written)
         return gltf, binary
-

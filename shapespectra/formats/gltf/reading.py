@@ -243,7 +243,9 @@ def _count(accessors: list, index) -> int:
     return count if isinstance(count, int) and count > 0 else 0
 
 
-SPARSE_INDICES = {component: COMPONENT_DTYPES[component] for component in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)}
+SPARSE_INDICES = {
+    component: COMPONENT_DTYPES[component] for component in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
+}
 """The component types a sparse accessor's indices may have (glTF 2.0, 3.6.2.3)."""
 
 
