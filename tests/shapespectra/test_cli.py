@@ -16,6 +16,7 @@ def in_process(capsys, monkeypatch, cwd, *args: str) -> tuple[int, str, str]:
     """``shapespectra args`` run by its ``main`` in this process, in the folder ``cwd``: exit code,
     stdout, stderr."""
     monkeypatch.chdir(cwd)
+    capsys.readouterr()  # (what the test printed before: not the command's)
     try:
         code = main(list(args))
     except SystemExit as exc:  # argparse's own errors and --help
@@ -84,7 +85,11 @@ def test_errors_are_one_line(tmp_path, capsys, monkeypatch, cow, args, message):
     (tmp_path / "cloud.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n")
     ss.decompose(cow, method="m1", steps=4).save(tmp_path / "dec.npz")
     code, _, err = in_process(capsys, monkeypatch, tmp_path, *args)
-    lines = [line for line in err.splitlines() if line.strip() and "step/s]" not in line]  # (progress bars)
+    lines = [  # (progress bars, and the note of a first run's compiling, aside)
+        line
+        for line in err.splitlines()
+        if line.strip() and "step/s]" not in line and not line.startswith("shapespectra: compiling")
+    ]
     assert code == 2 and len(lines) == 1 and lines[0].startswith("shapespectra") and message in lines[0], err
     assert "usage:" not in err
     assert not (tmp_path / "out.glb").exists()
