@@ -61,7 +61,7 @@ WORKDIR /home/shapespectra
 # (without them each container compiled for 20-40 s at its start, the API and every worker at
 # once); on another CPU numba sees the difference and compiles again
 RUN python -c "import shapespectra as ss; ss.warm_up(); \
-from shapespectra.export.normals import compile_now; compile_now(); \
+from shapespectra.formats.gltf.normals import compile_now; compile_now(); \
 from shapespectra.untangle import compile_now; compile_now()" \
     && test -d /home/shapespectra/.cache/numba
 EXPOSE 8000
