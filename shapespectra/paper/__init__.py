@@ -30,6 +30,9 @@ BUNDLED = Path(__file__).resolve().parents[1] / "data" / "cow.obj"
 SMOKE_STEPS = 10
 """A flow's steps in a smoke run."""
 
+PAPER_UP = {"michael5.obj": 2, "michael1.obj": 2, "nefertiti.obj": 2, "vase-lion.off": 1, "stanford-bunny.obj": 1}
+"""The up axis of the paper's meshes (TOSCA's bodies are Z-up); another mesh's is guessed."""
+
 
 @dataclass(frozen=True)
 class Figure:
@@ -71,6 +74,8 @@ class Run:
     smoke: bool = False
     quiet: bool = False
     meshes: dict = field(default_factory=dict)
+    ups: dict = field(default_factory=dict)
+    """The up axis of each mesh handed out that has a known one, by ``id``."""
 
     def mesh(self, name: str, isometric_to: Mesh | None = None) -> Mesh:
         """The paper's mesh ``name``, else the one given, else the bundled cow. With
@@ -83,6 +88,8 @@ class Run:
                     mesh = load_mesh(folder / name)
                     if isometric_to is None or len(mesh.vertices) == len(isometric_to.vertices):
                         self.meshes[name] = {"file": str(folder / name), "papers": True}
+                        if name in PAPER_UP:
+                            self.ups[id(mesh)] = PAPER_UP[name]
                         return mesh
         if isometric_to is not None:
             up = self.up(isometric_to)
@@ -91,7 +98,9 @@ class Run:
             turn[[a, a, b, b], [a, b, a, b]] = [0.0, -1.0, 1.0, 0.0]
             moved = isometric_to.vertices @ turn.T + np.ptp(isometric_to.vertices, axis=0)
             self.meshes[name] = {"file": None, "papers": False, "made": "the first pose under a rigid motion"}
-            return as_mesh(moved, isometric_to.faces)
+            second = as_mesh(moved, isometric_to.faces)
+            self.ups[id(second)] = up
+            return second
         path = self.given or BUNDLED
         self.meshes[name] = {"file": str(path), "papers": False, "instead_of": name}
         if not self.quiet:
@@ -99,10 +108,9 @@ class Run:
             print(f"{self.figure}: runs on {path} instead of the paper's {name} ({why})", file=sys.stderr)
         return load_mesh(path)
 
-    @staticmethod
-    def up(mesh: Mesh) -> int:
-        """The index of the mesh's up axis."""
-        return "xyz".index(mesh.up_axis)
+    def up(self, mesh: Mesh) -> int:
+        """The index of the mesh's up axis: the paper's mesh's own, else as guessed at intake."""
+        return self.ups.get(id(mesh), "xyz".index(mesh.up_axis))
 
     def quick(self, method: str) -> dict:
         """The parameters of ``method`` for this run: its defaults, or few steps in a smoke run."""

@@ -21,6 +21,14 @@ COLOUR = np.array([0.78, 0.80, 0.84])
 """The surface's albedo: a light grey-blue, as the paper's renderings."""
 
 
+_Y_UP = {
+    0: np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]]),
+    1: np.eye(3),
+    2: np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+}
+"""Rotations (determinant 1: nothing mirrored) that take each axis to y."""
+
+
 @dataclass(frozen=True)
 class View:
     """Where a shape is seen from: ``up`` is the shape's up axis (0, 1, 2); ``azimuth`` turns it
@@ -32,7 +40,7 @@ class View:
 
     def rotation(self) -> np.ndarray:
         """``(3, 3)``: shape coordinates to view coordinates (x right, y up, z towards the viewer)."""
-        to_y_up = np.eye(3)[[(self.up + 1) % 3, self.up, (self.up + 2) % 3]]
+        to_y_up = _Y_UP[self.up]
         a, e = np.radians(self.azimuth), np.radians(self.elevation)
         turn = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
         tilt = np.array([[1, 0, 0], [0, np.cos(e), -np.sin(e)], [0, np.sin(e), np.cos(e)]])
