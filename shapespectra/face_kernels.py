@@ -1,22 +1,24 @@
-"""The per-face loops of the flows' operators, compiled (numba): areas and lumped mass, hat
-gradients, squared gradient norms, and the fixed pattern of ``M + dt K(w)`` with its scatter.
+"""The per-face loops of the flows' operators: areas and lumped mass, hat gradients, squared
+gradient norms, and the fixed pattern of ``M + dt K(w)`` with its scatter.
 
-Every one of these is a loop over faces that reads a face's three corners once. Written with
-NumPy they gather the corners into mesh-sized temporaries several times over (``V[F[:, i]]``,
-``np.cross``, ``np.unique`` for the pattern): on a small mesh that is a large share of a short
-m3 flow beside PARDISO's work; on a large one ``G @ u`` for the squared norms (scipy's
-single-threaded ``csr_matvecs`` gathering ``u`` through 18M index entries at 1M vertices) is
-slow, and compiled no ``G`` (240 MB at 1M vertices) is built at all (bench/README.md, "Speed
-targets" and "Scaling").
+Every kernel is one loop over faces that reads a face's three corners once, written twice: as a
+loop compiled by numba (``_{name}_py``, compiled on first use or loaded from numba's cache) and in
+NumPy (``_{name}_np``), which gathers the corners into mesh-sized temporaries instead. Both give
+the same numbers to the last bit (the sums run in the same order; the operators' tests check it
+on every bundled mesh). Once loaded, the compiled loops are the faster for every kernel (the
+scatter alone is about even on large meshes) and need no sparse gradient ``G`` (240 MB at 1M
+vertices);
+loading them (numba's import, then each loop from its cache) costs a fresh process more than the
+NumPy loops cost a small mesh's whole flow (bench/README.md, "Kernels" and "Cold start"). So
+:func:`compiled_for` gives a process that has not loaded numba (a command line, a notebook, a
+script of one small mesh) the NumPy loops on meshes of fewer than :data:`COMPILED_FROM_FACES`
+faces, until its NumPy flows have cost what the load does (:func:`count_numpy_flow`), and the
+compiled loops otherwise (a worker, after :func:`shapespectra.warm_up`).
 
-Each kernel is compiled the first time it is used (or loaded from numba's cache, beside this
-file); :func:`shapespectra.warm_up` does it before a worker takes jobs. A process that has not
-loaded numba yet (a command line, a notebook, a batch script of one small mesh a process) works
-on meshes of fewer than :data:`COMPILED_FROM_FACES` faces with the same loops written in NumPy
-instead: importing numba and loading the kernels from its cache costs a fresh process more than
-NumPy costs such a mesh's whole flow (bench/README.md, "Cold start"); once such flows have taken
-as long as that load, the next one loads the compiled kernels (:func:`count_numpy_flow`).
-Both give the same numbers (tested to the last bit: the sums run in the same order).
+numba keeps its cache in ``NUMBA_CACHE_DIR`` when that is set, else beside this file
+(``__pycache__``), else, where that is not writable (a site-packages the user cannot write), in
+the user's cache folder (``~/.cache/numba``, where the container image keeps it); where none is
+writable the loops compile in each process that loads them.
 """
 
 from __future__ import annotations
@@ -182,10 +184,11 @@ _kernels_lock = threading.Lock()
 
 
 def _compiled(name: str):
-    """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): importing numba costs
-    about half a second, so it happens on the first use, not at import; when numba's cache holds
-    no compiled kernel yet (a fresh install), a line on stderr says that it compiles. Safe to
-    call from several threads."""
+    """The kernel ``_{name}_py`` compiled (or loaded from numba's cache): numba is imported on the
+    first use, not at import (bench/README.md, "Kernels"); when numba's cache holds
+    no compiled kernel yet (a fresh install), a line on stderr says that it compiles; where numba
+    can write no cache folder (module docstring), it compiles in this process without one. Safe
+    to call from several threads."""
     kernel = _kernels.get(name)
     if kernel is None:
         with _kernels_lock:
@@ -193,8 +196,13 @@ def _compiled(name: str):
             if kernel is None:
                 import numba
 
-                announce_compiling(globals()[f"_{name}_py"])
-                kernel = _kernels[name] = numba.njit(cache=True, nogil=True)(globals()[f"_{name}_py"])
+                loop = globals()[f"_{name}_py"]
+                announce_compiling(loop)
+                try:
+                    kernel = numba.njit(cache=True, nogil=True)(loop)
+                except RuntimeError:  # no cache folder numba can write: compiled in this process alone
+                    kernel = numba.njit(nogil=True)(loop)
+                _kernels[name] = kernel
     return kernel
 
 
@@ -259,8 +267,7 @@ def _cross_components(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The three components of each face's ``(b - a) x (c - a)``, ``(m,)`` each. Coordinates and
     corners are gathered as contiguous columns (``columns``, :func:`_columns`, when the caller has
-    them): 0.6-0.7 times the time of ``np.cross`` on gathered rows, and a fresh process touches
-    fewer new pages."""
+    them), faster than ``np.cross`` on gathered rows, and a fresh process touches fewer new pages."""
     (X, Y, Z), (A, B, C) = _columns(V, F) if columns is None else columns
     xa, ya, za = X[A], Y[A], Z[A]
     ux, uy, uz = X[B], Y[B], Z[B]
