@@ -146,6 +146,44 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
     assert np.abs(ours.bands - reference.bands).max() < 1e-8 * np.abs(reference.bands).max()
 
 
+def mesh_named(name: str) -> ss.Mesh:
+    """A bundled mesh by file name, or the cow with three tiny parts (the robustness corpus's)."""
+    from shapespectra.testing import with_specks
+
+    if name != "cow with tiny parts":
+        return ss.load_mesh(next(path for path in REAL_MESHES if path.name == name))
+    cow = ss.load_mesh(COW)
+    return ss.clean_mesh(*with_specks(cow.vertices, cow.faces))
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "compiled"])
+@pytest.mark.parametrize("name", [path.name for path in REAL_MESHES] + ["cow with tiny parts"])
+def test_either_kernels_build_libigls_operators(name, kernels, monkeypatch):
+    """Whichever kernels ``SHAPESPECTRA_KERNELS`` names, the operators are libigl's on real meshes,
+    tiny parts among them: the areas and lumped mass, the hat gradients as ``igl.grad``'s rows,
+    ``K(1)`` as minus ``igl.cotmatrix``, and the squared norms as ``|G u|^2``."""
+    monkeypatch.setenv("SHAPESPECTRA_KERNELS", kernels)
+    mesh = mesh_named(name)
+    geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
+    V, F, m = geom.V, geom.F, len(geom.F)
+    np.testing.assert_allclose(geom.areas, igl.doublearea(V, F) / 2, rtol=1e-12)
+    np.testing.assert_allclose(
+        geom.mass, igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).diagonal(), rtol=1e-12
+    )
+    G = igl.grad(V, F).tocsr()
+    rows = np.concatenate([d * m + np.arange(m) for d in range(3)] * 3)
+    columns = np.concatenate([np.tile(F[:, i], 3) for i in range(3)])
+    values = np.concatenate([geom.hat[:, i, d] for i in range(3) for d in range(3)])
+    rebuilt = sp.csr_matrix((values, (rows, columns)), shape=G.shape)
+    assert abs(rebuilt - G).max() < 1e-9 * abs(G).max()
+    asm = geom.assembler
+    K, L = asm.full_matrix(asm.stiffness_data(np.ones(m))), igl.cotmatrix(V, F)
+    assert abs(K + L).max() < 1e-10 * abs(L).max()
+    u = np.random.default_rng(0).normal(size=(geom.n, 3))
+    want = face_gradient_norms2(G, u)
+    np.testing.assert_allclose(geom.face_gradient_norms2(u), want, rtol=1e-10, atol=1e-12 * want.max())
+
+
 @pytest.mark.parametrize("bound", [1000, 2**40, 2**62])
 def test_the_patterns_unique_is_numpys(bound):
     """The pattern's packed sort gives np.unique's values and inverse, repeated keys and zero
@@ -161,45 +199,42 @@ def test_the_patterns_unique_is_numpys(bound):
 
 
 @pytest.mark.parametrize("mesh_path", REAL_MESHES, ids=lambda p: p.name)
-def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path):
+def test_the_numpy_kernels_are_the_compiled_ones_to_the_last_bit(mesh_path, monkeypatch):
     """A process without numba takes the NumPy kernels on small meshes (face_kernels.compiled_for):
-    the same loops, the same sums in the same order, the same numbers, bit for bit; a face
-    without area and a vertex no face uses among them."""
+    the same loops, the same sums in the same order, the same numbers, bit for bit, with and
+    without what the flows keep across steps; a face without area and a vertex no face uses
+    among them."""
     from shapespectra import face_kernels as fk
 
     mesh = ss.load_mesh(mesh_path)
     V = np.vstack([mesh.vertices, mesh.vertices[:1] * 2])  # a vertex no face uses
     F = np.vstack([mesh.faces, [[0, 1, 1]]])  # and a face without area
-    V, F = fk._vf(V, F)
-    pairs, n, rng = fk._pairs(), len(V), np.random.default_rng(0)
+    rng = np.random.default_rng(0)
+    u, w = rng.random((len(V), 3)), rng.random(len(F))
 
-    def same(name, *args, out=None):
-        fresh = (lambda: ()) if out is None else (lambda: (out.copy(),))
-        numpy_result = getattr(fk, f"_{name}_np")(*args, *fresh())
-        compiled_result = fk._compiled(name)(*args, *fresh())
-        for a, b in zip(
-            numpy_result if out is None else [numpy_result],
-            compiled_result if out is None else [compiled_result],
-            strict=True,
-        ):
-            assert a.dtype == b.dtype and np.array_equal(a, b), name
-        return numpy_result
+    def every_kernel(kernels: str) -> list[np.ndarray]:
+        monkeypatch.setenv("SHAPESPECTRA_KERNELS", kernels)
+        areas, hat = fk.face_areas(V, F), fk.hat_gradients(V, F)
+        indptr, indices, slots, diagonal = fk.upper_pattern(F, len(V))
+        local = fk.local_stiffness(hat, areas)
+        kept = fk.scatter_matrix(slots, local, len(indices))
+        return [
+            areas,
+            fk.lumped_mass(V, F),
+            hat,
+            fk.squared_gradient_norms(hat, F, u),
+            fk.squared_gradient_norms(hat, F, u, fk.hat_columns(hat)),
+            indptr,
+            indices,
+            slots,
+            diagonal,
+            local,
+            fk.scatter(slots, local, w, len(indices)),
+            fk.scatter(slots, local, w, len(indices), kept),
+        ]
 
-    areas = same("areas", V, F, out=np.empty(len(F)))
-    same("mass", F, areas, out=np.empty(n))
-    hat = same("hat", V, F, out=np.empty((len(F), 3, 3)))
-    u = rng.random((n, 3))
-    same("norms2", hat, F, u, out=np.empty((len(F), 3)))
-    kept = fk._norms2_np(hat, F, u, np.empty((len(F), 3)), fk.hat_columns(hat))  # (the flows keep them)
-    assert np.array_equal(kept, fk._compiled("norms2")(hat, F, u, np.empty((len(F), 3))))
-    _, indices, slots, _ = same("pattern", F, n, pairs)
-    local = same("local_stiffness", hat, areas, pairs, out=np.empty((len(F), 6)))
-    w = rng.random(len(F))
-    same("scatter", slots, local, w, out=np.empty(len(indices)))
-    kept = fk._scatter_np(
-        slots, local, w, np.empty(len(indices)), fk.scatter_matrix(slots, local, len(indices))
-    )
-    assert np.array_equal(kept, fk._compiled("scatter")(slots, local, w, np.empty(len(indices))))
+    for a, b in zip(every_kernel("numpy"), every_kernel("compiled"), strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
 
 
 def fresh_python(script: str, **env: str) -> subprocess.CompletedProcess:
