@@ -30,7 +30,13 @@ BUNDLED = Path(__file__).resolve().parents[1] / "data" / "cow.obj"
 SMOKE_STEPS = 10
 """A flow's steps in a smoke run."""
 
-PAPER_UP = {"michael5.obj": 2, "michael1.obj": 2, "nefertiti.obj": 2, "vase-lion.off": 1, "stanford-bunny.obj": 1}
+PAPER_UP = {
+    "michael5.obj": 2,
+    "michael1.obj": 2,
+    "nefertiti.obj": 2,
+    "vase-lion.off": 1,
+    "stanford-bunny.obj": 1,
+}
 """The up axis of the paper's meshes (TOSCA's bodies are Z-up); another mesh's is guessed."""
 
 

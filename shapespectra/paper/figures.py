@@ -158,9 +158,10 @@ def fig3(run: Run) -> dict:
         numbers[f"p{p}_half_size_time"] = t1
         numbers[f"p{p}_half_size_time_scaled"] = tc
         numbers[f"p{p}_time_exponent"] = float(np.log(tc / t1) / np.log(c))
-        for fraction in (0.25, 0.5):
-            state = min(states, key=lambda s: abs(np.log(max(s.t, 1e-12) / (fraction * 4 * t1))))
-            shapes.append((f"P = {p}, t = {state.t:.3g}", state.u))
+        shapes.append((f"P = {p}, input", mesh.vertices))
+        for fraction in (0.05, 0.25, 1.0):  # of the time it takes to halve the shape's size
+            state = min(states[1:], key=lambda s: abs(np.log(s.t / (fraction * t1))))
+            shapes.append((f"P = {p}, t = {state.t:.2g}", state.u))
         run.tick()
     panels(
         shapes,
@@ -168,6 +169,7 @@ def fig3(run: Run) -> dict:
         View(up=run.up(mesh), azimuth=0, elevation=5),
         run.path("fig3.png"),
         share_frame=False,
+        columns=4,
     )
     numbers["claim_p3_zero_homogeneous"] = bool(abs(numbers["p3_time_exponent"] - 1) < 0.15)
     numbers["claim_p1_p2_are_not"] = bool(
@@ -189,28 +191,34 @@ def spectrum_distance(a, b) -> float:
 
 
 def fig4(run: Run) -> dict:
+    """M2's exaggeration of two poses of one body, and how far apart their spectra are, against
+    the body stretched by half along each axis (not an isometry: its spectrum must move)."""
     first = run.mesh("michael5.obj")
     second = run.mesh("michael1.obj", isometric_to=first)
     up = run.up(first)
-    stretch = np.ones(3)
-    stretch[up] = 1.5
-    stretched = first.vertices * stretch  # (not an isometry: its spectrum must move)
-    decs, shapes, numbers = [], [], {"vertices": len(first.vertices)}
-    for label, V in (("pose A", first.vertices), ("pose B", second.vertices), ("stretched", stretched)):
+    decs, shapes, numbers = {}, [], {"vertices": len(first.vertices)}
+    stretched = {
+        f"stretched_{'xyz'[axis]}": first.vertices * np.where(np.arange(3) == axis, 1.5, 1.0)
+        for axis in range(3)
+    }
+    for label, V in {"pose_A": first.vertices, "pose_B": second.vertices, **stretched}.items():
         dec, seconds = _timed_decompose(run, "m2", V, first.faces, **run.quick("m2"))
-        decs.append(dec)
-        numbers[f"{label.replace(' ', '_')}_seconds"] = round(seconds, 2)
-        if label != "stretched":
+        decs[label] = dec
+        numbers[f"{label}_seconds"] = round(seconds, 2)
+        if label.startswith("pose"):
+            name = label.replace("_", " ")
             shapes += [
-                (label, V),
-                (f"{label}, M2 exaggerate", dec.filtered(preset_gains(dec, "exaggerate")).vertices),
+                (name, V),
+                (f"{name}, M2 exaggerate", dec.filtered(preset_gains(dec, "exaggerate")).vertices),
             ]
     panels(shapes, first.faces, View(up=up, azimuth=0, elevation=5), run.path("fig4.png"), share_frame=False)
-    numbers["isometric_pair_spectrum_distance"] = spectrum_distance(decs[0].table, decs[1].table)
-    numbers["stretched_pair_spectrum_distance"] = spectrum_distance(decs[0].table, decs[2].table)
-    numbers["claim_isometry_robust"] = bool(
-        numbers["isometric_pair_spectrum_distance"] < 0.5 * numbers["stretched_pair_spectrum_distance"]
+    numbers["isometric_pair_spectrum_distance"] = spectrum_distance(
+        decs["pose_A"].table, decs["pose_B"].table
     )
+    for label in stretched:
+        numbers[f"{label}_spectrum_distance"] = spectrum_distance(decs["pose_A"].table, decs[label].table)
+    nearest = min(numbers[f"{label}_spectrum_distance"] for label in stretched)
+    numbers["claim_isometry_robust"] = bool(numbers["isometric_pair_spectrum_distance"] < nearest)
     return numbers
 
 

@@ -105,6 +105,7 @@ def panels(
     title: str | None = None,
     share_frame: bool = True,
     height: float = 3.4,
+    columns: int | None = None,
 ) -> None:
     """Write a row of panels, one per ``(caption, vertices)``, as a PNG at ``path``.
 
@@ -114,13 +115,15 @@ def panels(
     faces : ``(m, 3)``, shared, or one per shape
     view : where every panel is seen from
     share_frame : one scale for every panel (a box they all fit in), else each its own
+    columns : panels a row (default all in one row)
     """
     Figure = _pyplot()
-    count = len(shapes)
-    fig = Figure(figsize=(height * 0.8 * count, height + 0.4), dpi=150)
+    columns = columns or len(shapes)
+    rows = -(-len(shapes) // columns)
+    fig = Figure(figsize=(height * 0.8 * columns, (height + 0.4) * rows), dpi=150)
     frame = frame_of([V for _, V in shapes], view) if share_frame else None
     for i, (caption, V) in enumerate(shapes):
-        ax = fig.add_subplot(1, count, i + 1)
+        ax = fig.add_subplot(rows, columns, i + 1)
         draw_shape(ax, V, faces if isinstance(faces, np.ndarray) else faces[i], view, frame)
         ax.set_title(caption, fontsize=9)
     if title:

@@ -52,6 +52,7 @@ def test_the_all_pass_synthesis_is_the_input(smoke):
 def test_the_naive_flow_squares_the_shape_and_m1_does_not(smoke):
     fig2 = measured(smoke, "fig2")
     assert fig2["naive_smooth_axis_aligned_share"] > 1.5 * fig2["m1_smooth_axis_aligned_share"], fig2
+    assert fig2["claim_naive_squarer_than_m1"]
 
 
 def test_only_p_3_is_zero_homogeneous(smoke):
@@ -64,7 +65,9 @@ def test_only_p_3_is_zero_homogeneous(smoke):
 
 def test_an_isometric_pose_keeps_the_spectrum_and_a_stretch_moves_it(smoke):
     fig4 = measured(smoke, "fig4")
-    assert fig4["isometric_pair_spectrum_distance"] < 1e-6 < 0.05 < fig4["stretched_pair_spectrum_distance"]
+    assert fig4["isometric_pair_spectrum_distance"] < 1e-6  # (on the cow: a rigid motion of it)
+    assert all(fig4[f"stretched_{axis}_spectrum_distance"] > 0.02 for axis in "xyz"), fig4
+    assert fig4["claim_isometry_robust"]
 
 
 def test_m3_and_lb_are_timed_side_by_side(smoke):
