@@ -151,12 +151,12 @@ print(json.dumps(times))
 """
 
 
-def flow_seconds(path: Path, flows, repeats: int, tree: Path = ROOT, **env: str) -> dict:
-    """Seconds of whole decompositions in a fresh process (``flow_calls``'s two modes)."""
+def in_fresh_process(tree: Path, script: str, *args: str, **env: str) -> dict:
+    """The JSON a fresh Python process of ``tree`` prints last, running ``script`` with ``args``."""
     import os
 
     out = subprocess.run(
-        [sys.executable, "-c", FLOW_CALLS, str(path), json.dumps(flows), str(repeats)],
+        [sys.executable, "-c", script, *args],
         check=True,
         capture_output=True,
         text=True,
@@ -164,21 +164,16 @@ def flow_seconds(path: Path, flows, repeats: int, tree: Path = ROOT, **env: str)
         env={**os.environ, "PYTHONPATH": str(tree), **env},
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def flow_seconds(path: Path, flows, repeats: int, tree: Path = ROOT, **env: str) -> dict:
+    """Seconds of whole decompositions in a fresh process (``flow_calls``'s two modes)."""
+    return in_fresh_process(tree, FLOW_CALLS, str(path), json.dumps(flows), str(repeats), **env)
 
 
 def measured(path: Path, repeats: int, tree: Path = ROOT, **env: str) -> dict[str, float]:
     """Milliseconds per kernel in a fresh process of ``tree``: warm (``repeats`` > 0) or first calls."""
-    import os
-
-    out = subprocess.run(
-        [sys.executable, "-c", CALLS, str(path), str(repeats)],
-        check=True,
-        capture_output=True,
-        text=True,
-        cwd=tree,
-        env={**os.environ, "PYTHONPATH": str(tree), **env},
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return in_fresh_process(tree, CALLS, str(path), str(repeats), **env)
 
 
 def medians(runs: list[dict[str, float]]) -> dict[str, float]:

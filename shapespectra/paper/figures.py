@@ -241,12 +241,29 @@ def fig5(run: Run) -> dict:
     return numbers
 
 
+def plain_eigsh_seconds(mesh, k: int) -> float:
+    """The seconds scipy's ``eigsh`` takes for the ``k`` smallest pairs of the same operator, in
+    one shift-invert solve (SuperLU): the plain reference for lb's sliced eigensolver."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from ..harmonics import BELOW_ZERO, spectral_scale
+
+    geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
+    K, M = geom.cotangent_stiffness(), sp.diags(geom.mass).tocsc()
+    started = time.perf_counter()
+    spla.eigsh(K, k=k, M=M, sigma=BELOW_ZERO * spectral_scale(K, M), which="LM")
+    return time.perf_counter() - started
+
+
 def fig6(run: Run) -> dict:
     """M3's low-pass against Laplace-Beltrami's with 2,000 eigenvectors, timed side by side."""
     mesh = run.mesh("stanford-bunny.obj")
     k = min(2000 if not run.smoke else 100, len(mesh.vertices) - 2)
     m3, m3_seconds = _timed_decompose(run, "m3", mesh.vertices, mesh.faces, **run.quick("m3"))
     lb, lb_seconds = _timed_decompose(run, "lb", mesh.vertices, mesh.faces, k=k, bands=min(32, k // 2))
+    run.tick()
+    eigsh_seconds = plain_eigsh_seconds(mesh, k)
     smooth_m3 = m3.synthesize(preset_gains(m3, "smooth"))
     smooth_lb = lb.synthesize(preset_gains(lb, "smooth"))
     panels(
@@ -260,7 +277,9 @@ def fig6(run: Run) -> dict:
         "eigenvectors": k,
         "m3_seconds": round(m3_seconds, 2),
         "lb_seconds": round(lb_seconds, 2),
+        "eigsh_seconds": round(eigsh_seconds, 2),
         "lb_over_m3": round(lb_seconds / m3_seconds, 2),
+        "eigsh_over_m3": round(eigsh_seconds / m3_seconds, 2),
         "m3_smooth_rms_over_diagonal": rms_distance(smooth_m3, mesh.vertices),
         "lb_smooth_rms_over_diagonal": rms_distance(smooth_lb, mesh.vertices),
     }
