@@ -194,16 +194,23 @@ def _compiled(name: str):
         with _kernels_lock:
             kernel = _kernels.get(name)
             if kernel is None:
-                import numba
-
-                loop = globals()[f"_{name}_py"]
-                announce_compiling(loop)
-                try:
-                    kernel = numba.njit(cache=True, nogil=True)(loop)
-                except RuntimeError:  # no cache folder numba can write: compiled in this process alone
-                    kernel = numba.njit(nogil=True)(loop)
-                _kernels[name] = kernel
+                kernel = _kernels[name] = compile_loop(globals()[f"_{name}_py"])
     return kernel
+
+
+def compile_loop(function, **options):
+    """``function`` compiled by numba (``nogil``, and ``options``), loaded from numba's cache where
+    it has it, and cached there, where numba can write a cache folder (module docstring); where it
+    can write none, compiled in this process alone. The first compile of a process that finds
+    nothing cached says so on stderr (:func:`announce_compiling`). Every compiled loop of the
+    package is made here."""
+    import numba
+
+    announce_compiling(function)
+    try:
+        return numba.njit(cache=True, nogil=True, **options)(function)
+    except RuntimeError:  # ("no locator available": no cache folder numba can write)
+        return numba.njit(nogil=True, **options)(function)
 
 
 NUMBA_LOAD_SECONDS = 0.9

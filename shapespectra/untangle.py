@@ -286,12 +286,9 @@ def _targets_py(X, F, faces, inner, hat, plane, normals, areas, min_area, rhs):
 @functools.cache
 def _kernels():
     """The local step compiled (or loaded from numba's cache) on first use."""
-    import numba
+    from .face_kernels import compile_loop
 
-    from .face_kernels import announce_compiling
-
-    announce_compiling(_targets_py)
-    return (numba.njit(cache=True, nogil=True)(_targets_py),)
+    return (compile_loop(_targets_py),)
 
 
 def compile_now() -> None:

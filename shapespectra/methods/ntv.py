@@ -369,18 +369,14 @@ def compiled_kernels() -> dict[str, object]:
     ``"dual_fista"`` and ``"poisson_rhs"``. Safe to call from several threads."""
     with _compile_lock:
         if not _compiled:
-            import numba
+            from ..face_kernels import compile_loop
 
-            from ..face_kernels import announce_compiling
-
-            announce_compiling(_dual_fista_py)
             # serial: numba's parallel loops took 2.5 times as long on the project's 2-core machine
             # when it had other work, and a worker shares its cores with other jobs' factorisations
-            jit = numba.njit(cache=True, nogil=True, fastmath=FASTMATH)
-            globals()["_face_step"] = jit(_face_step_py)
-            globals()["_gap"] = jit(_gap_py)
-            _compiled["dual_fista"] = jit(_dual_fista_py)
-            _compiled["poisson_rhs"] = numba.njit(cache=True, nogil=True)(_poisson_rhs_py)
+            globals()["_face_step"] = compile_loop(_face_step_py, fastmath=FASTMATH)
+            globals()["_gap"] = compile_loop(_gap_py, fastmath=FASTMATH)
+            _compiled["dual_fista"] = compile_loop(_dual_fista_py, fastmath=FASTMATH)
+            _compiled["poisson_rhs"] = compile_loop(_poisson_rhs_py)
     return _compiled
 
 

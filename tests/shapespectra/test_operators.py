@@ -306,3 +306,14 @@ def test_a_process_that_goes_on_takes_the_compiled_kernels_once_the_numpy_ones_c
     assert int(first_compiled) == len(counted) >= 1 and loaded == "True", out.stdout
     assert counted[-1] >= fk.NUMBA_LOAD_SECONDS and (len(counted) == 1 or counted[-2] < fk.NUMBA_LOAD_SECONDS)
     assert threads == "1"  # only the main thread, then and ever
+
+
+def test_a_loop_numba_can_cache_nowhere_compiles_in_the_process():
+    """numba refuses to cache a function it can locate no cache folder for (here one with no
+    source file, as for an install whose folders are all read-only): every compiled loop of the
+    package is made by ``compile_loop``, which compiles it without a cache then."""
+    from shapespectra.face_kernels import compile_loop
+
+    loop: dict = {}
+    exec("def double(x):\n    return 2 * x\n", loop)
+    assert compile_loop(loop["double"])(21) == 42

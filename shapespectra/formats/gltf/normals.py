@@ -63,12 +63,9 @@ def _normals_and_bounds_np(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np
 def _kernel():
     """The compiled kernel, built (or loaded from numba's cache) on first use: importing numba
     costs a process 0.3 s and 80 MB, which only the writers need."""
-    import numba
+    from ...face_kernels import compile_loop
 
-    from ...face_kernels import announce_compiling
-
-    announce_compiling(_normals_and_bounds_py)
-    return numba.njit(cache=True, nogil=True)(_normals_and_bounds_py)
+    return compile_loop(_normals_and_bounds_py)
 
 
 def normals_and_bounds(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
