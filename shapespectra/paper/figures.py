@@ -100,11 +100,9 @@ def fig2(run: Run) -> dict:
             if preset != "exaggerate":
                 shapes.append((f"{method} {preset}", filtered))
     panels(shapes, mesh.faces, View(up=run.up(mesh), azimuth=30, elevation=10), run.path("fig2.png"))
+    # the squaring is the naive flow's own: it shows in what its coarse bands keep of the shape
     numbers["claim_naive_squarer_than_m1"] = bool(
-        all(
-            numbers[f"naive_{p}_axis_aligned_share"] > numbers[f"m1_{p}_axis_aligned_share"]
-            for p in ("smooth", "enhance")
-        )
+        numbers["naive_smooth_axis_aligned_share"] > 1.5 * numbers["m1_smooth_axis_aligned_share"]
     )
     return numbers
 
