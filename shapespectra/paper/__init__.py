@@ -83,8 +83,10 @@ class Run:
     ups: dict = field(default_factory=dict)
     """The up axis of each mesh handed out that has a known one, by ``id``."""
 
-    def mesh(self, name: str, isometric_to: Mesh | None = None) -> Mesh:
+    def mesh(self, name: str, isometric_to: Mesh | None = None, stand_in_for: str | None = None) -> Mesh:
         """The paper's mesh ``name``, else the one given, else the bundled cow. With
+        ``stand_in_for``, ``name`` is the shared mesh nearest to a mesh of the paper's that is
+        not shared (what the paper used, in words), and the JSON says so. With
         ``isometric_to``, a second pose of that mesh: where the file is missing (or a mesh was
         given), the first turned a quarter about its up axis and moved (a rigid motion, an
         isometry)."""
@@ -93,7 +95,9 @@ class Run:
                 if (folder / name).is_file():
                     mesh = load_mesh(folder / name)
                     if isometric_to is None or len(mesh.vertices) == len(isometric_to.vertices):
-                        self.meshes[name] = {"file": str(folder / name), "papers": True}
+                        self.meshes[name] = {"file": str(folder / name), "papers": stand_in_for is None}
+                        if stand_in_for:
+                            self.meshes[name]["stand_in_for"] = stand_in_for
                         if name in PAPER_UP:
                             self.ups[id(mesh)] = PAPER_UP[name]
                         return mesh

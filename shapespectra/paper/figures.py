@@ -221,7 +221,7 @@ def fig4(run: Run) -> dict:
 
 
 def fig5(run: Run) -> dict:
-    mesh = run.mesh("nefertiti.obj")
+    mesh = run.mesh("nefertiti.obj", stand_in_for="the paper's Fig. 5 model, not shared")
     dec, seconds = _timed_decompose(run, "m3", mesh.vertices, mesh.faces, **run.quick("m3"))
     position = np.linspace(0.0, 1.0, dec.n_bands)
     shapes, numbers = (
@@ -256,7 +256,7 @@ def plain_eigsh_seconds(mesh, k: int) -> float:
 
 def fig6(run: Run) -> dict:
     """M3's low-pass against Laplace-Beltrami's with 2,000 eigenvectors, timed side by side."""
-    mesh = run.mesh("stanford-bunny.obj")
+    mesh = run.mesh("stanford-bunny.obj", stand_in_for="the paper's 17k-vertex mesh, not shared")
     k = min(2000 if not run.smoke else 100, len(mesh.vertices) - 2)
     m3, m3_seconds = _timed_decompose(run, "m3", mesh.vertices, mesh.faces, **run.quick("m3"))
     lb, lb_seconds = _timed_decompose(run, "lb", mesh.vertices, mesh.faces, k=k, bands=min(32, k // 2))
