@@ -266,7 +266,7 @@ def main() -> None:
         with report.recorded() as tables:
             side_by_side(args.against, nefertiti, args.runs)
         if args.write:
-            report.write_section("cold_start.against", tables.getvalue())
+            report.write_section("cold_start.against", tables.getvalue(), readme=None)
         return
     imported = import_seconds(args.runs)
     with_decompose = import_seconds(args.runs, IMPORTS[1])

@@ -235,10 +235,10 @@ def main() -> None:
             print()
             print_flows(flow_rows)
     if args.write:
-        headline = report.printed(print_kernels, kernel_rows, True)
-        if flow_rows:
-            headline += "\n" + report.printed(print_flows, flow_rows)
-        report.write_section("kernels", printed.getvalue(), headline=headline)
+        # headline: a flow's start and step on each path; the flows and every kernel in the full table
+        report.write_section(
+            "kernels", printed.getvalue(), headline=report.printed(print_kernels, kernel_rows, True)
+        )
 
 
 def print_kernels(rows: list, totals_only: bool = False) -> None:

@@ -34,7 +34,7 @@ def commit() -> str | None:
 
 
 def write_section(
-    name: str, body: str, headline: str | None = None, readme: Path = README, tables: Path = TABLES
+    name: str, body: str, headline: str | None = None, readme: Path | None = README, tables: Path = TABLES
 ) -> None:
     """Write ``body`` into bench/tables/NAME.md and ``headline`` into the section ``name`` of
     ``readme``, each with a line naming the machine and the commit (the README's the processor
@@ -51,13 +51,16 @@ def write_section(
         The few rows of ``body`` a reader of the README wants first (the ratios to the peer);
         ``None`` where ``body`` is short enough to be its own headline.
     readme, tables : Path
-        The README and the folder of whole tables, bench/README.md and bench/tables/ by default.
+        The README and the folder of whole tables, bench/README.md and bench/tables/ by default;
+        ``readme=None`` for a table the README only links to (a bench's second table).
     """
     hash_ = commit()
     where = f"at commit {hash_} on" if hash_ else "on"
     full = tables / f"{name}.md"
     link = Path(os.path.relpath(full, readme.parent)).as_posix()
     _replace(full, name, f"{body.strip()}\n\nMeasured {where} {machine_line()}.")
+    if readme is None:
+        return
     cpu = machine()  # the README names the processor; the whole table the libraries and solver too
     short = f"Measured {where} {cpu['cpu']}, {cpu['cores']} cores."
     _replace(readme, name, f"{(headline or body).strip()}\n\n{short} In full: [{link}]({link}).")

@@ -148,7 +148,7 @@ def main() -> None:
                     f"| {r['mesh']} | {r['method']} | {r['bands']} | {boosted:.2%} ({b1}) | {alone:.2%} ({b2}) |"
                 )
         if args.write:
-            report.write_section("untangling.solo", tables.getvalue())
+            report.write_section("untangling.solo", tables.getvalue(), readme=None)
         return
     table = rows(args.meshes, args.only, args.methods, args.repeats)
     print(f"machine: {machine_line()}; medians (least) of {args.repeats} interleaved runs\n")

@@ -140,3 +140,14 @@ def test_the_service_blocks_against_a_real_serve(clone_dir):
         assert len(ss.load_mesh(clone_dir / "cow-smooth.glb").vertices) == 2903
     finally:
         serve.stop()
+
+
+def test_the_entry_pages_stay_short_and_undated():
+    """README.md and bench/README.md are entries, not logs: at most 3,000 words each, and no dated
+    run (history is git's)."""
+    import re
+
+    for page in (ROOT / "README.md", ROOT / "bench" / "README.md"):
+        text = page.read_text()
+        assert len(text.split()) <= 3000, (page.name, len(text.split()))
+        assert not re.search(r"\b20\d\d-\d\d-\d\d\b", text), page
