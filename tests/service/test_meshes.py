@@ -73,9 +73,12 @@ def test_download_in_every_format(client, cow_id, cow, fmt, tmp_path):
     if fmt == "json":
         assert len(response.json()["faces"]) == 5804
         return
+    if fmt not in ss.READERS:
+        return
     back = ss.load_mesh(response.content, format=fmt)
     np.testing.assert_allclose(back.vertices, cow.vertices, rtol=0, atol=1e-6)  # float32 files: to float32
-    assert (back.hash == cow.hash) == (fmt in ("obj", "off"))  # text: every digit
+    # a format that keeps float64 keeps every digit, and so the id
+    assert (back.hash == cow.hash) == (ss.EXPORT_FORMATS[fmt].vertex_dtype == "float64")
     if fmt == "glb":
         (tmp_path / "m.glb").write_bytes(response.content)
         assert_clean(validate_glb([tmp_path / "m.glb"]))
@@ -136,7 +139,7 @@ def test_upload_errors(client, kwargs, status, message):
 def test_download_format_errors(client, cow_id):
     response = client.get(f"/v1/meshes/{cow_id}/file", params={"format": "fbx"})
     assert response.status_code == 422
-    assert response.json()["detail"] == "format: must be one of glb, obj, ply, stl, json, got 'fbx'"
+    assert response.json()["detail"] == f"format: must be one of {', '.join(ss.EXPORT_FORMATS)}, got 'fbx'"
 
 
 def test_upload_past_the_byte_limit_is_413(settings):

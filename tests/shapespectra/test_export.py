@@ -18,6 +18,9 @@ def read_back(data: bytes, fmt: str) -> tuple[np.ndarray, np.ndarray]:
     if fmt == "json":
         doc = json.loads(data)
         return np.asarray(doc["vertices"]), np.asarray(doc["faces"])
+    if fmt not in trimesh.available_formats():  # (a format trimesh does not know: our own reader)
+        mesh = ss.load_mesh(data, fmt)
+        return mesh.vertices, mesh.faces
     mesh = trimesh.load(io.BytesIO(data), file_type=fmt, force="mesh", process=False)
     if fmt == "stl":  # a soup: merge its corners back
         mesh.merge_vertices()
@@ -53,7 +56,9 @@ def test_write_mesh_takes_the_format_from_the_suffix(cow, tmp_path):
     np.testing.assert_array_equal(
         ss.load_mesh(tmp_path / "out.ply").vertices, cow.vertices.astype(np.float32)
     )
-    with pytest.raises(ss.ParameterError, match="format: must be one of glb, obj, ply, stl, json, got 'fbx'"):
+    with pytest.raises(
+        ss.ParameterError, match=f"format: must be one of {', '.join(ss.EXPORT_FORMATS)}, got 'fbx'"
+    ):
         ss.write_mesh(tmp_path / "out.fbx", cow.vertices, cow.faces)
 
 

@@ -22,7 +22,7 @@ def test_the_views_are_the_tables_parts_in_its_order():
     for name, f in FORMATS.items():
         assert f.reader or f.writer, name  # a format is read or written
         assert all(part.name == name for part in (f.reader, f.writer) if part is not None)
-    with pytest.raises(ss.ParameterError, match="must be one of glb, obj, ply, stl, json, got 'off'"):
+    with pytest.raises(ss.ParameterError, match=f"must be one of {', '.join(EXPORT_FORMATS)}, got 'off'"):
         EXPORT_FORMATS.lookup("off")  # read, never written
     with pytest.raises(KeyError):
         KEEPERS["stl"]

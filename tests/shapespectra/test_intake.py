@@ -385,7 +385,8 @@ def test_a_ply_element_of_more_records_than_its_file_holds_is_refused_before_its
 
 def test_every_format_is_in_the_readers_table():
     assert list(READERS) == [name for name, f in ss.FORMATS.items() if f.reader is not None]
-    assert list(READERS) == ["glb", "gltf", "obj", "ply", "stl", "off", "zip"]
+    built_in = ["glb", "gltf", "obj", "ply", "stl", "off", "zip"]
+    assert [name for name in READERS if name in built_in] == built_in  # (and any format added after)
     for name, reader in READERS.items():
         assert reader.name == name and reader.description
 
