@@ -33,6 +33,10 @@ COMPONENT_DTYPES = {
     FLOAT: "<f4",
 }
 """The NumPy type of each component type, little-endian as glTF stores it."""
+INDEX_DTYPES = {
+    component: COMPONENT_DTYPES[component] for component in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
+}
+"""The component types indices may have, and their NumPy types."""
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 """A buffer view's targets: vertex attributes, indices."""
 

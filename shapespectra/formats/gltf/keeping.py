@@ -25,7 +25,7 @@ import numpy as np
 from ...assets import AssetError, Plan, VertexLocator, object_nbytes
 from ...operators import vertex_normals
 from . import container
-from .container import FLOAT
+from .container import FLOAT, INDEX_DTYPES
 
 if TYPE_CHECKING:
     from .compression import GlbCompression
@@ -293,9 +293,7 @@ class GlbAsset:
     def _triangles(self, target: Target, count: int) -> np.ndarray:
         if target.indices is None:
             return np.arange(count - count % 3).reshape(-1, 3)
-        kind = {5121: "<u1", 5123: "<u2", 5125: "<u4"}[
-            self.gltf["accessors"][target.indices]["componentType"]
-        ]
+        kind = INDEX_DTYPES[self.gltf["accessors"][target.indices]["componentType"]]
         return self._array(self.binary, target.indices, 1, kind).reshape(-1, 3).astype(np.int64)
 
     def _write_tangents(

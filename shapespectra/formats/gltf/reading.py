@@ -29,7 +29,7 @@ from ...intake.limits import MAX_SCENE_DEPTH, ReadLimits
 from .._reading import RawMesh, Source
 from .._trimesh import scene_arrays
 from . import container as glb
-from .container import COMPONENT_DTYPES, UNSIGNED_BYTE, UNSIGNED_INT, UNSIGNED_SHORT
+from .container import COMPONENT_DTYPES, INDEX_DTYPES
 
 IMAGE_HEAD_BYTES = 1 << 18
 """Bytes of an image read to learn its size (a JPEG's header may follow tens of KB of metadata)."""
@@ -243,9 +243,7 @@ def _count(accessors: list, index) -> int:
     return count if isinstance(count, int) and count > 0 else 0
 
 
-SPARSE_INDICES = {
-    component: COMPONENT_DTYPES[component] for component in (UNSIGNED_BYTE, UNSIGNED_SHORT, UNSIGNED_INT)
-}
+SPARSE_INDICES = INDEX_DTYPES
 """The component types a sparse accessor's indices may have (glTF 2.0, 3.6.2.3)."""
 
 
