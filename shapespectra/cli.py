@@ -129,7 +129,9 @@ def cmd_spectrum(args: argparse.Namespace) -> int:
 
 def cmd_paper(args: argparse.Namespace) -> int:
     from .paper import FIGURES, run_figures
+    from .paper.render import require_matplotlib
 
+    require_matplotlib()  # (before any figure's work: the panels need it)
     for name in args.figures:
         if name != "all":
             FIGURES.lookup(name)

@@ -47,6 +47,11 @@ class View:
         return tilt @ turn @ to_y_up
 
 
+def require_matplotlib() -> None:
+    """Raise :class:`~shapespectra.errors.MissingExtra`, naming the extra, without matplotlib."""
+    _pyplot()
+
+
 def _pyplot():
     try:
         import matplotlib
