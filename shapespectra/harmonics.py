@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from .errors import FlowError, ParameterError
 from .operators import Geometry
-from .solver import SPDSolver, available, single_threaded_openblas
+from .solver import SPDSolver, available
 from .spectral import SpectralBands, band_assignment
 
 if TYPE_CHECKING:
@@ -46,10 +46,7 @@ def manifold_harmonics(
     sequence of them at rising shifts (Vallet & Levy's band-by-band scheme), since one solve's
     cost grows with the square of its pair count: see :func:`sliced_eigenpairs`.
 
-    ``progress(found, k)`` is called after each slice. NumPy's OpenBLAS runs on one thread
-    meanwhile, as in a flow (:func:`~.solver.single_threaded_openblas`): Lanczos's small dense
-    products between solves gain nothing from more, and its idle threads spinning beside the
-    factorisation or another process slowed the solve down several times.
+    ``progress(found, k)`` is called after each slice.
 
     Returns
     -------
@@ -59,10 +56,9 @@ def manifold_harmonics(
         raise ParameterError("k", f"must be below the number of vertices minus one ({geom.n - 1}), got {k}")
     K = geom.cotangent_stiffness()
     M = sp.diags(geom.mass).tocsc()
-    with single_threaded_openblas():
-        if k <= ONE_SOLVE:
-            return _nearest(K, M, k, BELOW_ZERO * spectral_scale(K, M))
-        return sliced_eigenpairs(K, M, k, progress=progress)
+    if k <= ONE_SOLVE:
+        return _nearest(K, M, k, BELOW_ZERO * spectral_scale(K, M))
+    return sliced_eigenpairs(K, M, k, progress=progress)
 
 
 BELOW_ZERO = -1e-5
