@@ -12,7 +12,6 @@ import time
 import numpy as np
 
 from ..decomposition import decompose
-from ..filters import PRESETS
 from ..flows import Flow
 from ..methods import METHODS
 from ..operators import Geometry
@@ -35,8 +34,8 @@ def rms_distance(A: np.ndarray, B: np.ndarray) -> float:
 
 
 def preset_gains(dec, name: str) -> np.ndarray:
-    """A preset's gains for ``dec``'s bands (0: finest)."""
-    return PRESETS[name](np.linspace(0.0, 1.0, dec.n_bands))
+    """A preset's gains ``(B,)`` for ``dec``'s bands, as the service gives them."""
+    return dec.table.presets()[name]
 
 
 def axis_aligned_share(V: np.ndarray, F: np.ndarray, degrees: float = AXIS_DEGREES) -> float:
@@ -223,13 +222,13 @@ def fig4(run: Run) -> dict:
 def fig5(run: Run) -> dict:
     mesh = run.mesh("nefertiti.obj", stand_in_for="the paper's Fig. 5 model, not shared")
     dec, seconds = _timed_decompose(run, "m3", mesh.vertices, mesh.faces, **run.quick("m3"))
-    position = np.linspace(0.0, 1.0, dec.n_bands)
+    exaggerated = preset_gains(dec, "exaggerate") != 1  # the preset's bands, at other gains
     shapes, numbers = (
         [("input", mesh.vertices)],
         {"vertices": len(mesh.vertices), "m3_seconds": round(seconds, 2)},
     )
     for gain in (2.0, 3.0):
-        gains = np.where((position >= 0.34) & (position < 0.8), gain, 1.0)
+        gains = np.where(exaggerated, gain, 1.0)
         out = dec.filtered(gains)
         shapes.append((f"M3 exaggerate x{gain:g}", out.vertices))
         numbers[f"exaggerate_x{gain:g}_rms_over_diagonal"] = rms_distance(out.vertices, mesh.vertices)
