@@ -49,6 +49,9 @@ def test_each_method_costs_at_most_what_it_is_estimated_to(mesh):
         report.append(
             f"{method} {seconds:.2f}/{estimated:.2f} s {added / 2**20:.0f}/{working / 2**20:.0f} MB"
         )
-        assert seconds <= 2 * estimated, report
+        # with a quarter of the fixed second the estimate sets aside: what the run itself starts
+        # with (ntv's four loops loaded from numba's cache) took 0.2 s on a slow machine, which
+        # a small mesh's estimate, without that second, did not cover
+        assert seconds <= 2 * estimated + 0.25, report
         assert added <= working, report
     print(f"\n{mesh} ({len(V):,} vertices, {len(F):,} faces), measured/estimated: " + "; ".join(report))
