@@ -52,7 +52,9 @@ def open_page(browser, base_url, width=1280, height=820, scale=1, query=""):
     page.on("console", lambda m: m.type == "error" and page.problems.append(m.text))
     page.on("pageerror", lambda e: page.problems.append(str(e)))
     page.goto(base_url + "/" + query)
-    page.wait_for_selector("#method option", state="attached")
+    # (a bound on the page starting, not a speed: beside the other worker's heavy tests on this
+    # project's slowest machine the methods once took longer than Playwright's default 30 s)
+    page.wait_for_selector("#method option", state="attached", timeout=90_000)
     return page
 
 
