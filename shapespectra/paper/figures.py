@@ -107,19 +107,10 @@ def fig2(run: Run) -> dict:
 
 
 def m2_flow(geom: Geometry, p: int, scale: float, times: np.ndarray) -> Flow:
-    """M2's flow with exponent ``p`` from ``scale`` times the normalised shape, on ``times``."""
-    method = METHODS["m2"]
-    params = method.resolve({"p": p})
-    return Flow(
-        geom,
-        scale * geom.V,
-        times,
-        lambda u: method.weights(geom, u, params),
-        mass=lambda u: method.mass(geom, u, params),
-        min_area_ratio=method.min_area_ratio(params),
-        method="m2",
-        params=params,
-    )
+    """M2's own flow with exponent ``p``, from ``scale`` times the normalised shape, on ``times``."""
+    flow = METHODS["m2"].flow(geom, METHODS["m2"].resolve({"p": p}))
+    flow.u0, flow.times = scale * flow.u0, times
+    return flow
 
 
 def half_time(flow: Flow, mass: np.ndarray) -> tuple[float, list]:
