@@ -227,9 +227,14 @@ case "${1:-}" in
         ;;
     test)
         install
-        if [[ ! -x /usr/bin/chromium ]] && command -v apt-get >/dev/null && [[ $(id -u) == 0 ]]; then
-            # the browser test drives Debian's chromium (Playwright's own browser download is not used)
-            apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+        # what the suite drives, from Debian's packages where apt is here and we are root: chromium
+        # for the browser test (Playwright's own download is not used); podman, runc and
+        # debootstrap for the container tests, which build their images on a Debian base made here
+        missing=()
+        [[ -x /usr/bin/chromium ]] || missing+=(chromium)
+        for tool in podman runc debootstrap; do command -v $tool >/dev/null || missing+=($tool); done
+        if ((${#missing[@]})) && command -v apt-get >/dev/null && [[ $(id -u) == 0 ]]; then
+            apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
         fi
         if command -v npm >/dev/null && [[ ! tests/gltf/node_modules/.installed -nt tests/gltf/package-lock.json ]]; then
             # the Khronos glTF validator, which the tests run on every GLB the project writes
