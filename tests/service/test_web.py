@@ -8,6 +8,7 @@ import re
 import shutil
 import time
 
+import httpx
 import numpy as np
 import pytest
 
@@ -51,10 +52,29 @@ def open_page(browser, base_url, width=1280, height=820, scale=1, query=""):
     page.problems = []
     page.on("console", lambda m: m.type == "error" and page.problems.append(m.text))
     page.on("pageerror", lambda e: page.problems.append(str(e)))
+    pending: dict = {}  # the requests the page made that have not finished: what a start waits on
+    page.on("request", lambda r: pending.__setitem__(r, time.monotonic()))
+    page.on("requestfinished", lambda r: pending.pop(r, None))
+
+    def failed(request) -> None:
+        page.problems.append(f"{request.url}: {request.failure}")
+        pending.pop(request, None)
+
+    page.on("requestfailed", failed)
     page.goto(base_url + "/" + query)
-    # (a bound on the page starting, not a speed: beside the other worker's heavy tests on this
-    # project's slowest machine the methods once took longer than Playwright's default 30 s)
-    page.wait_for_selector("#method option", state="attached", timeout=90_000)
+    try:
+        # (a bound on the page starting, not a speed: beside the other worker's heavy tests on
+        # this project's slowest machine the methods once took longer than Playwright's 30 s)
+        page.wait_for_selector("#method option", state="attached", timeout=90_000)
+    except Exception as error:
+        started = time.monotonic()
+        answer = httpx.get(base_url + "/v1/methods", timeout=30)
+        waiting = {r.url: round(time.monotonic() - t, 1) for r, t in pending.items()}
+        raise AssertionError(
+            f"the page did not start: requests unfinished (s): {waiting}; problems: {page.problems}; "
+            f"error panel: {page.text_content('#error-text')!r}; /v1/methods from here: "
+            f"{answer.status_code} in {time.monotonic() - started:.2f} s"
+        ) from error
     return page
 
 
