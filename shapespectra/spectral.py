@@ -82,25 +82,31 @@ def spectral_bands(
     first_step = np.full(bands, -1)
     last_step = np.full(bands, -1)
     spectrum, spectrum_times = [], []
-    v_prev = None
+    # v_k and v_{k-1} in two buffers that trade places each step, and a scratch for phi: no fresh
+    # (n, C) array a step (on 1M vertices each is 24 MB of new pages to fault in)
+    v, v_prev, scratch = np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
+    has_prev = False
     u_before_prev, t_before_prev = u_prev, t_prev
     steps_run = 0
     for state in it:
-        # in place, each a temporary fewer (on 1M vertices each is 24 MB of fresh pages a step)
-        v = state.u - u_prev
+        np.subtract(state.u, u_prev, out=v)
         v /= state.t - t_prev
-        if v_prev is not None:
+        if has_prev:
             k = len(spectrum)
-            phi = v - v_prev
-            phi *= t_prev
             b = band_of[k]
-            acc[b] += phi
+            # a band's first component is written into it at once, a later one added to it
+            phi = acc[b] if first_step[b] < 0 else scratch
+            np.subtract(v, v_prev, out=phi)
+            phi *= t_prev
             if first_step[b] < 0:
                 first_step[b] = k
+            else:
+                acc[b] += phi
             last_step[b] = k
             spectrum.append(float(mass @ np.sqrt(np.einsum("ij,ij->i", phi, phi))))
             spectrum_times.append(t_prev)
-        u_before_prev, t_before_prev, v_prev = u_prev, t_prev, v
+        u_before_prev, t_before_prev = u_prev, t_prev
+        v, v_prev, has_prev = v_prev, v, True
         u_prev, t_prev = state.u, state.t
         steps_run = state.step
         if progress is not None:
@@ -113,7 +119,7 @@ def spectral_bands(
     residual = u_before_prev - t_before_prev * v_prev  # R = u_{N-1} - t_{N-1} v_N
     reached = first_step >= 0
     return SpectralBands(
-        bands=acc[reached],
+        bands=acc if reached.all() else acc[reached],  # (a copy only of the bands reached)
         residual=residual,
         band_steps=np.column_stack([first_step[reached], last_step[reached]]),
         spectrum_times=np.asarray(spectrum_times),

@@ -35,6 +35,28 @@ def test_identity_holds_for_an_arbitrary_trajectory():
     assert result.band_steps.tolist() == [[0, 1], [2, 3], [4, 5], [6, 7]]
 
 
+@pytest.mark.parametrize("bands", [9, 4, 1])
+def test_bands_and_spectrum_are_their_definitions(bands):
+    """Against method.md's formulas written out: v_k = (u_k - u_{k-1}) / (t_k - t_{k-1}),
+    phi_k = t_k (v_{k+1} - v_k), each band the sum of its components, S(t_k) = sum_i m_i |phi_k,i|,
+    with one component a band (written at once) and several (added up); the states left as given."""
+    rng = np.random.default_rng(5)
+    n, steps = 40, 10
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.05, 0.5, steps))])
+    states = [FlowState(k, t, rng.normal(size=(n, 3))) for k, t in enumerate(times)]
+    given = [s.u.copy() for s in states]
+    mass = rng.uniform(0.5, 2.0, n)
+    result = spectral_bands(iter(states), mass, steps, bands)
+    u = np.array(given)
+    v = (u[1:] - u[:-1]) / np.diff(times)[:, None, None]
+    phi = times[1:-1, None, None] * (v[1:] - v[:-1])  # (steps - 1, n, 3)
+    of_band = np.array_split(np.arange(steps - 1), bands)
+    np.testing.assert_allclose(result.bands, [phi[ks].sum(axis=0) for ks in of_band], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(result.spectrum, (mass * np.linalg.norm(phi, axis=2)).sum(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(result.residual, u[-2] - times[-2] * v[-1], rtol=1e-12, atol=1e-12)
+    assert all(np.array_equal(s.u, g) for s, g in zip(states, given, strict=True))
+
+
 def test_linear_decay_puts_everything_in_one_component():
     """u(t) = (1 - lambda t)^+ f: phi is a delta at 1/lambda (method.md section 1)."""
     n, lam = 10, 4.0
