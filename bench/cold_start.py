@@ -16,8 +16,9 @@ written (as on machines with ``PYTHONDONTWRITEBYTECODE``; ``dev.sh`` writes the 
   import and cache load counted where it is used), on meshes from the cow's 5,804 faces to
   nefertiti at 100,000 vertices, with ``SHAPESPECTRA_KERNELS=numpy`` against ``compiled``:
   where the two cross is what :data:`shapespectra.face_kernels.COMPILED_FROM_FACES` is set by;
-* every method's first call on nefertiti at 18k vertices in a fresh process, against its steady
-  time in a process that goes on (after ``warm_up``, the median of three more calls).
+* every method's first call on nefertiti at 18k and 50k vertices (``--first-sizes``) in a fresh
+  process, against its steady time in a process that goes on (after ``warm_up``, the median of
+  three more calls).
 """
 
 from __future__ import annotations
@@ -232,14 +233,31 @@ def side_by_side(ref: str, nefertiti: Path, runs: int) -> None:
             print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
 
 
-def print_first_calls(rows: list[tuple[str, dict, float, float]]) -> None:
+def print_first_calls(rows: list[tuple[str, str, dict, float, float]]) -> None:
     """Each method's first call against its steady time, the peer: the headline of this bench."""
     print(
-        "| nefertiti 18k, first call of a fresh process against steady (a warmed process) | first s | steady s | ratio |"
+        "| nefertiti | method, first call of a fresh process against steady (a warmed process) "
+        "| first s | steady s | ratio |"
     )
-    print("|---|---:|---:|---:|")
-    for method, params, first, steady in rows:
-        print(f"| {method} {json.dumps(params)} | {first:.3f} | {steady:.3f} | {first / steady:.2f} |")
+    print("|---|---|---:|---:|---:|")
+    for size, method, params, first, steady in rows:
+        print(
+            f"| {size} | {method} {json.dumps(params)} | {first:.3f} | {steady:.3f} | {first / steady:.2f} |"
+        )
+
+
+def print_first_call_ratios(rows: list[tuple[str, str, dict, float, float]]) -> None:
+    """The headline: each method's first call over its steady time, a column per mesh size."""
+    sizes = list(dict.fromkeys(size for size, *_ in rows))
+    print(
+        "| method, first call of a fresh process over steady | "
+        + " | ".join(f"nefertiti {s}" for s in sizes)
+        + " |"
+    )
+    print("|---|" + "---:|" * len(sizes))
+    ratios = {(size, method): first / steady for size, method, _, first, steady in rows}
+    for method in dict.fromkeys(method for _, method, *_ in rows):
+        print(f"| {method} | " + " | ".join(f"{ratios[size, method]:.2f}x" for size in sizes) + " |")
 
 
 def main() -> None:
@@ -250,6 +268,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument(
         "--sizes", nargs="+", default=["5k", "10k", "20k", "50k", "100k"], help="vertex counts of nefertiti"
+    )
+    parser.add_argument(
+        "--first-sizes", nargs="+", default=["18k", "50k"], help="nefertiti's sizes for the first-call table"
     )
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument(
@@ -287,11 +308,12 @@ def main() -> None:
         rows.append((label, faces, numpy_s, compiled_s))
         print(f"  {label}: {faces:,} faces", flush=True)
     steady_rows = []
-    nefertiti = build_mesh(args.meshes, "18k", args.out)
-    for method, params in METHOD_PARAMS.items():
-        first, steady = first_and_steady(nefertiti, method, params, args.runs)
-        steady_rows.append((method, params, first, steady))
-        print(f"  {method}: first {first:.3f} s, steady {steady:.3f} s", flush=True)
+    for size in args.first_sizes:
+        nefertiti = build_mesh(args.meshes, size, args.out)
+        for method, params in METHOD_PARAMS.items():
+            first, steady = first_and_steady(nefertiti, method, params, args.runs)
+            steady_rows.append((size, method, params, first, steady))
+            print(f"  {method} on {size}: first {first:.3f} s, steady {steady:.3f} s", flush=True)
     print(
         f"\nmachine: {machine_line()}; medians of {args.runs} fresh processes after one that fills the caches\n"
     )
@@ -314,7 +336,9 @@ def main() -> None:
         print()
         print_first_calls(steady_rows)
     if args.write:
-        report.write_section("cold_start", tables.getvalue(), report.printed(print_first_calls, steady_rows))
+        report.write_section(
+            "cold_start", tables.getvalue(), report.printed(print_first_call_ratios, steady_rows)
+        )
 
 
 if __name__ == "__main__":

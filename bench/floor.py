@@ -1,10 +1,11 @@
 """A flow step against its floor: each part of a step of m1 and m3, timed on its own, beside one
 numeric factorisation and one three-column solve of the same system with the library's solver.
 
-    .venv/bin/python -m bench.floor [--meshes ../shared/meshes] [--repeats 7] [--write]
+    .venv/bin/python -m bench.floor [--meshes ../shared/meshes] [--repeats 7] [--sizes 1m] [--write]
 
 Cases: m1 with 20 steps and m3 with its defaults, on nefertiti (50k vertices) and on nefertiti
-decimated by libigl to 18k vertices; each in this process, warmed up as a worker is
+decimated by libigl to 18k vertices; with ``--sizes``, m1 with 32 steps on nefertiti made that
+size as ``bench.scaling`` makes it (1m: 1,000,002 vertices). Each in this process, warmed up as a worker is
 (``shapespectra.warm_up``: the compiled kernels loaded) and after a whole decomposition
 (steady). The parts are timed on the state halfway through the flow, each the median of
 ``--repeats`` calls with NumPy's BLAS on one thread, as the flow runs it:
@@ -18,7 +19,9 @@ decimated by libigl to 18k vertices; each in this process, warmed up as a worker
   ``decomposition per step``: a whole decomposition (its start and the band bookkeeping too)
   over its steps.
 
-The share column is each figure over the floor; the issue's target is a flow step within 1.3x.
+The share column is each figure over the floor. The targets: a flow step within 1.3x of it on
+18k and 50k vertices; on 1M, the whole decomposition within 1.25x of its steps' floors (the
+headline's last column).
 """
 
 from __future__ import annotations
@@ -31,19 +34,31 @@ from pathlib import Path
 import numpy as np
 
 import shapespectra as ss
-from bench import MESH_DIR, report, timed
+from bench import MESH_DIR, ROOT, report, timed
 from bench.machine import machine_line
+from bench.scaling import build_mesh
 from bench.solvers import load_cases
 from shapespectra.guards import PartBounds
 from shapespectra.operators import Geometry
 from shapespectra.solver import single_threaded_openblas
 
 CASES = (("m1", {"steps": 20}), ("m3", {}))
+SIZED_CASES = (("m1", {"steps": 32}),)
+"""The cases on the meshes ``--sizes`` asks for: m1 as ``bench.scaling`` runs it."""
 
 
 def meshes(mesh_dir: Path) -> list[tuple[str, ss.Mesh]]:
     """nefertiti's 18k-vertex decimation and nefertiti, as ``bench.solvers`` makes them."""
     return [(name, mesh) for name, mesh, *_ in load_cases(mesh_dir)]
+
+
+def sized_mesh(mesh_dir: Path, size: str) -> tuple[str, ss.Mesh]:
+    """nefertiti made ``size`` (``"1m"``) by ``bench.scaling``, cleaned as at upload."""
+    out = ROOT / "bench" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    data = np.load(build_mesh(mesh_dir, size, out))
+    mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+    return f"nefertiti made {size} ({len(mesh.vertices):,} v)", mesh
 
 
 def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, float]:
@@ -107,14 +122,15 @@ def table(name: str, method: str, found: dict[str, float]) -> str:
 
 def headline(rows: list[tuple[str, str, dict]]) -> str:
     lines = [
-        "| mesh | method | floor ms | flow step ms | ratio | decomposition per step ms |",
-        "|---|---|---:|---:|---:|---:|",
+        "| mesh | method | floor ms | flow step ms | ratio | decomposition per step ms | ratio |",
+        "|---|---|---:|---:|---:|---:|---:|",
     ]
     for name, method, found in rows:
         floor = found["factorisation"] + found["solve (3 columns)"]
+        whole = found["decomposition per step"]
         lines.append(
             f"| {name} | {method} | {floor:.2f} | {found['flow step']:.2f} | {found['flow step'] / floor:.2f} "
-            f"| {found['decomposition per step']:.2f} |"
+            f"| {whole:.2f} | {whole / floor:.2f} |"
         )
     return "\n".join(lines)
 
@@ -123,6 +139,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--sizes", nargs="*", default=[], help="larger meshes for m1 with 32 steps: 1m")
     report.add_write_flag(parser)
     args = parser.parse_args()
     print(f"machine: {machine_line()}; medians of {args.repeats}\n")
@@ -131,6 +148,11 @@ def main() -> None:
         (name, method, parts(mesh, method, given, args.repeats))
         for name, mesh in meshes(args.meshes)
         for method, given in CASES
+    ]
+    rows += [
+        (name, method, parts(mesh, method, given, args.repeats))
+        for name, mesh in (sized_mesh(args.meshes, size) for size in args.sizes)
+        for method, given in SIZED_CASES
     ]
     with report.recorded() as printed:
         for name, method, found in rows:
