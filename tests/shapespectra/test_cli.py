@@ -117,7 +117,8 @@ def test_help_names_each_default_and_its_methods(tmp_path, capsys, monkeypatch):
         if field is not None:
             by_default.setdefault(field.default, []).append(name)
     assert "default " + "; ".join(f"{d:g} ({', '.join(names)})" for d, names in by_default.items()) in text
-    assert "default 0.05 (m3); 0.001 (m1, m2, naive" in text  # the built-in ones
+    # the built-in ones among them, wherever another registered method falls in
+    assert "m3" in by_default[0.05] and {"m1", "m2", "naive"} <= set(by_default[0.001])
     assert "--k K how many Laplace-Beltrami eigenvectors are computed (k); default 200 (lb)" in text
     assert "--solver {pardiso,qdldl,superlu}" in text
 

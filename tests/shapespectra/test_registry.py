@@ -25,7 +25,8 @@ def probe():
 def test_a_registered_method_is_everywhere_in_the_library(probe, cow):
     others = [name for name in ss.METHODS if name != "probe"]
     assert list(ss.METHODS) == [*others, "probe"]  # by rank: the probe's is 90, after every other
-    assert others[:6] == ["m3", "m1", "m2", "naive", "lb", "ntv"]  # the built-in methods by their ranks
+    built_in = ["m3", "m1", "m2", "naive", "lb", "ntv"]  # by their ranks, whatever else is registered
+    assert [name for name in others if name in built_in] == built_in
     assert ss.resolve_params("probe", steps=5)["stiffness"] == 1.0
     dec = ss.decompose(cow, method="probe", steps=6, stiffness=2.0)
     assert dec.n_bands == 5 and dec.params["stiffness"] == 2.0
