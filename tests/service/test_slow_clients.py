@@ -114,12 +114,13 @@ def test_a_large_text_upload_holds_nothing_else(serve, tmp_path):
         upload.join()
         upload_seconds = time.perf_counter() - started
     assert done == [201] and len(latencies) >= 3
-    # a parse in the API's event loop would hold one probe for most of the upload; on 2 cores
-    # shared by the test, the API and the intake process, a probe can still wait for a time
-    # slice now and then (one of 30-odd took 0.32 s once), so the typical probe is bounded
-    # tightly and the slowest one against the upload's own duration
+    # a parse in the API's event loop (or a download behind trimesh's lock) would hold one probe
+    # for most of the upload; on 2 cores shared by the test, the API and the intake process, a
+    # probe can still wait for a time slice now and then (one of 30-odd took 0.32 s once; the
+    # first download, trimesh's writer cold, 1.17 s of a 4.2 s upload on a slow hour), so the
+    # typical probe is bounded tightly and the slowest of each against the upload's duration
     assert np.percentile(latencies, 90) < 0.1, latencies
-    assert max(latencies) < 0.4 * upload_seconds and max(downloads) < 1.0, (
+    assert max(latencies) < 0.4 * upload_seconds and max(downloads) < 0.4 * upload_seconds, (
         upload_seconds,
         latencies,
         downloads,
