@@ -5,9 +5,9 @@ numeric factorisation and one three-column solve of the same system with the lib
 
 Cases: m1 with 20 steps and m3 with its defaults, on nefertiti (50k vertices) and on nefertiti
 decimated by libigl to 18k vertices; with ``--sizes``, m1 with 32 steps on nefertiti made that
-size as ``bench.scaling`` makes it (1m: 1,000,002 vertices). Each in this process, warmed up as a worker is
-(``shapespectra.warm_up``: the compiled kernels loaded) and after a whole decomposition
-(steady). The parts are timed on the state halfway through the flow, each the median of
+size as ``bench.scaling`` makes it (1m: 1,000,002 vertices). Each in this process, warmed up as
+a worker is (``shapespectra.warm_up``: the compiled kernels loaded) and after a whole
+decomposition (steady). The parts are timed on the state halfway through the flow, each the median of
 ``--repeats`` calls with NumPy's BLAS on one thread, as the flow runs it:
 
 * the floor: ``factorisation`` (numeric, the symbolic analysis done) plus ``solve (3 columns)``;
@@ -36,7 +36,7 @@ import numpy as np
 import shapespectra as ss
 from bench import MESH_DIR, ROOT, report, timed
 from bench.machine import machine_line
-from bench.scaling import build_mesh
+from bench.scaling import build_mesh, load_built
 from bench.solvers import load_cases
 from shapespectra.guards import PartBounds
 from shapespectra.operators import Geometry
@@ -54,10 +54,7 @@ def meshes(mesh_dir: Path) -> list[tuple[str, ss.Mesh]]:
 
 def sized_mesh(mesh_dir: Path, size: str) -> tuple[str, ss.Mesh]:
     """nefertiti made ``size`` (``"1m"``) by ``bench.scaling``, cleaned as at upload."""
-    out = ROOT / "bench" / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    data = np.load(build_mesh(mesh_dir, size, out))
-    mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+    mesh = load_built(build_mesh(mesh_dir, size, ROOT / "bench" / "results"))
     return f"nefertiti made {size} ({len(mesh.vertices):,} v)", mesh
 
 

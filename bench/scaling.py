@@ -43,6 +43,7 @@ def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
     target = out / f"nefertiti-{size}.npz"
     if target.exists():
         return target
+    out.mkdir(parents=True, exist_ok=True)
     mesh = ss.load_mesh(mesh_dir / "nefertiti.obj")
     V, F = mesh.vertices, mesh.faces
     wanted = vertex_count(size)
@@ -58,6 +59,14 @@ def build_mesh(mesh_dir: Path, size: str, out: Path) -> Path:
     return target
 
 
+def load_built(path: str | Path):
+    """The mesh :func:`build_mesh` saved at ``path``, cleaned as the service does at upload."""
+    import shapespectra as ss
+
+    data = np.load(path)
+    return ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+
+
 def run_case(
     path: str, method: str, params: dict | None = None, warm: bool = False, repeats: int = 0
 ) -> dict:
@@ -71,8 +80,7 @@ def run_case(
     warm_up_s = ss.warm_up() if warm else 0.0
     t = time.perf_counter()
     if path.endswith(".npz"):
-        data = np.load(path)
-        mesh = ss.clean_mesh(data["V"], data["F"], max_vertices=10**8)
+        mesh = load_built(path)
     else:
         mesh = ss.load_mesh(path)
     clean_s = time.perf_counter() - t

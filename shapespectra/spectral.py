@@ -85,20 +85,19 @@ def spectral_bands(
     # v_k and v_{k-1} in two buffers that trade places each step, and a scratch for phi: no fresh
     # (n, C) array a step (on 1M vertices each is 24 MB of new pages to fault in)
     v, v_prev, scratch = np.empty((n, C)), np.empty((n, C)), np.empty((n, C))
-    has_prev = False
     u_before_prev, t_before_prev = u_prev, t_prev
     steps_run = 0
-    for state in it:
+    for index, state in enumerate(it):
         np.subtract(state.u, u_prev, out=v)
         v /= state.t - t_prev
-        if has_prev:
-            k = len(spectrum)
+        if index > 0:  # (v_prev holds a velocity from the second state on)
+            k = index - 1
             b = band_of[k]
-            # a band's first component is written into it at once, a later one added to it
-            phi = acc[b] if first_step[b] < 0 else scratch
+            opens = first_step[b] < 0  # a band's first component is written into it, a later one added
+            phi = acc[b] if opens else scratch
             np.subtract(v, v_prev, out=phi)
             phi *= t_prev
-            if first_step[b] < 0:
+            if opens:
                 first_step[b] = k
             else:
                 acc[b] += phi
@@ -106,7 +105,7 @@ def spectral_bands(
             spectrum.append(float(mass @ np.sqrt(np.einsum("ij,ij->i", phi, phi))))
             spectrum_times.append(t_prev)
         u_before_prev, t_before_prev = u_prev, t_prev
-        v, v_prev, has_prev = v_prev, v, True
+        v, v_prev = v_prev, v
         u_prev, t_prev = state.u, state.t
         steps_run = state.step
         if progress is not None:

@@ -243,10 +243,6 @@ def _count(accessors: list, index) -> int:
     return count if isinstance(count, int) and count > 0 else 0
 
 
-SPARSE_INDICES = INDEX_DTYPES
-"""The component types a sparse accessor's indices may have (glTF 2.0, 3.6.2.3)."""
-
-
 def geometry_accessors(doc: dict) -> list[int]:
     """The accessors the geometry is read from: every primitive's POSITION and indices."""
     found = set()
@@ -313,7 +309,7 @@ def _dense_values(index: int, accessor: dict, views: list, view_bytes) -> bytes:
     if not isinstance(n, int) or not 1 <= n <= count:
         raise MeshError(wrong + f"does not count 1 to {count:,} elements")
     indices, values = _get(sparse, "indices"), _get(sparse, "values")
-    kind = SPARSE_INDICES.get(_get(indices, "componentType"))
+    kind = INDEX_DTYPES.get(_get(indices, "componentType"))  # (as any indices: glTF 2.0, 3.6.2.3)
     if kind is None or not isinstance(values, dict):
         raise MeshError(wrong + "has no indices of unsigned bytes, shorts or ints, or no values")
     at = np.frombuffer(_sparse_part(indices, n * np.dtype(kind).itemsize, views, view_bytes, wrong), kind)
