@@ -24,6 +24,7 @@ import asyncio
 import atexit
 import dataclasses
 import json
+import logging
 import os
 import socket
 import subprocess
@@ -47,6 +48,8 @@ from store.processes import exit_with_parent
 
 from .errors import Overloaded
 from .upload import Upload
+
+log = logging.getLogger(__name__)
 
 IN_MEMORY_BYTES = 8 * 1024 * 1024
 """Uploads held in memory are sent to the reader as bytes; larger ones by their file's descriptor."""
@@ -292,8 +295,18 @@ class IntakePool:
 
     def _reap(self) -> None:
         while not self._closed.wait(REAP_SECONDS):
-            with self._lock:
-                self._top_up()
+            try:
+                with self._lock:
+                    self._top_up()
+            except Exception:  # (a reader that cannot start now, out of descriptors say: next round)
+                log.exception("starting an upload reader failed; trying again in %g s", REAP_SECONDS)
+
+    def counts(self) -> dict[str, int]:
+        """Readers by state: ``idle`` (alive, waiting for an upload), ``busy`` (reading one), and
+        ``replaced`` (killed or lost and started again, since the pool started)."""
+        with self._lock:
+            idle = sum(reader.alive() for reader in self._idle)
+            return {"idle": idle, "busy": self._busy, "replaced": self.replaced}
 
     def _take(self, client: str | None) -> _Reader | None:
         """A reader for one read of ``client``'s, or ``None`` while all are busy, or while the
@@ -317,15 +330,37 @@ class IntakePool:
     def _give_back(self, reader: _Reader, usable: bool, client: str | None) -> None:
         """A read ended: the reader is idle again, or replaced when it died, was killed or grew
         past :data:`RECYCLE_BYTES`."""
-        if not usable or not reader.alive() or reader.rss > RECYCLE_BYTES:
-            reader.kill()
-            reader = _Reader(self.memory_bytes)
-            self.replaced += 1
-        with self._lock:
-            self._idle.append(reader)
-            self._busy -= 1
-            if client is not None:
-                self._reading[client] -= 1
+        kept: _Reader | None = reader
+        try:
+            if not usable or not reader.alive() or reader.rss > RECYCLE_BYTES:
+                kept = None
+                reader.kill()
+                self.replaced += 1
+                kept = _Reader(self.memory_bytes)
+        finally:  # (when no reader can start now, the reaper starts one later)
+            with self._lock:
+                if kept is not None:
+                    self._idle.append(kept)
+                self._busy -= 1
+                if client is not None:
+                    self._reading[client] -= 1
+
+    async def _claim(self, client: str | None) -> _Reader | None:
+        """:meth:`_take` in a thread; a reader taken for a request cancelled meanwhile goes back
+        to the pool (else its slot would stay busy for good)."""
+        claim = asyncio.ensure_future(run_in_threadpool(self._take, client))
+        try:
+            return await asyncio.shield(claim)
+        except asyncio.CancelledError:
+            claim.add_done_callback(self._return_unclaimed(client))
+            raise
+
+    def _return_unclaimed(self, client: str | None) -> Callable[[asyncio.Future], None]:
+        def give_back(claim: asyncio.Future) -> None:
+            if not claim.cancelled() and claim.exception() is None and claim.result() is not None:
+                self._give_back(claim.result(), True, client)
+
+        return give_back
 
     async def read(
         self,
@@ -348,14 +383,14 @@ class IntakePool:
             f"every upload reader this client may use was busy for {self.seconds:g} s (INTAKE_SECONDS); "
             "send it again shortly"
         )
-        reader = await run_in_threadpool(self._take, client)
+        reader = await self._claim(client)
         while reader is None:
             if time.monotonic() >= waited:
                 raise busy
             await asyncio.sleep(POLL_SECONDS)
             if await disconnected():
                 raise ClientDisconnect()
-            reader = await run_in_threadpool(self._take, client)
+            reader = await self._claim(client)
         usable = False
         try:
             # a reader just started imports its libraries first: that is not the file's time
@@ -449,6 +484,10 @@ class ThreadIntake:
             return read_upload_file(upload.file, fmt, limits)
 
         return await run_in_threadpool(read)
+
+    def counts(self) -> dict[str, int]:
+        """No reader processes: nothing to count."""
+        return {}
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Prometheus metrics: request latency, jobs by state, cache hits.
+"""Prometheus metrics: request latency, jobs by state, cache hits, upload readers.
 
 One API process keeps its metrics in memory. Under ``shapespectra serve --api-processes N`` each
 process writes them to files in ``PROMETHEUS_MULTIPROC_DIR`` (prometheus_client's multiprocess
@@ -35,10 +35,19 @@ class Metrics:
         self.cache = Counter(
             "shapespectra_cache_total", "cache lookups", ["cache", "result"], registry=self.registry
         )
+        self.readers = Gauge(
+            "shapespectra_intake_readers",
+            "upload reader processes: idle, busy, and replaced since the API process started",
+            ["state"],
+            registry=self.registry,
+            multiprocess_mode="livesum",  # each API process has readers of its own
+        )
 
-    def render(self, job_counts: dict[str, int]) -> bytes:
+    def render(self, job_counts: dict[str, int], reader_counts: dict[str, int]) -> bytes:
         for state, count in job_counts.items():
             self.jobs.labels(state).set(count)
+        for state, count in reader_counts.items():
+            self.readers.labels(state).set(count)
         shared = os.environ.get(MULTIPROCESS_DIR)
         if not shared:
             return generate_latest(self.registry)

@@ -124,4 +124,6 @@ def metrics(request: Request, resources: ResourcesDep):
         counts = resources.jobs.counts()
     except Exception:
         counts = {}
-    return Response(resources.metrics.render(counts), media_type=CONTENT_TYPE_LATEST)
+    return Response(
+        resources.metrics.render(counts, resources.intake.counts()), media_type=CONTENT_TYPE_LATEST
+    )

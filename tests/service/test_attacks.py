@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import io
 import os
+import re
 import signal
 import socket
 import threading
@@ -72,6 +73,14 @@ def api_rss_mb(serve) -> float:
 
 def readers(serve) -> list[int]:
     return [pid for pid in descendants(serve.proc.pid) if "service.intake" in cmdline(pid)]
+
+
+def pool_counts(serve) -> dict[str, int]:
+    """The API's own count of its readers (``shapespectra_intake_readers`` in /metrics): idle,
+    busy and replaced."""
+    text = httpx.get(f"{serve.url}/metrics", headers=A, timeout=10).text
+    found = re.findall(r'^shapespectra_intake_readers\{state="(\w+)"\} (\S+)$', text, re.MULTILINE)
+    return {state: int(float(value)) for state, value in found}
 
 
 def readers_ready(serve) -> list[int]:
@@ -270,12 +279,16 @@ def test_a_reader_that_dies_is_replaced_and_the_next_upload_is_answered_on_its_m
 
 def test_an_idle_reader_that_dies_is_replaced_before_the_next_upload_needs_it(serve):
     before = readers_ready(serve)
+    counted = pool_counts(serve)
+    assert counted["idle"] == 2 and counted["busy"] == 0, counted
     os.kill(before[0], signal.SIGKILL)
-    deadline = time.monotonic() + 10
-    while (len(readers(serve)) < 2 or before[0] in readers(serve)) and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_until(
+        lambda: (now := pool_counts(serve))["replaced"] > counted["replaced"] and now["idle"] == 2,
+        10,
+        lambda: f"the API's readers replaced and idle again (it counts {pool_counts(serve)}, was {counted})",
+    )
     after = readers(serve)
-    assert len(after) == 2 and before[0] not in after and before[1] in after
+    assert len(after) == 2 and before[0] not in after and before[1] in after, (before, after)
     readers_ready(serve)  # the new one has imported its libraries
     for _ in range(4):  # whichever reader takes it, none is the dead one
         started = time.monotonic()
