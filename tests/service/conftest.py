@@ -187,6 +187,8 @@ class ServeProcess:
         self.env.update(DATA_DIR=str(data_dir), PYTHONPATH=str(ROOT), **env)
         self.args = ["--port", str(self.port), "--workers", str(workers)]
         self.proc: subprocess.Popen | None = None
+        self.log_start = 0
+        """Where :attr:`log` starts in the file (a test of a shared serve reads its own lines)."""
 
     def start(self, *extra: str, wait: bool = True) -> ServeProcess:
         """Start serve (it ends with the test process, SIGTERM); wait until ready unless told not to
@@ -209,7 +211,13 @@ class ServeProcess:
 
     @property
     def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
+        with open(self.log_path, "rb") as log:
+            log.seek(self.log_start)
+            return log.read().decode(errors="replace")
+
+    def new_log(self) -> None:
+        """From now on :attr:`log` holds only what serve writes after this."""
+        self.log_start = self.log_path.stat().st_size
 
     def ready(self) -> bool:
         try:

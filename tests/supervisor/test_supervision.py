@@ -20,7 +20,9 @@ from tests.service.conftest import ALLPASS, ServeProcess, cmdline, descendants, 
 pytestmark = [pytest.mark.slow, pytest.mark.faults]
 
 LONG_JOB = {"method": "naive", "params": {"steps": 700, "bands": 8}}
-"""About 1.5 s of one worker on the cow (on the project's machine, in a warm process)."""
+"""About 1.5 s of one worker on the cow (on the project's machine, in a warm process). The tests
+sharing a serve each run it with a step count of their own: a decomposition done before is
+answered from the cache, not run."""
 
 
 def alive(pids: list[int]) -> list[int]:
@@ -43,14 +45,37 @@ def processes(serve: ServeProcess) -> dict[str, list[int]]:
     return found
 
 
-@pytest.fixture
-def serve(tmp_path):
+@pytest.fixture(scope="module")
+def shared_serve(tmp_path_factory):
+    """One serve for the faults it must recover from: each test finds it whole again, or fails."""
     running = ServeProcess(
-        tmp_path / "data", workers=2, JOB_HEARTBEAT_SECONDS="2", MAINTENANCE_SECONDS="5"
+        tmp_path_factory.mktemp("supervision") / "data",
+        workers=2,
+        JOB_HEARTBEAT_SECONDS="2",
+        MAINTENANCE_SECONDS="5",
     ).start()
     yield running
     running.stop()
     assert alive(descendants(running.proc.pid)) == []
+
+
+@pytest.fixture
+def serve(shared_serve):
+    """The shared serve once it has recovered from the test before: ready, both workers back,
+    no job running; its log read from here on."""
+    wait_until(
+        lambda: (
+            shared_serve.ready()
+            and (found := processes(shared_serve))["horse"] == []
+            and len(found["worker"]) == 2
+        ),
+        60,
+        lambda: (
+            f"serve whole again after the test before: {processes(shared_serve)}\n{shared_serve.log[-2000:]}"
+        ),
+    )
+    shared_serve.new_log()
+    return shared_serve
 
 
 def upload_cow(api: httpx.Client) -> str:
@@ -95,7 +120,7 @@ def wait_running(api: httpx.Client, dec_id: str, progress: float = 0.05) -> None
 
 def test_a_worker_killed_mid_job_is_replaced_and_its_job_finishes(serve):
     with httpx.Client(base_url=serve.url, timeout=30) as api:
-        dec_id = submit(api, upload_cow(api))
+        dec_id = submit(api, upload_cow(api), steps=701)
         wait_running(api, dec_id)
         victims = processes(serve)["worker"]
         assert len(victims) == 2
@@ -115,7 +140,7 @@ def test_a_worker_killed_mid_job_is_replaced_and_its_job_finishes(serve):
 
 def test_a_work_horse_killed_mid_job_is_retried(serve):
     with httpx.Client(base_url=serve.url, timeout=30) as api:
-        dec_id = submit(api, upload_cow(api))
+        dec_id = submit(api, upload_cow(api), steps=702)
         wait_running(api, dec_id)
         horses = processes(serve)["horse"]
         assert len(horses) == 1
@@ -163,7 +188,10 @@ def test_both_redis_killed_right_after_a_202_delay_the_job_by_the_outage_alone(s
         mesh_id = upload_cow(api)
         time.sleep(1.5)  # the mesh past the append-only file's fsync
         outcomes = []
-        for job in ({"method": "m1", "params": {"steps": 30}}, LONG_JOB):
+        for job in (
+            {"method": "m1", "params": {"steps": 30}},
+            {**LONG_JOB, "params": {**LONG_JOB["params"], "steps": 703}},
+        ):
             dec_id = submit(api, mesh_id, job)
             found = processes(serve)
             for which in ("queue", "cache"):
@@ -201,7 +229,7 @@ def test_status_reads_never_see_a_finishing_job_expired(serve):
 
 def test_a_running_job_is_canceled(serve):
     with httpx.Client(base_url=serve.url, timeout=30) as api:
-        dec_id = submit(api, upload_cow(api))
+        dec_id = submit(api, upload_cow(api), steps=704)
         wait_running(api, dec_id)
         response = api.delete(f"/v1/decompositions/{dec_id}")
         assert response.status_code == 200 and response.json()["status"] == "canceled", response.text
@@ -211,12 +239,9 @@ def test_a_running_job_is_canceled(serve):
             10,
             lambda: f"the canceled job's horse gone and serve ready: {processes(serve)}",
         )
-        assert api.post("/v1/decompositions", json={"mesh_id": upload_cow(api), **LONG_JOB}).json()[
-            "status"
-        ] in (
-            "queued",
-            "running",
-        )
+        again = submit(api, upload_cow(api), steps=704)  # the canceled one, posted again: it runs
+        status, seen = wait_status(api, again, {"finished", "failed"}, 60)
+        assert status == "finished", seen
 
 
 def test_serve_killed_leaves_nothing_running(tmp_path):
