@@ -8,6 +8,7 @@ Each test prints what it measured (``-s`` shows it).
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import time
@@ -107,6 +108,26 @@ def test_a_decomposition_runs_through_redis_with_a_password_over_tls(deployment)
     print(f"\nmeasured: cow m1 through the deployment in {finish(deployment, cow, start):.1f} s")
     hosts = {deployment.inspect(name)["Config"]["Hostname"] for name in deployment.containers("worker")}
     assert len(hosts) == 2  # each worker its own network host
+
+
+def dockerfile_healthcheck() -> list[str]:
+    """The command of the Dockerfile's HEALTHCHECK (its ``CMD [...]`` line)."""
+    lines = (ROOT / "Dockerfile").read_text().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("HEALTHCHECK"))
+    command = next(line.strip() for line in lines[at:] if line.strip().startswith("CMD"))
+    return json.loads(command[3:].strip())
+
+
+def test_the_image_runs_as_a_user_and_answers_its_own_healthcheck(deployment):
+    """The API's container, of deploy/build-image.sh's image: a user other than root, the
+    library, service and worker importable, the Dockerfile's HEALTHCHECK passing inside it."""
+    api = deployment.containers("api")[0]
+    assert deployment.run("exec", api, "id", "-u").stdout.strip() not in ("", "0")
+    imports = deployment.run(
+        "exec", api, "python", "-c", "import shapespectra, service.asgi, worker; print('ok')"
+    )
+    assert imports.stdout.strip() == "ok"
+    assert deployment.run("exec", api, *dockerfile_healthcheck(), check=False).returncode == 0
 
 
 def test_every_worker_container_sigkilled_mid_job_and_the_job_finishes(deployment, homer_id):

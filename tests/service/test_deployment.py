@@ -7,11 +7,9 @@ import json
 import shutil
 from pathlib import Path
 
-import pytest
 import yaml
 
 from service.openapi import DEFAULT_PATH, openapi_document
-from tests.conftest import container_engine
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -58,59 +56,6 @@ def test_compose_services_run_real_entry_points():
     api = services["api"]["command"]
     assert api[api.index("--http") + 1] == "service.protocol:HttpProtocol" and "--workers" not in api
     check_command(services["worker"]["healthcheck"]["test"][1:])
-
-
-@pytest.mark.containers
-@pytest.mark.slow
-def test_the_image_builds_runs_as_non_root_and_answers_its_healthcheck():
-    """deploy/build-image.sh (the Debian base made with debootstrap when missing: minutes; the
-    same tag as tests/containers' build, which makes this one cached layers); the image runs as a
-    non-root user, imports the service and answers its HEALTHCHECK (/healthz)."""
-    import os
-    import subprocess
-    import time
-
-    engine = container_engine()
-    image = "shapespectra:test"
-    env = {**os.environ, "ENGINE": engine, "IMAGE": image}
-    result = subprocess.run(
-        ["bash", str(ROOT / "deploy" / "build-image.sh")],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=1800,
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
-    flags = []
-    if engine.endswith("podman"):  # crun refuses hybrid cgroups; podman's ulimits exceed some machines'
-        flags = ["--runtime", "runc", "--ulimit", "nofile=20000:20000", "--ulimit", "nproc=4096:4096"]
-    run = [engine, "run", "--rm", *flags, image]
-    who = subprocess.run([*run, "id", "-u"], capture_output=True, text=True, timeout=120)
-    assert who.returncode == 0 and who.stdout.strip() not in ("", "0"), who
-    imports = subprocess.run(
-        [*run, "python", "-c", "import shapespectra, service.asgi, worker; print('ok')"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert imports.stdout.strip() == "ok", imports.stderr[-3000:]
-    name = "shapespectra-test-health"
-    subprocess.run([engine, "rm", "-f", name], capture_output=True)
-    started = subprocess.run(
-        [engine, "run", "-d", "--name", name, *flags, image], capture_output=True, text=True
-    )
-    assert started.returncode == 0, started.stderr
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            check = subprocess.run([engine, "healthcheck", "run", name], capture_output=True, text=True)
-            if check.returncode == 0 or time.monotonic() > deadline:
-                break
-            time.sleep(2)
-        logs = subprocess.run([engine, "logs", name], capture_output=True, text=True)
-        assert check.returncode == 0, logs.stdout[-2000:] + logs.stderr[-2000:]
-    finally:
-        subprocess.run([engine, "rm", "-f", name], capture_output=True)
 
 
 def test_dockerfile_default_command_is_the_api():
