@@ -52,7 +52,7 @@ def quads_of(V: np.ndarray, F: np.ndarray) -> tuple[list, list]:
 def files(V: np.ndarray, F: np.ndarray, out: Path) -> dict[str, tuple[Path, str]]:
     import trimesh
 
-    from tests.samples import polygon_file, strips_ply
+    from shapespectra.testing import polygon_file, strips_ply
 
     quads, rest = quads_of(V, F)
     only_quads = quads  # the rest (triangles without a free neighbour) left out: a file of quads alone

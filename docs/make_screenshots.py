@@ -86,15 +86,25 @@ def methods(page) -> None:
         page.locator("#view").screenshot(path=str(ROOT / "docs" / f"web-{name}.png"))
 
 
-def textured(page, folder: Path) -> None:
+def checker_ball() -> bytes:
+    """A bumpy sphere (something to filter) with a checker texture, as trimesh writes a GLB."""
     import numpy as np
-
-    from tests.samples import textured_glb
+    import trimesh
+    from PIL import Image
 
     checker = ((np.indices((64, 64)).sum(axis=0) // 8) % 2).astype(np.uint8)
     texture = np.stack([200 * checker + 40, 120 + 60 * checker, 60 + 0 * checker], axis=2).astype(np.uint8)
+    ball = trimesh.creation.uv_sphere(radius=1.0, count=[48, 48])
+    x, y, z = ball.vertices.T
+    uv = np.column_stack([0.5 + np.arctan2(y, x) / (2 * np.pi), 0.5 + np.arcsin(np.clip(z, -1, 1)) / np.pi])
+    ball.vertices *= (1 + 0.1 * np.sin(3 * x) * np.cos(2 * y))[:, None]
+    ball.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.fromarray(texture))
+    return ball.export(file_type="glb")
+
+
+def textured(page, folder: Path) -> None:
     path = folder / "checker-ball.glb"
-    path.write_bytes(textured_glb(texture))
+    path.write_bytes(checker_ball())
     page.set_input_files("#file", str(path))
     page.wait_for_function("document.getElementById('mesh-info').textContent.startsWith('checker-ball.glb:')")
     page.wait_for_function("!document.getElementById('decompose').disabled")

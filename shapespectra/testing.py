@@ -1,6 +1,7 @@
 """Meshes as scans and CAD exports make them, for tests and benchmarks: slivers, T-junctions,
 near-collinear caps, dust; the extremes a cost estimate must hold on (:func:`cost_extremes`),
-and a decomposition's measured cost (:func:`measured_cost`).
+a decomposition's measured cost (:func:`measured_cost`); and files of polygons of any size, as
+exporters write them (:func:`polygon_file`, :func:`strips_ply`).
 
 Each generator edits a clean triangulation without changing the surface it describes (up to the
 ``lift`` it is asked for), so a test can tell what the operators do with bad triangles from
@@ -9,6 +10,8 @@ bench's "real meshes" table (``bench/real_meshes.py``) use them.
 """
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 import trimesh
@@ -303,3 +306,55 @@ def normal_error(V: np.ndarray, F: np.ndarray) -> float:
     clean = V / np.linalg.norm(V, axis=1)[:, None]
     cos = np.einsum("ij,ij->i", unit(V), unit(clean))
     return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
+
+
+# -- polygon files, as exporters write them ------------------------------------------------
+
+
+def polygon_file(fmt: str, vertices: np.ndarray, polygons: list, binary: bool = False) -> bytes:
+    """An OBJ, OFF or PLY (ASCII or binary little-endian) of ``vertices`` ``(n, 3)`` and polygons of
+    any size (lists of vertex indices), as exporters write them (trimesh writes triangles alone)."""
+    if fmt == "obj":
+        lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
+        lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
+        return ("\n".join(lines) + "\n").encode()
+    if fmt == "off":
+        lines = ["OFF", f"{len(vertices)} {len(polygons)} 0"]
+        lines += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
+        lines += [f"{len(p)} " + " ".join(map(str, p)) for p in polygons]
+        return ("\n".join(lines) + "\n").encode()
+    encoding = "binary_little_endian" if binary else "ascii"
+    header = (
+        f"ply\nformat {encoding} 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+        f"property float z\nelement face {len(polygons)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    if binary:
+        body = np.asarray(vertices, "<f4").tobytes()
+        body += b"".join(struct.pack(f"<B{len(p)}i", len(p), *p) for p in polygons)
+        return header + body
+    lines = [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices] + [
+        f"{len(p)} " + " ".join(map(str, p)) for p in polygons
+    ]
+    return header + ("\n".join(lines) + "\n").encode()
+
+
+def strips_ply(vertices: np.ndarray, strips: list[list[int]], binary: bool = False) -> bytes:
+    """A PLY whose surface is one ``tristrips`` list: the strips (lists of indices into ``vertices``
+    ``(n, 3)``) one after the other, ``-1`` between."""
+    flat = [i for k, strip in enumerate(strips) for i in ([-1] if k else []) + list(strip)]
+    encoding = "binary_little_endian" if binary else "ascii"
+    header = (
+        f"ply\nformat {encoding} 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+        "property float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+    ).encode()
+    if binary:
+        return (
+            header
+            + np.asarray(vertices, "<f4").tobytes()
+            + struct.pack("<i", len(flat))
+            + np.array(flat, "<i4").tobytes()
+        )
+    lines = [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices] + [
+        f"{len(flat)} " + " ".join(map(str, flat))
+    ]
+    return header + ("\n".join(lines) + "\n").encode()

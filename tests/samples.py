@@ -392,57 +392,6 @@ CUBE_QUADS = np.array([(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (
 """A unit cube of six outward quads (Blender's default cube): 12 triangles, area 6."""
 
 
-def polygon_file(fmt: str, vertices: np.ndarray, polygons: list, binary: bool = False) -> bytes:
-    """An OBJ, OFF or PLY (ASCII or binary little-endian) of ``vertices`` and polygons of any size."""
-    import struct
-
-    if fmt == "obj":
-        lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
-        lines += ["f " + " ".join(str(i + 1) for i in p) for p in polygons]
-        return ("\n".join(lines) + "\n").encode()
-    if fmt == "off":
-        lines = ["OFF", f"{len(vertices)} {len(polygons)} 0"]
-        lines += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
-        lines += [f"{len(p)} " + " ".join(map(str, p)) for p in polygons]
-        return ("\n".join(lines) + "\n").encode()
-    encoding = "binary_little_endian" if binary else "ascii"
-    header = (
-        f"ply\nformat {encoding} 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
-        f"property float z\nelement face {len(polygons)}\nproperty list uchar int vertex_indices\nend_header\n"
-    ).encode()
-    if binary:
-        body = np.asarray(vertices, "<f4").tobytes()
-        body += b"".join(struct.pack(f"<B{len(p)}i", len(p), *p) for p in polygons)
-        return header + body
-    lines = [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices] + [
-        f"{len(p)} " + " ".join(map(str, p)) for p in polygons
-    ]
-    return header + ("\n".join(lines) + "\n").encode()
-
-
-def strips_ply(vertices: np.ndarray, strips: list[list[int]], binary: bool = False) -> bytes:
-    """A PLY whose surface is one ``tristrips`` list: the strips one after the other, ``-1`` between."""
-    import struct
-
-    flat = [i for k, strip in enumerate(strips) for i in ([-1] if k else []) + list(strip)]
-    encoding = "binary_little_endian" if binary else "ascii"
-    header = (
-        f"ply\nformat {encoding} 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
-        "property float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n"
-    ).encode()
-    if binary:
-        return (
-            header
-            + np.asarray(vertices, "<f4").tobytes()
-            + struct.pack("<i", len(flat))
-            + np.array(flat, "<i4").tobytes()
-        )
-    lines = [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices] + [
-        f"{len(flat)} " + " ".join(map(str, flat))
-    ]
-    return header + ("\n".join(lines) + "\n").encode()
-
-
 CUBE_STRIPS = [[1, 0, 2, 3, 6, 7, 5, 4, 1, 0], [3, 0, 7, 4], [2, 6, 1, 5]]
 """The unit cube as three triangle strips (a band of four faces around it, then the two ends)."""
 

@@ -18,6 +18,7 @@ import httpx
 import numpy as np
 import pytest
 
+from shapespectra.testing import polygon_file, strips_ply
 from tests.conftest import COW, rss_mb, wait_until
 from tests.samples import (
     CUBE_QUADS,
@@ -25,8 +26,6 @@ from tests.samples import (
     CUBE_V,
     gltf_naming,
     instanced_gltf,
-    polygon_file,
-    strips_ply,
     textured_glb,
 )
 from tests.service.conftest import ServeProcess, cmdline, cpu_seconds, descendants, idle

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from shapespectra.testing import polygon_file, strips_ply
 from tests.conftest import COW
 from tests.samples import (
     CUBE_QUADS,
@@ -20,8 +21,6 @@ from tests.samples import (
     TETRA_F,
     TETRA_V,
     gltf_with_buffer_uri,
-    polygon_file,
-    strips_ply,
 )
 
 RNG = np.random.default_rng(42)

@@ -157,7 +157,8 @@ def test_upload_past_the_byte_limit_is_413(settings):
 
 def test_uploads_read_in_the_api_threads_answer_as_in_readers(settings, client):
     """INTAKE_PROCESSES=0 (tests, embedding): the same reading, the same answers as the readers'."""
-    from tests.samples import CUBE_QUADS, CUBE_V, gltf_naming, polygon_file
+    from shapespectra.testing import polygon_file
+    from tests.samples import CUBE_QUADS, CUBE_V, gltf_naming
     from tests.service.conftest import client_for
 
     cube = polygon_file("ply", CUBE_V, CUBE_QUADS.tolist(), binary=True)

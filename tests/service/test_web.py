@@ -7,10 +7,12 @@ import math
 import re
 import shutil
 import time
+from io import BytesIO
 
 import httpx
 import numpy as np
 import pytest
+from PIL import Image
 
 from service.main import create_app
 from tests.conftest import COW, DATA
@@ -427,10 +429,6 @@ VIEW_FIT = """() => {
 def view_of_the_mesh_alone(page) -> np.ndarray:
     """A screenshot of the 3D view with no toolbar, readout, labels, grid or gizmo in it, (h, w, 3)
     (the grid stays off afterwards)."""
-    from io import BytesIO
-
-    from PIL import Image
-
     page.evaluate("""() => {
       for (const id of ["toolbar", "readout", "split-labels"]) document.getElementById(id).style.visibility = "hidden";
       const grid = document.getElementById("grid");
@@ -489,6 +487,15 @@ def test_the_view_fits_the_window_at_every_pixel_ratio_and_after_a_resize(browse
         css_width, buffer_width = page.evaluate(VIEW_FIT)["plot"]
         assert buffer_width == round(css_width * scale), (
             "the spectrum plot is not drawn at the device's pixels"
+        )
+        with page.expect_download() as download:
+            page.click("#screenshot")
+        png = Image.open(BytesIO(download.value.path().read_bytes()))
+        view = page.evaluate(
+            "[document.getElementById('view').clientWidth, document.getElementById('view').clientHeight]"
+        )
+        assert png.size == (round(view[0] * scale), round(view[1] * scale)), (
+            "the screenshot is not at the device's pixels"
         )
         assert page.problems == []
     finally:
@@ -582,10 +589,6 @@ def test_a_second_upload_starts_afresh(page, api):
 
 
 def canvas_pixels(page) -> np.ndarray:
-    from io import BytesIO
-
-    from PIL import Image
-
     return np.asarray(Image.open(BytesIO(page.locator("#scene").screenshot())).convert("RGB"), np.float64)
 
 
@@ -671,12 +674,11 @@ def test_each_decomposition_has_its_own_history(page, api):
     assert page.problems == []
 
 
-@pytest.mark.parametrize("scale", [1, 2])
-def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scale):
+def test_every_view_mode_draws_something_of_its_own(browser, base_url, api):
     """Each shading and each comparison changes the picture; the heat map's legend states the
-    largest distance from the original, which is the mesh's own; the screenshot has the device's
-    pixels; the readout counts the triangles."""
-    page = open_page(browser, base_url, width=1200, height=800, scale=scale)
+    largest distance from the original, which is the mesh's own; the readout counts the
+    triangles. (At one pixel ratio: the picture at another is the view test's.)"""
+    page = open_page(browser, base_url, width=1200, height=800)
     try:
         decomposed_page(page, steps=6)
         page.click("[data-preset=exaggerate]")
@@ -711,21 +713,10 @@ def test_every_view_mode_draws_something_of_its_own(browser, base_url, api, scal
         page.click("#grid")  # off: no grid, no gizmo
         page.wait_for_timeout(200)
         assert np.abs(canvas_pixels(page) - before).mean() > 0.05
-        with page.expect_download() as download:
-            page.click("#screenshot")
-        from io import BytesIO
-
-        from PIL import Image
-
-        png = Image.open(BytesIO(download.value.path().read_bytes()))
-        view = page.evaluate(
-            "[document.getElementById('view').clientWidth, document.getElementById('view').clientHeight]"
-        )
-        assert png.size == (round(view[0] * scale), round(view[1] * scale))
         page.click("#fit")
         ARTIFACTS.mkdir(exist_ok=True)
         page.select_option("#compare", "heat")
-        page.screenshot(path=str(ARTIFACTS / f"web-heat-dpr{scale}.png"))
+        page.screenshot(path=str(ARTIFACTS / "web-heat.png"))
         assert page.problems == []
     finally:
         page.context.close()

@@ -22,6 +22,7 @@ import shapespectra as ss
 from shapespectra.formats import READERS
 from shapespectra.intake import ReadLimits, read_raw, triangle_areas, triangulate
 from shapespectra.intake.polygons import Ragged, strip_triangles
+from shapespectra.testing import polygon_file, strips_ply
 from tests.samples import (
     CUBE_QUADS,
     CUBE_STRIPS,
@@ -29,9 +30,7 @@ from tests.samples import (
     glb_container,
     gltf_with_buffer_uri,
     l_prism,
-    polygon_file,
     sparse_tetra_gltf,
-    strips_ply,
     textured_glb,
 )
 

@@ -28,15 +28,14 @@ from hypothesis import strategies as st
 import shapespectra as ss
 from shapespectra.intake import ReadLimits, triangulate
 from shapespectra.intake.polygons import Ragged
+from shapespectra.testing import polygon_file, strips_ply
 from tests.samples import (
     CUBE_QUADS,
     CUBE_STRIPS,
     CUBE_V,
     gltf_with_buffer_uri,
     l_prism,
-    polygon_file,
     sparse_tetra_gltf,
-    strips_ply,
     textured_glb,
 )
 
