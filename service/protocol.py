@@ -143,6 +143,11 @@ class HttpProtocol(HttpToolsProtocol):
         self._in_headers = False
         self._discarding = True
         self._disarm()
+        if self.cycle is not None and not self.cycle.response_complete:
+            # a request before this one, still being answered (pipelined): its answer is dropped,
+            # as uvicorn drops it when the connection is lost (it would write after this one's EOF)
+            self.cycle.disconnected = True
+            self.cycle.message_event.set()
         if self.transport.is_closing():
             return
         self.transport.write(head.encode() + body)

@@ -387,6 +387,7 @@ def test_headers_pipelined_behind_a_complete_request_are_counted(serve):
     pipelined behind a complete request in the same read passed. The connection is answered 431
     and closed; the oversized request is not served."""
     second = b"GET /readyz HTTP/1.1\r\nHost: x\r\nX-Padding: " + b"a" * 70_000 + b"\r\n\r\n"
+    serve.new_log()
     with socket.create_connection(("127.0.0.1", serve.port)) as s:
         s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n" + second)
         s.settimeout(5)
@@ -400,6 +401,8 @@ def test_headers_pipelined_behind_a_complete_request_are_counted(serve):
         except OSError:
             pass
     assert b"HTTP/1.1 431" in answers and b"MAX_HEADER_BYTES" in answers, answers[:300]
+    assert httpx.get(f"{serve.url}/healthz").status_code == 200  # (the first request's answer is done by now)
+    assert "Traceback" not in serve.log, serve.log[-3000:]  # its answer was not written after the 431's EOF
     assert b"x-content-type-options: nosniff" in answers.split(b"HTTP/1.1 431", 1)[1]
     assert b'"workers"' not in answers  # (what /readyz answers)
 
