@@ -358,7 +358,8 @@ class IntakePool:
     def _return_unclaimed(self, client: str | None) -> Callable[[asyncio.Future], None]:
         def give_back(claim: asyncio.Future) -> None:
             if not claim.cancelled() and claim.exception() is None and claim.result() is not None:
-                self._give_back(claim.result(), True, client)
+                # (in a thread: a reader found dead is replaced, which the event loop must not wait on)
+                claim.get_loop().run_in_executor(None, self._give_back, claim.result(), True, client)
 
         return give_back
 

@@ -37,17 +37,26 @@ class Metrics:
         )
         self.readers = Gauge(
             "shapespectra_intake_readers",
-            "upload reader processes: idle, busy, and replaced since the API process started",
+            "upload reader processes by state (idle, busy)",
             ["state"],
             registry=self.registry,
             multiprocess_mode="livesum",  # each API process has readers of its own
+        )
+        self.readers_replaced = Gauge(
+            "shapespectra_intake_readers_replaced",
+            "upload readers killed or lost and started again since their API process started",
+            registry=self.registry,
+            multiprocess_mode="livesum",
         )
 
     def render(self, job_counts: dict[str, int], reader_counts: dict[str, int]) -> bytes:
         for state, count in job_counts.items():
             self.jobs.labels(state).set(count)
         for state, count in reader_counts.items():
-            self.readers.labels(state).set(count)
+            if state == "replaced":
+                self.readers_replaced.set(count)
+            else:
+                self.readers.labels(state).set(count)
         shared = os.environ.get(MULTIPROCESS_DIR)
         if not shared:
             return generate_latest(self.registry)

@@ -79,7 +79,8 @@ def pool_counts(serve) -> dict[str, int]:
     busy and replaced."""
     text = httpx.get(f"{serve.url}/metrics", headers=A, timeout=10).text
     found = re.findall(r'^shapespectra_intake_readers\{state="(\w+)"\} (\S+)$', text, re.MULTILINE)
-    return {state: int(float(value)) for state, value in found}
+    (replaced,) = re.findall(r"^shapespectra_intake_readers_replaced (\S+)$", text, re.MULTILINE)
+    return {**{state: int(float(value)) for state, value in found}, "replaced": int(float(replaced))}
 
 
 def readers_ready(serve) -> list[int]:
