@@ -470,16 +470,23 @@ class Jobs:
 
 
 def live_executions(job: Job) -> list[Execution]:
-    """The executions of ``job`` whose records are still in Redis. rq's registry of a job's
-    executions can list one whose record went with its worker (SIGKILLed, its keys expired), and
-    rq's own ``get_executions`` then raises ValueError: a worker that asked it crashed at its start,
-    and every worker after it."""
+    """The executions of ``job`` whose records are still in Redis and whose worker is still
+    registered. rq's registry of a job's executions can list one whose record went with its
+    worker (SIGKILLed, its keys expired), and rq's own ``get_executions`` then raises ValueError: a
+    worker that asked it crashed at its start, and every worker after it. And the record of a
+    worker's execution outlives the worker by its time to live (a minute or more): a job released
+    from a dead worker (:meth:`Jobs.release_dead_worker`), taken again by a worker killed before it
+    started it, looked run by the dead one, and waited that long in rq's intermediate list."""
     found = []
     for execution_id in job.execution_registry.get_execution_ids():
         try:
-            found.append(Execution.fetch(id=execution_id, job_id=job.id, connection=job.connection))
+            execution = Execution.fetch(id=execution_id, job_id=job.id, connection=job.connection)
         except ValueError:  # (rq's "Execution ... not found in Redis")
             continue
+        worker_key = Worker.redis_worker_namespace_prefix + execution.worker_name
+        if execution.worker_name and not job.connection.exists(worker_key):
+            continue  # (its worker is gone: unregistered, or its key lapsed with its heartbeats)
+        found.append(execution)
     return found
 
 

@@ -155,3 +155,28 @@ def test_a_stranded_job_whose_dead_execution_is_still_listed_is_handed_back(stor
         job.execution_registry.get_executions()  # rq's own reading of it
     assert jobs.hand_back_stranded(settle_seconds=0.1) == [(job_id, "requeued")]
     assert jobs.queue.count == 1
+
+
+def test_a_stranded_job_whose_execution_is_a_dead_workers_is_handed_back(store, jobs, cow):
+    """Both serve's workers SIGKILLed, the busy one first: its job is released and queued again,
+    and the idle one takes it into rq's intermediate list and dies before it starts it. The
+    released execution's record lives on for its time to live, but its worker is unregistered:
+    the job counts as stranded and is handed back at once (it waited a minute for rq's own
+    cleanup, which then queued it a second time beside the hand-back: it ran twice)."""
+    from rq.executions import Execution
+    from rq.intermediate_queue import IntermediateQueue
+    from rq.job import Job
+    from rq.serializers import JSONSerializer
+
+    store.put_mesh(cow)
+    jobs.submit(cow.hash, "m1", {"steps": 5})
+    intermediate = IntermediateQueue(jobs.queue.key, connection=jobs.redis).key
+    job_id = jobs.redis.lmove(jobs.queue.key, intermediate, "LEFT", "RIGHT").decode()
+    job = Job.fetch(job_id, connection=jobs.redis, serializer=JSONSerializer)
+    with jobs.redis.pipeline() as pipe:
+        Execution.create(job, ttl=600, pipeline=pipe, worker_name="a-worker-that-died")
+        pipe.execute()
+    assert [e.worker_name for e in job.execution_registry.get_executions()] == ["a-worker-that-died"]
+    assert jobs.stranded(settle_seconds=0.1) == [job_id]
+    assert jobs.hand_back_stranded(settle_seconds=0.1) == [(job_id, "requeued")]
+    assert jobs.queue.count == 1

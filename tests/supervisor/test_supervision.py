@@ -130,8 +130,11 @@ def test_a_worker_killed_mid_job_is_replaced_and_its_job_finishes(serve):
         status, seen = wait_status(api, dec_id, {"finished", "failed"}, 120)
         assert status == "finished" and "expired" not in seen and "failed" not in seen, seen
         finished = time.monotonic() - killed
+        # (a job the idle worker took as it died waited a minute for rq's cleanup, then ran twice)
+        assert finished < 30, f"the job finished {finished:.0f} s after the kill; {seen}"
         ready = serve.wait_ready(30)
         assert alive(victims) == [] and len(processes(serve)["worker"]) == 2
+        assert serve.log.count("Successfully completed") == 1, "the job ran more than once"
         assert "exited with signal 9; starting it again" in serve.log and "released the job(s)" in serve.log
     print(
         f"\nworkers SIGKILLed: job finished {finished:.1f} s later, ready again {ready:.1f} s after that; {seen}"
