@@ -24,13 +24,15 @@ def pool():
 
 
 def test_a_request_cancelled_while_it_takes_a_reader_gives_it_back(pool, monkeypatch):
-    inside, go_on = threading.Event(), threading.Event()
+    inside, go_on, took = threading.Event(), threading.Event(), threading.Event()
     take = pool._take
 
     def take_when_cancelled(client):
         inside.set()
         go_on.wait(5)
-        return take(client)
+        reader = take(client)
+        took.set()
+        return reader
 
     monkeypatch.setattr(pool, "_take", take_when_cancelled)
 
@@ -41,7 +43,11 @@ def test_a_request_cancelled_while_it_takes_a_reader_gives_it_back(pool, monkeyp
         go_on.set()
         with pytest.raises(asyncio.CancelledError):
             await claim
-        await asyncio.sleep(0.2)  # (the thread's answer reaches the loop)
+        await asyncio.to_thread(took.wait, 5)
+        for _ in range(500):  # (until the thread's answer reaches the loop and goes back: 5 s at most)
+            if pool.counts()["busy"] == 0:
+                break
+            await asyncio.sleep(0.01)
 
     asyncio.run(cancelled_claim())
     assert pool.counts() == {"idle": 2, "busy": 0, "replaced": 0}
