@@ -34,8 +34,6 @@ table gives the components' relative difference, all and the worst one; below it
 from __future__ import annotations
 
 import argparse
-import contextlib
-import ctypes
 import json
 import signal
 import statistics
@@ -53,6 +51,7 @@ from bench import MESH_DIR, report
 from bench.floor import meshes
 from bench.machine import machine_line
 from shapespectra.operators import normalization
+from store.processes import die_with_parent
 
 THEIRS = {
     "m1": {"mu": 7e-5, "steps": 20, "eps": 5e-4},
@@ -116,15 +115,10 @@ np.savez(sys.argv[4], times=times, bands=dec.bands, residual=dec.residual, cente
 """The library's side, the same in a fresh Python process."""
 
 
-def _die_with_parent() -> None:  # (Linux: the child gets SIGKILL when this process ends)
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
 def run_child(argv: list[str], timeout: float, cwd: Path) -> None:
     """Run ``argv``, killed at ``timeout`` seconds or when this script ends; raises on failure."""
     child = subprocess.Popen(
-        argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_die_with_parent
+        argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=die_with_parent
     )
     try:
         out, err = child.communicate(timeout=timeout)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import asyncio
 import atexit
 import dataclasses
+import functools
 import json
 import logging
 import os
@@ -352,16 +353,13 @@ class IntakePool:
         try:
             return await asyncio.shield(claim)
         except asyncio.CancelledError:
-            claim.add_done_callback(self._return_unclaimed(client))
+            claim.add_done_callback(functools.partial(self._give_back_unclaimed, client))
             raise
 
-    def _return_unclaimed(self, client: str | None) -> Callable[[asyncio.Future], None]:
-        def give_back(claim: asyncio.Future) -> None:
-            if not claim.cancelled() and claim.exception() is None and claim.result() is not None:
-                # (in a thread: a reader found dead is replaced, which the event loop must not wait on)
-                claim.get_loop().run_in_executor(None, self._give_back, claim.result(), True, client)
-
-        return give_back
+    def _give_back_unclaimed(self, client: str | None, claim: asyncio.Future) -> None:
+        if not claim.cancelled() and claim.exception() is None and claim.result() is not None:
+            # (in a thread: a reader found dead is replaced, which the event loop must not wait on)
+            claim.get_loop().run_in_executor(None, self._give_back, claim.result(), True, client)
 
     async def read(
         self,
