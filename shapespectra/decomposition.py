@@ -309,7 +309,8 @@ def warm_up() -> float:
     # 41k vertices, so that MKL's memory pools grow here to a common mesh's size and not in the
     # first job: on 18k vertices, the first m1 after a warm-up on 162 vertices took 0.40 s against
     # 0.32 s for the next, the first m3 after one on 10k 0.18-0.22 s, after one on 41k 0.15-0.19 s
-    # against 0.15-0.16 s (bench.targets); the warm-up takes about 1.2 s instead of 0.7 s
+    # against 0.15-0.16 s (bench.targets). One method grows them: a second on 41k (m3) cost every
+    # worker start another core-second and left a forked job's first m1 and m3 on 18k as they were
     sphere = trimesh.creation.icosphere(subdivisions=6)
     V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
     # every method once on a small mesh (its quick parameters): whatever it compiles or loads is
@@ -327,7 +328,6 @@ def warm_up() -> float:
             logging.getLogger("shapespectra").warning(
                 "warm_up: %s did not run on a small sphere: %s", method, exc
             )
-    for method, params in (("m1", {"steps": 2}), ("m3", {"steps": 2, "base_steps": 1})):
-        dec = decompose(V, F, method=method, **params)
+    dec = decompose(V, F, method="m1", steps=2)
     export_mesh(dec.synthesize(), F, "glb")
     return time.perf_counter() - started
