@@ -2,9 +2,9 @@
 
 Parsing an upload takes memory and time and holds the GIL: done in the API process, one file
 would stall every other request (``/healthz`` included) and leave its memory behind. Here a pool
-of ``INTAKE_PROCESSES`` reader processes (``python -m service.intake``, each exiting with the API, its address space
-capped at ``INTAKE_MEMORY_BYTES``) reads, triangulates and cleans each upload, and judges what of
-it can be kept (:func:`shapespectra.assets.examine`); the API only receives the cleaned arrays
+of ``INTAKE_PROCESSES`` reader processes (:mod:`service.intake_reader`, each exiting with the
+API, its address space capped at ``INTAKE_MEMORY_BYTES``) reads, triangulates and cleans each
+upload, and judges what of it can be kept (:func:`shapespectra.assets.examine`); the API only receives the cleaned arrays
 and the verdict. An upload waits up to ``INTAKE_SECONDS`` for a free reader (with API keys, one
 key holds at most all readers but one, so another key always finds one), and its read is then
 the reader's for at most ``INTAKE_SECONDS`` more, and for no longer than its client waits: past
@@ -35,19 +35,17 @@ import time
 from collections import Counter
 from collections.abc import Awaitable, Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from multiprocessing.reduction import recv_handle, send_handle
+from multiprocessing.reduction import send_handle
 from pathlib import Path
 
-import numpy as np
 from fastapi.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
 import shapespectra as ss
-from store.processes import exit_with_parent
 
 from .errors import Overloaded
+from .intake_reader import IntakeResult, read_upload_file, receive_result
 from .upload import Upload
 
 log = logging.getLogger(__name__)
@@ -69,119 +67,8 @@ REAP_SECONDS = 0.5
 """How often the idle readers are looked at, and a dead one replaced."""
 
 
-@dataclass
-class IntakeResult:
-    """A read upload.
-
-    Attributes
-    ----------
-    mesh : the cleaned mesh (its report says what was cleaned; from a reader, its arrays are what
-        the store keeps: float64 vertices, int32 faces)
-    summary : :meth:`shapespectra.Mesh.summary`, computed where the mesh was read
-    asset : what of the file is kept (:func:`shapespectra.assets.examine`), or ``None``
-    plan : the kept file's writer's plan (:class:`shapespectra.assets.Plan`, as bytes), or ``None``
-    parts : (n,) the scene mesh each vertex came from, for a scene of several, else ``None``
-    """
-
-    mesh: ss.Mesh
-    summary: dict
-    asset: dict | None
-    plan: bytes | None
-    parts: np.ndarray | None
-
-
 class IntakeDenied(ss.MeshError):
     """A read stopped by the intake's own bounds (its deadline, its reader dying): the file's doing."""
-
-
-def read_upload_file(stream, fmt: str, limits: ss.ReadLimits) -> IntakeResult:
-    """Read, clean and examine one upload from a binary ``stream`` (what a reader process does)."""
-    mesh = ss.load_mesh(stream, fmt, limits=limits)
-    asset, plan, groups = ss.formats.examine(stream, mesh.report, mesh.vertices, mesh.faces)
-    parts = None if groups is None else ss.part_labels(mesh.faces, len(mesh.vertices), groups)
-    return IntakeResult(mesh, mesh.summary(), asset, None if plan is None else plan.to_bytes(), parts)
-
-
-# -- the reader process ----------------------------------------------------------------------
-
-
-def reader_main(fd: int, parent: int, memory_bytes: int) -> None:
-    """A reader process (``python -m service.intake``): read the uploads sent over the socket
-    ``fd`` until it closes."""
-    import io
-    import resource
-
-    exit_with_parent(parent)
-    resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-    # what cleaning every mesh needs, imported before the first upload's deadline runs (the
-    # library imports it where it is used: an import of shapespectra does not pay for it)
-    import scipy.sparse.csgraph  # noqa: F401
-
-    conn = Connection(fd)
-    conn.send_bytes(json.dumps({"ready": True, "rss": _rss()}).encode())
-    while True:
-        try:
-            task = json.loads(conn.recv_bytes())
-            if task["data"] == "fd":
-                stream = os.fdopen(recv_handle(conn), "rb")
-            else:
-                stream = io.BytesIO(conn.recv_bytes())
-        except (EOFError, OSError):
-            return
-        limits = ss.ReadLimits(**task["limits"])
-        try:
-            with stream:
-                result = read_upload_file(stream, task["format"], limits)
-        except ss.MeshError as exc:
-            conn.send_bytes(json.dumps({"error": str(exc), "rss": _rss()}).encode())
-            continue
-        except MemoryError:
-            conn.send_bytes(
-                json.dumps(
-                    {
-                        "error": "reading the file needs more memory than this service gives a reader "
-                        "(INTAKE_MEMORY_BYTES); decimate the mesh, or send it as binary PLY, STL or GLB",
-                        "rss": _rss(),
-                    }
-                ).encode()
-            )
-            continue
-        _send_result(conn, result)
-
-
-def _send_result(conn: Connection, result: IntakeResult) -> None:
-    mesh = result.mesh
-    header = {
-        "report": mesh.report,
-        "hash": mesh.hash,
-        "summary": result.summary,
-        "vertices": len(mesh.vertices),
-        "faces": len(mesh.faces),
-        "asset": result.asset,
-        "plan": result.plan is not None,
-        "parts": result.parts is not None,
-        "rss": _rss(),
-    }
-    conn.send_bytes(json.dumps(header).encode())
-    conn.send_bytes(np.ascontiguousarray(mesh.vertices, "<f8"))
-    conn.send_bytes(np.ascontiguousarray(mesh.faces, "<i4"))  # (vertex indices below the limit, 2^31)
-    if result.plan is not None:
-        conn.send_bytes(result.plan)
-    if result.parts is not None:
-        conn.send_bytes(np.ascontiguousarray(result.parts, "<i8"))
-
-
-def _receive_result(conn: Connection) -> tuple[dict, IntakeResult | None]:
-    header = json.loads(conn.recv_bytes())
-    if "error" in header:
-        return header, None
-    n, m = header["vertices"], header["faces"]
-    vertices = np.frombuffer(conn.recv_bytes(), "<f8").reshape(n, 3)
-    faces = np.frombuffer(conn.recv_bytes(), "<i4").reshape(m, 3)
-    plan = conn.recv_bytes() if header["plan"] else None
-    parts = np.frombuffer(conn.recv_bytes(), "<i8") if header["parts"] else None
-    mesh = ss.Mesh(vertices=vertices, faces=faces, report=header["report"], hash=header["hash"])
-    return header, IntakeResult(mesh, header["summary"], header["asset"], plan, parts)
 
 
 def _retrieved(future: asyncio.Future) -> None:
@@ -189,20 +76,11 @@ def _retrieved(future: asyncio.Future) -> None:
         future.exception()
 
 
-def _rss() -> int:
-    """This process's resident memory, bytes."""
-    try:
-        with open("/proc/self/statm") as statm:
-            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError):
-        return 0
-
-
 # -- the pool, in the API process --------------------------------------------------------------
 
 
 class _Reader:
-    """One reader process (``python -m service.intake``, a program of its own: nothing of the
+    """One reader process (``python -m service.intake_reader``, a program of its own: nothing of the
     API's main module is imported again), its end of the socket and the thread that waits on it."""
 
     def __init__(self, memory_bytes: int):
@@ -212,7 +90,7 @@ class _Reader:
         inherited = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if os.path.isabs(p)]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, *inherited])}
         argv = [
-            sys.executable, "-P", "-m", "service.intake", str(theirs.fileno()), str(os.getpid()), str(memory_bytes)
+            sys.executable, "-P", "-m", "service.intake_reader", str(theirs.fileno()), str(os.getpid()), str(memory_bytes)
         ]  # fmt: skip
         with theirs:  # a process group of its own: a Ctrl-C reaches the API, which ends the readers
             self.process = subprocess.Popen(
@@ -232,7 +110,7 @@ class _Reader:
             send_handle(self.conn, payload, self.process.pid)
         else:
             self.conn.send_bytes(payload)
-        header, result = _receive_result(self.conn)
+        header, result = receive_result(self.conn)
         self.rss = header.get("rss", 0)
         return header, result
 
@@ -487,7 +365,3 @@ class ThreadIntake:
     def counts(self) -> dict[str, int]:
         """No reader processes: nothing to count."""
         return {}
-
-
-if __name__ == "__main__":
-    reader_main(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))

@@ -6,25 +6,33 @@ this package; it imports only the library. Every Redis key the project writes is
 :mod:`store.errors`, mapped to HTTP by the service.
 """
 
-from .config import Settings, get_settings
-from .connection import redis_client
-from .errors import MeshEvicted, NotFinished, NotFound, QuotaExceeded, ResultExpired, StoreError
-from .jobs import Jobs
-from .keys import Keys
-from .store import ANONYMOUS, Store
+import importlib
 
-__all__ = [
-    "ANONYMOUS",
-    "Jobs",
-    "Keys",
-    "MeshEvicted",
-    "NotFinished",
-    "NotFound",
-    "QuotaExceeded",
-    "ResultExpired",
-    "Settings",
-    "Store",
-    "StoreError",
-    "get_settings",
-    "redis_client",
-]
+_EXPORTS = {
+    "ANONYMOUS": "store",
+    "Jobs": "jobs",
+    "Keys": "keys",
+    "MeshEvicted": "errors",
+    "NotFinished": "errors",
+    "NotFound": "errors",
+    "QuotaExceeded": "errors",
+    "ResultExpired": "errors",
+    "Settings": "config",
+    "Store": "store",
+    "StoreError": "errors",
+    "get_settings": "config",
+    "redis_client": "connection",
+}
+"""What ``from store import X`` finds, by the module it is in: imported on first use (PEP 562),
+so that a process needing one module (an upload reader, the supervisor: :mod:`store.processes`)
+loads neither Redis nor the library's methods."""
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'store' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value
