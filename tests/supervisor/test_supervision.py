@@ -283,7 +283,7 @@ def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tm
     """--api-processes 2: both accept on one port; each is SIGKILLed in turn (the second one
     after the first came back, so the answers then come from a process that never saw the
     decomposition: it reads the bands the other read, from the cache Redis); /metrics counts
-    the requests of every process, the dead ones' too."""
+    the requests of every process, the dead ones' too; SIGTERM then stops them all."""
     serve = ServeProcess(tmp_path / "data", workers=1).start("--api-processes", "2")
     try:
         deadline = time.monotonic() + 20  # serve prints its line once its own probe saw the API up
@@ -321,19 +321,15 @@ def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tm
             and 'status="200"' in line
         )
         assert counted == answered
+        # SIGTERM (a service manager's stop; the shared serve's teardown sends SIGINT) stops
+        # every child: both API processes, the worker, both Redis servers
         children = serve.children()
+        serve.proc.terminate()
+        started = time.monotonic()
+        assert serve.proc.wait(timeout=60) == 0
+        assert alive(children) == [] and time.monotonic() - started < 15
     finally:
         serve.stop()
-    assert serve.proc.returncode == 0 and alive(children) == []
-
-
-def test_serve_stopped_by_sigterm_stops_its_children(tmp_path):
-    serve = ServeProcess(tmp_path / "data", workers=2).start()
-    children = serve.children()
-    serve.proc.terminate()
-    started = time.monotonic()
-    assert serve.proc.wait(timeout=60) == 0
-    assert alive(children) == [] and time.monotonic() - started < 15
 
 
 def test_a_second_serve_on_the_same_folder_is_refused_unless_told(tmp_path):
