@@ -35,6 +35,7 @@ from rq.intermediate_queue import IntermediateQueue
 from rq.job import Job, JobStatus
 from rq.registry import StartedJobRegistry
 from rq.serializers import JSONSerializer
+from rq.utils import utcparse
 
 import shapespectra as ss
 
@@ -471,21 +472,27 @@ class Jobs:
 
 def live_executions(job: Job) -> list[Execution]:
     """The executions of ``job`` whose records are still in Redis and whose worker is still
-    registered. rq's registry of a job's executions can list one whose record went with its
-    worker (SIGKILLed, its keys expired), and rq's own ``get_executions`` then raises ValueError: a
-    worker that asked it crashed at its start, and every worker after it. And the record of a
-    worker's execution outlives the worker by its time to live (a minute or more): a job released
-    from a dead worker (:meth:`Jobs.release_dead_worker`), taken again by a worker killed before it
-    started it, looked run by the dead one, and waited that long in rq's intermediate list."""
+    registered, and registered since before the execution began. rq's registry of a job's
+    executions can list one whose record went with its worker (SIGKILLed, its keys expired), and
+    rq's own ``get_executions`` then raises ValueError: a worker that asked it crashed at its
+    start, and every worker after it. And the record of a worker's execution outlives the worker
+    by its time to live (a minute or more): a job released from a dead worker
+    (:meth:`Jobs.release_dead_worker`), taken again by a worker killed before it started it,
+    looked run by the dead one, and waited that long in rq's intermediate list; so it did when
+    the dead worker had been started again under its name (serve's workers keep theirs), whose
+    registration is younger than the execution."""
     found = []
     for execution_id in job.execution_registry.get_execution_ids():
         try:
             execution = Execution.fetch(id=execution_id, job_id=job.id, connection=job.connection)
         except ValueError:  # (rq's "Execution ... not found in Redis")
             continue
-        worker_key = Worker.redis_worker_namespace_prefix + execution.worker_name
-        if execution.worker_name and not job.connection.exists(worker_key):
-            continue  # (its worker is gone: unregistered, or its key lapsed with its heartbeats)
+        if execution.worker_name:
+            birth = job.connection.hget(Worker.redis_worker_namespace_prefix + execution.worker_name, "birth")
+            if birth is None:
+                continue  # (its worker is gone: unregistered, or its key lapsed with its heartbeats)
+            if utcparse(birth.decode()) > execution.created_at:
+                continue  # (a later process under the same name: the execution's died with the first)
         found.append(execution)
     return found
 

@@ -180,3 +180,39 @@ def test_a_stranded_job_whose_execution_is_a_dead_workers_is_handed_back(store, 
     assert jobs.stranded(settle_seconds=0.1) == [job_id]
     assert jobs.hand_back_stranded(settle_seconds=0.1) == [(job_id, "requeued")]
     assert jobs.queue.count == 1
+
+
+@pytest.mark.parametrize("restarted", [False, True])
+def test_a_stranded_job_whose_execution_is_a_dead_workers_namesakes_is_handed_back(
+    store, jobs, cow, restarted
+):
+    """As above, but serve started both workers again under their names before they looked:
+    the name is registered again, by a process born after the execution began (the job waited a
+    minute, until the dead execution's record lapsed). The worker that began it, still
+    registered (``restarted=False``), keeps the job its own."""
+    from rq import Worker
+    from rq.executions import Execution
+    from rq.intermediate_queue import IntermediateQueue
+    from rq.job import Job
+    from rq.serializers import JSONSerializer
+
+    store.put_mesh(cow)
+    jobs.submit(cow.hash, "m1", {"steps": 5})
+    name = f"{jobs.settings.queue_name}-namesake"
+    worker = Worker([jobs.queue.name], connection=jobs.redis, name=name, serializer=JSONSerializer)
+    worker.register_birth()
+    try:
+        intermediate = IntermediateQueue(jobs.queue.key, connection=jobs.redis).key
+        job_id = jobs.redis.lmove(jobs.queue.key, intermediate, "LEFT", "RIGHT").decode()
+        job = Job.fetch(job_id, connection=jobs.redis, serializer=JSONSerializer)
+        with jobs.redis.pipeline() as pipe:
+            Execution.create(job, ttl=600, pipeline=pipe, worker_name=name)
+            pipe.execute()
+        if restarted:  # SIGKILLed, released (rq's register_death) and started again under its name
+            worker.register_death()
+            time.sleep(0.01)
+            worker = Worker([jobs.queue.name], connection=jobs.redis, name=name, serializer=JSONSerializer)
+            worker.register_birth()
+        assert jobs.stranded(settle_seconds=0.1) == ([job_id] if restarted else [])
+    finally:
+        worker.register_death()
