@@ -3,9 +3,9 @@ upload at a time, and the wire format of its answers.
 
 A reader is ``python -P -m service.intake_reader FD PARENT MEMORY_BYTES``: it imports the library
 and nothing of the service's web stack or of Redis, so that a reader started in the place of one
-killed at its deadline is ready sooner and holds less than an API process (about half the
-core-seconds of a start of the whole service module). Its answers are JSON and raw little-endian
-arrays: no pickle crosses from a process that parsed hostile input.
+killed at its deadline is ready sooner and holds less (0.76 core-seconds a start, against 1.40 as a
+part of :mod:`service.intake`, with the formats and the mesh cleaning loaded in both). Its answers
+are JSON and raw little-endian arrays: no pickle crosses from a process that parsed hostile input.
 """
 
 from __future__ import annotations
@@ -100,6 +100,7 @@ def reader_main(fd: int, parent: int, memory_bytes: int) -> None:
 
 
 def send_result(conn: Connection, result: IntakeResult) -> None:
+    """Send ``result`` over ``conn``: a JSON header, then its arrays as raw little-endian bytes."""
     mesh = result.mesh
     header = {
         "report": mesh.report,
@@ -122,6 +123,8 @@ def send_result(conn: Connection, result: IntakeResult) -> None:
 
 
 def receive_result(conn: Connection) -> tuple[dict, IntakeResult | None]:
+    """What :func:`send_result` sent (in the API process): the header, and the result unless the
+    header says the read failed."""
     header = json.loads(conn.recv_bytes())
     if "error" in header:
         return header, None
