@@ -17,18 +17,24 @@ decomposition (steady). The parts are timed on the state halfway through the flo
   state the flow yields;
 * ``flow step``: the median time between two states the flow yields (all of the above), and
   ``decomposition per step``: a whole decomposition (its start and the band bookkeeping too)
-  over its steps.
+  over its steps;
+* ``solver alone``: what the decomposition's solver does, and nothing else, in one loop: a new
+  solver of the mesh's pattern (its symbolic analysis), then as many numeric factorisations and
+  solves of as many columns as the decomposition made (counted as it ran: m3's base flow and
+  its smoothing of the normals too), on the state's system; and the decomposition over it.
 
 The share column is each figure over the floor. The targets: a flow step within 1.3x of it on
-18k and 50k vertices; on 1M, the whole decomposition within 1.25x of its steps' floors (the
+18k and 50k vertices; on 1M, the whole decomposition within 1.25x of its solver alone (the
 headline's last column).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +46,7 @@ from bench.scaling import build_mesh, load_built
 from bench.solvers import load_cases
 from shapespectra.guards import PartBounds
 from shapespectra.operators import Geometry
-from shapespectra.solver import single_threaded_openblas
+from shapespectra.solver import SPDSolver, single_threaded_openblas
 
 CASES = (("m1", {"steps": 20}), ("m3", {}))
 SIZED_CASES = (("m1", {"steps": 32}),)
@@ -58,12 +64,58 @@ def sized_mesh(mesh_dir: Path, size: str) -> tuple[str, ss.Mesh]:
     return f"nefertiti made {size} ({len(mesh.vertices):,} v)", mesh
 
 
-def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, float]:
+@contextlib.contextmanager
+def solver_calls() -> Iterator[list[int]]:
+    """The solver's work while the block runs: one entry per new solver (``-1``: its symbolic
+    analysis comes with its first factorisation), per numeric factorisation (``0``) and per
+    solve (its column count)."""
+    calls: list[int] = []
+    init, factor, solve = SPDSolver.__init__, SPDSolver.factor, SPDSolver.solve
+
+    def counted_init(self, *args, **kwargs):
+        calls.append(-1)
+        init(self, *args, **kwargs)
+
+    def counted_factor(self, data):
+        calls.append(0)
+        return factor(self, data)
+
+    def counted_solve(self, B, accept=None):
+        calls.append(B.shape[1])
+        return solve(self, B, accept)
+
+    SPDSolver.__init__, SPDSolver.factor, SPDSolver.solve = counted_init, counted_factor, counted_solve
+    try:
+        yield calls
+    finally:
+        SPDSolver.__init__, SPDSolver.factor, SPDSolver.solve = init, factor, solve
+
+
+def solver_alone(geom: Geometry, data: np.ndarray, rhs: np.ndarray, calls: list[int]) -> None:
+    """``calls`` (:func:`solver_calls`) on ``geom``'s pattern, each factorisation of ``data``
+    ``(nnz,)``, each solve of copies of ``rhs``'s first column ``(n,)``."""
+    solvers = []
+    try:
+        for call in calls:
+            if call == -1:
+                solvers.append(geom.solver())
+            elif call == 0:
+                solvers[-1].factor(data)
+            else:
+                solvers[-1].solve(np.asfortranarray(np.repeat(rhs[:, :1], call, axis=1)))
+    finally:
+        for solver in solvers:
+            solver.close()
+
+
+def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int, loop_repeats: int) -> dict[str, float]:
     """Milliseconds of each part of a step of ``method`` on ``mesh`` (module docstring)."""
     spec = ss.METHODS[method]
     params = ss.resolve_params(method, **given)
     geom = Geometry.from_mesh(mesh.vertices, mesh.faces)
     decomposition, _ = timed(lambda: ss.decompose(mesh, method=method, **given), 2)
+    with solver_calls() as calls:
+        ss.decompose(mesh, method=method, **given)
     flow = spec.flow(geom, params)
     states, stamps = [], []
     for state in flow:  # the states, and the time between them: the steps as the flow takes them
@@ -103,7 +155,16 @@ def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int) -> dict[str, fl
         "decomposition per step": 1e3 * decomposition / params["steps"],
     }
     solver.close()
+    with single_threaded_openblas():
+        alone = timed(lambda: solver_alone(geom, data, rhs, calls), loop_repeats)[0]
+    found["factorisations"], found["analyses"] = calls.count(0), calls.count(-1)
+    found["decomposition s"] = decomposition
+    found["solver alone s"] = alone
     return found
+
+
+COUNTS = ("factorisations", "analyses", "decomposition s", "solver alone s")
+"""The entries of :func:`parts` that are not a part of a step (not in milliseconds)."""
 
 
 def table(name: str, method: str, found: dict[str, float]) -> str:
@@ -113,21 +174,31 @@ def table(name: str, method: str, found: dict[str, float]) -> str:
         "| part | ms | share of the floor |",
         "|---|---:|---:|",
     ]
-    lines += [f"| {part} | {value:.2f} | {value / floor:.2f} |" for part, value in found.items()]
+    lines += [
+        f"| {part} | {value:.2f} | {value / floor:.2f} |"
+        for part, value in found.items()
+        if part not in COUNTS
+    ]
+    lines.append(
+        f"\nWhole decomposition {found['decomposition s']:.3f} s; its solver alone "
+        f"({found['factorisations']} factorisations, analyses {found['analyses']}) "
+        f"{found['solver alone s']:.3f} s: "
+        f"{found['decomposition s'] / found['solver alone s']:.2f}x."
+    )
     return "\n".join(lines)
 
 
 def headline(rows: list[tuple[str, str, dict]]) -> str:
     lines = [
-        "| mesh | method | floor ms | flow step ms | ratio | decomposition per step ms | ratio |",
-        "|---|---|---:|---:|---:|---:|---:|",
+        "| mesh | method | floor ms | flow step ms | ratio | decomposition s | solver alone s | ratio |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for name, method, found in rows:
         floor = found["factorisation"] + found["solve (3 columns)"]
-        whole = found["decomposition per step"]
+        whole, alone = found["decomposition s"], found["solver alone s"]
         lines.append(
             f"| {name} | {method} | {floor:.2f} | {found['flow step']:.2f} | {found['flow step'] / floor:.2f} "
-            f"| {whole:.2f} | {whole / floor:.2f} |"
+            f"| {whole:.3f} | {alone:.3f} | {whole / alone:.2f} |"
         )
     return "\n".join(lines)
 
@@ -137,17 +208,18 @@ def main() -> None:
     parser.add_argument("--meshes", type=Path, default=MESH_DIR)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--sizes", nargs="*", default=[], help="larger meshes for m1 with 32 steps: 1m")
+    parser.add_argument("--loop-repeats", type=int, default=3, help="runs of the solver-alone loop")
     report.add_write_flag(parser)
     args = parser.parse_args()
     print(f"machine: {machine_line()}; medians of {args.repeats}\n")
     ss.warm_up()
     rows = [
-        (name, method, parts(mesh, method, given, args.repeats))
+        (name, method, parts(mesh, method, given, args.repeats, args.loop_repeats))
         for name, mesh in meshes(args.meshes)
         for method, given in CASES
     ]
     rows += [
-        (name, method, parts(mesh, method, given, args.repeats))
+        (name, method, parts(mesh, method, given, args.repeats, args.loop_repeats))
         for name, mesh in (sized_mesh(args.meshes, size) for size in args.sizes)
         for method, given in SIZED_CASES
     ]
