@@ -117,13 +117,13 @@ def parts(mesh: ss.Mesh, method: str, given: dict, repeats: int, loop_repeats: i
     with solver_calls() as calls:
         ss.decompose(mesh, method=method, **given)
     flow = spec.flow(geom, params)
-    states, stamps = [], []
-    for state in flow:  # the states, and the time between them: the steps as the flow takes them
-        states.append(state)
+    k = (len(flow.times) - 1) // 2
+    stamps, u = [], None
+    for state in flow:  # the time between states: the steps as the flow takes them
         stamps.append(time.perf_counter())
+        if state.step == k:  # (only this state is kept: every one kept, on 1M vertices, is 24 MB
+            u = state.u  # of new memory a step beside the steps timed)
     steps = np.diff(stamps)
-    k = len(states) // 2
-    u = states[k].u
     dt = float(flow.times[k + 1] - flow.times[k])
     asm, solver = geom.assembler, geom.solver()
     bounds = PartBounds(geom.parts, geom.V, flow.u0, geom.parts.total(geom.mass))
