@@ -310,7 +310,9 @@ def warm_up() -> float:
     # first job: on 18k vertices, the first m1 after a warm-up on 162 vertices took 0.40 s against
     # 0.32 s for the next, the first m3 after one on 10k 0.18-0.22 s, after one on 41k 0.15-0.19 s
     # against 0.15-0.16 s (bench.targets). One method grows them: a second on 41k (m3) cost every
-    # worker start another core-second and left a forked job's first m1 and m3 on 18k as they were
+    # worker start another core-second; a forked job's first m1 and m3 on 18k stayed within the
+    # spread of their times with it (medians of 5 and 11 runs: m1 0.360 s against 0.397, m3 0.276
+    # against 0.262)
     sphere = trimesh.creation.icosphere(subdivisions=6)
     V, F = np.asarray(sphere.vertices), np.asarray(sphere.faces)
     # every method once on a small mesh (its quick parameters): whatever it compiles or loads is
