@@ -19,7 +19,7 @@ ARG EXTRAS=service,meshopt
 COPY pyproject.toml deploy/requirements.py /src/
 RUN python3 /src/requirements.py /src/pyproject.toml "${EXTRAS}" > /requirements.txt
 
-FROM ${BASE} AS build
+FROM ${BASE} AS dependencies
 ARG EXTRAS=service,meshopt
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN case ",${EXTRAS}," in *,meshopt,*) \
@@ -27,7 +27,6 @@ RUN case ",${EXTRAS}," in *,meshopt,*) \
             g++ make python3-dev >/dev/null ;; \
     esac
 RUN python3 -m venv /opt/venv
-WORKDIR /src
 COPY --from=requirements /requirements.txt /tmp/requirements.txt
 # the versions of deploy/requirements.lock (deploy/lock.sh makes it)
 COPY deploy/requirements.lock /tmp/requirements.lock
@@ -37,6 +36,10 @@ RUN --mount=type=secret,id=ca,required=false \
     case ",${EXTRAS}," in *,meshopt,*) binary="--only-binary :all: --no-binary meshoptimizer" ;; *) binary="--only-binary :all:" ;; esac; \
     /opt/venv/bin/pip install $binary --upgrade pip \
     && /opt/venv/bin/pip install $binary -r /tmp/requirements.txt -c /tmp/requirements.lock
+
+# the project's own wheel, built beside the dependencies' venv, not in it
+FROM dependencies AS wheel
+WORKDIR /src
 COPY pyproject.toml ./
 COPY README.md ./
 COPY shapespectra ./shapespectra
@@ -46,14 +49,17 @@ COPY worker ./worker
 COPY supervisor ./supervisor
 RUN --mount=type=secret,id=ca,required=false \
     if [ -s /run/secrets/ca ]; then export PIP_CERT=/run/secrets/ca; fi; \
-    /opt/venv/bin/pip install --no-deps --only-binary :all: . \
-    && /opt/venv/bin/pip check \
-    && /opt/venv/bin/pip uninstall -q -y pip
+    /opt/venv/bin/pip wheel --no-deps --only-binary :all: -w /wheel .
 
 FROM ${BASE}
 ENV PYTHONUNBUFFERED=1 PATH=/opt/venv/bin:$PATH
-COPY --from=build /opt/venv /opt/venv
 RUN useradd --system --uid 10001 --create-home --home-dir /home/shapespectra shapespectra
+# the dependencies' venv (1.8 GB) a layer of its own, which a change of the code leaves as it was;
+# the project's wheel on top, and pip gone from the image's venv
+COPY --from=dependencies /opt/venv /opt/venv
+COPY --from=wheel /wheel /tmp/wheel
+RUN /opt/venv/bin/pip install --no-cache-dir --no-index --no-deps /tmp/wheel/*.whl \
+    && /opt/venv/bin/pip check && /opt/venv/bin/pip uninstall -q -y pip && rm -rf /tmp/wheel
 USER 10001
 WORKDIR /home/shapespectra
 # numba's compiled kernels (the flows' by warm_up, the API's GLB normals and untangling), in the

@@ -171,7 +171,7 @@ deploy() {
         exit 2
     }
     export REDIS_PASSWORD
-    # the checkout's image, built each time (its layers' cache makes an unchanged one seconds) so
+    # the checkout's image, built each time (one built from the same inputs is kept as it is) so
     # that a deployment never runs older code than the checkout's; DEPLOY_BUILD=0 takes $IMAGE as it is
     if [[ ${DEPLOY_BUILD:-1} != 0 ]] || ! "$engine" image inspect "$IMAGE" >/dev/null 2>&1; then
         ENGINE=$engine bash deploy/build-image.sh app

@@ -8,11 +8,14 @@
 #   EXTRAS=service bash deploy/build-image.sh     without meshopt (no compiler in the build stage either)
 #   bash deploy/build-image.sh redis              localhost/shapespectra-redis:bookworm, Debian's redis-server
 #                                                 on the same base (deploy/redis.Containerfile), for compose
+#   bash deploy/build-image.sh app --digest       prints the digest of its inputs (inputs_digest) and builds
+#                                                 nothing but the base, where missing (its id is an input)
 # Environment: ENGINE (podman|docker), IMAGE (default shapespectra:latest), BASE, EXTRAS (default
 # service,meshopt), BASE_DIR (where the base's root is debootstrapped, default a folder of its own
 # under /var/tmp; the making of the base is locked, so two builds at once make it once),
 # MIRROR (default: the first Debian mirror apt uses here), CA (the CA bundle pip uses: pip's `cert`
-# setting, handed to the install step as a build secret, never copied into the image).
+# setting, handed to the install step as a build secret, never copied into the image), REBUILD=1
+# (build even when the image was built from these very inputs: see inputs_digest).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,7 +28,7 @@ target=${1:-app}
 case $target in
     app) image=${IMAGE:-shapespectra:latest} ;;
     redis) image=${REDIS_IMAGE:-localhost/shapespectra-redis:bookworm} ;;
-    *) echo "usage: bash deploy/build-image.sh [app|redis]" >&2; exit 2 ;;
+    *) echo "usage: bash deploy/build-image.sh [app|redis] [--digest]" >&2; exit 2 ;;
 esac
 debian_base=localhost/debian-python:bookworm
 base=${BASE:-$debian_base}
@@ -71,12 +74,41 @@ if [[ -n $ca && -s $ca ]]; then
 fi
 format=()
 [[ $(basename "$engine") == podman ]] && format=(--format docker)  # OCI images have no HEALTHCHECK
-start=$SECONDS
 if [[ $target == redis ]]; then
-    "$engine" build "${format[@]}" "${run_flags[@]}" --build-arg "BASE=$base" -t "$image" \
-        -f deploy/redis.Containerfile deploy
+    containerfile=deploy/redis.Containerfile context=deploy args=(--build-arg "BASE=$base")
 else
-    "$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" \
-        --build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service,meshopt}" -t "$image" .
+    containerfile=Dockerfile context=. args=(--build-arg "BASE=$base" --build-arg "EXTRAS=${EXTRAS:-service,meshopt}")
 fi
+
+inputs_digest() {
+    # Everything the build reads, hashed: the engine, the build arguments, the base image's id, the
+    # Containerfile, the ignore file, and every file its COPY lines take from the context (path,
+    # mode and content, bytecode left out as .dockerignore leaves it out). An image labelled with
+    # the same digest was built from identical inputs; any other difference builds again.
+    (
+        printf '%s\n' "$(basename "$engine")" "${args[@]}"
+        "$engine" image inspect --format '{{.Id}}' "$base" 2>/dev/null || echo "$base"
+        cd "$context"
+        cat "$(basename "$containerfile")" .dockerignore 2>/dev/null || true
+        local files
+        files=$(awk '$1 == "COPY" && $2 !~ /^--/ { for (i = 2; i < NF; i++) print $i }' "$(basename "$containerfile")" \
+            | sort -u | xargs -r -I{} find {} -type f ! -path '*/__pycache__/*' ! -name '*.pyc' | LC_ALL=C sort)
+        xargs -r -d '\n' stat -c '%a %n' <<<"$files"
+        xargs -r -d '\n' sha256sum <<<"$files"
+    ) | sha256sum | cut -c1-64
+}
+label=org.shapespectra.inputs
+digest=$(inputs_digest)
+if [[ ${2:-} == --digest ]]; then
+    echo "$digest"
+    exit 0
+fi
+if [[ ${REBUILD:-0} != 1 ]] && has_image "$image" \
+    && [[ $("$engine" image inspect --format "{{index .Config.Labels \"$label\"}}" "$image" 2>/dev/null) == "$digest" ]]; then
+    echo "build-image.sh: $image is up to date: built from these very inputs (REBUILD=1 builds it anyway)" >&2
+    exit 0
+fi
+start=$SECONDS
+"$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" "${args[@]}" --label "$label=$digest" \
+    -t "$image" -f "$containerfile" "$context"
 echo "build-image.sh: $image built in $((SECONDS - start)) s, $("$engine" image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')" >&2

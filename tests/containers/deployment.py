@@ -81,8 +81,9 @@ class Deployment:
         return done.stdout
 
     def build_image(self) -> float:
-        """deploy/build-image.sh of this checkout as ``image`` (seconds): the layers' cache makes it
-        seconds when nothing changed, minutes when the code did (the base, where missing, too)."""
+        """deploy/build-image.sh of this checkout as ``image`` (seconds): under a second when nothing
+        it reads changed, about half a minute when the code did, minutes when the dependencies or
+        the base (where missing) must be made."""
         start = time.monotonic()
         done = subprocess.run(
             ["bash", "deploy/build-image.sh"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -128,6 +129,23 @@ def test_the_image_runs_as_a_user_and_answers_its_own_healthcheck(deployment):
     )
     assert imports.stdout.strip() == "ok"
     assert deployment.run("exec", api, *dockerfile_healthcheck(), check=False).returncode == 0
+    # labelled with the digest of its inputs, and so kept as it is by the next build of this checkout
+    digest = subprocess.run(
+        ["bash", "deploy/build-image.sh", "app", "--digest"],
+        cwd=ROOT,
+        env=deployment.env(),
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    labels = json.loads(
+        deployment.run("image", "inspect", "--format", "{{json .Config.Labels}}", deployment.image).stdout
+    )
+    assert labels["org.shapespectra.inputs"] == digest
+    again = subprocess.run(
+        ["bash", "deploy/build-image.sh"], cwd=ROOT, env=deployment.env(), capture_output=True, text=True
+    )
+    assert again.returncode == 0 and "is up to date" in again.stderr, again.stderr[-2000:]
 
 
 def test_every_worker_container_sigkilled_mid_job_and_the_job_finishes(deployment, homer_id):

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import yaml
@@ -67,11 +69,54 @@ def test_dockerfile_default_command_is_the_api():
     assert "ARG BASE=python:3.11-slim" in text and "FROM ${BASE}" in text
     assert "--only-binary :all:" in text and "ARG EXTRAS=service" in text
     # the extras' dependencies from pyproject.toml in a layer before the code, then the code alone
-    assert "deploy/requirements.py" in text and "--no-deps --only-binary :all: ." in text
+    assert "deploy/requirements.py" in text and "wheel --no-deps --only-binary :all: -w /wheel ." in text
     assert "-c /tmp/requirements.lock" in text  # the lock's versions
     assert text.index("-r /tmp/requirements.txt") < text.index("COPY shapespectra ./shapespectra")
     assert "USER 10001" in text and "/healthz" in text.split("HEALTHCHECK", 1)[1]
-    assert "--mount=type=secret,id=ca" in text and "COPY --from=build /opt/venv /opt/venv" in text
+    assert "--mount=type=secret,id=ca" in text and "COPY --from=dependencies /opt/venv /opt/venv" in text
+    # the dependencies' venv copied before the project's wheel: a change of the code leaves it cached
+    assert text.index("COPY --from=dependencies /opt/venv") < text.index("COPY --from=wheel /wheel")
+
+
+def test_an_image_is_kept_only_when_everything_its_build_reads_is_the_same(tmp_path):
+    """deploy/build-image.sh keeps an image whose label is the digest of its inputs: the digest
+    changes with every file a COPY line takes (content and mode), the Containerfile and the build
+    arguments, and not with the bytecode the build context leaves out."""
+    for name in ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, tmp_path / name)
+    for package in ("deploy", "shapespectra", "store", "service", "worker", "supervisor"):
+        shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
+
+    def digest(**env: str) -> str:
+        done = subprocess.run(
+            ["bash", "deploy/build-image.sh", "app", "--digest"],
+            cwd=tmp_path,
+            env={**os.environ, "ENGINE": "true", **env},  # an engine that knows every image, by its name
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 0, done.stderr
+        return done.stdout.strip()
+
+    first = digest()
+    assert len(first) == 64 and digest() == first
+    (tmp_path / "store" / "__pycache__").mkdir()
+    (tmp_path / "store" / "__pycache__" / "x.cpython-311.pyc").write_bytes(b"bytecode")
+    assert digest() == first  # left out of the context as of the digest
+    seen = {first}
+    changes = [
+        lambda: (tmp_path / "worker" / "__init__.py").write_text("# another worker\n"),
+        lambda: (tmp_path / "store" / "new_module.py").write_text(""),
+        lambda: (tmp_path / "deploy" / "requirements.lock").chmod(0o755),
+        lambda: (tmp_path / "Dockerfile").write_text((tmp_path / "Dockerfile").read_text() + "# more\n"),
+    ]
+    for change in changes:
+        change()
+        seen.add(digest())
+    seen.add(digest(EXTRAS="service"))
+    seen.add(digest(BASE="python:3.11-slim"))
+    assert len(seen) == 1 + len(changes) + 2
 
 
 def test_openapi_document_is_current():
