@@ -46,10 +46,11 @@ def _resolver(files: Files):
 
 def loader_kwargs(stream: BinaryIO, fmt: str, files: Files) -> dict:
     """What trimesh's loader for ``fmt`` makes of ``stream``: its keyword arguments of a mesh
-    (``vertices``, ``faces``, ``metadata``) or of a scene (``geometry``, ``graph``)."""
+    (``vertices``, ``faces``, ``metadata``) or of a scene (``geometry``, ``graph``). Numbers out of
+    range cast quietly: the cleaning refuses non-finite coordinates and indices with its own message."""
     import trimesh
 
-    with TRIMESH_LOCK:
+    with TRIMESH_LOCK, np.errstate(invalid="ignore", over="ignore"):
         return trimesh.exchange.load.mesh_loaders[fmt](stream, resolver=_resolver(files), skip_materials=True)
 
 

@@ -174,8 +174,9 @@ def _read_binary(source: Source, head: Header) -> tuple[np.ndarray, np.ndarray |
                 raise MeshError("the PLY's vertices have no x, y, z")
             table = np.frombuffer(data, dtype, element.count)
             vertices = np.empty((element.count, 3))
-            for k, c in enumerate("xyz"):
-                vertices[:, k] = table[c]
+            with np.errstate(invalid="ignore", over="ignore"):  # non-finite values: refused by the cleaning
+                for k, c in enumerate("xyz"):
+                    vertices[:, k] = table[c]
     return vertices, faces, strips
 
 

@@ -184,6 +184,7 @@ def test_every_worker_process_crashing_is_restarted_by_the_policy(deployment, ho
     killed = time.monotonic()
     for worker in workers:
         os.kill(deployment.inspect(worker)["State"]["Pid"], 9)
+    assert deployment.status(decomposition_id)["status"] != "finished", "the job ended before the crash"
     took = finish(deployment, decomposition_id, killed)
     restarts = {w: deployment.inspect(w)["RestartCount"] - before[w] for w in workers}
     assert all(count >= 1 for count in restarts.values()), restarts
@@ -215,6 +216,9 @@ def test_a_worker_cut_off_from_redis_past_the_grace_loses_nothing(deployment, ho
     cut = time.monotonic()
     deployment.run("network", "disconnect", deployment.network, worker)
     try:
+        # what the API reads now was written before the cut: the other worker takes a job over
+        # only past the grace
+        assert deployment.status(decomposition_id)["status"] != "finished", "the job ended before the cut"
         while (
             deployment.status(decomposition_id)["status"] != "finished"
             and time.monotonic() - cut < CUT_SECONDS
@@ -257,6 +261,7 @@ def test_a_worker_paused_mid_job_and_unpaused(deployment, homer_id):
         f"{worker} would not pause in {tries} tries"
     )
     try:
+        assert deployment.status(decomposition_id)["status"] != "finished", "the job ended before the pause"
         time.sleep(CUT_SECONDS)  # past the heartbeat grace: the other worker may take the job over
     finally:
         deployment.run("unpause", worker)
