@@ -358,7 +358,8 @@ def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_pa
     and the requests live in the other Redis, so /readyz stays 200 and every job runs."""
     import redis
 
-    serve = ServeProcess(tmp_path / "data", workers=2, REDIS_MAXMEMORY=str(6 * 1024**2)).start()
+    # one worker: the jobs below run one after another
+    serve = ServeProcess(tmp_path / "data", workers=1, REDIS_MAXMEMORY=str(6 * 1024**2)).start()
     try:
         cache = redis.Redis(unix_socket_path=str(tmp_path / "data" / "cache.sock"))
         assert cache.config_get("maxmemory-policy")["maxmemory-policy"] == "allkeys-lru"
