@@ -178,7 +178,15 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     python = str(venv / "bin" / "python")
-    for spec in (str(source), f"{source}[service]"):
+    built = subprocess.run(  # the project's wheel, built once: what an index would serve
+        [python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist"), str(source)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert built.returncode == 0, built.stderr[-3000:]
+    (wheel,) = (tmp_path / "dist").glob("shapespectra-*.whl")
+    for spec in (str(wheel), f"{wheel}[service]"):
         result = subprocess.run(
             [python, "-m", "pip", "install", "-q", "--no-compile", "--only-binary", ":all:", spec],
             capture_output=True,
@@ -186,7 +194,7 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
             timeout=1800,
         )
         assert result.returncode == 0, result.stderr[-3000:]
-        if spec == str(source):
+        if spec == str(wheel):
             check_the_core_alone(venv, tmp_path)
     code = """
 import shapespectra as ss, service.asgi, worker, store.config, supervisor.serve
