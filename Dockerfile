@@ -66,12 +66,13 @@ WORKDIR /home/shapespectra
 # user's cache (~/.cache/numba): a container starts warm on a CPU of the building machine's kind
 # (without them each container compiled for 20-40 s at its start, the API and every worker at
 # once); on another CPU numba sees the difference and compiles again
-RUN python -c "import shapespectra as ss; ss.warm_up(); \
-from shapespectra.formats.gltf.normals import compile_now; compile_now(); \
-from shapespectra.untangle import compile_now; compile_now()" \
+RUN python -c "from shapespectra.decomposition import compile_kernels; compile_kernels()" \
     && test -d /home/shapespectra/.cache/numba
 EXPOSE 8000
 # the API's liveness; the worker containers override it (`python -m worker --check`)
 HEALTHCHECK --interval=10s --timeout=5s --start-period=20s --retries=3 \
     CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3)"]
 CMD ["uvicorn", "service.asgi:app", "--host", "0.0.0.0", "--port", "8000"]
+# the digest of everything the build read (deploy/build-image.sh): on the final image alone
+ARG INPUTS=
+LABEL org.shapespectra.inputs=${INPUTS}

@@ -30,6 +30,11 @@ install() {
     # project's machines), an editable install otherwise compiles every module in every process,
     # at each command's start (bench/README.md, "Cold start"). Quick when nothing changed.
     .venv/bin/python -m compileall -q shapespectra service worker store supervisor >/dev/null
+    # numba's kernels too, into the checkout's cache (beside the code), once: else the first
+    # processes a command starts (an API, its workers, a test run's) each compile them at once
+    if [[ -z ${NUMBA_CACHE_DIR:-} ]] && ! compgen -G "shapespectra/__pycache__/*.nbi" >/dev/null; then
+        .venv/bin/python -c "from shapespectra.decomposition import compile_kernels; compile_kernels()"
+    fi
 }
 
 generate_tls() {

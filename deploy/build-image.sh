@@ -108,7 +108,15 @@ if [[ ${REBUILD:-0} != 1 ]] && has_image "$image" \
     echo "build-image.sh: $image is up to date: built from these very inputs (REBUILD=1 builds it anyway)" >&2
     exit 0
 fi
+# another checkout's image of these very inputs (a clone, a worktree); the label is the final
+# stage's, so no intermediate image of a build carries it
+same=$([[ ${REBUILD:-0} == 1 ]] || "$engine" images --filter "label=$label=$digest" --format '{{.ID}}' 2>/dev/null | head -1)
+if [[ -n $same ]]; then
+    "$engine" tag "$same" "$image"
+    echo "build-image.sh: $image is image $same, built from these very inputs (REBUILD=1 builds it anyway)" >&2
+    exit 0
+fi
 start=$SECONDS
-"$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" "${args[@]}" --label "$label=$digest" \
+"$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" "${args[@]}" --build-arg "INPUTS=$digest" \
     -t "$image" -f "$containerfile" "$context"
 echo "build-image.sh: $image built in $((SECONDS - start)) s, $("$engine" image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')" >&2

@@ -12,3 +12,6 @@ WORKDIR /data
 USER redis
 EXPOSE 6379
 CMD ["redis-server"]
+# the digest of everything the build read (deploy/build-image.sh): on the final image alone
+ARG INPUTS=
+LABEL org.shapespectra.inputs=${INPUTS}

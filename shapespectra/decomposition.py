@@ -333,3 +333,16 @@ def warm_up() -> float:
     dec = decompose(V, F, method="m1", steps=2)
     export_mesh(dec.synthesize(), F, "glb")
     return time.perf_counter() - started
+
+
+def compile_kernels() -> None:
+    """Every numba kernel of the package compiled into numba's cache, or loaded from it: the flows'
+    and the methods' (:func:`warm_up`), the GLB writer's normals and the untangling's (which the API
+    compiles at its start). What an image's build and a checkout's install run once, so that the
+    processes they start load the kernels instead of each compiling them at once."""
+    from .formats.gltf.normals import compile_now as compile_normals
+    from .untangle import compile_now as compile_untangling
+
+    warm_up()
+    compile_normals()
+    compile_untangling()

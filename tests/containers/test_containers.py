@@ -146,6 +146,24 @@ def test_the_image_runs_as_a_user_and_answers_its_own_healthcheck(deployment):
         ["bash", "deploy/build-image.sh"], cwd=ROOT, env=deployment.env(), capture_output=True, text=True
     )
     assert again.returncode == 0 and "is up to date" in again.stderr, again.stderr[-2000:]
+    # another checkout of the same inputs (a clone) takes that image under its own name
+    other = f"localhost/sstest-other-{os.getpid()}:latest"
+    clone = subprocess.run(
+        ["bash", "deploy/build-image.sh"],
+        cwd=ROOT,
+        env={**deployment.env(), "IMAGE": other},
+        capture_output=True,
+        text=True,
+    )
+    try:
+        assert clone.returncode == 0 and "built from these very inputs" in clone.stderr, clone.stderr[-2000:]
+        ids = {
+            deployment.run("image", "inspect", "--format", "{{.Id}}", name).stdout
+            for name in (other, deployment.image)
+        }
+        assert len(ids) == 1
+    finally:
+        deployment.run("rmi", other, check=False)
 
 
 def test_every_worker_container_sigkilled_mid_job_and_the_job_finishes(deployment, homer_id):
