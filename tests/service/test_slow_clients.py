@@ -98,6 +98,9 @@ def test_a_large_text_upload_holds_nothing_else(serve, tmp_path):
     probe = httpx.Client(base_url=serve.url, timeout=10)
     with httpx.Client(base_url=serve.url, timeout=120) as api:
         cow_id = api.post("/v1/meshes", files={"file": ("cow.obj", COW.read_bytes())}).json()["id"]
+        # the first OBJ download loads trimesh's writer (1.0 s of a 2.2 s upload once, on a slow
+        # hour): made before the upload, so that the probes time only what the upload holds up
+        assert probe.get(f"/v1/meshes/{cow_id}/file", params={"format": "obj"}).status_code == 200
         done = []
         upload = threading.Thread(
             target=lambda: done.append(api.post("/v1/meshes", files={"file": ("big.obj", big)}).status_code)
@@ -116,8 +119,7 @@ def test_a_large_text_upload_holds_nothing_else(serve, tmp_path):
     assert done == [201] and len(latencies) >= 3
     # a parse in the API's event loop (or a download behind trimesh's lock) would hold one probe
     # for most of the upload; on 2 cores shared by the test, the API and the intake process, a
-    # probe can still wait for a time slice now and then (one of 30-odd took 0.32 s once; the
-    # first download, trimesh's writer cold, 1.17 s of a 4.2 s upload on a slow hour), so the
+    # probe can still wait for a time slice now and then (one of 30-odd took 0.32 s once), so the
     # typical probe is bounded tightly and the slowest of each against the upload's duration
     assert np.percentile(latencies, 90) < 0.1, latencies
     assert max(latencies) < 0.4 * upload_seconds and max(downloads) < 0.4 * upload_seconds, (
