@@ -110,7 +110,8 @@ if [[ ${REBUILD:-0} != 1 ]] && has_image "$image" \
 fi
 # another checkout's image of these very inputs (a clone, a worktree); the label is the final
 # stage's, so no intermediate image of a build carries it
-same=$([[ ${REBUILD:-0} == 1 ]] || "$engine" images --filter "label=$label=$digest" --format '{{.ID}}' 2>/dev/null | head -1)
+# (awk reads every line: `head -1` would leave the engine a closed pipe, and pipefail the script)
+same=$([[ ${REBUILD:-0} == 1 ]] || "$engine" images --filter "label=$label=$digest" --format '{{.ID}}' 2>/dev/null | awk 'NR == 1')
 if [[ -n $same ]]; then
     "$engine" tag "$same" "$image"
     echo "build-image.sh: $image is image $same, built from these very inputs (REBUILD=1 builds it anyway)" >&2
