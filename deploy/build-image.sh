@@ -103,19 +103,20 @@ if [[ ${2:-} == --digest ]]; then
     echo "$digest"
     exit 0
 fi
-if [[ ${REBUILD:-0} != 1 ]] && has_image "$image" \
-    && [[ $("$engine" image inspect --format "{{index .Config.Labels \"$label\"}}" "$image" 2>/dev/null) == "$digest" ]]; then
-    echo "build-image.sh: $image is up to date: built from these very inputs (REBUILD=1 builds it anyway)" >&2
-    exit 0
-fi
-# another checkout's image of these very inputs (a clone, a worktree); the label is the final
-# stage's, so no intermediate image of a build carries it
-# (awk reads every line: `head -1` would leave the engine a closed pipe, and pipefail the script)
-same=$([[ ${REBUILD:-0} == 1 ]] || "$engine" images --filter "label=$label=$digest" --format '{{.ID}}' 2>/dev/null | awk 'NR == 1')
-if [[ -n $same ]]; then
-    "$engine" tag "$same" "$image"
-    echo "build-image.sh: $image is image $same, built from these very inputs (REBUILD=1 builds it anyway)" >&2
-    exit 0
+if [[ ${REBUILD:-0} != 1 ]]; then
+    if [[ $("$engine" image inspect --format "{{index .Config.Labels \"$label\"}}" "$image" 2>/dev/null) == "$digest" ]]; then
+        echo "build-image.sh: $image is up to date: built from these very inputs (REBUILD=1 builds it anyway)" >&2
+        exit 0
+    fi
+    # another checkout's image of these very inputs (a clone, a worktree); the label is the final
+    # stage's, so no intermediate image of a build carries it (awk reads every line: `head -1`
+    # would leave the engine a closed pipe, and pipefail the script)
+    same=$("$engine" images --filter "label=$label=$digest" --format '{{.ID}}' 2>/dev/null | awk 'NR == 1')
+    if [[ -n $same ]]; then
+        "$engine" tag "$same" "$image"
+        echo "build-image.sh: $image is image $same, built from these very inputs (REBUILD=1 builds it anyway)" >&2
+        exit 0
+    fi
 fi
 start=$SECONDS
 "$engine" build "${format[@]}" "${run_flags[@]}" "${secret[@]}" "${args[@]}" --build-arg "INPUTS=$digest" \

@@ -85,16 +85,20 @@ class Deployment:
         it reads changed, about half a minute when the code did, minutes when the dependencies or
         the base (where missing) must be made."""
         start = time.monotonic()
-        done = subprocess.run(
-            ["bash", "deploy/build-image.sh"],
+        done = self.build_script()
+        assert done.returncode == 0, done.stderr[-3000:]
+        return time.monotonic() - start
+
+    def build_script(self, *args: str, **env: str) -> subprocess.CompletedProcess:
+        """``bash deploy/build-image.sh args`` in this deployment's environment, plus ``env``."""
+        return subprocess.run(
+            ["bash", "deploy/build-image.sh", *args],
             cwd=ROOT,
-            env=self.env(),
+            env={**self.env(), **env},
             capture_output=True,
             text=True,
             timeout=1800,
         )
-        assert done.returncode == 0, done.stderr[-3000:]
-        return time.monotonic() - start
 
     def up(self, workers: int | None = None) -> str:
         return self.dev_deploy(workers=workers)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -130,31 +129,16 @@ def test_the_image_runs_as_a_user_and_answers_its_own_healthcheck(deployment):
     assert imports.stdout.strip() == "ok"
     assert deployment.run("exec", api, *dockerfile_healthcheck(), check=False).returncode == 0
     # labelled with the digest of its inputs, and so kept as it is by the next build of this checkout
-    digest = subprocess.run(
-        ["bash", "deploy/build-image.sh", "app", "--digest"],
-        cwd=ROOT,
-        env=deployment.env(),
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
+    digest = deployment.build_script("app", "--digest").stdout.strip()
     labels = json.loads(
         deployment.run("image", "inspect", "--format", "{{json .Config.Labels}}", deployment.image).stdout
     )
     assert labels["org.shapespectra.inputs"] == digest
-    again = subprocess.run(
-        ["bash", "deploy/build-image.sh"], cwd=ROOT, env=deployment.env(), capture_output=True, text=True
-    )
+    again = deployment.build_script()
     assert again.returncode == 0 and "is up to date" in again.stderr, again.stderr[-2000:]
     # another checkout of the same inputs (a clone) takes that image under its own name
     other = f"localhost/sstest-other-{os.getpid()}:latest"
-    clone = subprocess.run(
-        ["bash", "deploy/build-image.sh"],
-        cwd=ROOT,
-        env={**deployment.env(), "IMAGE": other},
-        capture_output=True,
-        text=True,
-    )
+    clone = deployment.build_script(IMAGE=other)
     try:
         assert clone.returncode == 0 and "built from these very inputs" in clone.stderr, clone.stderr[-2000:]
         ids = {
