@@ -93,8 +93,12 @@ inputs_digest() {
         local files
         files=$(awk '$1 == "COPY" && $2 !~ /^--/ { for (i = 2; i < NF; i++) print $i }' "$(basename "$containerfile")" \
             | sort -u | xargs -r -I{} find {} -type f ! -path '*/__pycache__/*' ! -name '*.pyc' | LC_ALL=C sort)
-        xargs -r -d '\n' stat -c '%a %n' <<<"$files"
-        xargs -r -d '\n' sha256sum <<<"$files"
+        # (a Containerfile that copies nothing from its context, as the redis one, has no files:
+        # a here-string would still hand xargs one empty name)
+        if [[ -n $files ]]; then
+            xargs -d '\n' stat -c '%a %n' <<<"$files"
+            xargs -d '\n' sha256sum <<<"$files"
+        fi
     ) | sha256sum | cut -c1-64
 }
 label=org.shapespectra.inputs

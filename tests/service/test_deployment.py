@@ -87,9 +87,9 @@ def test_an_image_is_kept_only_when_everything_its_build_reads_is_the_same(tmp_p
     for package in ("deploy", "shapespectra", "store", "service", "worker", "supervisor"):
         shutil.copytree(ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
 
-    def digest(**env: str) -> str:
+    def digest(target: str = "app", **env: str) -> str:
         done = subprocess.run(
-            ["bash", "deploy/build-image.sh", "app", "--digest"],
+            ["bash", "deploy/build-image.sh", target, "--digest"],
             cwd=tmp_path,
             env={**os.environ, "ENGINE": "true", **env},  # an engine that knows every image, by its name
             capture_output=True,
@@ -117,6 +117,9 @@ def test_an_image_is_kept_only_when_everything_its_build_reads_is_the_same(tmp_p
     seen.add(digest(EXTRAS="service"))
     seen.add(digest(BASE="python:3.11-slim"))
     assert len(seen) == 1 + len(changes) + 2
+    # the Redis image copies nothing from its context: its digest is of the Containerfile alone
+    redis = digest("redis")
+    assert len(redis) == 64 and redis not in seen
 
 
 def test_openapi_document_is_current():
