@@ -138,6 +138,32 @@ class Deployment:
     def inspect(self, container: str) -> dict:
         return json.loads(self.run("inspect", container).stdout)[0]
 
+    def report(self, decomposition_id: str) -> str:
+        """What a failure needs to be read: each container's state and restarts, the job's record,
+        the queue's registries, and the last lines of the api's and workers' logs."""
+        from store import Keys
+
+        lines = []
+        for service in ("api", "worker"):
+            for name in self.containers(service):
+                state = self.inspect(name)
+                lines.append(f"{name}: {state['State']['Status']}, restarts {state['RestartCount']}")
+                log = self.run("logs", "--tail", "40", name, check=False)
+                lines += ["  " + line for line in (log.stdout + log.stderr).splitlines()]
+        job = "rq:job:" + Keys("shapespectra:", "shapespectra").job_id(decomposition_id)
+        lines.append(
+            f"{job}: " + self.redis_cli("redis-queue", "hmget", job, "status", "worker_name", "retries_left")
+        )
+        queue = "rq:queue:shapespectra"
+        for command, key in (
+            ("zrange", "rq:wip:shapespectra"),
+            ("lrange", queue),
+            ("lrange", f"{queue}:intermediate"),
+        ):
+            lines.append(f"{key}: " + self.redis_cli("redis-queue", command, key, "0", "-1"))
+        lines.append("rq:workers: " + self.redis_cli("redis-queue", "smembers", "rq:workers"))
+        return "\n".join(lines)
+
     def redis_cli(self, service: str, *command: str) -> str:
         """redis-cli in the service's Redis container, authenticated (REDISCLI_AUTH), over TLS if on."""
         tls = ["--tls", "--cacert", "/tls/ca.crt"] if self.tls else []

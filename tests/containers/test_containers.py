@@ -76,7 +76,10 @@ def long_job(deployment, homer_id, steps: int) -> str:
 
 
 def finish(deployment, decomposition_id: str, since: float, timeout: float = 240) -> float:
-    deployment.wait_status(decomposition_id, {"finished"}, timeout=timeout)
+    try:
+        deployment.wait_status(decomposition_id, {"finished"}, timeout=timeout)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n{deployment.report(decomposition_id)}") from None
     FINISHED.append(decomposition_id)
     return time.monotonic() - since
 
