@@ -341,8 +341,10 @@ def compile_kernels() -> None:
     compiles at its start). What an image's build and a checkout's install run once, so that the
     processes they start load the kernels instead of each compiling them at once."""
     from .formats.gltf.normals import compile_now as compile_normals
+    from .methods.ntv import compile_now as compile_ntv
     from .untangle import compile_now as compile_untangling
 
     warm_up()
     compile_normals()
     compile_untangling()
+    compile_ntv()

@@ -272,10 +272,13 @@ def test_a_fresh_process_loads_only_what_a_small_mesh_needs():
 @pytest.mark.slow
 def test_a_fresh_install_says_that_it_compiles_and_then_loads_quietly(tmp_path):
     """numba compiling for seconds, on a fresh install (an empty cache), is announced on stderr,
-    once; the next process loads the kernels from the cache and says nothing."""
-    script = f"import shapespectra as ss; ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)"
-    first, second = (
-        fresh_python(script, NUMBA_CACHE_DIR=str(tmp_path), SHAPESPECTRA_KERNELS="compiled") for _ in range(2)
+    once: by the install's compile_kernels; the next process loads every kernel from the cache and
+    says nothing, a worker's warm-up (each method once) included."""
+    env = {"NUMBA_CACHE_DIR": str(tmp_path), "SHAPESPECTRA_KERNELS": "compiled"}
+    first = fresh_python("from shapespectra.decomposition import compile_kernels; compile_kernels()", **env)
+    second = fresh_python(
+        f"import shapespectra as ss; ss.warm_up(); ss.decompose(ss.load_mesh({str(COW)!r}), method='m1', steps=4)",
+        **env,
     )
     assert first.stderr.count("compiling its kernels") == 1, first.stderr
     assert "compiling" not in second.stderr, second.stderr
