@@ -176,10 +176,13 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     for package in ("shapespectra", "store", "service", "worker", "supervisor"):
         shutil.copytree(ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__"))
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    # without pip of its own (its install is seconds of this test): this interpreter's pip
+    # builds the wheel and installs into the venv (pip --python)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=300)
     python = str(venv / "bin" / "python")
+    pip = [sys.executable, "-m", "pip", "--python", python]
     built = subprocess.run(  # the project's wheel, built once: what an index would serve
-        [python, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist"), str(source)],
+        [*pip, "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist"), str(source)],
         capture_output=True,
         text=True,
         timeout=600,
@@ -188,7 +191,7 @@ def test_the_library_and_the_service_install_from_wheels_alone(tmp_path):
     (wheel,) = (tmp_path / "dist").glob("shapespectra-*.whl")
     for spec in (str(wheel), f"{wheel}[service]"):
         result = subprocess.run(
-            [python, "-m", "pip", "install", "-q", "--no-compile", "--only-binary", ":all:", spec],
+            [*pip, "install", "-q", "--no-compile", "--only-binary", ":all:", spec],
             capture_output=True,
             text=True,
             timeout=1800,

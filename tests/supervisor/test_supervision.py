@@ -332,23 +332,39 @@ def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tm
         serve.stop()
 
 
-def test_a_second_serve_on_the_same_folder_is_refused_unless_told(tmp_path):
-    first = ServeProcess(tmp_path / "data", workers=1).start()
+def test_a_second_serve_on_the_same_folder_is_refused_unless_told(serve, tmp_path):
+    """A second serve on the shared serve's folder (its log a file of its own) exits, saying why
+    and what to add; with --adopt-redis it runs beside it on the first's Redis."""
+
+    def beside(name: str) -> ServeProcess:
+        other = ServeProcess(serve.data_dir, workers=1)
+        other.log_path = tmp_path / f"{name}.log"
+        return other
+
+    second = beside("second").start(wait=False)
+    assert second.proc.wait(timeout=60) == 2
+    assert "a Redis already serves" in second.log and "--adopt-redis" in second.log
+    import redis
+    from rq import Worker
+
+    queue = redis.Redis(unix_socket_path=str(serve.data_dir / "queue.sock"))
+    adopting = beside("adopting").start("--adopt-redis")
     try:
-        second = ServeProcess(tmp_path / "data", workers=1).start(wait=False)
-        assert second.proc.wait(timeout=60) == 2
-        assert "a Redis already serves" in second.log and "--adopt-redis" in second.log
-        adopting = ServeProcess(tmp_path / "data", workers=1).start("--adopt-redis")
-        try:
-            deadline = time.monotonic() + 20
-            while httpx.get(f"{adopting.url}/readyz").json()["workers"] < 2 and time.monotonic() < deadline:
-                time.sleep(0.2)
-            assert httpx.get(f"{adopting.url}/readyz").json()["workers"] == 2  # its worker and the first's
-        finally:
-            adopting.stop()
-        assert first.ready()  # the adopter left the first's Redis running
+
+        def registered() -> tuple[set[int], set[int], set[int]]:
+            """The pids of the workers on the first's Redis, of the adopter's and of the first's
+            (a worker a test before killed stays in rq's registry until it expires: not counted)."""
+            pids = {worker.pid for worker in Worker.all(connection=queue)}
+            return pids, set(descendants(adopting.proc.pid)), set(processes(serve)["worker"])
+
+        wait_until(
+            lambda: (found := registered())[0] & found[1] and found[2] <= found[0],
+            20,
+            lambda: f"the adopter's worker and the first's on one Redis: {registered()}",
+        )
     finally:
-        first.stop()
+        adopting.stop()
+    assert serve.ready()  # the adopter left the first's Redis running
 
 
 def test_under_real_eviction_the_cache_forgets_data_never_its_bookkeeping(tmp_path):
