@@ -66,7 +66,9 @@ exec 9>&-
 
 ca=${CA:-${PIP_CERT:-}}
 if [[ -z $ca ]] && command -v pip >/dev/null; then
-    ca=$(pip config list 2>/dev/null | sed -nE "s/^[^=]*\.cert='([^']+)'$/\1/p" | head -1)
+    # (|| true: head closing the pipe early may kill sed with SIGPIPE, and pip config list may
+    # fail; pipefail would make either this script's failure. No CA found is no secret, no error)
+    ca=$(pip config list 2>/dev/null | sed -nE "s/^[^=]*\.cert='([^']+)'$/\1/p" | head -1 || true)
 fi
 secret=()
 if [[ -n $ca && -s $ca ]]; then
