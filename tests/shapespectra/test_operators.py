@@ -114,14 +114,14 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
 
     V, F = cow.vertices, cow.faces
     hat = hat_gradients(V, F)
-    G = igl.grad(V, F).toarray() if len(V) < 3000 else None
-    if G is not None:
-        m = len(F)
-        rebuilt = np.zeros_like(G)
-        for i in range(3):
-            for d in range(3):
-                rebuilt[d * m + np.arange(m), F[:, i]] += hat[:, i, d]
-        assert np.abs(rebuilt - G).max() < 1e-9 * np.abs(G).max()
+    G = igl.grad(V, F).tocsr()  # (3m, n), rows d m + f
+    m = len(F)
+    # G rebuilt from the hat gradients, sparse (dense, the cow's G is 400 MB)
+    rows = np.concatenate([d * m + np.arange(m) for i in range(3) for d in range(3)])
+    cols = np.concatenate([F[:, i] for i in range(3) for d in range(3)])
+    values = np.concatenate([hat[:, i, d] for i in range(3) for d in range(3)])
+    rebuilt = sp.csr_matrix((values, (rows, cols)), shape=G.shape)
+    assert abs(rebuilt - G).max() < 1e-9 * abs(G).max()
     u = np.random.default_rng(0).normal(size=(len(V), 3))
     want = face_gradient_norms2(igl.grad(V, F).tocsr(), u)
     np.testing.assert_allclose(squared_gradient_norms(hat, F, u), want, rtol=1e-10, atol=1e-12 * want.max())
