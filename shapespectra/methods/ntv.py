@@ -381,15 +381,15 @@ def compiled_kernels() -> dict[str, object]:
 
 
 def compile_now() -> None:
-    """ntv's right-hand-side loop compiled (or loaded from numba's cache) now, run once on a
-    tetrahedron with the very arrays a reconstruction passes it. Only meshes past
-    ``COMPILED_FROM_FACES`` run it, which :func:`~shapespectra.decomposition.warm_up`'s sphere is
-    not: uncached, every process that loaded ntv's loops said it was compiling."""
+    """ntv's right-hand-side loop compiled (or loaded from numba's cache) now, called as a
+    reconstruction calls it, on a tetrahedron. Only meshes past ``COMPILED_FROM_FACES`` run it,
+    which :func:`~shapespectra.decomposition.warm_up`'s sphere is not: uncached, every process
+    that loaded ntv's loops said it was compiling."""
     V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
-    r = NormalReconstruction(V, F, eps=1e-3)
-    normals = np.ascontiguousarray(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]))
-    compiled_kernels()["poisson_rhs"](r.hat, r.F, r.areas, r.gradV0, normals, np.empty((len(V), 3)))
+    reconstruction = NormalReconstruction(V, F, eps=1e-3)
+    reconstruction.compiled = True  # (the loop a large mesh takes)
+    reconstruction.right_hand_side(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]))
 
 
 class NormalTV:

@@ -13,10 +13,13 @@ from pathlib import Path
 
 import httpx
 
+from store import Keys
 from tests.conftest import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 TEST_COMPOSE = Path(__file__).with_name("compose.test.yml")
+KEYS = Keys("shapespectra:", "shapespectra")
+"""The deployment's keys: compose leaves KEY_PREFIX and QUEUE_NAME at their defaults."""
 
 
 class Deployment:
@@ -141,8 +144,6 @@ class Deployment:
     def report(self, decomposition_id: str) -> str:
         """What a failure needs to be read: each container's state and restarts, the job's record,
         the queue's registries, and the last lines of the api's and workers' logs."""
-        from store import Keys
-
         lines = []
         for service in ("api", "worker"):
             for name in self.containers(service):
@@ -150,13 +151,13 @@ class Deployment:
                 lines.append(f"{name}: {state['State']['Status']}, restarts {state['RestartCount']}")
                 log = self.run("logs", "--tail", "40", name, check=False)
                 lines += ["  " + line for line in (log.stdout + log.stderr).splitlines()]
-        job = "rq:job:" + Keys("shapespectra:", "shapespectra").job_id(decomposition_id)
+        job = self.job_key(decomposition_id)
         lines.append(
             f"{job}: " + self.redis_cli("redis-queue", "hmget", job, "status", "worker_name", "retries_left")
         )
-        queue = "rq:queue:shapespectra"
+        queue = f"rq:queue:{KEYS.queue}"
         for command, key in (
-            ("zrange", "rq:wip:shapespectra"),
+            ("zrange", f"rq:wip:{KEYS.queue}"),
             ("lrange", queue),
             ("lrange", f"{queue}:intermediate"),
         ):
@@ -169,13 +170,15 @@ class Deployment:
         tls = ["--tls", "--cacert", "/tls/ca.crt"] if self.tls else []
         return self.run("exec", self.containers(service)[0], "redis-cli", *tls, *command).stdout.strip()
 
+    @staticmethod
+    def job_key(decomposition_id: str) -> str:
+        """The Redis hash of the decomposition's rq job."""
+        return f"rq:job:{KEYS.job_id(decomposition_id)}"
+
     def attempts(self, decomposition_id: str, retries: int) -> int:
         """How many times rq started the decomposition's job (``retries`` is the deployment's
         JOB_RETRIES: rq counts down ``retries_left`` at each retry)."""
-        from store import Keys
-
-        job = "rq:job:" + Keys("shapespectra:", "shapespectra").job_id(decomposition_id)
-        left = self.redis_cli("redis-queue", "hget", job, "retries_left")
+        left = self.redis_cli("redis-queue", "hget", self.job_key(decomposition_id), "retries_left")
         return 1 + retries - int(left) if left else 1
 
     def podman_conf(self) -> dict[str, str]:

@@ -123,7 +123,7 @@ def test_hat_gradients_are_libigls_gradient_and_the_compiled_norms_its_products(
     rebuilt = sp.csr_matrix((values, (rows, cols)), shape=G.shape)
     assert abs(rebuilt - G).max() < 1e-9 * abs(G).max()
     u = np.random.default_rng(0).normal(size=(len(V), 3))
-    want = face_gradient_norms2(igl.grad(V, F).tocsr(), u)
+    want = face_gradient_norms2(G, u)
     np.testing.assert_allclose(squared_gradient_norms(hat, F, u), want, rtol=1e-10, atol=1e-12 * want.max())
 
     params = ss.resolve_params("m1", steps=8)

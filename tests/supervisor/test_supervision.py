@@ -335,6 +335,8 @@ def test_api_processes_share_the_port_and_the_bands_and_come_back_when_killed(tm
 def test_a_second_serve_on_the_same_folder_is_refused_unless_told(serve, tmp_path):
     """A second serve on the shared serve's folder (its log a file of its own) exits, saying why
     and what to add; with --adopt-redis it runs beside it on the first's Redis."""
+    import redis
+    from rq import Worker
 
     def beside(name: str) -> ServeProcess:
         other = ServeProcess(serve.data_dir, workers=1)
@@ -344,24 +346,17 @@ def test_a_second_serve_on_the_same_folder_is_refused_unless_told(serve, tmp_pat
     second = beside("second").start(wait=False)
     assert second.proc.wait(timeout=60) == 2
     assert "a Redis already serves" in second.log and "--adopt-redis" in second.log
-    import redis
-    from rq import Worker
-
     queue = redis.Redis(unix_socket_path=str(serve.data_dir / "queue.sock"))
     adopting = beside("adopting").start("--adopt-redis")
-    try:
 
-        def registered() -> tuple[set[int], set[int], set[int]]:
-            """The pids of the workers on the first's Redis, of the adopter's and of the first's
-            (a worker a test before killed stays in rq's registry until it expires: not counted)."""
-            pids = {worker.pid for worker in Worker.all(connection=queue)}
-            return pids, set(descendants(adopting.proc.pid)), set(processes(serve)["worker"])
+    def registered() -> set[int]:
+        """The workers of both serves registered on the first's Redis, by pid (rq's registry also
+        keeps the workers a test before killed, until they expire: not counted)."""
+        ours = {pid for pid in descendants(adopting.proc.pid) if "-m worker" in cmdline(pid)}
+        return (ours | set(processes(serve)["worker"])) & {w.pid for w in Worker.all(connection=queue)}
 
-        wait_until(
-            lambda: (found := registered())[0] & found[1] and found[2] <= found[0],
-            20,
-            lambda: f"the adopter's worker and the first's on one Redis: {registered()}",
-        )
+    try:  # the first's two and the adopter's one
+        wait_until(lambda: len(registered()) == 3, 20, lambda: f"registered workers: {registered()}")
     finally:
         adopting.stop()
     assert serve.ready()  # the adopter left the first's Redis running
